@@ -1,0 +1,238 @@
+"""The ``bondgraph`` command: compile, equations, run, check.
+
+Bad input ends with exit status 2 and a single ``error: ...`` line on stderr, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import io
+import json
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from .errors import BondGraphError, ModelError
+
+EXIT_BAD_INPUT = 2
+
+
+class UserError(BondGraphError):
+    """Bad command-line input."""
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="bondgraph", description="Compile bond-graph model files into standalone "
+                                "numpy/scipy simulators, inspect their equations and run them.")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    c = sub.add_parser("compile", help="write generated/<name>.py (and .npz) from a model file",
+                       description="Derive the state equations of MODEL.py and write the simulator module.")
+    c.add_argument("model", metavar="MODEL.py")
+    c.add_argument("-o", "--output", metavar="OUT.py", help="output module (default generated/<name>.py)")
+    c.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a parameter of build()")
+    c.add_argument("--force", action="store_true", help="overwrite OUT.py even if this compiler did not write it")
+
+    e = sub.add_parser("equations", help="print the derived state equations and causality summary",
+                       description="Print the causal assignments and state equations of MODEL.py.")
+    e.add_argument("model", metavar="MODEL.py")
+    e.add_argument("--format", choices=["text", "latex", "json"], default="text")
+    e.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
+
+    r = sub.add_parser("run", help="simulate a model file or a generated module",
+                       description="Compile (if given a model file) and simulate; defaults come from SCENE.")
+    r.add_argument("model", metavar="MODEL.py|GENERATED.py")
+    r.add_argument("--t-end", type=float, help="horizon in seconds")
+    r.add_argument("--method", choices=["RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA"])
+    r.add_argument("--rtol", type=float)
+    r.add_argument("--atol", type=float)
+    r.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
+    r.add_argument("--out", metavar="results.npz", help="write t, y, state names, outputs and stats")
+    r.add_argument("--plot", metavar="FILE.png", help="plot the scene's states against time")
+
+    k = sub.add_parser("check", help="validate the graph and print the causality report",
+                       description="Validate MODEL.py and print the per-bond causality.")
+    k.add_argument("model", metavar="MODEL.py")
+    k.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return {"compile": cmd_compile, "equations": cmd_equations, "run": cmd_run, "check": cmd_check}[
+            args.command](args)
+    except BondGraphError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
+
+
+def _load(args):
+    from .loader import load_model, parse_assignments
+
+    return load_model(args.model, parse_assignments(args.set))
+
+
+def cmd_check(args) -> int:
+    from .causality import assign_causality
+    from .equations import derive
+
+    model = _load(args)
+    model.graph.validate()
+    causality = assign_causality(model.graph)
+    derive(model.graph, causality)  # loops and derivative causality are resolved (or reported) here
+    print(causality.report(model.graph))
+    print("ok: the graph is valid and its equations can be derived")
+    return 0
+
+
+def cmd_equations(args) -> int:
+    from .equations import derive
+    from .report import FORMATS
+
+    model = _load(args)
+    sys.stdout.write(FORMATS[args.format](derive(model.graph)))
+    return 0
+
+
+def _output_path(model, output: str | None) -> Path:
+    return Path(output) if output else Path("generated") / f"{model.stem}.py"
+
+
+def cmd_compile(args) -> int:
+    from codegen import compile_loaded, is_generated
+
+    model = _load(args)
+    target = _output_path(model, args.output)
+    if target.suffix != ".py":
+        raise UserError(f"output '{target}' must end in .py")
+    for path in (target, target.with_suffix(".npz")):
+        if path.exists() and not args.force and path.suffix == ".py" and not is_generated(path):
+            raise UserError(f"'{path}' exists and was not written by bondgraph; use --force to overwrite it")
+    module = compile_loaded(model)
+    for path in module.write(target):
+        print(f"wrote {path}")
+    return 0
+
+
+def import_generated(path: Path):
+    """Import a generated module from its file (it is standalone: numpy and scipy only)."""
+    spec = importlib.util.spec_from_file_location(f"_bondgraph_generated_{path.stem}", path)
+    if spec is None or spec.loader is None:
+        raise UserError(f"'{path}' is not a Python module")
+    module = importlib.util.module_from_spec(spec)
+    try:
+        spec.loader.exec_module(module)
+    except Exception as exc:
+        raise UserError(f"cannot import generated module '{path}': {type(exc).__name__}: {exc}") from None
+    if not hasattr(module, "Model"):
+        raise UserError(f"'{path}' is neither a model file (no build()) nor a generated module (no Model)")
+    return module
+
+
+def _is_model_file(path: Path) -> bool:
+    try:
+        text = path.read_text(errors="replace")
+    except OSError:
+        raise UserError(f"'{path}' not found") from None
+    return "def build(" in text
+
+
+def cmd_run(args) -> int:
+    from .loader import parse_assignments
+
+    path = Path(args.model)
+    with tempfile.TemporaryDirectory() as tmp:
+        if _is_model_file(path):
+            from codegen import compile_loaded
+
+            model = _load(args)
+            target = Path(tmp) / f"{model.stem}.py"
+            compile_loaded(model).write(target)
+            runtime = {}
+        else:
+            target = path
+            runtime = parse_assignments(args.set)
+        module = import_generated(target)
+        try:
+            sim = module.Model(**runtime)
+        except module.ParameterError as exc:
+            raise UserError(str(exc)) from None
+        scene = dict(module.SCENE)
+        t_end = args.t_end if args.t_end is not None else scene.get("t_end", 1.0)
+        method = args.method or scene.get("method", "RK45")
+        rtol = args.rtol if args.rtol is not None else scene.get("rtol", 1e-6)
+        atol = args.atol if args.atol is not None else scene.get("atol", 1e-9)
+        options: dict[str, Any] = {}
+        if "max_step" in scene:
+            options["max_step"] = scene["max_step"]
+        n_eval = int(scene.get("n_eval", 1001))
+        try:
+            result = sim.simulate(t_end, method=method, rtol=rtol, atol=atol,
+                                  t_eval=np.linspace(0.0, t_end, n_eval), **options)
+        except module.SimulationError as exc:
+            raise UserError(f"simulation failed: {exc}") from None
+    s = result.stats
+    print(f"simulated {module.__name__.removeprefix('_bondgraph_generated_')} to t = {t_end:g} s with {method} "
+          f"(rtol={rtol:g}, atol={atol:g}): {s['nfev']} rhs evaluations, {s['njev']} Jacobians, "
+          f"{s['wall_time']:.3f} s wall")
+    final = ", ".join(f"{n}={v:.6g}" for n, v in list(zip(result.state_names, result.y[:, -1]))[:8])
+    print(f"final state: {final}{' ...' if len(result.state_names) > 8 else ''}")
+    if args.out:
+        write_results(Path(args.out), result)
+        print(f"wrote {args.out}")
+    if args.plot:
+        plot_results(Path(args.plot), result, scene.get("plot"), title=scene.get("title", path.stem))
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def write_results(path: Path, result) -> None:
+    """Results as .npz, written atomically: t, y, state_names, out.<name>, stats (JSON)."""
+    from codegen import atomic_write
+
+    arrays = {"t": result.t, "y": result.y, "state_names": np.array(result.state_names),
+              "stats": np.array(json.dumps(result.stats))}
+    for key, value in result.outputs.items():
+        arrays[f"out.{key}"] = np.asarray(value)
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **arrays)
+    atomic_write(path, buffer.getvalue())
+
+
+def plot_results(path: Path, result, names: list[str] | None, title: str) -> None:
+    """Plot chosen states (default: up to six) against time; written atomically."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from codegen import atomic_write
+
+    names = names or result.state_names[:6]
+    missing = [n for n in names if n not in result.state_names]
+    if missing:
+        raise UserError(f"cannot plot unknown state(s): {', '.join(missing)}")
+    fig, axes = plt.subplots(len(names), 1, sharex=True, figsize=(7, 1.8 + 1.6 * len(names)), squeeze=False)
+    for ax, name in zip(axes[:, 0], names):
+        ax.plot(result.t, result.state(name), lw=1.2)
+        ax.set_ylabel(name)
+        ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("t [s]")
+    axes[0, 0].set_title(title)
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format=path.suffix.lstrip(".") or "png", dpi=110)
+    plt.close(fig)
+    atomic_write(path, buffer.getvalue())
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,465 @@
+"""Bond-graph elements: what each one is, and its constitutive law in every causality it accepts.
+
+Sign conventions and causality follow Karnopp, Margolis & Rosenberg: a C stores displacement q (e = Phi(q)),
+an I stores momentum p (f = Phi(p)), a TF with modulus M maps ``f2 = M f1`` and ``e1 = M^T e2``, a GY with
+modulus G maps ``e2 = G f1`` and ``e1 = G^T f2``. Laws act on column matrices of a bond's components; each
+component is a scalar or, on a lane, a whole numpy array (see :mod:`bondgraph.symbols`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable, ClassVar
+
+import numpy as np
+import scipy.sparse as sps
+import sympy as sp
+
+from .errors import CausalityError, ModelError
+from .symbols import LaneSum, MatVec, Solve
+
+Law = Callable[[Any], Any]
+
+
+def is_numeric_matrix(value: Any) -> bool:
+    """True for a numpy 2-D array or a scipy sparse matrix: a numeric field kept at block level."""
+    return sps.issparse(value) or (isinstance(value, np.ndarray) and value.ndim == 2)
+
+
+def _as_column(value: Any, size: int | None, what: str) -> sp.Matrix:
+    if isinstance(value, (list, tuple)) or isinstance(value, sp.MatrixBase):
+        col = sp.Matrix(value).reshape(len(value) if not isinstance(value, sp.MatrixBase) else value.rows * value.cols, 1)
+    else:
+        col = sp.Matrix([sp.sympify(value)] * (size or 1))
+    if size is not None and col.rows != size:
+        raise ModelError(f"{what}: has {col.rows} components but its bond has size {size}")
+    return col
+
+
+@dataclass(frozen=True)
+class Modulus:
+    """A TF/GY modulus or a linear C/I/R law: a scalar expression, a small sympy Matrix, or a numeric matrix.
+
+    A numeric matrix is referred to by the Symbol that names it (``op``) and never enters sympy as numbers.
+    """
+
+    scalar: sp.Expr | None = None
+    matrix: sp.Matrix | None = None
+    op: sp.Symbol | None = None  # numeric matrix name
+    op_T: sp.Symbol | None = None  # its transpose's name (same as op when symmetric)
+    shape: tuple[int, int] | None = None  # numeric matrix shape (rows, cols)
+
+    def apply(self, x: sp.Matrix, transpose: bool = False) -> sp.Matrix:
+        if self.scalar is not None:
+            return x * self.scalar
+        if self.matrix is not None:
+            return (self.matrix.T if transpose else self.matrix) * x
+        return sp.Matrix([MatVec(self.op_T if transpose else self.op, x[0])])
+
+    def solve(self, x: sp.Matrix, transpose: bool = False) -> sp.Matrix:
+        """Apply the inverse (for the other causality, or an I-field with a mass matrix)."""
+        if self.scalar is not None:
+            return x / self.scalar
+        if self.matrix is not None:
+            m = self.matrix.T if transpose else self.matrix
+            if m.rows != m.cols:
+                raise ValueError("not square")
+            return m.LUsolve(x) if m.rows > 1 else x / m[0, 0]
+        return sp.Matrix([Solve(self.op_T if transpose else self.op, x[0])])
+
+    def quadratic(self, x: sp.Matrix) -> sp.Expr:
+        """x . (M x): twice the energy of a linear storage law."""
+        if self.scalar is not None:
+            terms = [xi ** 2 * self.scalar for xi in x]
+            return _lane_total(terms)
+        if self.matrix is not None:
+            return sp.expand((x.T * self.matrix * x)[0, 0])
+        return LaneSum(x[0] * MatVec(self.op, x[0]))
+
+    def inverse_quadratic(self, x: sp.Matrix) -> sp.Expr:
+        """x . (M^{-1} x)."""
+        if self.scalar is not None:
+            return _lane_total([xi ** 2 / self.scalar for xi in x])
+        if self.matrix is not None:
+            return sp.expand((x.T * self.solve(x))[0, 0])
+        return LaneSum(x[0] * Solve(self.op, x[0]))
+
+    def free_symbols(self) -> set:
+        if self.scalar is not None:
+            return set(self.scalar.free_symbols)
+        if self.matrix is not None:
+            return set(self.matrix.free_symbols)
+        return set()
+
+
+def _lane_total(terms: list) -> sp.Expr:
+    """Sum of per-component scalar terms; each term is wrapped in LaneSum so a lane sums its entries."""
+    return sp.Add(*[LaneSum(term) for term in terms])
+
+
+def dot(a: sp.Matrix, b: sp.Matrix) -> sp.Expr:
+    """Power-like inner product e . f of two bond vectors, summed over lanes."""
+    return _lane_total([ai * bi for ai, bi in zip(a, b)])
+
+
+@dataclass
+class Element:
+    """Base of every element. ``size`` is the number of components per lane of its bonds (None: inferred);
+    ``lanes`` is the number of instances for an array of components (1 for a single element)."""
+
+    name: str
+    size: int | None = None
+    lanes: int = 1
+    kind: ClassVar[str] = "?"
+    #: How many bonds the element takes: (min, max); None for unbounded.
+    ports: ClassVar[tuple[int, int | None]] = (1, 1)
+    description: ClassVar[str] = ""
+
+    def symbols_used(self) -> set:
+        return set()
+
+    def prepare(self, register_matrix: Callable[[str, Any], Modulus]) -> None:
+        """Turn numeric matrices into named block-level operators (called once by the graph)."""
+
+
+# ----------------------------------------------------------------------------------------------- sources
+def _source_size(value: Any, size: int | None, name: str) -> int | None:
+    if isinstance(value, (list, tuple, sp.MatrixBase)):
+        n = len(value)
+        if size is not None and size != n:
+            raise ModelError(f"source '{name}': {n} components given but size={size}")
+        return n
+    return size
+
+
+@dataclass
+class Se(Element):
+    """Effort source: a constant, a function of time, or modulated by states and parameters."""
+
+    effort: Any = 0
+    kind: ClassVar[str] = "Se"
+    description: ClassVar[str] = "effort source"
+
+    def prepare(self, register_matrix):
+        self.size = _source_size(self.effort, self.size, self.name)
+
+    def law(self, size: int) -> sp.Matrix:
+        return _as_column(self.effort, size, f"Se '{self.name}'")
+
+    def symbols_used(self) -> set:
+        return set(sp.Matrix(_as_column(self.effort, None, self.name)).free_symbols)
+
+
+@dataclass
+class Sf(Element):
+    """Flow source."""
+
+    flow: Any = 0
+    kind: ClassVar[str] = "Sf"
+    description: ClassVar[str] = "flow source"
+
+    def prepare(self, register_matrix):
+        self.size = _source_size(self.flow, self.size, self.name)
+
+    def law(self, size: int) -> sp.Matrix:
+        return _as_column(self.flow, size, f"Sf '{self.name}'")
+
+    def symbols_used(self) -> set:
+        return set(sp.Matrix(_as_column(self.flow, None, self.name)).free_symbols)
+
+
+# ----------------------------------------------------------------------------------------------- storage
+@dataclass
+class _Storage(Element):
+    """Common part of C and I: a linear modulus or a nonlinear law, plus the stored energy."""
+
+    linear: Any = None  # stiffness (C) or mass (I): scalar, sympy Matrix, or numeric matrix
+    law_fn: Law | None = None  # nonlinear: output = law_fn(state column)
+    energy_fn: Law | None = None  # nonlinear: H(state column)
+    modulus: Modulus | None = field(default=None, repr=False)
+    state_letter: ClassVar[str] = "q"
+    modulus_word: ClassVar[str] = ""
+
+    def prepare(self, register_matrix):
+        if self.linear is None:
+            if self.law_fn is None and self.energy_fn is None:
+                raise ModelError(f"{self.kind} '{self.name}': give a {self.modulus_word} or a nonlinear law")
+            return
+        if is_numeric_matrix(self.linear):
+            self.modulus = register_matrix(f"{self.name}_{self.modulus_symbol}", self.linear)
+            self.lanes = self.modulus.shape[0]
+            self.size = 1
+        elif isinstance(self.linear, (sp.MatrixBase, list, tuple)):
+            mat = sp.Matrix(self.linear)
+            if mat.rows != mat.cols:
+                raise ModelError(f"{self.kind} '{self.name}': {self.modulus_word} matrix must be square")
+            self.modulus = Modulus(matrix=mat)
+            if self.size is not None and self.size != mat.rows:
+                raise ModelError(f"{self.kind} '{self.name}': {self.modulus_word} is {mat.rows}x{mat.rows} "
+                                 f"but size={self.size}")
+            self.size = mat.rows
+        else:
+            self.modulus = Modulus(scalar=sp.sympify(self.linear))
+
+    modulus_symbol: ClassVar[str] = "K"
+
+    def output(self, x: sp.Matrix) -> sp.Matrix:
+        """Integral causality: the co-energy variable (e for C, f for I) from the state."""
+        if self.modulus is not None:
+            return self._linear_output(x)
+        if self.law_fn is not None:
+            return _as_column(self.law_fn(x[0] if x.rows == 1 else x), x.rows, f"{self.kind} '{self.name}' law")
+        h = sp.sympify(self.energy_fn(x[0] if x.rows == 1 else x))
+        return sp.Matrix([sp.diff(h, xi) for xi in x])
+
+    def state_from_output(self, y: sp.Matrix) -> sp.Matrix:
+        """Derivative causality: the state as a function of the imposed co-energy variable."""
+        if self.modulus is None:
+            raise CausalityError(f"{self.kind} '{self.name}' is in derivative causality but its nonlinear law "
+                                 f"cannot be inverted; make it linear or change the graph")
+        if self.modulus.op is not None:
+            raise CausalityError(f"{self.kind} '{self.name}' (a block-level field) is in derivative causality; "
+                                 f"this is not eliminated at block level")
+        return self._linear_inverse(y)
+
+    def energy(self, x: sp.Matrix) -> sp.Expr:
+        if self.modulus is not None:
+            return self._linear_energy(x)
+        if self.energy_fn is not None:
+            return _lane_total([sp.sympify(self.energy_fn(x[0] if x.rows == 1 else x))])
+        if x.rows != 1:
+            raise ModelError(f"{self.kind} '{self.name}': a vector nonlinear law needs energy=... "
+                             f"(the stored energy cannot be integrated from the law)")
+        s = sp.Dummy("s")
+        law = sp.sympify(self.law_fn(s))
+        return _lane_total([sp.integrate(law, (s, 0, x[0]))])
+
+    def symbols_used(self) -> set:
+        return self.modulus.free_symbols() if self.modulus is not None else set()
+
+
+@dataclass
+class C(_Storage):
+    """Capacitor / spring: stores displacement q. Linear: ``C(name, stiffness=k)`` (e = k q) or
+    ``compliance=c`` (e = q / c); a stiffness may be a sympy Matrix or a numeric (sparse) matrix for a field.
+    Nonlinear: ``effort=lambda q: ...`` (energy integrated) or ``energy=lambda q: ...`` (e = dH/dq)."""
+
+    kind: ClassVar[str] = "C"
+    description: ClassVar[str] = "capacitive storage (q)"
+    state_letter: ClassVar[str] = "q"
+    modulus_word: ClassVar[str] = "stiffness or compliance"
+    modulus_symbol: ClassVar[str] = "K"
+
+    def __init__(self, name: str, stiffness=None, compliance=None, effort: Law | None = None,
+                 energy: Law | None = None, size: int | None = None, lanes: int = 1):
+        if stiffness is not None and compliance is not None:
+            raise ModelError(f"C '{name}': give stiffness or compliance, not both")
+        if compliance is not None:
+            c = sp.sympify(compliance)
+            if c.is_number and c == 0:
+                raise ModelError(f"C '{name}': compliance is zero (it is inverted: e = q / compliance)")
+            stiffness = 1 / c
+        super().__init__(name=name, size=size, lanes=lanes, linear=stiffness, law_fn=effort, energy_fn=energy)
+        self.compliance = compliance
+
+    def _linear_output(self, q):
+        return self.modulus.apply(q)
+
+    def _linear_inverse(self, e):
+        return self.modulus.solve(e)
+
+    def _linear_energy(self, q):
+        return self.modulus.quadratic(q) / 2
+
+
+@dataclass
+class I(_Storage):
+    """Inertia / inductor: stores momentum p. Linear: ``I(name, mass=m)`` (f = p / m), m a scalar, a sympy
+    Matrix, or a numeric mass matrix (solved with a factorisation cached once). Nonlinear: ``flow=`` or
+    ``energy=`` as for C."""
+
+    kind: ClassVar[str] = "I"
+    description: ClassVar[str] = "inertial storage (p)"
+    state_letter: ClassVar[str] = "p"
+    modulus_word: ClassVar[str] = "mass"
+    modulus_symbol: ClassVar[str] = "M"
+
+    def __init__(self, name: str, mass=None, flow: Law | None = None, energy: Law | None = None,
+                 size: int | None = None, lanes: int = 1):
+        super().__init__(name=name, size=size, lanes=lanes, linear=mass, law_fn=flow, energy_fn=energy)
+
+    def _linear_output(self, p):
+        return self.modulus.solve(p)
+
+    def _linear_inverse(self, f):
+        return self.modulus.apply(f)
+
+    def _linear_energy(self, p):
+        return self.modulus.inverse_quadratic(p) / 2
+
+
+# ----------------------------------------------------------------------------------------------- R
+@dataclass
+class R(Element):
+    """Resistor / damper. Linear: ``R(name, r)`` (e = r f), r a scalar, sympy Matrix or numeric matrix;
+    both causalities. Nonlinear: ``effort=lambda f: ...`` (resistance causality) and/or ``flow=lambda e: ...``
+    (conductance causality)."""
+
+    r: Any = None
+    effort_fn: Law | None = None
+    flow_fn: Law | None = None
+    modulus: Modulus | None = field(default=None, repr=False)
+    kind: ClassVar[str] = "R"
+    description: ClassVar[str] = "dissipator"
+
+    def __init__(self, name: str, r=None, effort: Law | None = None, flow: Law | None = None,
+                 size: int | None = None, lanes: int = 1):
+        super().__init__(name=name, size=size, lanes=lanes)
+        self.r, self.effort_fn, self.flow_fn, self.modulus = r, effort, flow, None
+
+    def prepare(self, register_matrix):
+        if self.r is None:
+            if self.effort_fn is None and self.flow_fn is None:
+                raise ModelError(f"R '{self.name}': give a resistance r or a nonlinear law")
+            return
+        if is_numeric_matrix(self.r):
+            self.modulus = register_matrix(f"{self.name}_R", self.r)
+            self.lanes, self.size = self.modulus.shape[0], 1
+        elif isinstance(self.r, (sp.MatrixBase, list, tuple)):
+            self.modulus = Modulus(matrix=sp.Matrix(self.r))
+            self.size = self.modulus.matrix.rows
+        else:
+            self.modulus = Modulus(scalar=sp.sympify(self.r))
+
+    @property
+    def accepts_resistance(self) -> bool:
+        return self.modulus is not None or self.effort_fn is not None
+
+    @property
+    def accepts_conductance(self) -> bool:
+        if self.flow_fn is not None:
+            return True
+        if self.modulus is None:
+            return False
+        if self.modulus.op is not None:
+            return False
+        return not (self.modulus.scalar is not None and self.modulus.scalar.is_number and self.modulus.scalar == 0)
+
+    def effort_of(self, f: sp.Matrix) -> sp.Matrix:
+        if self.modulus is not None:
+            return self.modulus.apply(f)
+        if self.effort_fn is None:
+            raise CausalityError(f"R '{self.name}' is in resistance causality but only flow=... was given")
+        return _as_column(self.effort_fn(f[0] if f.rows == 1 else f), f.rows, f"R '{self.name}' law")
+
+    def flow_of(self, e: sp.Matrix) -> sp.Matrix:
+        if self.flow_fn is not None:
+            return _as_column(self.flow_fn(e[0] if e.rows == 1 else e), e.rows, f"R '{self.name}' law")
+        if self.modulus is None or not self.accepts_conductance:
+            raise CausalityError(f"R '{self.name}' is forced into conductance causality (flow from effort) but "
+                                 f"its law cannot be inverted; give flow=... too")
+        return self.modulus.solve(e)
+
+    def symbols_used(self) -> set:
+        return self.modulus.free_symbols() if self.modulus is not None else set()
+
+
+# ----------------------------------------------------------------------------------------------- 2-ports
+@dataclass
+class _TwoPort(Element):
+    modulus_value: Any = 1
+    modulus: Modulus | None = field(default=None, repr=False)
+    ports: ClassVar[tuple[int, int | None]] = (2, 2)
+
+    def __init__(self, name: str, modulus=1, size: int | None = None, lanes: int = 1):
+        super().__init__(name=name, size=size, lanes=lanes)
+        self.modulus_value, self.modulus = modulus, None
+
+    def prepare(self, register_matrix):
+        value = self.modulus_value
+        if is_numeric_matrix(value):
+            self.modulus = register_matrix(f"{self.name}_M", value)
+        elif isinstance(value, (sp.MatrixBase, list, tuple)):
+            self.modulus = Modulus(matrix=sp.Matrix(value))
+        else:
+            self.modulus = Modulus(scalar=sp.sympify(value))
+
+    def port_sizes(self) -> tuple[tuple[int | None, int], tuple[int | None, int]] | None:
+        """((size1, lanes1), (size2, lanes2)) fixed by a matrix modulus, else None (both ports alike)."""
+        m = self.modulus
+        if m.matrix is not None:
+            return (m.matrix.cols, self.lanes), (m.matrix.rows, self.lanes)
+        if m.op is not None:
+            return (1, m.shape[1]), (1, m.shape[0])
+        return None
+
+    @property
+    def invertible(self) -> bool:
+        m = self.modulus
+        if m.scalar is not None:
+            return not (m.scalar.is_number and m.scalar == 0)
+        if m.matrix is not None:
+            return m.matrix.rows == m.matrix.cols
+        return False  # numeric matrices are used in their forward direction only
+
+    def symbols_used(self) -> set:
+        return self.modulus.free_symbols()
+
+
+@dataclass
+class TF(_TwoPort):
+    """Transformer: ``f2 = M f1``, ``e1 = M^T e2``. A non-square or numeric M is a selection/map used in this
+    direction only (flow in at port 1); a square symbolic M also works the other way round."""
+
+    kind: ClassVar[str] = "TF"
+    description: ClassVar[str] = "transformer"
+
+
+@dataclass
+class MTF(TF):
+    """Modulated transformer: a TF whose modulus depends on states or time."""
+
+    kind: ClassVar[str] = "MTF"
+    description: ClassVar[str] = "modulated transformer"
+
+
+@dataclass
+class GY(_TwoPort):
+    """Gyrator: ``e2 = G f1``, ``e1 = G^T f2``."""
+
+    kind: ClassVar[str] = "GY"
+    description: ClassVar[str] = "gyrator"
+
+
+@dataclass
+class MGY(GY):
+    """Modulated gyrator."""
+
+    kind: ClassVar[str] = "MGY"
+    description: ClassVar[str] = "modulated gyrator"
+
+
+# ----------------------------------------------------------------------------------------------- junctions
+@dataclass
+class Junction(Element):
+    ports: ClassVar[tuple[int, int | None]] = (2, None)
+
+
+@dataclass
+class Zero(Junction):
+    """0-junction: common effort, flows sum to zero."""
+
+    kind: ClassVar[str] = "0"
+    description: ClassVar[str] = "common-effort junction"
+
+
+@dataclass
+class One(Junction):
+    """1-junction: common flow, efforts sum to zero."""
+
+    kind: ClassVar[str] = "1"
+    description: ClassVar[str] = "common-flow junction"
+
+
+KINDS: dict[str, type[Element]] = {cls.kind: cls for cls in (Se, Sf, C, I, R, TF, MTF, GY, MGY, Zero, One)}
+STORAGE = (C, I)

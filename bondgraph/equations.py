@@ -1,0 +1,508 @@
+"""From a causal bond graph to first-order state equations (an :class:`EquationSystem`).
+
+Every bond carries effort and flow symbols. Given causality, each element defines the variables it outputs
+(one definition per variable), which gives a dependency graph. Its strongly connected components are algebraic
+loops: linear ones are solved, others reported. Its topological order is the ordered list of causal
+assignments that the generated ``rhs`` executes, grouped by element. Storage in derivative causality outputs
+the time derivative of an expression of the independent states; expanding it with the chain rule leaves a
+system linear in the state derivatives, which is solved (the linear dependent storage is thereby eliminated).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import networkx as nx
+import numpy as np
+import sympy as sp
+
+from .causality import CausalityResult, assign_causality
+from .elements import GY, R, Junction, One, Se, Sf, Zero, _Storage, _TwoPort, dot
+from .errors import CausalityError, ParameterError
+from .graph import Bond, BondGraph, NumericMatrix, Parameter, _identifier
+from .symbols import LaneSum, MatVec, Solve, placeholder_element, t
+
+
+class Ddt(sp.Function):
+    """Time derivative of an expression of the states (derivative causality), expanded by the chain rule."""
+
+    nargs = 1
+
+
+@dataclass
+class StateBlock:
+    """The state of one storage element: ``len(symbols)`` components, each over ``lanes`` entries."""
+
+    element: str
+    letter: str  # "q" or "p"
+    symbols: list[sp.Symbol]
+    lanes: int
+    offset: int
+    initial: np.ndarray
+
+    @property
+    def size(self) -> int:
+        return len(self.symbols) * self.lanes
+
+    def names(self) -> list[str]:
+        base = f"{self.element}.{self.letter}"
+        n, L = len(self.symbols), self.lanes
+        if n == 1 and L == 1:
+            return [base]
+        if L == 1:
+            return [f"{base}[{k}]" for k in range(n)]
+        if n == 1:
+            return [f"{base}[{i}]" for i in range(L)]
+        return [f"{base}[{i},{k}]" for k in range(n) for i in range(L)]
+
+
+@dataclass
+class Assignment:
+    """``target = expr``, computed by ``element``."""
+
+    target: sp.Symbol
+    expr: sp.Expr
+    element: str
+    kind: str  # element kind, for comments
+    role: str  # "effort" | "flow" | "loop" | "dependent"
+
+
+@dataclass
+class Constraint:
+    """A physical condition on a parameter expression, checked at compile time and in ``Model(...)``."""
+
+    expr: sp.Expr
+    relation: str  # ">" | ">=" | "!="
+    message: str
+
+
+@dataclass
+class EquationSystem:
+    """The derived model, handed to code generation. Symbols in ``lanes`` stand for numpy arrays."""
+
+    name: str
+    states: list[StateBlock]
+    assignments: list[Assignment]
+    derivatives: list[tuple[sp.Symbol, sp.Expr, str]]  # (state symbol, d/dt expression, element)
+    full_derivatives: dict[sp.Symbol, sp.Expr]  # the same, in states, parameters and time only
+    parameters: dict[str, Parameter]
+    matrices: dict[str, NumericMatrix]
+    lanes: dict[sp.Symbol, int]
+    energy: list[tuple[str, sp.Expr]]
+    power_in: list[tuple[str, sp.Expr]]
+    dissipation: list[tuple[str, sp.Expr]]
+    outputs: dict[str, Any]
+    constraints: list[Constraint]
+    causality: CausalityResult
+    eliminated: list[str] = field(default_factory=list)
+    loops: list[list[str]] = field(default_factory=list)
+    element_kinds: dict[str, str] = field(default_factory=dict)
+    components: dict[sp.Symbol, tuple[str, int, int]] = field(default_factory=dict)
+
+    @property
+    def n_states(self) -> int:
+        return sum(b.size for b in self.states)
+
+    @property
+    def state_symbols(self) -> list[sp.Symbol]:
+        return [s for b in self.states for s in b.symbols]
+
+    @property
+    def is_block_level(self) -> bool:
+        return any(b.lanes > 1 for b in self.states)
+
+
+class _Deriver:
+    def __init__(self, graph: BondGraph, causality: CausalityResult):
+        self.g, self.c = graph, causality
+        self.lanes: dict[sp.Symbol, int] = {}
+        self.defs: dict[sp.Symbol, sp.Expr] = {}
+        self.owner: dict[sp.Symbol, tuple[str, str, str]] = {}  # var -> (element, kind, role)
+        self.e: dict[str, sp.Matrix] = {}
+        self.f: dict[str, sp.Matrix] = {}
+        self.used_names: set[str] = set()
+        self.states: list[StateBlock] = []
+        self.state_of: dict[str, sp.Matrix] = {}  # element -> state column (symbols, or dependent expressions)
+        self.derivatives: list[tuple[sp.Symbol, sp.Expr, str]] = []
+        self.constraints: list[Constraint] = []
+        self.components: dict[sp.Symbol, tuple[str, int, int]] = {}  # component -> (vector, index, size)
+        for p in graph.parameters.values():
+            if p.lanes > 1:
+                self.lanes[p.symbol] = p.lanes
+        for m in graph.matrices.values():
+            self.used_names.add(m.symbol.name)
+        for p in graph.parameters.values():
+            self.used_names.add(p.name)
+
+    # ------------------------------------------------------------------------------ symbols
+    def fresh(self, base: str) -> str:
+        ident = _identifier(base)
+        name, k = ident, 2
+        while name in self.used_names or name in ("t", "x", "self", "np", "sps", "math", "dx"):
+            name, k = f"{ident}_{k}", k + 1
+        self.used_names.add(name)
+        return name
+
+    def column(self, base: str, size: int, lanes: int) -> sp.Matrix:
+        names = [base] if size == 1 else [f"{base}_{k}" for k in range(size)]
+        syms = [sp.Symbol(self.fresh(n), real=True) for n in names]
+        if size > 1:
+            vector = _identifier(base)
+            for k, s in enumerate(syms):
+                self.components[s] = (vector, k, size)
+        if lanes > 1:
+            for s in syms:
+                self.lanes[s] = lanes
+        return sp.Matrix(syms)
+
+    def bond_symbols(self) -> None:
+        one_ports = {el.name for el in self.g.elements if not isinstance(el, (Junction, _TwoPort))}
+        for bond in self.g.bonds.values():
+            ends = [n for n in (bond.dst, bond.src) if n in one_ports]
+            base = ends[0] if ends else f"{bond.src}_{bond.dst}"
+            self.e[bond.name] = self.column("e_" + base, bond.size, bond.lanes)
+            self.f[bond.name] = self.column("f_" + base, bond.size, bond.lanes)
+
+    def define(self, var: sp.Symbol, expr: sp.Expr, el, role: str) -> None:
+        if var in self.defs:  # causality guarantees one definition per variable
+            raise CausalityError(f"variable {var} defined twice (by {self.owner[var][0]} and {el.name})")
+        self.defs[var] = sp.sympify(expr)
+        self.owner[var] = (el.name, el.kind, role)
+
+    def define_col(self, col: sp.Matrix, exprs: sp.Matrix, el, role: str) -> None:
+        for var, expr in zip(col, exprs):
+            self.define(var, expr, el, role)
+
+    # ------------------------------------------------------------------------------ elements
+    def sets_effort(self, bond: Bond, name: str) -> bool:
+        return self.c.effort_by[bond.name] == name
+
+    def storage_states(self) -> None:
+        offset = 0
+        for el in self.g.elements:
+            if not isinstance(el, _Storage):
+                continue
+            bond = self.g.bonds_of(el.name)[0]
+            if self.c.storage[el.name] == "integral":
+                col = self.column(f"{el.state_letter}_{el.name}", bond.size, bond.lanes)
+                initial = _initial_value(self.g.initial.get(el.name, 0.0), bond, el.name)
+                block = StateBlock(el.name, el.state_letter, list(col), bond.lanes, offset, initial)
+                offset += block.size
+                self.states.append(block)
+                self.state_of[el.name] = col
+            elif el.name in self.g.initial:
+                raise ParameterError(f"{el.kind} '{el.name}' is in derivative causality (its state depends on "
+                                     f"others), so it takes no initial value")
+
+    def one_port(self, el) -> None:
+        bond = self.g.bonds_of(el.name)[0]
+        sigma = 1 if bond.dst == el.name else -1  # flow sign into the element
+        e, f = self.e[bond.name], self.f[bond.name]
+        if isinstance(el, Se):
+            self.define_col(e, el.law(bond.size), el, "effort")
+        elif isinstance(el, Sf):
+            self.define_col(f, -sigma * el.law(bond.size), el, "flow")
+        elif isinstance(el, R):
+            if self.c.resistors[el.name] == "resistance":
+                self.define_col(e, el.effort_of(sigma * f), el, "effort")
+            else:
+                self.define_col(f, sigma * el.flow_of(e), el, "flow")
+        elif isinstance(el, _Storage):
+            C_like = el.kind == "C"
+            if self.c.storage[el.name] == "integral":
+                x = self.state_of[el.name]
+                out = el.output(x)
+                if C_like:
+                    self.define_col(e, out, el, "effort")
+                    rates = sigma * f
+                else:
+                    self.define_col(f, sigma * out, el, "flow")
+                    rates = e
+                for s, rate in zip(x, rates):
+                    self.derivatives.append((s, rate, el.name))
+            else:
+                imposed = e if C_like else sigma * f
+                dependent = el.state_from_output(sp.Matrix(imposed))
+                self.state_of[el.name] = dependent
+                rates = sp.Matrix([Ddt(d) for d in dependent])
+                if C_like:
+                    self.define_col(f, sigma * rates, el, "dependent")
+                else:
+                    self.define_col(e, rates, el, "dependent")
+
+    def junction(self, el) -> None:
+        bonds = self.g.bonds_of(el.name)
+        sign = {b.name: (1 if b.dst == el.name else -1) for b in bonds}
+        if isinstance(el, Zero):
+            strong = next(b for b in bonds if not self.sets_effort(b, el.name))
+            common, summed = self.e, self.f
+            role_common, role_sum = "effort", "flow"
+        else:
+            strong = next(b for b in bonds if self.sets_effort(b, el.name))
+            common, summed = self.f, self.e
+            role_common, role_sum = "flow", "effort"
+        for b in bonds:
+            if b is not strong:
+                self.define_col(common[b.name], common[strong.name], el, role_common)
+        total = sp.zeros(strong.size, 1)
+        for b in bonds:
+            if b is not strong:
+                total += sign[b.name] * summed[b.name]
+        self.define_col(summed[strong.name], -sign[strong.name] * total, el, role_sum)
+
+    def two_port(self, el) -> None:
+        bonds = self.g.bonds_of(el.name)
+        b1 = next(b for b in bonds if b.dst == el.name)
+        b2 = next(b for b in bonds if b.src == el.name)
+        m = el.modulus
+        e1, f1, e2, f2 = self.e[b1.name], self.f[b1.name], self.e[b2.name], self.f[b2.name]
+        if isinstance(el, GY):
+            if self.sets_effort(b1, el.name):  # flows in: e2 = G f1, e1 = G^T f2
+                self.define_col(e2, m.apply(f1), el, "effort")
+                self.define_col(e1, m.apply(f2, transpose=True), el, "effort")
+            else:
+                self.define_col(f1, m.solve(e2), el, "flow")
+                self.define_col(f2, m.solve(e1, transpose=True), el, "flow")
+        elif self.sets_effort(b1, el.name):  # TF, flow in at port 1
+            self.define_col(f2, m.apply(f1), el, "flow")
+            self.define_col(e1, m.apply(e2, transpose=True), el, "effort")
+        else:
+            self.define_col(f1, m.solve(f2), el, "flow")
+            self.define_col(e2, m.solve(e1, transpose=True), el, "effort")
+
+    # ------------------------------------------------------------------------------ constraints
+    def physical_constraints(self) -> None:
+        for el in self.g.elements:
+            mod = getattr(el, "modulus", None)
+            if mod is None or mod.scalar is None:
+                continue
+            if isinstance(el, _Storage):
+                word = "mass" if el.kind == "I" else ("compliance" if el.compliance is not None else "stiffness")
+                expr = mod.scalar if word != "compliance" else 1 / mod.scalar
+                self.constraints.append(Constraint(expr, ">", f"{el.kind} '{el.name}': {word} must be > 0"))
+            elif isinstance(el, R):
+                self.constraints.append(Constraint(mod.scalar, ">=", f"R '{el.name}': resistance must be >= 0"))
+            elif isinstance(el, _TwoPort):
+                self.constraints.append(Constraint(mod.scalar, "!=", f"{el.kind} '{el.name}': modulus must be "
+                                                                     f"nonzero"))
+        values = {p.symbol: sp.Float(p.value) for p in self.g.parameters.values() if p.lanes == 1}
+        lane_values = {p.symbol: p.value for p in self.g.parameters.values() if p.lanes > 1}
+        for con in self.constraints:
+            if sp.sympify(con.expr).free_symbols & set(lane_values):
+                value = sp.lambdify(list(lane_values), con.expr, "numpy")(*lane_values.values())
+                ok = {">": np.all(value > 0), ">=": np.all(value >= 0), "!=": np.all(value != 0)}[con.relation]
+                if not ok:
+                    raise ParameterError(f"{con.message} (some entries of a per-instance parameter are not)")
+                continue
+            value = sp.sympify(sp.sympify(con.expr).xreplace(values))
+            if value.free_symbols or not value.is_number:
+                continue
+            v = float(value)
+            ok = {">": v > 0, ">=": v >= 0, "!=": v != 0}[con.relation]
+            if not ok:
+                names = ", ".join(sorted(str(s) for s in con.expr.free_symbols)) or "a constant"
+                raise ParameterError(f"{con.message} (got {v:g} from {names})")
+
+    # ------------------------------------------------------------------------------ placeholders
+    def replace_placeholders(self) -> None:
+        mapping = {}
+        for var, expr in self.defs.items():
+            for sym in expr.free_symbols:
+                ref = placeholder_element(sym) if isinstance(sym, sp.Symbol) else None
+                if ref is None or sym in mapping:
+                    continue
+                element, comp = ref
+                if element not in self.state_of:
+                    raise CausalityError(f"state({element}) is used by {self.owner[var][0]} but '{element}' is "
+                                         f"not a storage element")
+                col = self.state_of[element]
+                mapping[sym] = col[comp or 0]
+        if mapping:
+            self.defs = {v: e.xreplace(mapping) for v, e in self.defs.items()}
+            self.derivatives = [(s, e.xreplace(mapping), n) for s, e, n in self.derivatives]
+        self.placeholder_map = mapping
+
+
+def _initial_value(value: Any, bond: Bond, name: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    n, L = bond.size, bond.lanes
+    if arr.ndim == 0:
+        return np.full(n * L, float(arr))
+    if arr.size != n * L:
+        raise ParameterError(f"initial value of '{name}' has {arr.size} entries, expected {n * L}")
+    # components-major layout: component k occupies [k*L, (k+1)*L)
+    return arr.reshape(L, n).T.reshape(-1) if (n > 1 and L > 1 and arr.ndim == 2) else arr.reshape(-1)
+
+
+def _order(deriver: _Deriver) -> tuple[list[sp.Symbol], list[list[sp.Symbol]]]:
+    """Topological order of the definitions; strongly connected components of size > 1 are loops."""
+    defs = deriver.defs
+    dep = nx.DiGraph()
+    index = {v: i for i, v in enumerate(defs)}
+    dep.add_nodes_from(range(len(defs)))
+    for v, expr in defs.items():
+        for s in expr.free_symbols:
+            if s in index:
+                dep.add_edge(index[s], index[v])
+    cond = nx.condensation(dep)
+    members = cond.graph["mapping"]
+    groups: dict[int, list[int]] = {}
+    for node, comp in members.items():
+        groups.setdefault(comp, []).append(node)
+    order = list(nx.lexicographical_topological_sort(cond, key=lambda c: min(groups[c])))
+    syms = list(defs)
+    flat, loops = [], []
+    for comp in order:
+        nodes = sorted(groups[comp])
+        if len(nodes) > 1 or dep.has_edge(nodes[0], nodes[0]):
+            loops.append([syms[i] for i in nodes])
+        flat.extend(syms[i] for i in nodes)
+    return flat, loops
+
+
+def _solve_loop(deriver: _Deriver, loop: list[sp.Symbol]) -> None:
+    """Solve a linear algebraic loop symbolically, replacing the loop variables' definitions."""
+    elements = sorted({deriver.owner[v][0] for v in loop})
+    if any(v in deriver.lanes for v in loop):
+        raise CausalityError("algebraic loop at block level through " + ", ".join(elements)
+                             + " (not solved at block level yet)")
+    eqs = [v - deriver.defs[v] for v in loop]
+    try:
+        A, b = sp.linear_eq_to_matrix(eqs, loop)
+    except (sp.PolynomialError, ValueError, NotImplementedError):
+        raise CausalityError("nonlinear algebraic loop through elements " + ", ".join(elements)
+                             + " (variables " + ", ".join(map(str, loop)) + ")") from None
+    if A.det() == 0:
+        raise CausalityError("singular algebraic loop through elements " + ", ".join(elements))
+    solution = A.LUsolve(b)
+    for v, s in zip(loop, solution):
+        deriver.defs[v] = sp.factor_terms(sp.cancel(s))
+        deriver.owner[v] = (deriver.owner[v][0], deriver.owner[v][1], "loop")
+
+
+def derive(graph: BondGraph, causality: CausalityResult | None = None) -> EquationSystem:
+    """Validate, assign causality and derive the state equations of ``graph``."""
+    if causality is None:
+        graph.validate()
+        causality = assign_causality(graph)
+    d = _Deriver(graph, causality)
+    d.physical_constraints()
+    d.bond_symbols()
+    d.storage_states()
+    for el in graph.elements:
+        if isinstance(el, Junction):
+            d.junction(el)
+        elif isinstance(el, _TwoPort):
+            d.two_port(el)
+        else:
+            d.one_port(el)
+    d.replace_placeholders()
+
+    order, loops = _order(d)
+    for loop in loops:
+        _solve_loop(d, loop)
+    if loops:  # re-order with the solved definitions
+        order, remaining = _order(d)
+        assert not remaining
+
+    state_syms = [s for b in d.states for s in b.symbols]
+    # alias elimination: a definition that is a bare symbol is substituted into its users
+    alias: dict[sp.Symbol, sp.Expr] = {}
+    assignments: list[Assignment] = []
+    for v in order:
+        expr = d.defs[v].xreplace(alias) if alias else d.defs[v]
+        if isinstance(expr, sp.Symbol) or (expr.is_number and not expr.has(t)):
+            alias[v] = expr
+            continue
+        element, kind, role = d.owner[v]
+        assignments.append(Assignment(v, expr, element, kind, role))
+    derivatives = [(s, e.xreplace(alias), n) for s, e, n in d.derivatives]
+
+    # full substitution: every quantity as a function of states, parameters and time
+    full: dict[sp.Symbol, sp.Expr] = dict(alias)
+    for a in assignments:
+        full[a.target] = a.expr.xreplace(full)
+    full = {k: v.xreplace(full) if v.free_symbols & set(full) else v for k, v in full.items()}
+    full_derivatives = {s: e.xreplace(full) for s, e, _ in derivatives}
+
+    eliminated = causality.derivative
+    if eliminated:
+        assignments, derivatives, full_derivatives = _eliminate_dependent(
+            d, assignments, derivatives, full_derivatives, full, state_syms)
+        full.update({a.target: a.expr for a in assignments if a.role == "dependent"})
+
+    # energy, power and outputs, all in terms of assigned symbols (or states)
+    energy, power_in, dissipation = [], [], []
+    for el in graph.elements:
+        if isinstance(el, _Storage):
+            col = d.state_of[el.name]
+            energy.append((el.name, el.energy(sp.Matrix([c.xreplace(full) for c in col]))))
+        elif isinstance(el, (Se, Sf, R)):
+            bond = graph.bonds_of(el.name)[0]
+            sigma = 1 if bond.dst == el.name else -1
+            power = dot(d.e[bond.name].xreplace(alias), d.f[bond.name].xreplace(alias))
+            if isinstance(el, R):
+                dissipation.append((el.name, sigma * power))
+            else:
+                power_in.append((el.name, -sigma * power))
+    outputs = {name: (sp.sympify(expr) if not isinstance(expr, (list, tuple, sp.MatrixBase))
+                      else sp.Matrix(expr)).xreplace(d.placeholder_map)
+               for name, expr in graph.outputs.items()}
+    return EquationSystem(
+        name=graph.name, states=d.states, assignments=assignments, derivatives=derivatives,
+        full_derivatives=full_derivatives, parameters=graph.parameters, matrices=graph.matrices,
+        lanes=d.lanes, energy=energy, power_in=power_in, dissipation=dissipation, outputs=outputs,
+        constraints=d.constraints, causality=causality, eliminated=eliminated,
+        loops=[sorted({d.owner[v][0] for v in loop}) for loop in loops],
+        element_kinds={el.name: el.kind for el in graph.elements}, components=d.components)
+
+
+def _eliminate_dependent(d, assignments, derivatives, full_derivatives, full, state_syms):
+    """Expand Ddt(...) by the chain rule and solve the resulting linear system for the state derivatives."""
+    if any(s in d.lanes for s in state_syms):
+        raise CausalityError("derivative causality at block level (elements "
+                             + ", ".join(d.c.derivative) + ") is not eliminated yet")
+    xdot = {s: sp.Symbol(f"xdot_{s.name}", real=True) for s in state_syms}
+
+    def expand(expr):
+        return expr.replace(lambda e: isinstance(e, Ddt), lambda e: _chain_rule(e.args[0], xdot))
+
+    lhs = [xdot[s] for s, _, _ in derivatives]
+    eqs = [xdot[s] - expand(full_derivatives[s]) for s, _, _ in derivatives]
+    try:
+        A, b = sp.linear_eq_to_matrix(eqs, lhs)
+    except (sp.PolynomialError, ValueError, NotImplementedError):
+        raise CausalityError("derivative causality of " + ", ".join(d.c.derivative)
+                             + " is not linear in the state derivatives") from None
+    if A.det() == 0:
+        raise CausalityError("derivative causality of " + ", ".join(d.c.derivative)
+                             + " gives a singular system (the dependent storage has no independent state)")
+    sol = [sp.simplify(s) for s in A.LUsolve(b)]
+    solved = dict(zip(lhs, sol))
+    new_derivs = [(s, solved[xdot[s]], n) for s, _, n in derivatives]
+    new_full = {s: solved[xdot[s]] for s, _, _ in derivatives}
+    kept, dependent = [], []
+    for a in assignments:
+        if a.expr.has(Ddt) or any(isinstance(x, sp.Symbol) and x in {b.target for b in dependent}
+                                  for x in a.expr.free_symbols):
+            expr = sp.simplify(expand(full[a.target]).xreplace(solved))
+            dependent.append(Assignment(a.target, expr, a.element, a.kind, "dependent"))
+        else:
+            kept.append(a)
+    dep_targets = {a.target for a in dependent}
+    # state derivatives no longer reference dependent variables: they are explicit in states
+    return kept + dependent, [(s, e, n) for s, e, n in new_derivs], new_full
+
+
+def _chain_rule(expr: sp.Expr, xdot: dict[sp.Symbol, sp.Symbol]) -> sp.Expr:
+    total = sp.diff(expr, t)
+    for s in expr.free_symbols:
+        if s in xdot:
+            total += sp.diff(expr, s) * xdot[s]
+    return total
+
+
+def equations_of(graph: BondGraph) -> EquationSystem:
+    """Convenience: validate, assign causality and derive."""
+    return derive(graph)

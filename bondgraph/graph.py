@@ -1,0 +1,311 @@
+"""The BondGraph: elements are networkx nodes, bonds are directed edges in the direction of positive power.
+
+A bond has a size (components per lane) and a lane count; its total size is their product. A vector bond of a
+few components is expanded into scalar symbols; a field's vector bond (a numeric matrix law) or a bond inside an
+array of components is kept as lanes, one symbol per component standing for a whole numpy array.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import re
+from dataclasses import dataclass
+from typing import Any, Iterator
+
+import networkx as nx
+import numpy as np
+import scipy.sparse as sps
+import sympy as sp
+
+from .elements import KINDS, Element, Junction, Modulus, _TwoPort
+from .errors import ModelError, ParameterError
+from .symbols import placeholder_element, t
+
+
+@dataclass
+class Bond:
+    """A (possibly vector) bond from ``src`` to ``dst``; power is positive in that direction."""
+
+    name: str
+    src: str
+    dst: str
+    size: int = 1  # components per lane
+    lanes: int = 1
+
+    @property
+    def total_size(self) -> int:
+        return self.size * self.lanes
+
+    def label(self) -> str:
+        return f"bond '{self.name}' ({self.src} -> {self.dst})"
+
+
+@dataclass
+class Parameter:
+    """A named model parameter: a sympy symbol bound to a numeric value, overridable at run time."""
+
+    name: str
+    symbol: sp.Symbol
+    value: Any
+    lanes: int = 1  # > 1: a per-instance array
+
+
+@dataclass
+class NumericMatrix:
+    """A numeric field or map kept at block level; lives in the generated module's sidecar ``.npz``."""
+
+    name: str
+    symbol: sp.Symbol
+    value: Any  # scipy.sparse CSR matrix or ndarray
+    symmetric: bool
+
+
+class BondGraph:
+    """A multibond graph under construction. Build it with :meth:`add` and :meth:`connect`, then compile."""
+
+    def __init__(self, name: str):
+        self.name = name
+        self.nx = nx.MultiDiGraph()
+        self.bonds: dict[str, Bond] = {}
+        self.parameters: dict[str, Parameter] = {}
+        self.matrices: dict[str, NumericMatrix] = {}
+        self.outputs: dict[str, Any] = {}
+        self.scene: dict[str, Any] = {}
+        self.initial: dict[str, Any] = {}
+        self._prefix: list[str] = []
+        self._lanes: list[int] = []
+
+    # ------------------------------------------------------------------------------------ parameters
+    def parameter(self, name: str, value: Any) -> sp.Symbol:
+        """Register a parameter and return its symbol; its value can be overridden in ``Model(**overrides)``."""
+        if name in self.parameters:
+            raise ParameterError(f"parameter '{name}' is declared twice")
+        if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name):
+            raise ParameterError(f"parameter name '{name}' is not an identifier")
+        arr = np.asarray(value)
+        if arr.dtype.kind not in "biuf":
+            raise ParameterError(f"parameter '{name}' = {value!r} is not numeric")
+        if not np.all(np.isfinite(arr)):
+            raise ParameterError(f"parameter '{name}' = {value!r} is not finite")
+        sym = sp.Symbol(name, real=True)
+        lanes = arr.size if arr.ndim == 1 else 1
+        if arr.ndim > 1:
+            raise ParameterError(f"parameter '{name}' must be a scalar or a 1-D array")
+        stored = float(arr) if arr.ndim == 0 else arr.astype(float)
+        self.parameters[name] = Parameter(name, sym, stored, lanes)
+        return sym
+
+    def parameters_from(self, **values: Any) -> list[sp.Symbol]:
+        """Register several parameters at once: ``m, k = g.parameters_from(m=m, k=k)``."""
+        return [self.parameter(name, value) for name, value in values.items()]
+
+    def matrix(self, name: str, value: Any) -> Modulus:
+        """Register a numeric matrix (dense or sparse) and return it as a block-level operator."""
+        if name in self.matrices:
+            raise ModelError(f"matrix '{name}' is declared twice")
+        mat = sps.csr_matrix(value, dtype=float) if (sps.issparse(value) or np.asarray(value).size > 0) else None
+        if mat is None or mat.ndim != 2:
+            raise ModelError(f"matrix '{name}' must be 2-D")
+        mat.sort_indices()
+        if not np.all(np.isfinite(mat.data)):
+            raise ModelError(f"matrix '{name}' has non-finite entries")
+        symmetric = mat.shape[0] == mat.shape[1] and abs(mat - mat.T).max() <= 1e-12 * max(abs(mat).max(), 1e-300)
+        sym = sp.Symbol(_identifier(name))
+        self.matrices[name] = NumericMatrix(name, sym, mat, bool(symmetric))
+        sym_T = sym
+        if not symmetric:
+            name_T = name + "_T"
+            sym_T = sp.Symbol(_identifier(name_T))
+            self.matrices[name_T] = NumericMatrix(name_T, sym_T, mat.T.tocsr(), False)
+        return Modulus(op=sym, op_T=sym_T, shape=mat.shape)
+
+    # ------------------------------------------------------------------------------------ structure
+    def add(self, element: Element) -> Element:
+        """Add an element (inside :meth:`array` it becomes one array of components)."""
+        if not isinstance(element, Element) or type(element).kind not in KINDS:
+            raise ModelError(f"unknown element kind {type(element).__name__!r} for {element!r}")
+        if self._prefix:
+            element.name = ".".join(self._prefix + [element.name])
+            element.lanes = self._lanes[-1]
+        if not element.name or not isinstance(element.name, str):
+            raise ModelError("an element needs a non-empty name")
+        if element.name in self.nx:
+            raise ModelError(f"duplicate element name '{element.name}'")
+        element.prepare(self.matrix)
+        self.nx.add_node(element.name, element=element)
+        return element
+
+    def connect(self, src: str | Element, dst: str | Element, size: int | None = None,
+                name: str | None = None) -> Bond:
+        """Add a bond from ``src`` to ``dst`` (power positive that way)."""
+        src_name = self._resolve(src)
+        dst_name = self._resolve(dst)
+        for end in (src_name, dst_name):
+            if end not in self.nx:
+                raise ModelError(f"bond {src_name} -> {dst_name}: no element named '{end}'")
+        if src_name == dst_name:
+            raise ModelError(f"bond {src_name} -> {dst_name} joins an element to itself")
+        if name is None:
+            name = f"{src_name}->{dst_name}"
+            k = 2
+            while name in self.bonds:
+                name, k = f"{src_name}->{dst_name}#{k}", k + 1
+        if name in self.bonds:
+            raise ModelError(f"duplicate bond name '{name}'")
+        bond = Bond(name, src_name, dst_name, size or 0, 0)
+        self.bonds[name] = bond
+        self.nx.add_edge(src_name, dst_name, key=name, bond=bond)
+        return bond
+
+    def chain(self, *elements: str | Element, size: int | None = None) -> list[Bond]:
+        """Connect a path of elements in order: ``g.chain('a', 'j', 'b')`` adds a->j and j->b."""
+        return [self.connect(a, b, size=size) for a, b in zip(elements, elements[1:])]
+
+    @contextlib.contextmanager
+    def array(self, name: str, count: int) -> Iterator[BondGraph]:
+        """Declare an array of ``count`` identical components: elements added inside are named
+        ``<name>.<element>`` and are evaluated vectorized over the index set (one lane per instance)."""
+        if not isinstance(count, (int, np.integer)) or count < 1:
+            raise ModelError(f"array '{name}': count must be a positive integer, got {count!r}")
+        self._prefix.append(name)
+        self._lanes.append(int(count))
+        try:
+            yield self
+        finally:
+            self._prefix.pop()
+            self._lanes.pop()
+
+    def _resolve(self, ref: str | Element) -> str:
+        name = ref.name if isinstance(ref, Element) else ref
+        if self._prefix and isinstance(ref, str) and name not in self.nx:
+            scoped = ".".join(self._prefix + [name])
+            if scoped in self.nx:
+                return scoped
+        return name
+
+    def set_initial(self, element: str, value: Any) -> None:
+        """Initial state of a storage element (default zero)."""
+        self.initial[element] = value
+
+    def output(self, name: str, expr: Any) -> None:
+        """A named output computed alongside the simulation (a sympy expression of states and time)."""
+        self.outputs[name] = expr
+
+    # ------------------------------------------------------------------------------------ queries
+    def element(self, name: str) -> Element:
+        return self.nx.nodes[name]["element"]
+
+    @property
+    def elements(self) -> list[Element]:
+        return [data["element"] for _, data in self.nx.nodes(data=True)]
+
+    def bonds_of(self, name: str) -> list[Bond]:
+        """Bonds at an element, in insertion order."""
+        return [b for b in self.bonds.values() if name in (b.src, b.dst)]
+
+    # ------------------------------------------------------------------------------------ validation
+    def validate(self) -> None:
+        """Check ports, sizes and parameters; raise ModelError/ParameterError with a one-line message."""
+        for el in self.elements:
+            bonds = self.bonds_of(el.name)
+            low, high = type(el).ports
+            if len(bonds) < low:
+                what = "is not connected" if not bonds else f"has {len(bonds)} bond(s) but needs {low}"
+                raise ModelError(f"{el.kind} '{el.name}' {what} (dangling port)")
+            if high is not None and len(bonds) > high:
+                raise ModelError(f"{el.kind} '{el.name}' has {len(bonds)} bonds but takes {high} "
+                                 f"(over-connected port)")
+            if isinstance(el, _TwoPort):
+                ins = [b for b in bonds if b.dst == el.name]
+                if len(ins) != 1:
+                    raise ModelError(f"{el.kind} '{el.name}' needs one bond in (port 1) and one out (port 2); "
+                                     f"it has {len(ins)} in")
+        self._infer_sizes()
+        self._check_symbols()
+
+    def _infer_sizes(self) -> None:
+        """Propagate bond sizes and lane counts through junctions and 2-ports; report mismatches."""
+        spec: dict[str, tuple[int | None, int | None]] = {}  # bond -> (size, lanes), None = unknown
+
+        def merge(bond: Bond, size: int | None, lanes: int | None, why: str) -> bool:
+            old_size, old_lanes = spec.get(bond.name, (bond.size or None, None))
+            for old, new, word in ((old_size, size, "size"), (old_lanes, lanes, "lane count")):
+                if old is not None and new is not None and old != new:
+                    raise ModelError(f"{word} mismatch on {bond.label()}: {old} from one end, {new} from {why}")
+            merged = (old_size if old_size is not None else size, old_lanes if old_lanes is not None else lanes)
+            changed = merged != spec.get(bond.name)
+            spec[bond.name] = merged
+            return changed
+
+        for bond in self.bonds.values():
+            spec[bond.name] = (bond.size or None, None)
+        # Elements fix their own bonds' sizes; junctions and scalar 2-ports pass them through.
+        for el in self.elements:
+            sizes = el.port_sizes() if isinstance(el, _TwoPort) else None
+            for bond in self.bonds_of(el.name):
+                if sizes is not None:
+                    size, lanes = sizes[0] if bond.dst == el.name else sizes[1]
+                    merge(bond, size, lanes, f"{el.kind} '{el.name}'")
+                elif not isinstance(el, Junction):
+                    merge(bond, el.size, el.lanes, f"{el.kind} '{el.name}'")
+        changed = True
+        while changed:
+            changed = False
+            for el in self.elements:
+                if not (isinstance(el, Junction) or (isinstance(el, _TwoPort) and el.port_sizes() is None)):
+                    continue
+                bonds = self.bonds_of(el.name)
+                for attr in (0, 1):
+                    known = {spec[b.name][attr] for b in bonds} - {None}
+                    if len(known) > 1:
+                        word = "size" if attr == 0 else "lane count"
+                        detail = ", ".join(f"{b.name}={spec[b.name][attr]}" for b in bonds
+                                           if spec[b.name][attr] is not None)
+                        raise ModelError(f"{word} mismatch at {el.kind} '{el.name}': {detail}")
+                    if known:
+                        value = known.pop()
+                        for b in bonds:
+                            new = (value, spec[b.name][1]) if attr == 0 else (spec[b.name][0], value)
+                            if spec[b.name] != new:
+                                spec[b.name] = new
+                                changed = True
+        for bond in self.bonds.values():
+            size, lanes = spec[bond.name]
+            bond.size, bond.lanes = size or 1, lanes or 1
+        for el in self.elements:
+            if isinstance(el, (Junction, _TwoPort)):
+                continue
+            bond = self.bonds_of(el.name)[0]
+            el.size = el.size or bond.size
+            if el.lanes != bond.lanes:
+                raise ModelError(f"lane count mismatch on {bond.label()}: {el.kind} '{el.name}' has {el.lanes}")
+
+    def _check_symbols(self) -> None:
+        known = {p.symbol for p in self.parameters.values()} | {t}
+        for el in self.elements:
+            for sym in el.symbols_used():
+                if sym in known or placeholder_element(sym) is not None:
+                    continue
+                raise ParameterError(f"{el.kind} '{el.name}' uses '{sym}', which is not a declared parameter "
+                                     f"(declare it with g.parameter)")
+
+    def parameter_values(self) -> dict[sp.Symbol, Any]:
+        return {p.symbol: p.value for p in self.parameters.values()}
+
+    def summary(self) -> str:
+        kinds: dict[str, int] = {}
+        for el in self.elements:
+            kinds[el.kind] = kinds.get(el.kind, 0) + 1
+        parts = ", ".join(f"{n} {k}" for k, n in sorted(kinds.items()))
+        return f"BondGraph '{self.name}': {len(self.elements)} elements ({parts}), {len(self.bonds)} bonds"
+
+    def __repr__(self) -> str:
+        return f"<{self.summary()}>"
+
+
+def _identifier(name: str) -> str:
+    """A Python identifier for a user-chosen name (a name is never code)."""
+    ident = re.sub(r"\W", "_", name)
+    if not ident or ident[0].isdigit():
+        ident = "_" + ident
+    return ident

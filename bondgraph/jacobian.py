@@ -1,0 +1,168 @@
+"""Exact Jacobian of the state equations, symbolic for scalar states and block-level for lanes.
+
+For scalar states the Jacobian is a sparse set of sympy entries. For lane states (block-level vectors) the
+derivative of a lane expression with respect to a lane state is a linear *operator*: element-wise parts give
+diagonal operators, ``MatVec(A, h)`` gives ``A`` composed with the derivative of ``h``. The operator IR below is
+tiny on purpose: diagonal, numeric matrix, composition and sum, which print directly as scipy.sparse code.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import sympy as sp
+
+from .equations import EquationSystem
+from .errors import ModelError
+from .symbols import LaneSum, MatVec, Solve, t
+
+
+class Op:
+    """A linear operator between two lanes."""
+
+    def is_constant(self, states: set) -> bool:
+        return not (self.free_symbols() & (states | {t}))
+
+
+@dataclass(frozen=True)
+class Diag(Op):
+    """Element-wise multiplication by ``d`` (a scalar or a lane expression)."""
+
+    d: sp.Expr
+
+    def free_symbols(self) -> set:
+        return set(self.d.free_symbols)
+
+
+@dataclass(frozen=True)
+class Mat(Op):
+    """A named numeric matrix."""
+
+    name: sp.Symbol
+
+    def free_symbols(self) -> set:
+        return set()
+
+
+@dataclass(frozen=True)
+class Compose(Op):
+    """``left @ right``."""
+
+    left: Op
+    right: Op
+
+    def free_symbols(self) -> set:
+        return self.left.free_symbols() | self.right.free_symbols()
+
+
+@dataclass(frozen=True)
+class SumOp(Op):
+    terms: tuple[Op, ...]
+
+    def free_symbols(self) -> set:
+        out: set = set()
+        for term in self.terms:
+            out |= term.free_symbols()
+        return out
+
+
+def compose(left: Op | None, right: Op | None) -> Op | None:
+    if left is None or right is None:
+        return None
+    if isinstance(left, Diag) and isinstance(right, Diag):
+        return _diag(left.d * right.d)
+    if isinstance(left, Diag) and left.d == 1:
+        return right
+    if isinstance(right, Diag) and right.d == 1:
+        return left
+    return Compose(left, right)
+
+
+def add(ops: list[Op | None]) -> Op | None:
+    terms = [op for op in ops if op is not None]
+    if not terms:
+        return None
+    diags = [op for op in terms if isinstance(op, Diag)]
+    others = [op for op in terms if not isinstance(op, Diag)]
+    if len(diags) > 1:
+        merged = _diag(sp.Add(*[op.d for op in diags]))
+        diags = [merged] if merged is not None else []
+    terms = diags + others
+    if not terms:
+        return None
+    return terms[0] if len(terms) == 1 else SumOp(tuple(terms))
+
+
+def _diag(d: sp.Expr) -> Diag | None:
+    d = sp.sympify(d)
+    return None if d == 0 else Diag(d)
+
+
+def lane_derivative(expr: sp.Expr, s: sp.Symbol) -> Op | None:
+    """d expr / d s for a lane expression and a lane state ``s``: an operator, or None when zero."""
+    if s not in expr.free_symbols:
+        return None
+    nodes = sorted({n for n in expr.atoms(MatVec, Solve, LaneSum) if s in n.free_symbols}, key=sp.default_sort_key)
+    # keep only outermost nodes (inner ones are reached through recursion)
+    outer = [n for n in nodes if not any(m != n and m.has(n) for m in nodes)]
+    stand_in = {n: sp.Dummy(f"m{k}") for k, n in enumerate(outer)}
+    flat = expr.xreplace(stand_in)
+    terms: list[Op | None] = [_diag(sp.diff(flat, s))]
+    for node, dummy in stand_in.items():
+        outer_factor = _diag(sp.diff(flat, dummy))
+        if outer_factor is None:
+            continue
+        if isinstance(node, MatVec):
+            inner = compose(Mat(node.args[0]), lane_derivative(node.args[1], s))
+        else:
+            raise ModelError(f"exact Jacobian through {type(node).__name__} is not supported yet "
+                             f"(in d/d{s} of {node})")
+        terms.append(compose(outer_factor, inner))
+    return add(terms)
+
+
+@dataclass
+class JacobianSpec:
+    """Scalar entries (row, col) -> expr for scalar states; lane blocks (row state, col state) -> Op."""
+
+    entries: dict[tuple[int, int], sp.Expr]
+    blocks: dict[tuple[int, int], Op]  # keys index ``system.state_symbols``
+
+
+def jacobian(system: EquationSystem) -> JacobianSpec:
+    """Exact Jacobian of ``system.full_derivatives``."""
+    syms = system.state_symbols
+    lanes = system.lanes
+    index = {s: i for i, s in enumerate(syms)}
+    entries: dict[tuple[int, int], sp.Expr] = {}
+    blocks: dict[tuple[int, int], Op] = {}
+    offsets = _offsets(system)
+    for s_row in syms:
+        expr = system.full_derivatives[s_row]
+        row_lane = s_row in lanes
+        for s_col in sorted(expr.free_symbols & set(index), key=lambda s: index[s]):
+            col_lane = s_col in lanes
+            if not row_lane and not col_lane:
+                value = sp.diff(expr, s_col)
+                if value != 0:
+                    entries[(offsets[s_row], offsets[s_col])] = value
+            elif row_lane and col_lane:
+                op = lane_derivative(expr, s_col)
+                if op is not None:
+                    blocks[(index[s_row], index[s_col])] = op
+            else:
+                raise ModelError(f"exact Jacobian between scalar and block-level states ({s_row}, {s_col}) "
+                                 f"is not supported yet")
+    return JacobianSpec(entries, blocks)
+
+
+def _offsets(system: EquationSystem) -> dict[sp.Symbol, int]:
+    """Position of each state symbol's first entry in the state vector (components-major within a block)."""
+    out = {}
+    for block in system.states:
+        for k, s in enumerate(block.symbols):
+            out[s] = block.offset + k * block.lanes
+    return out
+
+
+state_offsets = _offsets

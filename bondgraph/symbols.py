@@ -1,0 +1,66 @@
+"""Symbols shared by every layer: time, state placeholders, and the two block-level operators.
+
+A symbol in the equations stands either for a number or, when it belongs to a *lane* (a vector bond kept at
+block level, or one component of an array of components), for a numpy array of that lane's length. Element-wise
+arithmetic is the same for both, so one sympy expression serves a scalar and a whole array. Only two operations
+couple the entries of a lane, and they are opaque sympy functions so that no numeric matrix ever becomes a
+sympy Matrix of numbers:
+
+* ``MatVec(A, x)``: the product of the numeric matrix named ``A`` with the lane expression ``x``;
+* ``LaneSum(x)``: the sum over a lane (used for energies and powers, which are scalars).
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+
+#: Simulation time.
+t = sp.Symbol("t", real=True)
+
+
+class MatVec(sp.Function):
+    """``A @ x`` for a numeric matrix ``A`` (a Symbol naming it) and a lane expression ``x``."""
+
+    nargs = 2
+
+    def _eval_derivative(self, s):  # d/ds (A x) = A dx/ds for an element-wise parameter s
+        return MatVec(self.args[0], sp.diff(self.args[1], s))
+
+
+class LaneSum(sp.Function):
+    """Sum of the entries of a lane expression: a scalar."""
+
+    nargs = 1
+
+
+class Solve(sp.Function):
+    """``A^{-1} x`` with a factorisation of the numeric matrix named ``A`` cached once."""
+
+    nargs = 2
+
+
+def state(element: str, size: int | None = None):
+    """Placeholder for the state of storage element ``element`` (its q or p), for modulated laws.
+
+    ``size`` gives a vector state's length; the placeholder is then a column Matrix. The equations layer
+    replaces placeholders by the actual state (or, for a storage element in derivative causality, by the
+    expression of the independent states that determines it)."""
+    if size is None:
+        return sp.Symbol(f"state({element})", real=True)
+    return sp.Matrix([sp.Symbol(f"state({element})[{i}]", real=True) for i in range(size)])
+
+
+def placeholder_element(sym: sp.Symbol) -> tuple[str, int | None] | None:
+    """Inverse of :func:`state`: (element name, component) of a placeholder symbol, or None."""
+    name = sym.name
+    if not name.startswith("state(") or ")" not in name:
+        return None
+    element, _, rest = name[len("state("):].partition(")")
+    if rest.startswith("[") and rest.endswith("]"):
+        return element, int(rest[1:-1])
+    return element, None
+
+
+def step(t0=0) -> sp.Expr:
+    """Unit step at ``t0`` (1 for t >= t0)."""
+    return sp.Heaviside(t - t0, 1)

@@ -1,0 +1,329 @@
+"""Turn an EquationSystem into a standalone Python module (and its numeric sidecar ``.npz``).
+
+One generator, one template: the generator prepares printed code blocks grouped by element, the jinja2
+template lays them out as a readable module. Output is deterministic: no dates, sorted where order is free,
+and a sidecar zip with fixed timestamps.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import os
+import tempfile
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import jinja2
+import numpy as np
+import scipy.sparse as sps
+import sympy as sp
+
+from bondgraph import __version__
+from bondgraph.equations import EquationSystem
+from bondgraph.jacobian import JacobianSpec, jacobian, state_offsets
+
+from .printer import CodePrinter
+
+DENSE_JAC_LIMIT = 64  # scalar systems up to this many states get a dense Jacobian
+
+
+@dataclass
+class GeneratedModule:
+    """What :func:`generate` produces: the module source and the sidecar arrays (empty if none)."""
+
+    name: str
+    source: str
+    sidecar: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def write(self, path: str | Path) -> list[Path]:
+        """Write ``path`` (and ``path`` with suffix .npz when there are arrays) atomically."""
+        path = Path(path)
+        written = [path]
+        atomic_write(path, self.source.encode())
+        npz = path.with_suffix(".npz")
+        if self.sidecar:
+            atomic_write(npz, deterministic_npz(self.sidecar))
+            written.append(npz)
+        return written
+
+
+def atomic_write(path: Path, data: bytes) -> None:
+    """Write to a temporary file in the same folder, then rename over the target."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def deterministic_npz(arrays: dict[str, np.ndarray]) -> bytes:
+    """An .npz (numpy.load reads it) whose bytes depend only on the arrays: fixed timestamps, sorted names."""
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+        for name in sorted(arrays):
+            info = zipfile.ZipInfo(name + ".npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            payload = io.BytesIO()
+            np.lib.format.write_array(payload, np.ascontiguousarray(arrays[name]), allow_pickle=False)
+            archive.writestr(info, payload.getvalue())
+    return buffer.getvalue()
+
+
+def source_hash(text: bytes, overrides: dict[str, Any]) -> str:
+    digest = hashlib.sha256(text)
+    for key in sorted(overrides):
+        digest.update(f"\n{key}={overrides[key]!r}".encode())
+    return digest.hexdigest()[:16]
+
+
+_ENV = jinja2.Environment(loader=jinja2.PackageLoader("codegen", "templates"), keep_trailing_newline=True,
+                          trim_blocks=True, lstrip_blocks=True, undefined=jinja2.StrictUndefined)
+_ENV.filters["repr"] = repr
+
+
+def _block_slice(offset: int, size: int) -> str:
+    return f"{offset}" if size == 1 else f"{offset}:{offset + size}"
+
+
+class _Context:
+    def __init__(self, system: EquationSystem, jac: JacobianSpec | None):
+        self.s = system
+        self.jac = jac
+        self.print = CodePrinter(set(system.lanes))
+        self.sidecar: dict[str, np.ndarray] = {}
+
+    # ---------------------------------------------------------------- bindings
+    def runtime_parameters(self) -> list:
+        return [p for p in self.s.parameters.values()]
+
+    def state_unpack(self) -> list[str]:
+        lines = []
+        offsets = state_offsets(self.s)
+        for block in self.s.states:
+            for sym in block.symbols:
+                lines.append(f"{sym.name} = x[{_block_slice(offsets[sym], block.lanes)}]")
+        return lines
+
+    def assignment_blocks(self, assignments=None) -> list[tuple[str, list[str]]]:
+        """[(comment, [code lines])] grouped by consecutive element."""
+        groups: list[tuple[str, list[str]]] = []
+        current = None
+        for a in (self.s.assignments if assignments is None else assignments):
+            key = (a.element, a.role == "loop")
+            if key != current:
+                note = {"loop": ", algebraic loop solved", "dependent": ", derivative causality eliminated"}
+                groups.append((f"{a.element} ({a.kind}{note.get(a.role, '')})", []))
+                current = key
+            groups[-1][1].append(f"{a.target.name} = {self.print(a.expr)}")
+        return groups
+
+    def derivative_lines(self) -> list[str]:
+        offsets = state_offsets(self.s)
+        lanes = {s: b.lanes for b in self.s.states for s in b.symbols}
+        lines = []
+        for sym, expr, element in self.s.derivatives:
+            lines.append(f"dx[{_block_slice(offsets[sym], lanes[sym])}] = {self.print(expr)}  "
+                         f"# d{sym.name}/dt ({element})")
+        return lines
+
+    def matrices(self) -> list[str]:
+        names = []
+        for m in self.s.matrices.values():
+            key = m.symbol.name
+            mat = m.value.tocsr()
+            self.sidecar[f"{key}.data"] = mat.data
+            self.sidecar[f"{key}.indices"] = mat.indices.astype(np.int64)
+            self.sidecar[f"{key}.indptr"] = mat.indptr.astype(np.int64)
+            self.sidecar[f"{key}.shape"] = np.asarray(mat.shape, dtype=np.int64)
+            names.append(key)
+        return names
+
+    def lane_parameters(self) -> list[str]:
+        names = []
+        for p in self.s.parameters.values():
+            if p.lanes > 1:
+                self.sidecar[f"param.{p.name}"] = np.asarray(p.value, dtype=float)
+                names.append(p.name)
+        return names
+
+    def initial_state(self) -> str | None:
+        x0 = np.concatenate([b.initial for b in self.s.states]) if self.s.states else np.zeros(0)
+        if self.s.is_block_level:
+            self.sidecar["x0"] = x0
+            return None
+        return "[" + ", ".join(repr(float(v)) for v in x0) + "]"
+
+    # ---------------------------------------------------------------- Jacobian
+    def jacobian_code(self) -> dict[str, Any]:
+        n = self.s.n_states
+        spec = self.jac
+        states = set(self.s.state_symbols)
+        if spec.blocks or self.s.is_block_level:
+            return self._block_jacobian(spec, states)
+        entries = sorted(spec.entries.items())
+        const = [(ij, e) for ij, e in entries if not (e.free_symbols & (states | {sp.Symbol("t", real=True)}))]
+        vary = [(ij, e) for ij, e in entries if (ij, e) not in const]
+        cse_lines, vary_exprs = self._cse([e for _, e in vary])
+        dense = n <= DENSE_JAC_LIMIT
+        return {
+            "kind": "dense" if dense else "sparse",
+            "n": n,
+            "const": [(i, j, self.print(e)) for (i, j), e in const],
+            "cse": cse_lines,
+            "vary": [(i, j, code) for ((i, j), _), code in zip(vary, vary_exprs)],
+            "rows": [i for (i, _), _ in entries],
+            "cols": [j for (_, j), _ in entries],
+            "const_index": [k for k, (ij, e) in enumerate(entries) if (ij, e) in const],
+            "vary_index": [k for k, (ij, e) in enumerate(entries) if (ij, e) not in const],
+        }
+
+    def _cse(self, exprs: list[sp.Expr]) -> tuple[list[str], list[str]]:
+        if not exprs:
+            return [], []
+        repl, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_c"), order="none")
+        lines = [f"{s.name} = {self.print(e)}" for s, e in repl]
+        return lines, [self.print(e) for e in reduced]
+
+    def _block_jacobian(self, spec: JacobianSpec, states: set) -> dict[str, Any]:
+        syms = self.s.state_symbols
+        lanes = {s: b.lanes for b in self.s.states for s in b.symbols}
+        offsets = state_offsets(self.s)
+        index = {s: i for i, s in enumerate(syms)}
+        blocks = dict(spec.blocks)
+        grid_const: dict[tuple[int, int], str] = {}
+        grid_vary: dict[tuple[int, int], str] = {}
+        for (i, j), op in sorted(blocks.items()):
+            code = self.print.op(op, lanes[syms[i]])
+            (grid_const if op.is_constant(states) else grid_vary)[(i, j)] = code
+        for (r, c), expr in sorted(spec.entries.items()):
+            i = next(index[s] for s in syms if offsets[s] == r)
+            j = next(index[s] for s in syms if offsets[s] == c)
+            code = f"scipy.sparse.csr_matrix([[{self.print(expr)}]])"
+            is_const = not (expr.free_symbols & (states | {sp.Symbol('t', real=True)}))
+            (grid_const if is_const else grid_vary)[(i, j)] = code
+        return {
+            "kind": "blocks",
+            "n": self.s.n_states,
+            "nblocks": len(syms),
+            "sizes": [lanes[s] for s in syms],
+            "const": sorted(grid_const.items()),
+            "vary": sorted(grid_vary.items()),
+        }
+
+    # ---------------------------------------------------------------- energy, power, outputs
+    def energy_lines(self) -> list[tuple[str, str]]:
+        return [(name, self.print(expr)) for name, expr in self.s.energy]
+
+    def power_lines(self) -> tuple[list[tuple[str, str]], list[tuple[str, str]]]:
+        return ([(n, self.print(e)) for n, e in self.s.power_in],
+                [(n, self.print(e)) for n, e in self.s.dissipation])
+
+    def output_lines(self) -> list[tuple[str, str]]:
+        out = []
+        for name, expr in self.s.outputs.items():
+            if isinstance(expr, sp.MatrixBase):
+                code = "numpy.array([" + ", ".join(self.print(e) for e in expr) + "])"
+            else:
+                code = self.print(expr)
+            out.append((name, code))
+        return out
+
+
+def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = b"",
+             overrides: dict[str, Any] | None = None, structural: dict[str, Any] | None = None,
+             scene: dict[str, Any] | None = None) -> GeneratedModule:
+    """Render the simulator module for ``system``."""
+    overrides = overrides or {}
+    ctx = _Context(system, jacobian(system))
+    matrices = ctx.matrices()
+    lane_params = ctx.lane_parameters()
+    x0_literal = ctx.initial_state()
+    power_in, dissipation = ctx.power_lines()
+    state_names = [name for block in system.states for name in block.names()]
+    state_layout = [(b.element, b.letter, b.offset, b.size) for b in system.states]
+    constraints = [(ctx.print(c.expr), c.relation, c.message) for c in system.constraints]
+    template = _ENV.get_template("model.py.j2")
+    source = template.render(
+        version=__version__,
+        name=system.name,
+        source_name=source_name,
+        source_hash=source_hash(source_bytes, overrides),
+        overrides=sorted(overrides.items()),
+        parameters=[(p.name, p.value) for p in system.parameters.values() if p.lanes == 1],
+        lane_parameters=lane_params,
+        param_names=[p.name for p in system.parameters.values()],
+        param_unpack=_unpack([p.name for p in system.parameters.values()], "self._p"),
+        param_tuple=_tuple([p.name for p in system.parameters.values()]),
+        matrix_unpack=_unpack(matrices, "self._m"),
+        matrix_tuple=_tuple(matrices),
+        structural=sorted((structural or {}).items()),
+        matrices=matrices,
+        symmetric={m.symbol.name: m.symmetric for m in system.matrices.values()},
+        solves=sorted({str(a.args[0]) for a in _atoms_solve(system)}),
+        state_names=state_names if len(state_names) <= 200 else None,
+        state_layout=state_layout,
+        n_states=system.n_states,
+        x0=x0_literal,
+        unpack=ctx.state_unpack(),
+        blocks=ctx.assignment_blocks(),
+        derivatives=ctx.derivative_lines(),
+        jac=ctx.jacobian_code(),
+        energy=ctx.energy_lines(),
+        power_in=power_in,
+        dissipation=dissipation,
+        outputs=ctx.output_lines(),
+        constraints=constraints,
+        scene=repr(_plain(scene or {})),
+        eliminated=system.eliminated,
+        loops=system.loops,
+        elements=sorted(system.element_kinds.items()),
+        has_sidecar=bool(ctx.sidecar),
+        block_level=system.is_block_level,
+    )
+    return GeneratedModule(system.name, source, ctx.sidecar)
+
+
+def _unpack(names: list[str], source: str) -> str:
+    if not names:
+        return ""
+    return f"{', '.join(names)}{',' if len(names) == 1 else ''} = {source}"
+
+
+def _tuple(names: list[str]) -> str:
+    return ", ".join(names) + ("," if len(names) == 1 else "")
+
+
+def _atoms_solve(system: EquationSystem):
+    from bondgraph.symbols import Solve
+
+    found = set()
+    for a in system.assignments:
+        found |= a.expr.atoms(Solve)
+    for _, e, _ in system.derivatives:
+        found |= e.atoms(Solve)
+    for _, e in system.energy:
+        found |= e.atoms(Solve)
+    return found
+
+
+def _plain(value: Any) -> Any:
+    """SCENE as plain Python literals (so its repr is valid, deterministic code)."""
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in sorted(value.items())}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return [_plain(v) for v in value.tolist()]
+    if isinstance(value, (np.floating, float)):
+        return float(value)
+    if isinstance(value, (np.integer, int)) and not isinstance(value, bool):
+        return int(value)
+    return value

@@ -1,0 +1,123 @@
+"""sympy printers for generated code.
+
+Scalar expressions print with :mod:`math` (fast on Python floats); expressions over lanes print with numpy (one
+sympy expression then evaluates a whole array). The block-level operators print as sparse products (``@``),
+cached factorisations (``solve``) and sums. Names are the sanitised identifiers chosen by the equations layer.
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+from sympy.printing.numpy import NumPyPrinter
+from sympy.printing.pycode import PythonCodePrinter
+
+from bondgraph.jacobian import Compose, Diag, Mat, Op, SumOp
+from bondgraph.symbols import LaneSum, MatVec, Solve
+
+
+class _Common:
+    """Printing shared by both backends: block operators and the step function."""
+
+    lanes: set
+
+    def _is_lane(self, expr: sp.Expr) -> bool:
+        return bool(expr.free_symbols & self.lanes) or expr.has(MatVec, Solve)
+
+    def _print_MatVec(self, expr):
+        return f"({self._print(expr.args[0])} @ {self._print(expr.args[1])})"
+
+    def _print_Solve(self, expr):
+        return f"self._solve_{self._print(expr.args[0])}({self._print(expr.args[1])})"
+
+    def _print_LaneSum(self, expr):
+        arg = expr.args[0]
+        if not self._is_lane(arg):
+            return self._print(arg)
+        if isinstance(arg, sp.Mul):
+            lane = [a for a in arg.args if self._is_lane(a)]
+            if len(lane) == 2:
+                rest = sp.Mul(*[a for a in arg.args if not self._is_lane(a)])
+                prod = f"({self._print(lane[0])} @ {self._print(lane[1])})"
+                return prod if rest == 1 else f"{self._print(rest)}*{prod}"
+        return f"numpy.sum({self._print(arg)})"
+
+    def _print_Heaviside(self, expr):
+        arg = self._print(expr.args[0])
+        at_zero = expr.args[1] if len(expr.args) > 1 else sp.Rational(1, 2)
+        if self._is_lane(expr.args[0]):
+            return f"numpy.heaviside({arg}, {self._print(at_zero)})"
+        if at_zero == 1:
+            return f"(1.0 if {arg} >= 0 else 0.0)"
+        if at_zero == 0:
+            return f"(1.0 if {arg} > 0 else 0.0)"
+        return f"(1.0 if {arg} > 0 else (0.0 if {arg} < 0 else {self._print(at_zero)}))"
+
+    def _print_Float(self, expr):
+        return repr(float(expr))
+
+    def _print_Rational(self, expr):
+        return f"{expr.p}/{expr.q}" if expr.q != 1 else str(expr.p)
+
+
+class ScalarPrinter(_Common, PythonCodePrinter):
+    """Python floats and the math module."""
+
+    def __init__(self, lanes: set | None = None):
+        super().__init__({"fully_qualified_modules": True, "inline": True, "allow_unknown_functions": False})
+        self.lanes = lanes or set()
+
+    def _print_Pow(self, expr, rational=False):
+        if expr.exp == sp.Rational(1, 2):
+            return f"math.sqrt({self._print(expr.base)})"
+        if expr.exp == -1:
+            return f"1/{self.parenthesize(expr.base, 100)}"
+        return super()._print_Pow(expr, rational=rational)
+
+
+class LanePrinter(_Common, NumPyPrinter):
+    """numpy arrays: the same expression evaluated element-wise over a lane."""
+
+    def __init__(self, lanes: set | None = None):
+        super().__init__({"fully_qualified_modules": True, "inline": True, "allow_unknown_functions": False})
+        self.lanes = lanes or set()
+
+    def _print_Pow(self, expr, rational=False):
+        if expr.exp == -1:
+            return f"1/{self.parenthesize(expr.base, 100)}"
+        return super()._print_Pow(expr, rational=rational)
+
+
+class CodePrinter:
+    """Chooses the backend per expression: math for scalars, numpy for anything touching a lane."""
+
+    def __init__(self, lanes: set):
+        self.lanes = set(lanes)
+        self.scalar = ScalarPrinter(self.lanes)
+        self.lane = LanePrinter(self.lanes)
+
+    def is_lane(self, expr) -> bool:
+        expr = sp.sympify(expr)
+        return bool(expr.free_symbols & self.lanes) or expr.has(MatVec, Solve)
+
+    def __call__(self, expr) -> str:
+        expr = sp.sympify(expr)
+        if self.is_lane(expr) or expr.has(LaneSum):
+            return self.lane.doprint(expr)
+        return self.scalar.doprint(expr)
+
+    def op(self, op: Op, size: int) -> str:
+        """Print a lane operator (a Jacobian block) as scipy.sparse code for a ``size``-entry lane."""
+        if isinstance(op, Mat):
+            return op.name.name
+        if isinstance(op, Diag):
+            if self.is_lane(op.d):
+                return f"scipy.sparse.diags({self(op.d)})"
+            return f"({self(op.d)})*scipy.sparse.identity({size}, format='csr')"
+        if isinstance(op, Compose):
+            for scale, other in ((op.left, op.right), (op.right, op.left)):
+                if isinstance(scale, Diag) and not self.is_lane(scale.d):
+                    return f"({self(scale.d)})*({self.op(other, size)})"
+            return f"({self.op(op.left, size)} @ {self.op(op.right, size)})"
+        if isinstance(op, SumOp):
+            return "(" + " + ".join(self.op(term, size) for term in op.terms) + ")"
+        raise TypeError(op)
