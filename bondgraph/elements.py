@@ -102,18 +102,20 @@ def dot(a: sp.Matrix, b: sp.Matrix) -> sp.Expr:
     return _lane_total([ai * bi for ai, bi in zip(a, b)])
 
 
-@dataclass
 class Element:
     """Base of every element. ``size`` is the number of components per lane of its bonds (None: inferred);
     ``lanes`` is the number of instances for an array of components (1 for a single element)."""
 
-    name: str
-    size: int | None = None
-    lanes: int = 1
     kind: ClassVar[str] = "?"
     #: How many bonds the element takes: (min, max); None for unbounded.
     ports: ClassVar[tuple[int, int | None]] = (1, 1)
     description: ClassVar[str] = ""
+
+    def __init__(self, name: str, size: int | None = None, lanes: int = 1):
+        self.name, self.size, self.lanes = name, size, lanes
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.name!r})"
 
     def symbols_used(self) -> set:
         return set()
@@ -132,13 +134,15 @@ def _source_size(value: Any, size: int | None, name: str) -> int | None:
     return size
 
 
-@dataclass
 class Se(Element):
     """Effort source: a constant, a function of time, or modulated by states and parameters."""
 
-    effort: Any = 0
     kind: ClassVar[str] = "Se"
     description: ClassVar[str] = "effort source"
+
+    def __init__(self, name: str, effort: Any = 0, size: int | None = None, lanes: int = 1):
+        super().__init__(name, size, lanes)
+        self.effort = effort
 
     def prepare(self, register_matrix):
         self.size = _source_size(self.effort, self.size, self.name)
@@ -150,13 +154,15 @@ class Se(Element):
         return set(sp.Matrix(_as_column(self.effort, None, self.name)).free_symbols)
 
 
-@dataclass
 class Sf(Element):
     """Flow source."""
 
-    flow: Any = 0
     kind: ClassVar[str] = "Sf"
     description: ClassVar[str] = "flow source"
+
+    def __init__(self, name: str, flow: Any = 0, size: int | None = None, lanes: int = 1):
+        super().__init__(name, size, lanes)
+        self.flow = flow
 
     def prepare(self, register_matrix):
         self.size = _source_size(self.flow, self.size, self.name)
@@ -169,16 +175,19 @@ class Sf(Element):
 
 
 # ----------------------------------------------------------------------------------------------- storage
-@dataclass
 class _Storage(Element):
     """Common part of C and I: a linear modulus or a nonlinear law, plus the stored energy."""
 
-    linear: Any = None  # stiffness (C) or mass (I): scalar, sympy Matrix, or numeric matrix
-    law_fn: Law | None = None  # nonlinear: output = law_fn(state column)
-    energy_fn: Law | None = None  # nonlinear: H(state column)
-    modulus: Modulus | None = field(default=None, repr=False)
     state_letter: ClassVar[str] = "q"
     modulus_word: ClassVar[str] = ""
+
+    def __init__(self, name: str, size: int | None, lanes: int, linear: Any, law_fn: Law | None,
+                 energy_fn: Law | None):
+        super().__init__(name, size, lanes)
+        self.linear = linear  # stiffness (C) or mass (I): scalar, sympy Matrix, or numeric matrix
+        self.law_fn = law_fn  # nonlinear: output = law_fn(state)
+        self.energy_fn = energy_fn  # nonlinear: H(state)
+        self.modulus: Modulus | None = None
 
     def prepare(self, register_matrix):
         if self.linear is None:
@@ -238,7 +247,6 @@ class _Storage(Element):
         return self.modulus.free_symbols() if self.modulus is not None else set()
 
 
-@dataclass
 class C(_Storage):
     """Capacitor / spring: stores displacement q. Linear: ``C(name, stiffness=k)`` (e = k q) or
     ``compliance=c`` (e = q / c); a stiffness may be a sympy Matrix or a numeric (sparse) matrix for a field.
@@ -259,7 +267,7 @@ class C(_Storage):
             if c.is_number and c == 0:
                 raise ModelError(f"C '{name}': compliance is zero (it is inverted: e = q / compliance)")
             stiffness = 1 / c
-        super().__init__(name=name, size=size, lanes=lanes, linear=stiffness, law_fn=effort, energy_fn=energy)
+        super().__init__(name, size, lanes, linear=stiffness, law_fn=effort, energy_fn=energy)
         self.compliance = compliance
 
     def _linear_output(self, q):
@@ -272,7 +280,6 @@ class C(_Storage):
         return self.modulus.quadratic(q) / 2
 
 
-@dataclass
 class I(_Storage):
     """Inertia / inductor: stores momentum p. Linear: ``I(name, mass=m)`` (f = p / m), m a scalar, a sympy
     Matrix, or a numeric mass matrix (solved with a factorisation cached once). Nonlinear: ``flow=`` or
@@ -286,7 +293,7 @@ class I(_Storage):
 
     def __init__(self, name: str, mass=None, flow: Law | None = None, energy: Law | None = None,
                  size: int | None = None, lanes: int = 1):
-        super().__init__(name=name, size=size, lanes=lanes, linear=mass, law_fn=flow, energy_fn=energy)
+        super().__init__(name, size, lanes, linear=mass, law_fn=flow, energy_fn=energy)
 
     def _linear_output(self, p):
         return self.modulus.solve(p)
@@ -299,22 +306,17 @@ class I(_Storage):
 
 
 # ----------------------------------------------------------------------------------------------- R
-@dataclass
 class R(Element):
     """Resistor / damper. Linear: ``R(name, r)`` (e = r f), r a scalar, sympy Matrix or numeric matrix;
     both causalities. Nonlinear: ``effort=lambda f: ...`` (resistance causality) and/or ``flow=lambda e: ...``
     (conductance causality)."""
 
-    r: Any = None
-    effort_fn: Law | None = None
-    flow_fn: Law | None = None
-    modulus: Modulus | None = field(default=None, repr=False)
     kind: ClassVar[str] = "R"
     description: ClassVar[str] = "dissipator"
 
     def __init__(self, name: str, r=None, effort: Law | None = None, flow: Law | None = None,
                  size: int | None = None, lanes: int = 1):
-        super().__init__(name=name, size=size, lanes=lanes)
+        super().__init__(name, size, lanes)
         self.r, self.effort_fn, self.flow_fn, self.modulus = r, effort, flow, None
 
     def prepare(self, register_matrix):
@@ -365,14 +367,11 @@ class R(Element):
 
 
 # ----------------------------------------------------------------------------------------------- 2-ports
-@dataclass
 class _TwoPort(Element):
-    modulus_value: Any = 1
-    modulus: Modulus | None = field(default=None, repr=False)
     ports: ClassVar[tuple[int, int | None]] = (2, 2)
 
     def __init__(self, name: str, modulus=1, size: int | None = None, lanes: int = 1):
-        super().__init__(name=name, size=size, lanes=lanes)
+        super().__init__(name, size, lanes)
         self.modulus_value, self.modulus = modulus, None
 
     def prepare(self, register_matrix):
@@ -406,7 +405,6 @@ class _TwoPort(Element):
         return self.modulus.free_symbols()
 
 
-@dataclass
 class TF(_TwoPort):
     """Transformer: ``f2 = M f1``, ``e1 = M^T e2``. A non-square or numeric M is a selection/map used in this
     direction only (flow in at port 1); a square symbolic M also works the other way round."""
@@ -415,7 +413,6 @@ class TF(_TwoPort):
     description: ClassVar[str] = "transformer"
 
 
-@dataclass
 class MTF(TF):
     """Modulated transformer: a TF whose modulus depends on states or time."""
 
@@ -423,7 +420,6 @@ class MTF(TF):
     description: ClassVar[str] = "modulated transformer"
 
 
-@dataclass
 class GY(_TwoPort):
     """Gyrator: ``e2 = G f1``, ``e1 = G^T f2``."""
 
@@ -431,7 +427,6 @@ class GY(_TwoPort):
     description: ClassVar[str] = "gyrator"
 
 
-@dataclass
 class MGY(GY):
     """Modulated gyrator."""
 
@@ -440,12 +435,10 @@ class MGY(GY):
 
 
 # ----------------------------------------------------------------------------------------------- junctions
-@dataclass
 class Junction(Element):
     ports: ClassVar[tuple[int, int | None]] = (2, None)
 
 
-@dataclass
 class Zero(Junction):
     """0-junction: common effort, flows sum to zero."""
 
@@ -453,7 +446,6 @@ class Zero(Junction):
     description: ClassVar[str] = "common-effort junction"
 
 
-@dataclass
 class One(Junction):
     """1-junction: common flow, efforts sum to zero."""
 

@@ -335,49 +335,92 @@ def _initial_value(value: Any, bond: Bond, name: str) -> np.ndarray:
     return arr.reshape(L, n).T.reshape(-1) if (n > 1 and L > 1 and arr.ndim == 2) else arr.reshape(-1)
 
 
-def _order(deriver: _Deriver) -> tuple[list[sp.Symbol], list[list[sp.Symbol]]]:
-    """Topological order of the definitions; strongly connected components of size > 1 are loops."""
-    defs = deriver.defs
+def _dependency_graph(defs: dict[sp.Symbol, sp.Expr]) -> tuple[nx.DiGraph, list[sp.Symbol]]:
+    syms = list(defs)
+    index = {v: i for i, v in enumerate(syms)}
     dep = nx.DiGraph()
-    index = {v: i for i, v in enumerate(defs)}
-    dep.add_nodes_from(range(len(defs)))
+    dep.add_nodes_from(range(len(syms)))
     for v, expr in defs.items():
         for s in expr.free_symbols:
             if s in index:
                 dep.add_edge(index[s], index[v])
-    cond = nx.condensation(dep)
-    members = cond.graph["mapping"]
-    groups: dict[int, list[int]] = {}
-    for node, comp in members.items():
+    return dep, syms
+
+
+def _topological(graph: nx.DiGraph, key) -> list[list]:
+    """Strongly connected components of ``graph`` in a deterministic topological order."""
+    cond = nx.condensation(graph)
+    groups: dict[int, list] = {}
+    for node, comp in cond.graph["mapping"].items():
         groups.setdefault(comp, []).append(node)
-    order = list(nx.lexicographical_topological_sort(cond, key=lambda c: min(groups[c])))
-    syms = list(defs)
+    order = nx.lexicographical_topological_sort(cond, key=lambda c: min(key(n) for n in groups[c]))
+    return [sorted(groups[c], key=key) for c in order]
+
+
+def _order(deriver: _Deriver) -> tuple[list[sp.Symbol], list[list[sp.Symbol]]]:
+    """Topological order of the definitions, keeping the components of a vector together; strongly
+    connected components (beyond a single variable without a self-dependency) are algebraic loops."""
+    dep, syms = _dependency_graph(deriver.defs)
+    group_of = [deriver.components.get(v, (v.name,))[0] for v in syms]
+    first: dict[str, int] = {}
+    for i, g in enumerate(group_of):
+        first.setdefault(g, i)
+    coarse = nx.DiGraph()
+    coarse.add_nodes_from(first.values())
+    for a, b in dep.edges:
+        coarse.add_edge(first[group_of[a]], first[group_of[b]])
+    members: dict[int, list[int]] = {}
+    for i, g in enumerate(group_of):
+        members.setdefault(first[g], []).append(i)
     flat, loops = [], []
-    for comp in order:
-        nodes = sorted(groups[comp])
-        if len(nodes) > 1 or dep.has_edge(nodes[0], nodes[0]):
-            loops.append([syms[i] for i in nodes])
-        flat.extend(syms[i] for i in nodes)
+    for comp in _topological(coarse, key=lambda n: n):
+        nodes = [i for c in comp for i in members[c]]
+        inner = dep.subgraph(nodes)
+        if len(comp) == 1 and inner.number_of_edges() == 0:
+            flat.extend(syms[i] for i in sorted(nodes))
+            continue
+        for scc in _topological(inner, key=lambda n: n):
+            if len(scc) > 1 or dep.has_edge(scc[0], scc[0]):
+                loops.append([syms[i] for i in scc])
+            flat.extend(syms[i] for i in scc)
     return flat, loops
 
 
 def _solve_loop(deriver: _Deriver, loop: list[sp.Symbol]) -> None:
-    """Solve a linear algebraic loop symbolically, replacing the loop variables' definitions."""
+    """Solve a linear algebraic loop by tearing: choose tear variables that cut every cycle, express the
+    other loop variables through them, and solve the (small) linear system for the tear variables only."""
     elements = sorted({deriver.owner[v][0] for v in loop})
     if any(v in deriver.lanes for v in loop):
         raise CausalityError("algebraic loop at block level through " + ", ".join(elements)
                              + " (not solved at block level yet)")
-    eqs = [v - deriver.defs[v] for v in loop]
+    index = {v: i for i, v in enumerate(loop)}
+    sub = nx.DiGraph()
+    sub.add_nodes_from(range(len(loop)))
+    for v in loop:
+        for s in deriver.defs[v].free_symbols:
+            if s in index:
+                sub.add_edge(index[s], index[v])
+    tear: list[int] = []
+    rest = sub.copy()
+    while not nx.is_directed_acyclic_graph(rest):
+        pick = max(rest.nodes, key=lambda n: (rest.in_degree(n) * rest.out_degree(n), -n))
+        tear.append(pick)
+        rest.remove_node(pick)
+    tear_syms = [loop[i] for i in sorted(tear)]
+    through: dict[sp.Symbol, sp.Expr] = {}
+    for i in nx.lexicographical_topological_sort(rest):
+        v = loop[i]
+        through[v] = deriver.defs[v].xreplace(through)
+    eqs = [v - deriver.defs[v].xreplace(through) for v in tear_syms]
     try:
-        A, b = sp.linear_eq_to_matrix(eqs, loop)
+        A, b = sp.linear_eq_to_matrix(eqs, tear_syms)
     except (sp.PolynomialError, ValueError, NotImplementedError):
         raise CausalityError("nonlinear algebraic loop through elements " + ", ".join(elements)
                              + " (variables " + ", ".join(map(str, loop)) + ")") from None
     if A.det() == 0:
         raise CausalityError("singular algebraic loop through elements " + ", ".join(elements))
-    solution = A.LUsolve(b)
-    for v, s in zip(loop, solution):
-        deriver.defs[v] = sp.factor_terms(sp.cancel(s))
+    for v, sol in zip(tear_syms, A.LUsolve(b)):
+        deriver.defs[v] = sp.factor_terms(sp.cancel(sol))
         deriver.owner[v] = (deriver.owner[v][0], deriver.owner[v][1], "loop")
 
 

@@ -112,11 +112,11 @@ class CodePrinter:
         if isinstance(op, Diag):
             if self.is_lane(op.d):
                 return f"scipy.sparse.diags({self(op.d)})"
-            return f"({self(op.d)})*scipy.sparse.identity({size}, format='csr')"
+            return f"(({self(op.d)})*scipy.sparse.identity({size}, format='csr'))"
         if isinstance(op, Compose):
             for scale, other in ((op.left, op.right), (op.right, op.left)):
                 if isinstance(scale, Diag) and not self.is_lane(scale.d):
-                    return f"({self(scale.d)})*({self.op(other, size)})"
+                    return f"(({self(scale.d)})*{self.op(other, size)})"
             return f"({self.op(op.left, size)} @ {self.op(op.right, size)})"
         if isinstance(op, SumOp):
             return "(" + " + ".join(self.op(term, size) for term in op.terms) + ")"

@@ -1,0 +1,47 @@
+"""Shared helpers: compile a model file into a temporary folder and import the generated simulator."""
+
+from __future__ import annotations
+
+import functools
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+MODELS = ROOT / "models"
+GENERATED = ROOT / "generated"
+MODEL_NAMES = sorted(p.stem for p in MODELS.glob("*.py") if p.stem != "__init__")
+
+
+def compile_to(path: Path, out_dir: Path, **overrides):
+    from bondgraph.cli import import_generated
+    from bondgraph.loader import load_model
+    from codegen import compile_loaded
+
+    model = load_model(path, {k: str(v) for k, v in overrides.items()})
+    target = out_dir / f"{model.stem}.py"
+    compile_loaded(model).write(target)
+    return import_generated(target)
+
+
+@pytest.fixture(scope="session")
+def compiled(tmp_path_factory):
+    """compiled(name, **overrides) -> generated module (cached per argument set)."""
+    base = tmp_path_factory.mktemp("generated")
+
+    @functools.lru_cache(maxsize=None)
+    def get(name: str, **overrides):
+        tag = "_".join(f"{k}{v}" for k, v in sorted(overrides.items())) or "default"
+        out = base / f"{name}-{tag}"
+        out.mkdir()
+        return compile_to(MODELS / f"{name}.py", out, **overrides)
+
+    return get
+
+
+def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    """Run the CLI as a user would (a subprocess), so exit codes and stderr are real."""
+    return subprocess.run([sys.executable, "-m", "bondgraph.cli", *args], capture_output=True, text=True,
+                          cwd=cwd or ROOT, timeout=300)
