@@ -154,8 +154,10 @@ def assign_causality(graph: BondGraph) -> CausalityResult:
             bond = a.bonds_at[el.name][0]
             setter = el.name if isinstance(el, Se) else a.other(bond, el.name)
             if bond.name in a.effort_by and a.effort_by[bond.name] != setter:
-                raise CausalityError(f"causal conflict: {el.kind} '{el.name}' cannot impose its "
-                                     f"{'effort' if isinstance(el, Se) else 'flow'} on {a.describe(bond)}")
+                other = graph.element(a.other(bond, el.name))
+                raise CausalityError(f"causal conflict at {other.kind} '{other.name}': {el.kind} '{el.name}' "
+                                     f"cannot impose its {'effort' if isinstance(el, Se) else 'flow'} on "
+                                     f"{bond.label()}, because '{a.origin[bond.name]}' already does")
             seed(el.name, bond, setter, f"{el.kind} '{el.name}'")
     for el in elements:  # maps that work one way only
         if isinstance(el, _TwoPort) and not isinstance(el, GY) and not el.invertible:

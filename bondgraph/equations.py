@@ -455,7 +455,7 @@ def derive(graph: BondGraph, causality: CausalityResult | None = None) -> Equati
     assignments: list[Assignment] = []
     for v in order:
         expr = d.defs[v].xreplace(alias) if alias else d.defs[v]
-        if isinstance(expr, sp.Symbol) or (expr.is_number and not expr.has(t)):
+        if isinstance(expr, sp.Symbol) or (expr.is_number and v not in d.components):
             alias[v] = expr
             continue
         element, kind, role = d.owner[v]

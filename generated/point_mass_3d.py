@@ -136,6 +136,8 @@ class Model:
         q_spring_1 = x[4]
         q_spring_2 = x[5]
         # gravity (Se)
+        e_gravity_0 = 0
+        e_gravity_1 = 0
         e_gravity_2 = -g_acc*m
         # mass (I)
         f_mass_0 = p_mass_0/m
@@ -150,8 +152,8 @@ class Model:
         e_damper_1 = c*f_mass_1
         e_damper_2 = c*f_mass_2
         # velocity (1)
-        e_mass_0 = -e_damper_0 - e_spring_0
-        e_mass_1 = -e_damper_1 - e_spring_1
+        e_mass_0 = -e_damper_0 + e_gravity_0 - e_spring_0
+        e_mass_1 = -e_damper_1 + e_gravity_1 - e_spring_1
         e_mass_2 = -e_damper_2 + e_gravity_2 - e_spring_2
         dx = numpy.empty(6)
         dx[0] = e_mass_0  # dp_mass_0/dt (mass)
@@ -189,6 +191,8 @@ class Model:
         q_spring_0 = x[3]
         q_spring_1 = x[4]
         q_spring_2 = x[5]
+        e_gravity_0 = 0
+        e_gravity_1 = 0
         e_gravity_2 = -g_acc*m
         f_mass_0 = p_mass_0/m
         f_mass_1 = p_mass_1/m
@@ -199,8 +203,8 @@ class Model:
         e_damper_0 = c*f_mass_0
         e_damper_1 = c*f_mass_1
         e_damper_2 = c*f_mass_2
-        e_mass_0 = -e_damper_0 - e_spring_0
-        e_mass_1 = -e_damper_1 - e_spring_1
+        e_mass_0 = -e_damper_0 + e_gravity_0 - e_spring_0
+        e_mass_1 = -e_damper_1 + e_gravity_1 - e_spring_1
         e_mass_2 = -e_damper_2 + e_gravity_2 - e_spring_2
         found = dict(locals())
         for key in ("self", "t", "x", "found"):
@@ -216,6 +220,8 @@ class Model:
         q_spring_0 = x[3]
         q_spring_1 = x[4]
         q_spring_2 = x[5]
+        e_gravity_0 = 0
+        e_gravity_1 = 0
         e_gravity_2 = -g_acc*m
         f_mass_0 = p_mass_0/m
         f_mass_1 = p_mass_1/m
@@ -226,11 +232,11 @@ class Model:
         e_damper_0 = c*f_mass_0
         e_damper_1 = c*f_mass_1
         e_damper_2 = c*f_mass_2
-        e_mass_0 = -e_damper_0 - e_spring_0
-        e_mass_1 = -e_damper_1 - e_spring_1
+        e_mass_0 = -e_damper_0 + e_gravity_0 - e_spring_0
+        e_mass_1 = -e_damper_1 + e_gravity_1 - e_spring_1
         e_mass_2 = -e_damper_2 + e_gravity_2 - e_spring_2
         power_in = 0.0
-        power_in += 2*0 + e_gravity_2*f_mass_2  # gravity
+        power_in += e_gravity_0*f_mass_0 + e_gravity_1*f_mass_1 + e_gravity_2*f_mass_2  # gravity
         dissipated = 0.0
         dissipated += e_damper_0*f_mass_0 + e_damper_1*f_mass_1 + e_damper_2*f_mass_2  # damper
         return {"in": float(power_in), "dissipated": float(dissipated)}
