@@ -466,7 +466,7 @@ def derive(graph: BondGraph, causality: CausalityResult | None = None) -> Equati
     full: dict[sp.Symbol, sp.Expr] = dict(alias)
     for a in assignments:
         full[a.target] = a.expr.xreplace(full)
-    full = {k: v.xreplace(full) if v.free_symbols & set(full) else v for k, v in full.items()}
+    full = {k: v.xreplace(full) if any(s in full for s in v.free_symbols) else v for k, v in full.items()}
     full_derivatives = {s: e.xreplace(full) for s, e, _ in derivatives}
 
     eliminated = causality.derivative

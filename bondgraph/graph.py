@@ -67,6 +67,7 @@ class BondGraph:
         self.name = name
         self.nx = nx.MultiDiGraph()
         self.bonds: dict[str, Bond] = {}
+        self._bonds_at: dict[str, list[Bond]] = {}
         self.parameters: dict[str, Parameter] = {}
         self.matrices: dict[str, NumericMatrix] = {}
         self.outputs: dict[str, Any] = {}
@@ -154,6 +155,8 @@ class BondGraph:
             raise ModelError(f"duplicate bond name '{name}'")
         bond = Bond(name, src_name, dst_name, size or 0, 0)
         self.bonds[name] = bond
+        self._bonds_at.setdefault(src_name, []).append(bond)
+        self._bonds_at.setdefault(dst_name, []).append(bond)
         self.nx.add_edge(src_name, dst_name, key=name, bond=bond)
         return bond
 
@@ -201,7 +204,7 @@ class BondGraph:
 
     def bonds_of(self, name: str) -> list[Bond]:
         """Bonds at an element, in insertion order."""
-        return [b for b in self.bonds.values() if name in (b.src, b.dst)]
+        return list(self._bonds_at.get(name, ()))
 
     # ------------------------------------------------------------------------------------ validation
     def validate(self) -> None:

@@ -98,6 +98,30 @@ def _diag(d: sp.Expr) -> Diag | None:
     return None if d == 0 else Diag(d)
 
 
+def fast_diff(expr: sp.Expr, s: sp.Symbol) -> sp.Expr:
+    """d expr / d s by the sum, product and power rules, falling back to sympy for functions.
+
+    Exact, like ``sympy.diff``, but it skips sympy's Derivative machinery and assumption queries, which
+    dominate compile time for the thousands of small entries of a large Jacobian."""
+    if expr is s:
+        return sp.S.One
+    if s not in expr.free_symbols:
+        return sp.S.Zero
+    if isinstance(expr, sp.Add):
+        return sp.Add(*[fast_diff(a, s) for a in expr.args])
+    if isinstance(expr, sp.Mul):
+        args = expr.args
+        terms = []
+        for i, a in enumerate(args):
+            if s in a.free_symbols:
+                terms.append(sp.Mul(*args[:i], fast_diff(a, s), *args[i + 1:]))
+        return sp.Add(*terms)
+    if isinstance(expr, sp.Pow) and s not in expr.exp.free_symbols:
+        base, exp = expr.args
+        return exp * base ** (exp - 1) * fast_diff(base, s)
+    return sp.diff(expr, s)
+
+
 def lane_derivative(expr: sp.Expr, s: sp.Symbol) -> Op | None:
     """d expr / d s for a lane expression and a lane state ``s``: an operator, or None when zero."""
     if s not in expr.free_symbols:
@@ -107,9 +131,9 @@ def lane_derivative(expr: sp.Expr, s: sp.Symbol) -> Op | None:
     outer = [n for n in nodes if not any(m != n and m.has(n) for m in nodes)]
     stand_in = {n: sp.Dummy(f"m{k}") for k, n in enumerate(outer)}
     flat = expr.xreplace(stand_in)
-    terms: list[Op | None] = [_diag(sp.diff(flat, s))]
+    terms: list[Op | None] = [_diag(fast_diff(flat, s))]
     for node, dummy in stand_in.items():
-        outer_factor = _diag(sp.diff(flat, dummy))
+        outer_factor = _diag(fast_diff(flat, dummy))
         if outer_factor is None:
             continue
         if isinstance(node, MatVec):
@@ -140,10 +164,10 @@ def jacobian(system: EquationSystem) -> JacobianSpec:
     for s_row in syms:
         expr = system.full_derivatives[s_row]
         row_lane = s_row in lanes
-        for s_col in sorted(expr.free_symbols & set(index), key=lambda s: index[s]):
+        for s_col in sorted((s for s in expr.free_symbols if s in index), key=lambda s: index[s]):
             col_lane = s_col in lanes
             if not row_lane and not col_lane:
-                value = sp.diff(expr, s_col)
+                value = fast_diff(expr, s_col)
                 if value != 0:
                     entries[(offsets[s_row], offsets[s_col])] = value
             elif row_lane and col_lane:
