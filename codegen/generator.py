@@ -25,6 +25,7 @@ from bondgraph import __version__
 from bondgraph.equations import EquationSystem
 from bondgraph.jacobian import JacobianSpec, jacobian, state_offsets
 
+from .optimize import ConstantHoister, band_arrays, matvec_code
 from .printer import CodePrinter
 
 DENSE_JAC_LIMIT = 64  # scalar systems up to this many states get a dense Jacobian
@@ -97,8 +98,33 @@ class _Context:
     def __init__(self, system: EquationSystem, jac: JacobianSpec | None):
         self.s = system
         self.jac = jac
-        self.print = CodePrinter(set(system.lanes))
+        self.print = CodePrinter(set(system.lanes) | {p.symbol for p in system.parameters.values() if p.lanes > 1})
         self.sidecar: dict[str, np.ndarray] = {}
+        self.hoist = ConstantHoister({p.symbol for p in system.parameters.values()})
+        self.assignments = [(a, self.hoist(a.expr)) for a in system.assignments]
+        self.derivative_exprs = [(sym, self.hoist(expr), el) for sym, expr, el in system.derivatives]
+        self._mark_hoisted_lanes()
+
+    def _mark_hoisted_lanes(self) -> None:
+        for sym, expr in self.hoist.order:
+            if self.print.is_lane(expr):
+                self.print.lanes.add(sym)
+                self.print.scalar.lanes.add(sym)
+                self.print.lane.lanes.add(sym)
+
+    def constant_lines(self) -> list[str]:
+        return [f"{sym.name} = {self.print(expr)}" for sym, expr in self.hoist.order]
+
+    def constant_names(self) -> list[str]:
+        return [sym.name for sym, _ in self.hoist.order]
+
+    def matvec_methods(self) -> list[tuple[str, list[str], list[int]]]:
+        out = []
+        for m in self.s.matrices.values():
+            name = m.symbol.name
+            lines = matvec_code(name, m.value.tocsr(), self.sidecar)
+            out.append((name, lines, band_arrays(name, self.sidecar)))
+        return out
 
     # ---------------------------------------------------------------- bindings
     def runtime_parameters(self) -> list:
@@ -116,20 +142,20 @@ class _Context:
         """[(comment, [code lines])] grouped by consecutive element."""
         groups: list[tuple[str, list[str]]] = []
         current = None
-        for a in (self.s.assignments if assignments is None else assignments):
+        for a, expr in (self.assignments if assignments is None else assignments):
             key = (a.element, a.role == "loop")
             if key != current:
                 note = {"loop": ", algebraic loop solved", "dependent": ", derivative causality eliminated"}
                 groups.append((f"{a.element} ({a.kind}{note.get(a.role, '')})", []))
                 current = key
-            groups[-1][1].append(f"{a.target.name} = {self.print(a.expr)}")
+            groups[-1][1].append(f"{a.target.name} = {self.print(expr)}")
         return groups
 
     def derivative_lines(self) -> list[str]:
         offsets = state_offsets(self.s)
         lanes = {s: b.lanes for b in self.s.states for s in b.symbols}
         lines = []
-        for sym, expr, element in self.s.derivatives:
+        for sym, expr, element in self.derivative_exprs:
             lines.append(f"dx[{_block_slice(offsets[sym], lanes[sym])}] = {self.print(expr)}  "
                          f"# d{sym.name}/dt ({element})")
         return lines
@@ -244,6 +270,7 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
     overrides = overrides or {}
     ctx = _Context(system, jacobian(system))
     matrices = ctx.matrices()
+    matvecs = ctx.matvec_methods()
     lane_params = ctx.lane_parameters()
     x0_literal = ctx.initial_state()
     power_in, dissipation = ctx.power_lines()
@@ -264,6 +291,10 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
         param_tuple=_tuple([p.name for p in system.parameters.values()]),
         matrix_unpack=_unpack(matrices, "self._m"),
         matrix_tuple=_tuple(matrices),
+        matvecs=matvecs,
+        constant_lines=ctx.constant_lines(),
+        constant_unpack=_unpack(ctx.constant_names(), "self._k"),
+        constant_tuple=_tuple(ctx.constant_names()),
         structural=sorted((structural or {}).items()),
         matrices=matrices,
         symmetric={m.symbol.name: m.symmetric for m in system.matrices.values()},

@@ -24,7 +24,7 @@ class _Common:
         return bool(expr.free_symbols & self.lanes) or expr.has(MatVec, Solve)
 
     def _print_MatVec(self, expr):
-        return f"({self._print(expr.args[0])} @ {self._print(expr.args[1])})"
+        return f"self._mv_{self._print(expr.args[0])}({self._print(expr.args[1])})"
 
     def _print_Solve(self, expr):
         return f"self._solve_{self._print(expr.args[0])}({self._print(expr.args[1])})"

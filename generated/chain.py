@@ -95,7 +95,7 @@ class Model:
                 if not math.isfinite(value):
                     raise ParameterError(f"parameter '{key}' = {value!r} is not finite")
             values[key] = value
-        data = numpy.load(os.path.join(os.path.dirname(os.path.abspath(__file__)), 'chain.npz'))
+        data = numpy.load(os.path.splitext(os.path.abspath(__file__))[0] + ".npz")  # the sidecar beside this file
         for key in LANE_PARAMETERS:
             value = numpy.asarray(values[key] if key in values else data["param." + key], dtype=float)
             default = data["param." + key]
@@ -118,6 +118,12 @@ class Model:
         coupling_M = scipy.sparse.csr_matrix((data['coupling_M.data'], data['coupling_M.indices'], data['coupling_M.indptr']), shape=tuple(data['coupling_M.shape']))
         coupling_M_T = scipy.sparse.csr_matrix((data['coupling_M_T.data'], data['coupling_M_T.indices'], data['coupling_M_T.indptr']), shape=tuple(data['coupling_M_T.shape']))
         self._m = (coupling_M, coupling_M_T)
+        self._mat_coupling_M = coupling_M
+        self._mat_coupling_M_T = coupling_M_T
+        # parameter-only subexpressions, computed once
+        _k0 = F*load_pattern
+        _k1 = 1/m
+        self._k = (_k0, _k1)
         self._x0 = numpy.array(data["x0"], dtype=float)
         self.state_names = _state_names()
         self._jac_const = None
@@ -132,26 +138,38 @@ class Model:
         """Initial state (a fresh copy on each access)."""
         return self._x0.copy()
 
+    def _mv_coupling_M(self, x):
+        """coupling_M @ x, specialised to the matrix's structure at compile time."""
+        y = x[0:10].copy()
+        y[1:10] -= x[0:9]
+        return y
+
+    def _mv_coupling_M_T(self, x):
+        """coupling_M_T @ x, specialised to the matrix's structure at compile time."""
+        y = x[0:10].copy()
+        y[0:9] -= x[1:10]
+        return y
+
     def rhs(self, t, x):
         """dx/dt at time t and state x."""
         m, k, c, F, load_pattern = self._p
-        coupling_M, coupling_M_T = self._m
+        _k0, _k1 = self._k
         p_cell_mass = x[0:10]
         q_cell_spring = x[10:20]
         # cell.load (Se)
-        e_cell_load = F*load_pattern*(1.0 if t >= 0 else 0.0)
+        e_cell_load = _k0*(1.0 if t >= 0 else 0.0)
         # cell.mass (I)
-        f_cell_mass = p_cell_mass/m
+        f_cell_mass = _k1*p_cell_mass
         # cell.spring (C)
         e_cell_spring = k*q_cell_spring
         # coupling (TF)
-        f_coupling_cell_stretch = (coupling_M @ f_cell_mass)
+        f_coupling_cell_stretch = self._mv_coupling_M(f_cell_mass)
         # cell.damper (R)
         e_cell_damper = c*f_coupling_cell_stretch
         # cell.stretch (1)
         e_coupling_cell_stretch = e_cell_damper + e_cell_spring
         # coupling (TF)
-        e_cell_v_coupling = (coupling_M_T @ e_coupling_cell_stretch)
+        e_cell_v_coupling = self._mv_coupling_M_T(e_coupling_cell_stretch)
         # cell.v (1)
         e_cell_mass = e_cell_load - e_cell_v_coupling
         dx = numpy.empty(20)
@@ -177,7 +195,7 @@ class Model:
     def energy(self, x, t=0.0):
         """Total stored energy H(x) in joules."""
         m, k, c, F, load_pattern = self._p
-        coupling_M, coupling_M_T = self._m
+        _k0, _k1 = self._k
         p_cell_mass = x[0:10]
         q_cell_spring = x[10:20]
         total = 0.0
@@ -188,16 +206,16 @@ class Model:
     def signals(self, t, x):
         """Every named effort and flow of the causal assignments at (t, x), for inspection."""
         m, k, c, F, load_pattern = self._p
-        coupling_M, coupling_M_T = self._m
+        _k0, _k1 = self._k
         p_cell_mass = x[0:10]
         q_cell_spring = x[10:20]
-        e_cell_load = F*load_pattern*(1.0 if t >= 0 else 0.0)
-        f_cell_mass = p_cell_mass/m
+        e_cell_load = _k0*(1.0 if t >= 0 else 0.0)
+        f_cell_mass = _k1*p_cell_mass
         e_cell_spring = k*q_cell_spring
-        f_coupling_cell_stretch = (coupling_M @ f_cell_mass)
+        f_coupling_cell_stretch = self._mv_coupling_M(f_cell_mass)
         e_cell_damper = c*f_coupling_cell_stretch
         e_coupling_cell_stretch = e_cell_damper + e_cell_spring
-        e_cell_v_coupling = (coupling_M_T @ e_coupling_cell_stretch)
+        e_cell_v_coupling = self._mv_coupling_M_T(e_coupling_cell_stretch)
         e_cell_mass = e_cell_load - e_cell_v_coupling
         found = dict(locals())
         for key in ("self", "t", "x", "found"):
@@ -207,16 +225,16 @@ class Model:
     def power(self, t, x):
         """{"in": power delivered by sources, "dissipated": power into R elements}, in watts."""
         m, k, c, F, load_pattern = self._p
-        coupling_M, coupling_M_T = self._m
+        _k0, _k1 = self._k
         p_cell_mass = x[0:10]
         q_cell_spring = x[10:20]
-        e_cell_load = F*load_pattern*(1.0 if t >= 0 else 0.0)
-        f_cell_mass = p_cell_mass/m
+        e_cell_load = _k0*(1.0 if t >= 0 else 0.0)
+        f_cell_mass = _k1*p_cell_mass
         e_cell_spring = k*q_cell_spring
-        f_coupling_cell_stretch = (coupling_M @ f_cell_mass)
+        f_coupling_cell_stretch = self._mv_coupling_M(f_cell_mass)
         e_cell_damper = c*f_coupling_cell_stretch
         e_coupling_cell_stretch = e_cell_damper + e_cell_spring
-        e_cell_v_coupling = (coupling_M_T @ e_coupling_cell_stretch)
+        e_cell_v_coupling = self._mv_coupling_M_T(e_coupling_cell_stretch)
         e_cell_mass = e_cell_load - e_cell_v_coupling
         power_in = 0.0
         power_in += (e_cell_load @ f_cell_mass)  # cell.load

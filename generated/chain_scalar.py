@@ -234,6 +234,9 @@ class Model:
             raise ParameterError("R 'damper10': resistance must be >= 0")
         self._p = (m, k, c, F)
         self._m = ()
+        # parameter-only subexpressions, computed once
+        _k0 = 1/m
+        self._k = (_k0,)
         self._x0 = numpy.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], dtype=float)
         self.state_names = _state_names()
         self._jac_const = None
@@ -313,6 +316,7 @@ class Model:
     def rhs(self, t, x):
         """dx/dt at time t and state x."""
         m, k, c, F = self._p
+        _k0, = self._k
         p_mass1 = x[0]
         q_spring1 = x[1]
         p_mass2 = x[2]
@@ -334,7 +338,7 @@ class Model:
         p_mass10 = x[18]
         q_spring10 = x[19]
         # mass1 (I)
-        f_mass1 = p_mass1/m
+        f_mass1 = _k0*p_mass1
         # spring1 (C)
         e_spring1 = k*q_spring1
         # damper1 (R)
@@ -342,7 +346,7 @@ class Model:
         # s1 (1)
         e_z1_s1 = e_damper1 + e_spring1
         # mass2 (I)
-        f_mass2 = p_mass2/m
+        f_mass2 = _k0*p_mass2
         # z2 (0)
         f_z2_s2 = -f_mass1 + f_mass2
         # spring2 (C)
@@ -354,7 +358,7 @@ class Model:
         # v1 (1)
         e_mass1 = -e_z1_s1 + e_z2_s2
         # mass3 (I)
-        f_mass3 = p_mass3/m
+        f_mass3 = _k0*p_mass3
         # z3 (0)
         f_z3_s3 = -f_mass2 + f_mass3
         # spring3 (C)
@@ -366,7 +370,7 @@ class Model:
         # v2 (1)
         e_mass2 = -e_z2_s2 + e_z3_s3
         # mass4 (I)
-        f_mass4 = p_mass4/m
+        f_mass4 = _k0*p_mass4
         # z4 (0)
         f_z4_s4 = -f_mass3 + f_mass4
         # spring4 (C)
@@ -378,7 +382,7 @@ class Model:
         # v3 (1)
         e_mass3 = -e_z3_s3 + e_z4_s4
         # mass5 (I)
-        f_mass5 = p_mass5/m
+        f_mass5 = _k0*p_mass5
         # z5 (0)
         f_z5_s5 = -f_mass4 + f_mass5
         # spring5 (C)
@@ -390,7 +394,7 @@ class Model:
         # v4 (1)
         e_mass4 = -e_z4_s4 + e_z5_s5
         # mass6 (I)
-        f_mass6 = p_mass6/m
+        f_mass6 = _k0*p_mass6
         # z6 (0)
         f_z6_s6 = -f_mass5 + f_mass6
         # spring6 (C)
@@ -402,7 +406,7 @@ class Model:
         # v5 (1)
         e_mass5 = -e_z5_s5 + e_z6_s6
         # mass7 (I)
-        f_mass7 = p_mass7/m
+        f_mass7 = _k0*p_mass7
         # z7 (0)
         f_z7_s7 = -f_mass6 + f_mass7
         # spring7 (C)
@@ -414,7 +418,7 @@ class Model:
         # v6 (1)
         e_mass6 = -e_z6_s6 + e_z7_s7
         # mass8 (I)
-        f_mass8 = p_mass8/m
+        f_mass8 = _k0*p_mass8
         # z8 (0)
         f_z8_s8 = -f_mass7 + f_mass8
         # spring8 (C)
@@ -426,7 +430,7 @@ class Model:
         # v7 (1)
         e_mass7 = -e_z7_s7 + e_z8_s8
         # mass9 (I)
-        f_mass9 = p_mass9/m
+        f_mass9 = _k0*p_mass9
         # z9 (0)
         f_z9_s9 = -f_mass8 + f_mass9
         # spring9 (C)
@@ -438,7 +442,7 @@ class Model:
         # v8 (1)
         e_mass8 = -e_z8_s8 + e_z9_s9
         # mass10 (I)
-        f_mass10 = p_mass10/m
+        f_mass10 = _k0*p_mass10
         # z10 (0)
         f_z10_s10 = f_mass10 - f_mass9
         # spring10 (C)
@@ -483,6 +487,7 @@ class Model:
     def energy(self, x, t=0.0):
         """Total stored energy H(x) in joules."""
         m, k, c, F = self._p
+        _k0, = self._k
         p_mass1 = x[0]
         q_spring1 = x[1]
         p_mass2 = x[2]
@@ -529,6 +534,7 @@ class Model:
     def signals(self, t, x):
         """Every named effort and flow of the causal assignments at (t, x), for inspection."""
         m, k, c, F = self._p
+        _k0, = self._k
         p_mass1 = x[0]
         q_spring1 = x[1]
         p_mass2 = x[2]
@@ -549,59 +555,59 @@ class Model:
         q_spring9 = x[17]
         p_mass10 = x[18]
         q_spring10 = x[19]
-        f_mass1 = p_mass1/m
+        f_mass1 = _k0*p_mass1
         e_spring1 = k*q_spring1
         e_damper1 = c*f_mass1
         e_z1_s1 = e_damper1 + e_spring1
-        f_mass2 = p_mass2/m
+        f_mass2 = _k0*p_mass2
         f_z2_s2 = -f_mass1 + f_mass2
         e_spring2 = k*q_spring2
         e_damper2 = c*f_z2_s2
         e_z2_s2 = e_damper2 + e_spring2
         e_mass1 = -e_z1_s1 + e_z2_s2
-        f_mass3 = p_mass3/m
+        f_mass3 = _k0*p_mass3
         f_z3_s3 = -f_mass2 + f_mass3
         e_spring3 = k*q_spring3
         e_damper3 = c*f_z3_s3
         e_z3_s3 = e_damper3 + e_spring3
         e_mass2 = -e_z2_s2 + e_z3_s3
-        f_mass4 = p_mass4/m
+        f_mass4 = _k0*p_mass4
         f_z4_s4 = -f_mass3 + f_mass4
         e_spring4 = k*q_spring4
         e_damper4 = c*f_z4_s4
         e_z4_s4 = e_damper4 + e_spring4
         e_mass3 = -e_z3_s3 + e_z4_s4
-        f_mass5 = p_mass5/m
+        f_mass5 = _k0*p_mass5
         f_z5_s5 = -f_mass4 + f_mass5
         e_spring5 = k*q_spring5
         e_damper5 = c*f_z5_s5
         e_z5_s5 = e_damper5 + e_spring5
         e_mass4 = -e_z4_s4 + e_z5_s5
-        f_mass6 = p_mass6/m
+        f_mass6 = _k0*p_mass6
         f_z6_s6 = -f_mass5 + f_mass6
         e_spring6 = k*q_spring6
         e_damper6 = c*f_z6_s6
         e_z6_s6 = e_damper6 + e_spring6
         e_mass5 = -e_z5_s5 + e_z6_s6
-        f_mass7 = p_mass7/m
+        f_mass7 = _k0*p_mass7
         f_z7_s7 = -f_mass6 + f_mass7
         e_spring7 = k*q_spring7
         e_damper7 = c*f_z7_s7
         e_z7_s7 = e_damper7 + e_spring7
         e_mass6 = -e_z6_s6 + e_z7_s7
-        f_mass8 = p_mass8/m
+        f_mass8 = _k0*p_mass8
         f_z8_s8 = -f_mass7 + f_mass8
         e_spring8 = k*q_spring8
         e_damper8 = c*f_z8_s8
         e_z8_s8 = e_damper8 + e_spring8
         e_mass7 = -e_z7_s7 + e_z8_s8
-        f_mass9 = p_mass9/m
+        f_mass9 = _k0*p_mass9
         f_z9_s9 = -f_mass8 + f_mass9
         e_spring9 = k*q_spring9
         e_damper9 = c*f_z9_s9
         e_z9_s9 = e_damper9 + e_spring9
         e_mass8 = -e_z8_s8 + e_z9_s9
-        f_mass10 = p_mass10/m
+        f_mass10 = _k0*p_mass10
         f_z10_s10 = f_mass10 - f_mass9
         e_spring10 = k*q_spring10
         e_damper10 = c*f_z10_s10
@@ -617,6 +623,7 @@ class Model:
     def power(self, t, x):
         """{"in": power delivered by sources, "dissipated": power into R elements}, in watts."""
         m, k, c, F = self._p
+        _k0, = self._k
         p_mass1 = x[0]
         q_spring1 = x[1]
         p_mass2 = x[2]
@@ -637,59 +644,59 @@ class Model:
         q_spring9 = x[17]
         p_mass10 = x[18]
         q_spring10 = x[19]
-        f_mass1 = p_mass1/m
+        f_mass1 = _k0*p_mass1
         e_spring1 = k*q_spring1
         e_damper1 = c*f_mass1
         e_z1_s1 = e_damper1 + e_spring1
-        f_mass2 = p_mass2/m
+        f_mass2 = _k0*p_mass2
         f_z2_s2 = -f_mass1 + f_mass2
         e_spring2 = k*q_spring2
         e_damper2 = c*f_z2_s2
         e_z2_s2 = e_damper2 + e_spring2
         e_mass1 = -e_z1_s1 + e_z2_s2
-        f_mass3 = p_mass3/m
+        f_mass3 = _k0*p_mass3
         f_z3_s3 = -f_mass2 + f_mass3
         e_spring3 = k*q_spring3
         e_damper3 = c*f_z3_s3
         e_z3_s3 = e_damper3 + e_spring3
         e_mass2 = -e_z2_s2 + e_z3_s3
-        f_mass4 = p_mass4/m
+        f_mass4 = _k0*p_mass4
         f_z4_s4 = -f_mass3 + f_mass4
         e_spring4 = k*q_spring4
         e_damper4 = c*f_z4_s4
         e_z4_s4 = e_damper4 + e_spring4
         e_mass3 = -e_z3_s3 + e_z4_s4
-        f_mass5 = p_mass5/m
+        f_mass5 = _k0*p_mass5
         f_z5_s5 = -f_mass4 + f_mass5
         e_spring5 = k*q_spring5
         e_damper5 = c*f_z5_s5
         e_z5_s5 = e_damper5 + e_spring5
         e_mass4 = -e_z4_s4 + e_z5_s5
-        f_mass6 = p_mass6/m
+        f_mass6 = _k0*p_mass6
         f_z6_s6 = -f_mass5 + f_mass6
         e_spring6 = k*q_spring6
         e_damper6 = c*f_z6_s6
         e_z6_s6 = e_damper6 + e_spring6
         e_mass5 = -e_z5_s5 + e_z6_s6
-        f_mass7 = p_mass7/m
+        f_mass7 = _k0*p_mass7
         f_z7_s7 = -f_mass6 + f_mass7
         e_spring7 = k*q_spring7
         e_damper7 = c*f_z7_s7
         e_z7_s7 = e_damper7 + e_spring7
         e_mass6 = -e_z6_s6 + e_z7_s7
-        f_mass8 = p_mass8/m
+        f_mass8 = _k0*p_mass8
         f_z8_s8 = -f_mass7 + f_mass8
         e_spring8 = k*q_spring8
         e_damper8 = c*f_z8_s8
         e_z8_s8 = e_damper8 + e_spring8
         e_mass7 = -e_z7_s7 + e_z8_s8
-        f_mass9 = p_mass9/m
+        f_mass9 = _k0*p_mass9
         f_z9_s9 = -f_mass8 + f_mass9
         e_spring9 = k*q_spring9
         e_damper9 = c*f_z9_s9
         e_z9_s9 = e_damper9 + e_spring9
         e_mass8 = -e_z8_s8 + e_z9_s9
-        f_mass10 = p_mass10/m
+        f_mass10 = _k0*p_mass10
         f_z10_s10 = f_mass10 - f_mass9
         e_spring10 = k*q_spring10
         e_damper10 = c*f_z10_s10

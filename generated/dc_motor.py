@@ -128,6 +128,20 @@ class Model:
             raise ParameterError("R 'friction': resistance must be >= 0")
         self._p = (V, R_a, L_a, K_m, J_rotor, ratio, J_load, b_load)
         self._m = ()
+        # parameter-only subexpressions, computed once
+        _k0 = 1/L_a
+        _k1 = 1/J_rotor
+        _k2 = 1/ratio
+        _k3 = -L_a*b_load
+        _k4 = J_rotor*K_m*ratio**2
+        _k5 = J_load/(J_rotor*L_a*ratio*(J_load + J_rotor*ratio**2))
+        _k6 = J_load*K_m
+        _k7 = L_a*b_load
+        _k8 = ratio/(L_a*(J_load + J_rotor*ratio**2))
+        _k9 = 1/(L_a*(J_load + J_rotor*ratio**2))
+        _k10 = -K_m/J_rotor
+        _k11 = -R_a/L_a
+        self._k = (_k0, _k1, _k2, _k3, _k4, _k5, _k6, _k7, _k8, _k9, _k10, _k11)
         self._x0 = numpy.array([0.0, 0.0], dtype=float)
         self.state_names = _state_names()
         self._jac_const = None
@@ -145,37 +159,38 @@ class Model:
     def rhs(self, t, x):
         """dx/dt at time t and state x."""
         V, R_a, L_a, K_m, J_rotor, ratio, J_load, b_load = self._p
+        _k0, _k1, _k2, _k3, _k4, _k5, _k6, _k7, _k8, _k9, _k10, _k11 = self._k
         p_armature_L = x[0]
         p_rotor = x[1]
         # voltage (Se)
         e_voltage = V*(1.0 if t >= 0 else 0.0)
         # armature_L (I)
-        f_armature_L = p_armature_L/L_a
+        f_armature_L = _k0*p_armature_L
         # armature_R (R)
         e_armature_R = R_a*f_armature_L
         # motor (GY)
         e_motor_rotor_speed = K_m*f_armature_L
         # rotor (I)
-        f_rotor = p_rotor/J_rotor
+        f_rotor = _k1*p_rotor
         # motor (GY)
         e_electrical_motor = K_m*f_rotor
         # electrical (1)
         e_armature_L = -e_armature_R - e_electrical_motor + e_voltage
         # gear (TF)
-        f_gear_load_speed = f_rotor/ratio
+        f_gear_load_speed = _k2*f_rotor
         # friction (R)
         e_friction = b_load*f_gear_load_speed
         # load (I, derivative causality eliminated)
-        e_load = J_load*(J_rotor*K_m*p_armature_L*ratio**2 - L_a*b_load*p_rotor)/(J_rotor*L_a*ratio*(J_load + J_rotor*ratio**2))
+        e_load = _k5*(_k3*p_rotor + _k4*p_armature_L)
         # load_speed (1, derivative causality eliminated)
-        e_gear_load_speed = ratio*(J_load*K_m*p_armature_L + L_a*b_load*p_rotor)/(L_a*(J_load + J_rotor*ratio**2))
+        e_gear_load_speed = _k8*(_k6*p_armature_L + _k7*p_rotor)
         # gear (TF, derivative causality eliminated)
-        e_rotor_speed_gear = (J_load*K_m*p_armature_L + L_a*b_load*p_rotor)/(L_a*(J_load + J_rotor*ratio**2))
+        e_rotor_speed_gear = _k9*(_k6*p_armature_L + _k7*p_rotor)
         # rotor_speed (1, derivative causality eliminated)
-        e_rotor = (J_rotor*K_m*p_armature_L*ratio**2 - L_a*b_load*p_rotor)/(L_a*(J_load + J_rotor*ratio**2))
+        e_rotor = _k9*(_k3*p_rotor + _k4*p_armature_L)
         dx = numpy.empty(2)
-        dx[0] = V*(1.0 if t >= 0 else 0.0) - R_a*p_armature_L/L_a - K_m*p_rotor/J_rotor  # dp_armature_L/dt (armature_L)
-        dx[1] = (J_rotor*K_m*p_armature_L*ratio**2 - L_a*b_load*p_rotor)/(L_a*(J_load + J_rotor*ratio**2))  # dp_rotor/dt (rotor)
+        dx[0] = V*(1.0 if t >= 0 else 0.0) + _k10*p_rotor + _k11*p_armature_L  # dp_armature_L/dt (armature_L)
+        dx[1] = _k9*(_k3*p_rotor + _k4*p_armature_L)  # dp_rotor/dt (rotor)
         return dx
 
     def jac(self, t, x):
@@ -185,6 +200,7 @@ class Model:
     def energy(self, x, t=0.0):
         """Total stored energy H(x) in joules."""
         V, R_a, L_a, K_m, J_rotor, ratio, J_load, b_load = self._p
+        _k0, _k1, _k2, _k3, _k4, _k5, _k6, _k7, _k8, _k9, _k10, _k11 = self._k
         p_armature_L = x[0]
         p_rotor = x[1]
         total = 0.0
@@ -196,21 +212,22 @@ class Model:
     def signals(self, t, x):
         """Every named effort and flow of the causal assignments at (t, x), for inspection."""
         V, R_a, L_a, K_m, J_rotor, ratio, J_load, b_load = self._p
+        _k0, _k1, _k2, _k3, _k4, _k5, _k6, _k7, _k8, _k9, _k10, _k11 = self._k
         p_armature_L = x[0]
         p_rotor = x[1]
         e_voltage = V*(1.0 if t >= 0 else 0.0)
-        f_armature_L = p_armature_L/L_a
+        f_armature_L = _k0*p_armature_L
         e_armature_R = R_a*f_armature_L
         e_motor_rotor_speed = K_m*f_armature_L
-        f_rotor = p_rotor/J_rotor
+        f_rotor = _k1*p_rotor
         e_electrical_motor = K_m*f_rotor
         e_armature_L = -e_armature_R - e_electrical_motor + e_voltage
-        f_gear_load_speed = f_rotor/ratio
+        f_gear_load_speed = _k2*f_rotor
         e_friction = b_load*f_gear_load_speed
-        e_load = J_load*(J_rotor*K_m*p_armature_L*ratio**2 - L_a*b_load*p_rotor)/(J_rotor*L_a*ratio*(J_load + J_rotor*ratio**2))
-        e_gear_load_speed = ratio*(J_load*K_m*p_armature_L + L_a*b_load*p_rotor)/(L_a*(J_load + J_rotor*ratio**2))
-        e_rotor_speed_gear = (J_load*K_m*p_armature_L + L_a*b_load*p_rotor)/(L_a*(J_load + J_rotor*ratio**2))
-        e_rotor = (J_rotor*K_m*p_armature_L*ratio**2 - L_a*b_load*p_rotor)/(L_a*(J_load + J_rotor*ratio**2))
+        e_load = _k5*(_k3*p_rotor + _k4*p_armature_L)
+        e_gear_load_speed = _k8*(_k6*p_armature_L + _k7*p_rotor)
+        e_rotor_speed_gear = _k9*(_k6*p_armature_L + _k7*p_rotor)
+        e_rotor = _k9*(_k3*p_rotor + _k4*p_armature_L)
         found = dict(locals())
         for key in ("self", "t", "x", "found"):
             found.pop(key, None)
@@ -219,21 +236,22 @@ class Model:
     def power(self, t, x):
         """{"in": power delivered by sources, "dissipated": power into R elements}, in watts."""
         V, R_a, L_a, K_m, J_rotor, ratio, J_load, b_load = self._p
+        _k0, _k1, _k2, _k3, _k4, _k5, _k6, _k7, _k8, _k9, _k10, _k11 = self._k
         p_armature_L = x[0]
         p_rotor = x[1]
         e_voltage = V*(1.0 if t >= 0 else 0.0)
-        f_armature_L = p_armature_L/L_a
+        f_armature_L = _k0*p_armature_L
         e_armature_R = R_a*f_armature_L
         e_motor_rotor_speed = K_m*f_armature_L
-        f_rotor = p_rotor/J_rotor
+        f_rotor = _k1*p_rotor
         e_electrical_motor = K_m*f_rotor
         e_armature_L = -e_armature_R - e_electrical_motor + e_voltage
-        f_gear_load_speed = f_rotor/ratio
+        f_gear_load_speed = _k2*f_rotor
         e_friction = b_load*f_gear_load_speed
-        e_load = J_load*(J_rotor*K_m*p_armature_L*ratio**2 - L_a*b_load*p_rotor)/(J_rotor*L_a*ratio*(J_load + J_rotor*ratio**2))
-        e_gear_load_speed = ratio*(J_load*K_m*p_armature_L + L_a*b_load*p_rotor)/(L_a*(J_load + J_rotor*ratio**2))
-        e_rotor_speed_gear = (J_load*K_m*p_armature_L + L_a*b_load*p_rotor)/(L_a*(J_load + J_rotor*ratio**2))
-        e_rotor = (J_rotor*K_m*p_armature_L*ratio**2 - L_a*b_load*p_rotor)/(L_a*(J_load + J_rotor*ratio**2))
+        e_load = _k5*(_k3*p_rotor + _k4*p_armature_L)
+        e_gear_load_speed = _k8*(_k6*p_armature_L + _k7*p_rotor)
+        e_rotor_speed_gear = _k9*(_k6*p_armature_L + _k7*p_rotor)
+        e_rotor = _k9*(_k3*p_rotor + _k4*p_armature_L)
         power_in = 0.0
         power_in += e_voltage*f_armature_L  # voltage
         dissipated = 0.0

@@ -105,6 +105,9 @@ class Model:
             raise ParameterError("R 'damper': resistance must be >= 0")
         self._p = (m, k, c, F)
         self._m = ()
+        # parameter-only subexpressions, computed once
+        _k0 = 1/m
+        self._k = (_k0,)
         self._x0 = numpy.array([0.0, 0.0], dtype=float)
         self.state_names = _state_names()
         self._jac_const = None
@@ -121,12 +124,13 @@ class Model:
     def rhs(self, t, x):
         """dx/dt at time t and state x."""
         m, k, c, F = self._p
+        _k0, = self._k
         p_mass = x[0]
         q_spring = x[1]
         # force (Se)
         e_force = F*(1.0 if t >= 0 else 0.0)
         # mass (I)
-        f_mass = p_mass/m
+        f_mass = _k0*p_mass
         # spring (C)
         e_spring = k*q_spring
         # damper (R)
@@ -145,6 +149,7 @@ class Model:
     def energy(self, x, t=0.0):
         """Total stored energy H(x) in joules."""
         m, k, c, F = self._p
+        _k0, = self._k
         p_mass = x[0]
         q_spring = x[1]
         total = 0.0
@@ -155,10 +160,11 @@ class Model:
     def signals(self, t, x):
         """Every named effort and flow of the causal assignments at (t, x), for inspection."""
         m, k, c, F = self._p
+        _k0, = self._k
         p_mass = x[0]
         q_spring = x[1]
         e_force = F*(1.0 if t >= 0 else 0.0)
-        f_mass = p_mass/m
+        f_mass = _k0*p_mass
         e_spring = k*q_spring
         e_damper = c*f_mass
         e_mass = -e_damper + e_force - e_spring
@@ -170,10 +176,11 @@ class Model:
     def power(self, t, x):
         """{"in": power delivered by sources, "dissipated": power into R elements}, in watts."""
         m, k, c, F = self._p
+        _k0, = self._k
         p_mass = x[0]
         q_spring = x[1]
         e_force = F*(1.0 if t >= 0 else 0.0)
-        f_mass = p_mass/m
+        f_mass = _k0*p_mass
         e_spring = k*q_spring
         e_damper = c*f_mass
         e_mass = -e_damper + e_force - e_spring

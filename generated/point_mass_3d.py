@@ -107,6 +107,10 @@ class Model:
             raise ParameterError("R 'damper': resistance must be >= 0")
         self._p = (m, k, c, g_acc)
         self._m = ()
+        # parameter-only subexpressions, computed once
+        _k0 = -g_acc*m
+        _k1 = 1/m
+        self._k = (_k0, _k1)
         self._x0 = numpy.array([0.0, 0.0, 0.0, 0.05, -0.02, 0.0], dtype=float)
         self.state_names = _state_names()
         self._jac_const = None
@@ -129,6 +133,7 @@ class Model:
     def rhs(self, t, x):
         """dx/dt at time t and state x."""
         m, k, c, g_acc = self._p
+        _k0, _k1 = self._k
         p_mass_0 = x[0]
         p_mass_1 = x[1]
         p_mass_2 = x[2]
@@ -138,11 +143,11 @@ class Model:
         # gravity (Se)
         e_gravity_0 = 0
         e_gravity_1 = 0
-        e_gravity_2 = -g_acc*m
+        e_gravity_2 = _k0
         # mass (I)
-        f_mass_0 = p_mass_0/m
-        f_mass_1 = p_mass_1/m
-        f_mass_2 = p_mass_2/m
+        f_mass_0 = _k1*p_mass_0
+        f_mass_1 = _k1*p_mass_1
+        f_mass_2 = _k1*p_mass_2
         # spring (C)
         e_spring_0 = k*q_spring_0
         e_spring_1 = k*q_spring_1
@@ -171,6 +176,7 @@ class Model:
     def energy(self, x, t=0.0):
         """Total stored energy H(x) in joules."""
         m, k, c, g_acc = self._p
+        _k0, _k1 = self._k
         p_mass_0 = x[0]
         p_mass_1 = x[1]
         p_mass_2 = x[2]
@@ -185,6 +191,7 @@ class Model:
     def signals(self, t, x):
         """Every named effort and flow of the causal assignments at (t, x), for inspection."""
         m, k, c, g_acc = self._p
+        _k0, _k1 = self._k
         p_mass_0 = x[0]
         p_mass_1 = x[1]
         p_mass_2 = x[2]
@@ -193,10 +200,10 @@ class Model:
         q_spring_2 = x[5]
         e_gravity_0 = 0
         e_gravity_1 = 0
-        e_gravity_2 = -g_acc*m
-        f_mass_0 = p_mass_0/m
-        f_mass_1 = p_mass_1/m
-        f_mass_2 = p_mass_2/m
+        e_gravity_2 = _k0
+        f_mass_0 = _k1*p_mass_0
+        f_mass_1 = _k1*p_mass_1
+        f_mass_2 = _k1*p_mass_2
         e_spring_0 = k*q_spring_0
         e_spring_1 = k*q_spring_1
         e_spring_2 = k*q_spring_2
@@ -214,6 +221,7 @@ class Model:
     def power(self, t, x):
         """{"in": power delivered by sources, "dissipated": power into R elements}, in watts."""
         m, k, c, g_acc = self._p
+        _k0, _k1 = self._k
         p_mass_0 = x[0]
         p_mass_1 = x[1]
         p_mass_2 = x[2]
@@ -222,10 +230,10 @@ class Model:
         q_spring_2 = x[5]
         e_gravity_0 = 0
         e_gravity_1 = 0
-        e_gravity_2 = -g_acc*m
-        f_mass_0 = p_mass_0/m
-        f_mass_1 = p_mass_1/m
-        f_mass_2 = p_mass_2/m
+        e_gravity_2 = _k0
+        f_mass_0 = _k1*p_mass_0
+        f_mass_1 = _k1*p_mass_1
+        f_mass_2 = _k1*p_mass_2
         e_spring_0 = k*q_spring_0
         e_spring_1 = k*q_spring_1
         e_spring_2 = k*q_spring_2

@@ -129,6 +129,12 @@ class Model:
             raise ParameterError("I 'body': mass must be > 0")
         self._p = (m_body, m_wheel, k_susp, c_susp, k_tyre, c_tyre, bump_height, bump_length)
         self._m = ()
+        # parameter-only subexpressions, computed once
+        _k0 = 2*math.pi/bump_length
+        _k1 = math.pi*bump_height/bump_length
+        _k2 = 1/m_wheel
+        _k3 = 1/m_body
+        self._k = (_k0, _k1, _k2, _k3)
         self._x0 = numpy.array([0.0, 0.0, 0.0, 0.0], dtype=float)
         self.state_names = _state_names()
         self._jac_const = None
@@ -152,16 +158,17 @@ class Model:
     def rhs(self, t, x):
         """dx/dt at time t and state x."""
         m_body, m_wheel, k_susp, c_susp, k_tyre, c_tyre, bump_height, bump_length = self._p
+        _k0, _k1, _k2, _k3 = self._k
         q_tyre_k = x[0]
         p_wheel = x[1]
         q_susp_k = x[2]
         p_body = x[3]
         # road (Sf)
-        f_road = ((math.pi*bump_height*math.sin(2*math.pi*t/bump_length)/bump_length) if (bump_length >= t) else (0))
+        f_road = ((_k1*math.sin(_k0*t)) if (bump_length >= t) else (0))
         # tyre_k (C)
         e_tyre_k = k_tyre*q_tyre_k
         # wheel (I)
-        f_wheel = p_wheel/m_wheel
+        f_wheel = _k2*p_wheel
         # tyre_force (0)
         f_tyre_force_tyre_deflection = f_road - f_wheel
         # tyre_c (R)
@@ -171,7 +178,7 @@ class Model:
         # susp_k (C)
         e_susp_k = k_susp*q_susp_k
         # body (I)
-        f_body = p_body/m_body
+        f_body = _k3*p_body
         # susp_force (0)
         f_susp_force_susp_deflection = -f_body + f_wheel
         # susp_c (R)
@@ -194,6 +201,7 @@ class Model:
     def energy(self, x, t=0.0):
         """Total stored energy H(x) in joules."""
         m_body, m_wheel, k_susp, c_susp, k_tyre, c_tyre, bump_height, bump_length = self._p
+        _k0, _k1, _k2, _k3 = self._k
         q_tyre_k = x[0]
         p_wheel = x[1]
         q_susp_k = x[2]
@@ -208,18 +216,19 @@ class Model:
     def signals(self, t, x):
         """Every named effort and flow of the causal assignments at (t, x), for inspection."""
         m_body, m_wheel, k_susp, c_susp, k_tyre, c_tyre, bump_height, bump_length = self._p
+        _k0, _k1, _k2, _k3 = self._k
         q_tyre_k = x[0]
         p_wheel = x[1]
         q_susp_k = x[2]
         p_body = x[3]
-        f_road = ((math.pi*bump_height*math.sin(2*math.pi*t/bump_length)/bump_length) if (bump_length >= t) else (0))
+        f_road = ((_k1*math.sin(_k0*t)) if (bump_length >= t) else (0))
         e_tyre_k = k_tyre*q_tyre_k
-        f_wheel = p_wheel/m_wheel
+        f_wheel = _k2*p_wheel
         f_tyre_force_tyre_deflection = f_road - f_wheel
         e_tyre_c = c_tyre*f_tyre_force_tyre_deflection
         e_tyre_force_tyre_deflection = e_tyre_c + e_tyre_k
         e_susp_k = k_susp*q_susp_k
-        f_body = p_body/m_body
+        f_body = _k3*p_body
         f_susp_force_susp_deflection = -f_body + f_wheel
         e_susp_c = c_susp*f_susp_force_susp_deflection
         e_susp_force_susp_deflection = e_susp_c + e_susp_k
@@ -232,18 +241,19 @@ class Model:
     def power(self, t, x):
         """{"in": power delivered by sources, "dissipated": power into R elements}, in watts."""
         m_body, m_wheel, k_susp, c_susp, k_tyre, c_tyre, bump_height, bump_length = self._p
+        _k0, _k1, _k2, _k3 = self._k
         q_tyre_k = x[0]
         p_wheel = x[1]
         q_susp_k = x[2]
         p_body = x[3]
-        f_road = ((math.pi*bump_height*math.sin(2*math.pi*t/bump_length)/bump_length) if (bump_length >= t) else (0))
+        f_road = ((_k1*math.sin(_k0*t)) if (bump_length >= t) else (0))
         e_tyre_k = k_tyre*q_tyre_k
-        f_wheel = p_wheel/m_wheel
+        f_wheel = _k2*p_wheel
         f_tyre_force_tyre_deflection = f_road - f_wheel
         e_tyre_c = c_tyre*f_tyre_force_tyre_deflection
         e_tyre_force_tyre_deflection = e_tyre_c + e_tyre_k
         e_susp_k = k_susp*q_susp_k
-        f_body = p_body/m_body
+        f_body = _k3*p_body
         f_susp_force_susp_deflection = -f_body + f_wheel
         e_susp_c = c_susp*f_susp_force_susp_deflection
         e_susp_force_susp_deflection = e_susp_c + e_susp_k

@@ -105,6 +105,12 @@ class Model:
             raise ParameterError("R 'drag': resistance must be >= 0")
         self._p = (m1, m2, b, F)
         self._m = ()
+        # parameter-only subexpressions, computed once
+        _k0 = 1/m1
+        _k1 = F*m1
+        _k2 = m2/(m1*(m1 + m2))
+        _k3 = 1/(m1 + m2)
+        self._k = (_k0, _k1, _k2, _k3)
         self._x0 = numpy.array([0.0], dtype=float)
         self.state_names = _state_names()
         self._jac_const = None
@@ -119,19 +125,20 @@ class Model:
     def rhs(self, t, x):
         """dx/dt at time t and state x."""
         m1, m2, b, F = self._p
+        _k0, _k1, _k2, _k3 = self._k
         p_first = x[0]
         # push (Se)
         e_push = F*(1.0 if t >= 0 else 0.0)
         # first (I)
-        f_first = p_first/m1
+        f_first = _k0*p_first
         # drag (R)
         e_drag = b*f_first
         # second (I, derivative causality eliminated)
-        e_second = m2*(F*m1*(1.0 if t >= 0 else 0.0) - b*p_first)/(m1*(m1 + m2))
+        e_second = _k2*(_k1*(1.0 if t >= 0 else 0.0) + (-b)*p_first)
         # common (1, derivative causality eliminated)
-        e_first = (F*m1*(1.0 if t >= 0 else 0.0) - b*p_first)/(m1 + m2)
+        e_first = _k3*(_k1*(1.0 if t >= 0 else 0.0) + (-b)*p_first)
         dx = numpy.empty(1)
-        dx[0] = (F*m1*(1.0 if t >= 0 else 0.0) - b*p_first)/(m1 + m2)  # dp_first/dt (first)
+        dx[0] = _k3*(_k1*(1.0 if t >= 0 else 0.0) + (-b)*p_first)  # dp_first/dt (first)
         return dx
 
     def jac(self, t, x):
@@ -141,6 +148,7 @@ class Model:
     def energy(self, x, t=0.0):
         """Total stored energy H(x) in joules."""
         m1, m2, b, F = self._p
+        _k0, _k1, _k2, _k3 = self._k
         p_first = x[0]
         total = 0.0
         total += (1/2)*p_first**2/m1  # first
@@ -150,12 +158,13 @@ class Model:
     def signals(self, t, x):
         """Every named effort and flow of the causal assignments at (t, x), for inspection."""
         m1, m2, b, F = self._p
+        _k0, _k1, _k2, _k3 = self._k
         p_first = x[0]
         e_push = F*(1.0 if t >= 0 else 0.0)
-        f_first = p_first/m1
+        f_first = _k0*p_first
         e_drag = b*f_first
-        e_second = m2*(F*m1*(1.0 if t >= 0 else 0.0) - b*p_first)/(m1*(m1 + m2))
-        e_first = (F*m1*(1.0 if t >= 0 else 0.0) - b*p_first)/(m1 + m2)
+        e_second = _k2*(_k1*(1.0 if t >= 0 else 0.0) + (-b)*p_first)
+        e_first = _k3*(_k1*(1.0 if t >= 0 else 0.0) + (-b)*p_first)
         found = dict(locals())
         for key in ("self", "t", "x", "found"):
             found.pop(key, None)
@@ -164,12 +173,13 @@ class Model:
     def power(self, t, x):
         """{"in": power delivered by sources, "dissipated": power into R elements}, in watts."""
         m1, m2, b, F = self._p
+        _k0, _k1, _k2, _k3 = self._k
         p_first = x[0]
         e_push = F*(1.0 if t >= 0 else 0.0)
-        f_first = p_first/m1
+        f_first = _k0*p_first
         e_drag = b*f_first
-        e_second = m2*(F*m1*(1.0 if t >= 0 else 0.0) - b*p_first)/(m1*(m1 + m2))
-        e_first = (F*m1*(1.0 if t >= 0 else 0.0) - b*p_first)/(m1 + m2)
+        e_second = _k2*(_k1*(1.0 if t >= 0 else 0.0) + (-b)*p_first)
+        e_first = _k3*(_k1*(1.0 if t >= 0 else 0.0) + (-b)*p_first)
         power_in = 0.0
         power_in += e_push*f_first  # push
         dissipated = 0.0

@@ -105,6 +105,10 @@ class Model:
             raise ParameterError("C 'capacitor': compliance must be > 0")
         self._p = (V, R_ohm, L, C_farad)
         self._m = ()
+        # parameter-only subexpressions, computed once
+        _k0 = 1/L
+        _k1 = 1/C_farad
+        self._k = (_k0, _k1)
         self._x0 = numpy.array([0.0, 0.0], dtype=float)
         self.state_names = _state_names()
         self._jac_const = None
@@ -121,16 +125,17 @@ class Model:
     def rhs(self, t, x):
         """dx/dt at time t and state x."""
         V, R_ohm, L, C_farad = self._p
+        _k0, _k1 = self._k
         p_inductor = x[0]
         q_capacitor = x[1]
         # source (Se)
         e_source = V*(1.0 if t >= 0 else 0.0)
         # inductor (I)
-        f_inductor = p_inductor/L
+        f_inductor = _k0*p_inductor
         # resistor (R)
         e_resistor = R_ohm*f_inductor
         # capacitor (C)
-        e_capacitor = q_capacitor/C_farad
+        e_capacitor = _k1*q_capacitor
         # loop (1)
         e_inductor = -e_capacitor - e_resistor + e_source
         dx = numpy.empty(2)
@@ -145,6 +150,7 @@ class Model:
     def energy(self, x, t=0.0):
         """Total stored energy H(x) in joules."""
         V, R_ohm, L, C_farad = self._p
+        _k0, _k1 = self._k
         p_inductor = x[0]
         q_capacitor = x[1]
         total = 0.0
@@ -155,12 +161,13 @@ class Model:
     def signals(self, t, x):
         """Every named effort and flow of the causal assignments at (t, x), for inspection."""
         V, R_ohm, L, C_farad = self._p
+        _k0, _k1 = self._k
         p_inductor = x[0]
         q_capacitor = x[1]
         e_source = V*(1.0 if t >= 0 else 0.0)
-        f_inductor = p_inductor/L
+        f_inductor = _k0*p_inductor
         e_resistor = R_ohm*f_inductor
-        e_capacitor = q_capacitor/C_farad
+        e_capacitor = _k1*q_capacitor
         e_inductor = -e_capacitor - e_resistor + e_source
         found = dict(locals())
         for key in ("self", "t", "x", "found"):
@@ -170,12 +177,13 @@ class Model:
     def power(self, t, x):
         """{"in": power delivered by sources, "dissipated": power into R elements}, in watts."""
         V, R_ohm, L, C_farad = self._p
+        _k0, _k1 = self._k
         p_inductor = x[0]
         q_capacitor = x[1]
         e_source = V*(1.0 if t >= 0 else 0.0)
-        f_inductor = p_inductor/L
+        f_inductor = _k0*p_inductor
         e_resistor = R_ohm*f_inductor
-        e_capacitor = q_capacitor/C_farad
+        e_capacitor = _k1*q_capacitor
         e_inductor = -e_capacitor - e_resistor + e_source
         power_in = 0.0
         power_in += e_source*f_inductor  # source

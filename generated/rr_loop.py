@@ -112,6 +112,12 @@ class Model:
             raise ParameterError("C 'cap': compliance must be > 0")
         self._p = (V, R1, R2, R3, Cap)
         self._m = ()
+        # parameter-only subexpressions, computed once
+        _k0 = 1/Cap
+        _k1 = R2/(R1*R2 + R1*R3 + R2*R3)
+        _k2 = 1/R2
+        _k3 = 1/R3
+        self._k = (_k0, _k1, _k2, _k3)
         self._x0 = numpy.array([0.0], dtype=float)
         self.state_names = _state_names()
         self._jac_const = None
@@ -126,19 +132,20 @@ class Model:
     def rhs(self, t, x):
         """dx/dt at time t and state x."""
         V, R1, R2, R3, Cap = self._p
+        _k0, _k1, _k2, _k3 = self._k
         q_cap = x[0]
         # source (Se)
         e_source = V*(1.0 if t >= 0 else 0.0)
         # cap (C)
-        e_cap = q_cap/Cap
+        e_cap = _k0*q_cap
         # series (1, algebraic loop solved)
-        e_series_mid = R2*(R1*e_cap + R3*e_source)/(R1*R2 + R1*R3 + R2*R3)
+        e_series_mid = _k1*(R1*e_cap + R3*e_source)
         # R2 (R)
-        f_R2 = e_series_mid/R2
+        f_R2 = _k2*e_series_mid
         # branch (1)
         e_R3 = -e_cap + e_series_mid
         # R3 (R)
-        f_R3 = e_R3/R3
+        f_R3 = _k3*e_R3
         # mid (0)
         f_series_mid = f_R2 + f_R3
         # R1 (R)
@@ -154,6 +161,7 @@ class Model:
     def energy(self, x, t=0.0):
         """Total stored energy H(x) in joules."""
         V, R1, R2, R3, Cap = self._p
+        _k0, _k1, _k2, _k3 = self._k
         q_cap = x[0]
         total = 0.0
         total += (1/2)*q_cap**2/Cap  # cap
@@ -162,13 +170,14 @@ class Model:
     def signals(self, t, x):
         """Every named effort and flow of the causal assignments at (t, x), for inspection."""
         V, R1, R2, R3, Cap = self._p
+        _k0, _k1, _k2, _k3 = self._k
         q_cap = x[0]
         e_source = V*(1.0 if t >= 0 else 0.0)
-        e_cap = q_cap/Cap
-        e_series_mid = R2*(R1*e_cap + R3*e_source)/(R1*R2 + R1*R3 + R2*R3)
-        f_R2 = e_series_mid/R2
+        e_cap = _k0*q_cap
+        e_series_mid = _k1*(R1*e_cap + R3*e_source)
+        f_R2 = _k2*e_series_mid
         e_R3 = -e_cap + e_series_mid
-        f_R3 = e_R3/R3
+        f_R3 = _k3*e_R3
         f_series_mid = f_R2 + f_R3
         e_R1 = R1*f_series_mid
         found = dict(locals())
@@ -179,13 +188,14 @@ class Model:
     def power(self, t, x):
         """{"in": power delivered by sources, "dissipated": power into R elements}, in watts."""
         V, R1, R2, R3, Cap = self._p
+        _k0, _k1, _k2, _k3 = self._k
         q_cap = x[0]
         e_source = V*(1.0 if t >= 0 else 0.0)
-        e_cap = q_cap/Cap
-        e_series_mid = R2*(R1*e_cap + R3*e_source)/(R1*R2 + R1*R3 + R2*R3)
-        f_R2 = e_series_mid/R2
+        e_cap = _k0*q_cap
+        e_series_mid = _k1*(R1*e_cap + R3*e_source)
+        f_R2 = _k2*e_series_mid
         e_R3 = -e_cap + e_series_mid
-        f_R3 = e_R3/R3
+        f_R3 = _k3*e_R3
         f_series_mid = f_R2 + f_R3
         e_R1 = R1*f_series_mid
         power_in = 0.0

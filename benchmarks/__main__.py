@@ -1,0 +1,23 @@
+"""``python -m benchmarks [chain ...] [--quick]``: run benchmarks and write their tables to docs/benchmarks/."""
+
+from __future__ import annotations
+
+import argparse
+
+from . import chain
+
+SUITES = {"chain": chain.main}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(prog="python -m benchmarks")
+    parser.add_argument("suites", nargs="*", choices=[[], *SUITES], default=[], help="default: all")
+    parser.add_argument("--quick", action="store_true", help="smaller sizes, for a smoke run")
+    args = parser.parse_args()
+    for name in args.suites or list(SUITES):
+        print(f"benchmark {name}:")
+        SUITES[name](quick=args.quick)
+
+
+if __name__ == "__main__":
+    main()

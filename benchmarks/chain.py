@@ -1,0 +1,90 @@
+"""Chain benchmark: compile time and generated rhs against a hand-written vectorized numpy rhs.
+
+The hand-written rhs implements the same equations as models/chain.py (and chain_scalar.py): spring
+stretch rates s = v - shift(v), forces F = k q + c s, momentum rates -F + shift(F) plus the load on the
+last mass. Both are timed in the same process, interleaved; the ratio is generated / hand-written.
+"""
+
+from __future__ import annotations
+
+import platform
+from pathlib import Path
+
+import numpy as np
+
+from .common import ROOT, compile_model, interleaved, markdown_table, workdir
+
+ARRAY_SIZES = (10, 100, 1000, 10000)
+SCALAR_SIZES = (10, 100, 1000)
+
+
+def hand_written_rhs(N: int, m=1.0, k=100.0, c=0.4, F=1.0):
+    def rhs(t, x):
+        p = x[:N]
+        q = x[N:]
+        v = p / m
+        s = v.copy()
+        s[1:] -= v[:-1]
+        force = k * q + c * s
+        dp = -force
+        dp[:-1] += force[1:]
+        if t >= 0:
+            dp[-1] += F
+        out = np.empty(2 * N)
+        out[:N] = dp
+        out[N:] = s
+        return out
+
+    return rhs
+
+
+def _permutation(N: int) -> np.ndarray:
+    """chain_scalar interleaves (mass_i.p, spring_i.q); map to the blocked layout (all p, then all q)."""
+    return np.array([2 * i for i in range(N)] + [2 * i + 1 for i in range(N)])
+
+
+def run(quick: bool = False) -> str:
+    rows = []
+    arrays = ARRAY_SIZES[:3] if quick else ARRAY_SIZES
+    scalars = SCALAR_SIZES[:2] if quick else SCALAR_SIZES
+    with workdir() as tmp:
+        for name, sizes in (("chain", arrays), ("chain_scalar", scalars)):
+            for N in sizes:
+                module, seconds = compile_model(name, Path(tmp), N=N)
+                model = module.Model()
+                hand = hand_written_rhs(N)
+                rng = np.random.default_rng(0)
+                x_block = rng.normal(size=2 * N)
+                if name == "chain":
+                    x = x_block
+                else:
+                    x = np.empty(2 * N)
+                    x[_permutation(N)] = x_block
+                generated = model.rhs(0.5, x)
+                if name != "chain":
+                    generated = generated[_permutation(N)]
+                assert np.allclose(generated, hand(0.5, x_block)), f"{name} N={N}: rhs differs from hand-written"
+                t_gen, t_hand = interleaved(lambda: model.rhs(0.5, x), lambda: hand(0.5, x_block))
+                rows.append([name, str(N), f"{seconds:.2f}", f"{t_gen * 1e6:.1f}", f"{t_hand * 1e6:.1f}",
+                             f"{t_gen / t_hand:.2f}"])
+                print(f"  {name:13s} N={N:<6d} compile {seconds:6.2f} s   rhs {t_gen * 1e6:8.1f} us   "
+                      f"hand {t_hand * 1e6:7.1f} us   ratio {t_gen / t_hand:5.2f}", flush=True)
+    table = markdown_table(["model", "N", "compile [s]", "generated rhs [us]", "hand-written rhs [us]",
+                            "ratio"], rows)
+    text = (
+        "# Chain benchmark\n\n"
+        "Regenerate with `./run.sh bench` (or `python -m benchmarks chain`). Compile time is load + derive + "
+        "generate + write, in process, with sympy's cache cleared. The rhs ratio is generated / hand-written "
+        "vectorized numpy (`benchmarks/chain.py`), best of interleaved repeats in one process.\n\n"
+        f"Machine: {platform.machine()}, Python {platform.python_version()}, numpy {np.__version__}.\n\n"
+        + table
+    )
+    return text
+
+
+def main(quick: bool = False) -> None:
+    text = run(quick)
+    out = ROOT / "docs" / "benchmarks" / "chain.md"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(text)
+    print(f"wrote {out.relative_to(ROOT)}")
