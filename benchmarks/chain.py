@@ -69,6 +69,8 @@ def run(quick: bool = False) -> str:
                              f"{t_gen / t_hand:.2f}"])
                 print(f"  {name:13s} N={N:<6d} compile {seconds:6.2f} s   rhs {t_gen * 1e6:8.1f} us   "
                       f"hand {t_hand * 1e6:7.1f} us   ratio {t_gen / t_hand:5.2f}", flush=True)
+    summary = _summary(rows)
+    print("  " + summary.replace("\n", "\n  "))
     table = markdown_table(["model", "N", "compile [s]", "generated rhs [us]", "hand-written rhs [us]",
                             "ratio"], rows)
     text = (
@@ -77,9 +79,24 @@ def run(quick: bool = False) -> str:
         "generate + write, in process, with sympy's cache cleared. The rhs ratio is generated / hand-written "
         "vectorized numpy (`benchmarks/chain.py`), best of interleaved repeats in one process.\n\n"
         f"Machine: {platform.machine()}, Python {platform.python_version()}, numpy {np.__version__}.\n\n"
-        + table
+        + table + "\n" + summary + "\n"
     )
     return text
+
+
+def _summary(rows: list[list[str]]) -> str:
+    """The figures the targets are stated in."""
+    chain = [(int(r[1]), float(r[2]), float(r[5])) for r in rows if r[0] == "chain"]
+    scalar = [(int(r[1]), float(r[2])) for r in rows if r[0] == "chain_scalar"]
+    lines = [f"- chain.py: slowest compile {max(c for _, c, _ in chain):.2f} s (target < 2 s for every N); "
+             f"worst rhs ratio for N >= 100: {max((r for n, _, r in chain if n >= 100), default=float('nan')):.2f}"
+             f" (target <= 1.5)"]
+    if len(scalar) >= 2:
+        (n0, c0), (n1, c1) = scalar[-2], scalar[-1]
+        exponent = np.log(c1 / c0) / np.log(n1 / n0)
+        lines.append(f"- chain_scalar.py: compile {c1:.2f} s at N = {n1} (target < 30 s); growth exponent "
+                     f"from N = {n0} to {n1}: {exponent:.2f} (target <= 1, linear)")
+    return "\n".join(lines)
 
 
 def main(quick: bool = False) -> None:

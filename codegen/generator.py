@@ -195,8 +195,10 @@ class _Context:
         if spec.blocks or self.s.is_block_level:
             return self._block_jacobian(spec, states)
         entries = sorted(spec.entries.items())
-        const = [(ij, e) for ij, e in entries if not (e.free_symbols & (states | {sp.Symbol("t", real=True)}))]
-        vary = [(ij, e) for ij, e in entries if (ij, e) not in const]
+        moving = states | {sp.Symbol("t", real=True)}
+        is_const = [not (e.free_symbols & moving) for _, e in entries]
+        const = [item for item, c in zip(entries, is_const) if c]
+        vary = [item for item, c in zip(entries, is_const) if not c]
         cse_lines, vary_exprs = self._cse([e for _, e in vary])
         dense = n <= DENSE_JAC_LIMIT
         return {
@@ -207,8 +209,8 @@ class _Context:
             "vary": [(i, j, code) for ((i, j), _), code in zip(vary, vary_exprs)],
             "rows": [i for (i, _), _ in entries],
             "cols": [j for (_, j), _ in entries],
-            "const_index": [k for k, (ij, e) in enumerate(entries) if (ij, e) in const],
-            "vary_index": [k for k, (ij, e) in enumerate(entries) if (ij, e) not in const],
+            "const_index": [k for k, c in enumerate(is_const) if c],
+            "vary_index": [k for k, c in enumerate(is_const) if not c],
         }
 
     def _cse(self, exprs: list[sp.Expr]) -> tuple[list[str], list[str]]:
