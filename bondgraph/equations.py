@@ -286,6 +286,9 @@ class _Deriver:
             elif isinstance(el, _TwoPort):
                 self.constraints.append(Constraint(mod.scalar, "!=", f"{el.kind} '{el.name}': modulus must be "
                                                                      f"nonzero"))
+        params = {p.symbol for p in self.g.parameters.values()}
+        # only parameter-only conditions are checkable once; state-modulated moduli are the model's business
+        self.constraints = [c for c in self.constraints if sp.sympify(c.expr).free_symbols <= params]
         values = {p.symbol: sp.Float(p.value) for p in self.g.parameters.values() if p.lanes == 1}
         lane_values = {p.symbol: p.value for p in self.g.parameters.values() if p.lanes > 1}
         for con in self.constraints:

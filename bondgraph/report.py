@@ -63,6 +63,9 @@ def to_text(system: EquationSystem) -> str:
     if system.matrices:
         lines.append("Numeric matrices: " + ", ".join(f"{m.name} {m.value.shape[0]}x{m.value.shape[1]}"
                                                        for m in system.matrices.values()))
+    causality = system.causality
+    lines.append("Causality: " + ", ".join([f"{k} {v}" for k, v in causality.storage.items()]
+                                           + [f"{k} {v}" for k, v in causality.resistors.items()]))
     if system.eliminated:
         lines.append("Derivative causality eliminated: " + ", ".join(system.eliminated))
     for loop in system.loops:

@@ -45,3 +45,31 @@ def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
     """Run the CLI as a user would (a subprocess), so exit codes and stderr are real."""
     return subprocess.run([sys.executable, "-m", "bondgraph.cli", *args], capture_output=True, text=True,
                           cwd=cwd or ROOT, timeout=300)
+
+
+def compile_graph(graph, out_dir: Path, name: str | None = None):
+    """Derive, generate and import a BondGraph built in a test."""
+    from bondgraph.cli import import_generated
+    from bondgraph.equations import derive
+    from codegen import generate
+
+    module = generate(derive(graph), source_name="tests")
+    target = out_dir / f"{name or graph.name}.py"
+    module.write(target)
+    return import_generated(target)
+
+
+def power_residual(model, x, t=0.1) -> tuple[float, float]:
+    """(dH/dt - (P_in - P_dissipated), scale) at state x, with dH/dt by Richardson-extrapolated differences."""
+    import numpy as np
+
+    dx = model.rhs(t, x)
+    h = 1e-3 * (np.linalg.norm(x) + 1e-3) / (np.linalg.norm(dx) + 1e-30)
+
+    def central(step):
+        return (model.energy(x + step * dx, t) - model.energy(x - step * dx, t)) / (2 * step)
+
+    dH = (4 * central(h / 2) - central(h)) / 3
+    p = model.power(t, x)
+    scale = abs(dH) + abs(p["in"]) + abs(p["dissipated"]) + 1e3 * np.finfo(float).eps * abs(model.energy(x, t)) / h
+    return dH - (p["in"] - p["dissipated"]), scale
