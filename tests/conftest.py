@@ -60,7 +60,8 @@ def compile_graph(graph, out_dir: Path, name: str | None = None):
 
 
 def power_residual(model, x, t=0.1) -> tuple[float, float]:
-    """(dH/dt - (P_in - P_dissipated), scale) at state x, with dH/dt by Richardson-extrapolated differences."""
+    """(dH/dt - (P_in - P_dissipated), allowed error) at state x; dH/dt by Richardson-extrapolated central
+    differences along rhs. The allowance is 1e-7 of the powers plus the round-off of differencing H."""
     import numpy as np
 
     dx = model.rhs(t, x)
@@ -71,5 +72,6 @@ def power_residual(model, x, t=0.1) -> tuple[float, float]:
 
     dH = (4 * central(h / 2) - central(h)) / 3
     p = model.power(t, x)
-    scale = abs(dH) + abs(p["in"]) + abs(p["dissipated"]) + 1e3 * np.finfo(float).eps * abs(model.energy(x, t)) / h
-    return dH - (p["in"] - p["dissipated"]), scale
+    rounding = 1e3 * np.finfo(float).eps * abs(model.energy(x, t)) / h
+    allowed = 1e-7 * (abs(dH) + abs(p["in"]) + abs(p["dissipated"])) + rounding
+    return dH - (p["in"] - p["dissipated"]), allowed

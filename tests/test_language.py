@@ -44,8 +44,8 @@ def test_nonlinear_spring_power_balance_and_jacobian(tmp_path):
     rng = np.random.default_rng(3)
     for _ in range(5):
         x = rng.normal(size=2)
-        residual, scale = power_residual(model, x)
-        assert abs(residual) <= 1e-7 * scale
+        residual, allowed = power_residual(model, x)
+        assert abs(residual) <= allowed
         J = model.jac(0.0, x)
         fd = np.column_stack([(model.rhs(0, x + 1e-6 * e) - model.rhs(0, x - 1e-6 * e)) / 2e-6 for e in np.eye(2)])
         assert np.allclose(J, fd, rtol=1e-6, atol=1e-8)
@@ -83,8 +83,8 @@ def test_state_modulated_transformer(tmp_path):
     model = compile_graph(pendulum_arm(), tmp_path).Model()
     rng = np.random.default_rng(5)
     for _ in range(5):
-        residual, scale = power_residual(model, rng.normal(size=2))
-        assert abs(residual) <= 1e-7 * scale
+        residual, allowed = power_residual(model, rng.normal(size=2))
+        assert abs(residual) <= allowed
 
 
 def test_state_feedback_source(tmp_path):
@@ -125,8 +125,8 @@ def test_array_with_nonlinear_elementwise_law_matches_scalars(tmp_path):
     J = arr.jac(0.0, x).toarray()
     fd = np.column_stack([(arr.rhs(0, x + 1e-6 * e) - arr.rhs(0, x - 1e-6 * e)) / 2e-6 for e in np.eye(2 * N)])
     assert np.allclose(J, fd, rtol=1e-6, atol=1e-7)
-    residual, scale = power_residual(arr, x)
-    assert abs(residual) <= 1e-7 * scale
+    residual, allowed = power_residual(arr, x)
+    assert abs(residual) <= allowed
 
 
 def test_vector_transformer_rotates_a_vector_bond(tmp_path):
@@ -147,8 +147,8 @@ def test_vector_transformer_rotates_a_vector_bond(tmp_path):
     g.connect("world", "drag")
     model = compile_graph(g, tmp_path).Model()
     for x in np.random.default_rng(4).normal(size=(4, 3)):
-        residual, scale = power_residual(model, x)
-        assert abs(residual) <= 1e-7 * scale
+        residual, allowed = power_residual(model, x)
+        assert abs(residual) <= allowed
 
 
 def test_placeholder_of_non_storage_is_reported():

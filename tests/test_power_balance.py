@@ -16,6 +16,6 @@ def test_power_balance_at_random_states(compiled, name):
     for _ in range(5):
         x = model.x0 + rng.normal(size=n) * 0.05
         t = float(rng.uniform(0.01, 0.2))
-        residual, scale = power_residual(model, x, t)
-        assert abs(residual) <= 1e-7 * scale, (name, residual, scale)
+        residual, allowed = power_residual(model, x, t)
+        assert abs(residual) <= allowed, (name, residual, allowed)
         assert model.power(t, x)["dissipated"] >= -1e-12
