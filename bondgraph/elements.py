@@ -38,23 +38,54 @@ def _as_column(value: Any, size: int | None, what: str) -> sp.Matrix:
 
 @dataclass(frozen=True)
 class Modulus:
-    """A TF/GY modulus or a linear C/I/R law: a scalar expression, a small sympy Matrix, or a numeric matrix.
+    """A TF/GY modulus or a linear C/I/R law. One of:
 
-    A numeric matrix is referred to by the Symbol that names it (``op``) and never enters sympy as numbers.
+    * ``scalar``: a sympy expression (element-wise; may depend on parameters, states, time);
+    * ``matrix``: a small sympy Matrix (expanded components);
+    * ``terms``: a linear combination sum_k scale_k * A_k of named numeric matrices (block level), so that
+      ``E * K1`` or ``alpha * M + beta * K`` keep E, alpha, beta as run-time parameters;
+    * ``select``: one terms-modulus per output component, mapping a one-component lane to several
+      components (a node selection picking x, y and z out of a field's vector bond).
+
+    A numeric matrix is referred to by the Symbol naming it and never enters sympy as numbers.
     """
 
     scalar: sp.Expr | None = None
     matrix: sp.Matrix | None = None
-    op: sp.Symbol | None = None  # numeric matrix name
-    op_T: sp.Symbol | None = None  # its transpose's name (same as op when symmetric)
-    shape: tuple[int, int] | None = None  # numeric matrix shape (rows, cols)
+    terms: tuple = ()  # ((scale, op, op_T), ...)
+    shape: tuple[int, int] | None = None  # numeric (rows, cols)
+    select: tuple = ()  # (Modulus, ...) per output component
+
+    @property
+    def is_numeric(self) -> bool:
+        return bool(self.terms or self.select)
+
+    def __mul__(self, factor):
+        if not self.terms:
+            raise TypeError("only a numeric-matrix modulus can be scaled this way")
+        factor = sp.sympify(factor)
+        return Modulus(terms=tuple((factor * s, a, at) for s, a, at in self.terms), shape=self.shape)
+
+    __rmul__ = __mul__
+
+    def __add__(self, other):
+        if not (isinstance(other, Modulus) and self.terms and other.terms and self.shape == other.shape):
+            raise TypeError("only numeric-matrix moduli of one shape can be added")
+        return Modulus(terms=self.terms + other.terms, shape=self.shape)
+
+    def _combine(self, x, transpose=False):
+        return sp.Add(*[s * MatVec(at if transpose else a, x) for s, a, at in self.terms])
 
     def apply(self, x: sp.Matrix, transpose: bool = False) -> sp.Matrix:
         if self.scalar is not None:
             return x * self.scalar
         if self.matrix is not None:
             return (self.matrix.T if transpose else self.matrix) * x
-        return sp.Matrix([MatVec(self.op_T if transpose else self.op, x[0])])
+        if self.select:
+            if transpose:
+                return sp.Matrix([sp.Add(*[m._combine(x[k], True) for k, m in enumerate(self.select)])])
+            return sp.Matrix([m._combine(x[0]) for m in self.select])
+        return sp.Matrix([self._combine(x[0], transpose)])
 
     def solve(self, x: sp.Matrix, transpose: bool = False) -> sp.Matrix:
         """Apply the inverse (for the other causality, or an I-field with a mass matrix)."""
@@ -65,7 +96,10 @@ class Modulus:
             if m.rows != m.cols:
                 raise ValueError("not square")
             return m.LUsolve(x) if m.rows > 1 else x / m[0, 0]
-        return sp.Matrix([Solve(self.op_T if transpose else self.op, x[0])])
+        if len(self.terms) != 1 or self.select:
+            raise ValueError("only a single scaled numeric matrix can be inverted")
+        scale, a, at = self.terms[0]
+        return sp.Matrix([Solve(at if transpose else a, x[0]) / scale])
 
     def quadratic(self, x: sp.Matrix) -> sp.Expr:
         """x . (M x): twice the energy of a linear storage law."""
@@ -74,7 +108,7 @@ class Modulus:
             return _lane_total(terms)
         if self.matrix is not None:
             return sp.expand((x.T * self.matrix * x)[0, 0])
-        return LaneSum(x[0] * MatVec(self.op, x[0]))
+        return LaneSum(x[0] * self._combine(x[0]))
 
     def inverse_quadratic(self, x: sp.Matrix) -> sp.Expr:
         """x . (M^{-1} x)."""
@@ -82,14 +116,25 @@ class Modulus:
             return _lane_total([xi ** 2 / self.scalar for xi in x])
         if self.matrix is not None:
             return sp.expand((x.T * self.solve(x))[0, 0])
-        return LaneSum(x[0] * Solve(self.op, x[0]))
+        return LaneSum(x[0] * self.solve(x)[0])
 
     def free_symbols(self) -> set:
         if self.scalar is not None:
             return set(self.scalar.free_symbols)
         if self.matrix is not None:
             return set(self.matrix.free_symbols)
-        return set()
+        out = set()
+        for m in (self,) + tuple(self.select):
+            for s, _, _ in m.terms:
+                out |= sp.sympify(s).free_symbols
+        return out
+
+    @staticmethod
+    def selection(parts: list["Modulus"]) -> "Modulus":
+        rows = {p.shape for p in parts}
+        if len(rows) != 1:
+            raise ValueError("selection parts must share a shape")
+        return Modulus(select=tuple(parts), shape=parts[0].shape)
 
 
 def _lane_total(terms: list) -> sp.Expr:
@@ -194,8 +239,9 @@ class _Storage(Element):
             if self.law_fn is None and self.energy_fn is None:
                 raise ModelError(f"{self.kind} '{self.name}': give a {self.modulus_word} or a nonlinear law")
             return
-        if is_numeric_matrix(self.linear):
-            self.modulus = register_matrix(f"{self.name}_{self.modulus_symbol}", self.linear)
+        if isinstance(self.linear, Modulus) or is_numeric_matrix(self.linear):
+            self.modulus = (self.linear if isinstance(self.linear, Modulus)
+                            else register_matrix(f"{self.name}_{self.modulus_symbol}", self.linear))
             self.lanes = self.modulus.shape[0]
             self.size = 1
         elif isinstance(self.linear, (sp.MatrixBase, list, tuple)):
@@ -226,7 +272,7 @@ class _Storage(Element):
         if self.modulus is None:
             raise CausalityError(f"{self.kind} '{self.name}' is in derivative causality but its nonlinear law "
                                  f"cannot be inverted; make it linear or change the graph")
-        if self.modulus.op is not None:
+        if self.modulus.is_numeric:
             raise CausalityError(f"{self.kind} '{self.name}' (a block-level field) is in derivative causality; "
                                  f"this is not eliminated at block level")
         return self._linear_inverse(y)
@@ -324,8 +370,8 @@ class R(Element):
             if self.effort_fn is None and self.flow_fn is None:
                 raise ModelError(f"R '{self.name}': give a resistance r or a nonlinear law")
             return
-        if is_numeric_matrix(self.r):
-            self.modulus = register_matrix(f"{self.name}_R", self.r)
+        if isinstance(self.r, Modulus) or is_numeric_matrix(self.r):
+            self.modulus = self.r if isinstance(self.r, Modulus) else register_matrix(f"{self.name}_R", self.r)
             self.lanes, self.size = self.modulus.shape[0], 1
         elif isinstance(self.r, (sp.MatrixBase, list, tuple)):
             self.modulus = Modulus(matrix=sp.Matrix(self.r))
@@ -343,7 +389,7 @@ class R(Element):
             return True
         if self.modulus is None:
             return False
-        if self.modulus.op is not None:
+        if self.modulus.is_numeric:
             return False
         return not (self.modulus.scalar is not None and self.modulus.scalar.is_number and self.modulus.scalar == 0)
 
@@ -376,7 +422,9 @@ class _TwoPort(Element):
 
     def prepare(self, register_matrix):
         value = self.modulus_value
-        if is_numeric_matrix(value):
+        if isinstance(value, Modulus):
+            self.modulus = value
+        elif is_numeric_matrix(value):
             self.modulus = register_matrix(f"{self.name}_M", value)
         elif isinstance(value, (sp.MatrixBase, list, tuple)):
             self.modulus = Modulus(matrix=sp.Matrix(value))
@@ -388,7 +436,9 @@ class _TwoPort(Element):
         m = self.modulus
         if m.matrix is not None:
             return (m.matrix.cols, self.lanes), (m.matrix.rows, self.lanes)
-        if m.op is not None:
+        if m.select:
+            return (1, m.shape[1]), (len(m.select), m.shape[0])
+        if m.terms:
             return (1, m.shape[1]), (1, m.shape[0])
         return None
 

@@ -21,7 +21,7 @@ from .causality import CausalityResult, assign_causality
 from .elements import GY, R, Junction, One, Se, Sf, Zero, _Storage, _TwoPort, dot
 from .errors import CausalityError, ParameterError
 from .graph import Bond, BondGraph, NumericMatrix, Parameter, _identifier
-from .symbols import LaneSum, MatVec, Solve, placeholder_element, t
+from .symbols import LaneSum, MatVec, Solve, block_simplify, placeholder_element, t
 
 
 class Ddt(sp.Function):
@@ -99,6 +99,7 @@ class EquationSystem:
     loops: list[list[str]] = field(default_factory=list)
     element_kinds: dict[str, str] = field(default_factory=dict)
     components: dict[sp.Symbol, tuple[str, int, int]] = field(default_factory=dict)
+    tables: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     @property
     def n_states(self) -> int:
@@ -471,6 +472,9 @@ def derive(graph: BondGraph, causality: CausalityResult | None = None) -> Equati
         full[a.target] = a.expr.xreplace(full)
     full = {k: v.xreplace(full) if any(s in full for s in v.free_symbols) else v for k, v in full.items()}
     full_derivatives = {s: e.xreplace(full) for s, e, _ in derivatives}
+    if d.lanes:
+        lane_syms = set(d.lanes)
+        full_derivatives = {s: block_simplify(e, lane_syms) for s, e in full_derivatives.items()}
 
     eliminated = causality.derivative
     if eliminated:
@@ -501,7 +505,8 @@ def derive(graph: BondGraph, causality: CausalityResult | None = None) -> Equati
         lanes=d.lanes, energy=energy, power_in=power_in, dissipation=dissipation, outputs=outputs,
         constraints=d.constraints, causality=causality, eliminated=eliminated,
         loops=[sorted({d.owner[v][0] for v in loop}) for loop in loops],
-        element_kinds={el.name: el.kind for el in graph.elements}, components=d.components)
+        element_kinds={el.name: el.kind for el in graph.elements}, components=d.components,
+        tables=graph.tables)
 
 
 def _eliminate_dependent(d, assignments, derivatives, full_derivatives, full, state_syms):

@@ -73,6 +73,7 @@ class BondGraph:
         self.outputs: dict[str, Any] = {}
         self.scene: dict[str, Any] = {}
         self.initial: dict[str, Any] = {}
+        self.tables: dict[str, dict[str, Any]] = {}  # named numeric tables for the generated module
         self._prefix: list[str] = []
         self._lanes: list[int] = []
 
@@ -118,7 +119,7 @@ class BondGraph:
             name_T = name + "_T"
             sym_T = sp.Symbol(_identifier(name_T))
             self.matrices[name_T] = NumericMatrix(name_T, sym_T, mat.T.tocsr(), False)
-        return Modulus(op=sym, op_T=sym_T, shape=mat.shape)
+        return Modulus(terms=((sp.S.One, sym, sym_T),), shape=mat.shape)
 
     # ------------------------------------------------------------------------------------ structure
     def add(self, element: Element) -> Element:

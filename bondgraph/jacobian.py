@@ -45,6 +45,16 @@ class Mat(Op):
 
 
 @dataclass(frozen=True)
+class InvMat(Op):
+    """The inverse of a named numeric matrix (dense when materialised: see the generated ``_inverse``)."""
+
+    name: sp.Symbol
+
+    def free_symbols(self) -> set:
+        return set()
+
+
+@dataclass(frozen=True)
 class Compose(Op):
     """``left @ right``."""
 
@@ -138,6 +148,8 @@ def lane_derivative(expr: sp.Expr, s: sp.Symbol) -> Op | None:
             continue
         if isinstance(node, MatVec):
             inner = compose(Mat(node.args[0]), lane_derivative(node.args[1], s))
+        elif isinstance(node, Solve):
+            inner = compose(InvMat(node.args[0]), lane_derivative(node.args[1], s))
         else:
             raise ModelError(f"exact Jacobian through {type(node).__name__} is not supported yet "
                              f"(in d/d{s} of {node})")

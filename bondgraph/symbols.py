@@ -64,3 +64,32 @@ def placeholder_element(sym: sp.Symbol) -> tuple[str, int | None] | None:
 def step(t0=0) -> sp.Expr:
     """Unit step at ``t0`` (1 for t >= t0)."""
     return sp.Heaviside(t - t0, 1)
+
+
+def block_simplify(expr: sp.Expr, lanes: set) -> sp.Expr:
+    """Pull scalar factors out of ``MatVec``/``Solve`` and cancel ``MatVec(A, Solve(A, x)) = x``.
+
+    This keeps products such as ``alpha * M * M^{-1} p`` from turning into a dense Jacobian."""
+
+    def is_scalar(e) -> bool:
+        return not (e.free_symbols & lanes) and not e.has(MatVec, Solve, LaneSum)
+
+    def split(arg):
+        factors = sp.Mul.make_args(arg)
+        scalars = [f for f in factors if is_scalar(f)]
+        rest = [f for f in factors if not is_scalar(f)]
+        return sp.Mul(*scalars), sp.Mul(*rest)
+
+    def walk(e):
+        if e.is_Atom:
+            return e
+        args = [walk(a) for a in e.args]
+        if isinstance(e, (MatVec, Solve)):
+            op, arg = args
+            scale, rest = split(arg)
+            if isinstance(e, MatVec) and isinstance(rest, Solve) and rest.args[0] == op:
+                return scale * rest.args[1]
+            return scale * e.func(op, rest)
+        return e.func(*args) if args != list(e.args) else e
+
+    return walk(expr)

@@ -58,6 +58,9 @@ def atomic_write(path: Path, data: bytes) -> None:
     try:
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a written file should look like any other
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -180,6 +183,14 @@ class _Context:
                 names.append(p.name)
         return names
 
+    def tables(self) -> dict[str, list[str]]:
+        out = {}
+        for name, columns in sorted(self.s.tables.items()):
+            for col, values in columns.items():
+                self.sidecar[f"table.{name}.{col}"] = np.asarray(values)
+            out[name] = list(columns)
+        return out
+
     def initial_state(self) -> str | None:
         x0 = np.concatenate([b.initial for b in self.s.states]) if self.s.states else np.zeros(0)
         if self.s.is_block_level:
@@ -275,6 +286,7 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
     matvecs = ctx.matvec_methods()
     lane_params = ctx.lane_parameters()
     x0_literal = ctx.initial_state()
+    tables = ctx.tables()
     power_in, dissipation = ctx.power_lines()
     state_names = [name for block in system.states for name in block.names()]
     state_layout = [(b.element, b.letter, b.offset, b.size) for b in system.states]
@@ -318,6 +330,7 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
         eliminated=system.eliminated,
         loops=system.loops,
         elements=sorted(system.element_kinds.items()),
+        tables=tables,
         has_sidecar=bool(ctx.sidecar),
         block_level=system.is_block_level,
     )

@@ -11,7 +11,7 @@ import sympy as sp
 from sympy.printing.numpy import NumPyPrinter
 from sympy.printing.pycode import PythonCodePrinter
 
-from bondgraph.jacobian import Compose, Diag, Mat, Op, SumOp
+from bondgraph.jacobian import Compose, Diag, InvMat, Mat, Op, SumOp
 from bondgraph.symbols import LaneSum, MatVec, Solve
 
 
@@ -109,6 +109,8 @@ class CodePrinter:
         """Print a lane operator (a Jacobian block) as scipy.sparse code for a ``size``-entry lane."""
         if isinstance(op, Mat):
             return op.name.name
+        if isinstance(op, InvMat):
+            return f"self._inverse({op.name.name!r})"
         if isinstance(op, Diag):
             if self.is_lane(op.d):
                 return f"scipy.sparse.diags({self(op.d)})"

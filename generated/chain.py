@@ -44,6 +44,8 @@ STATE_LAYOUT = [
     ('cell.spring', 'q', 10, 10),
 ]
 N_STATES = 20
+#: Named tables in the sidecar (e.g. which mesh node and direction each field state belongs to).
+TABLES = {}
 #: Default scene for `bondgraph run` (horizon, solver, outputs).
 SCENE = {'atol': 1e-10, 'method': 'RK45', 'plot': ['cell.mass.p[0]', 'cell.spring.q[0]'], 'rtol': 1e-08, 't_end': 20.0}
 
@@ -126,12 +128,16 @@ class Model:
         self._k = (_k0, _k1)
         self._x0 = numpy.array(data["x0"], dtype=float)
         self.state_names = _state_names()
+        self._tables = {}
         self._jac_const = None
-        self._jac_const = {}
-        self._jac_const[0, 0] = ((-1)*(coupling_M_T @ ((c)*((1/m)*coupling_M))))
-        self._jac_const[0, 1] = ((-1)*((k)*coupling_M_T))
-        self._jac_const[1, 0] = ((1/m)*coupling_M)
-        self._jac_fixed = self._assemble_jac({})
+        self._jac_fixed = None  # constant blocks are built on the first jac() call
+        self._inverses = {}
+
+    def table(self, name):
+        """A named table as {column: array}; e.g. table("block.dofs") maps field states to mesh nodes."""
+        if name not in self._tables:
+            raise KeyError(f"no table '{name}' (known: {', '.join(sorted(self._tables)) or 'none'})")
+        return dict(self._tables[name])
 
     @property
     def x0(self):
@@ -179,7 +185,34 @@ class Model:
 
     def jac(self, t, x):
         """Exact Jacobian d rhs / d x (scipy.sparse)."""
+        if self._jac_const is None:
+            self._jac_const = self._constant_jacobian_blocks()
+        if self._jac_fixed is None:
+            self._jac_fixed = self._assemble_jac({})
         return self._jac_fixed
+
+    def _constant_jacobian_blocks(self):
+        """Jacobian blocks that depend on parameters only."""
+        m, k, c, F, load_pattern = self._p
+        _k0, _k1 = self._k
+        coupling_M, coupling_M_T = self._m
+        blocks = {}
+        blocks[0, 0] = ((-1)*(coupling_M_T @ ((c/m)*coupling_M)))
+        blocks[0, 1] = ((-1)*((k)*coupling_M_T))
+        blocks[1, 0] = ((1/m)*coupling_M)
+        return blocks
+
+    def _inverse(self, name, limit=4000):
+        """Dense inverse of a numeric matrix (an exact Jacobian through a consistent mass), built once."""
+        if name not in self._inverses:
+            matrix = dict(zip(['coupling_M', 'coupling_M_T'], self._m))[name]
+            n = matrix.shape[0]
+            if n > limit:
+                raise SimulationError(f"the exact Jacobian needs the dense inverse of '{name}' ({n} x {n}); "
+                                      f"use a lumped mass or an explicit method")
+            inverse = scipy.sparse.linalg.splu(matrix.tocsc()).solve(numpy.eye(n))
+            self._inverses[name] = scipy.sparse.csr_matrix(inverse)
+        return self._inverses[name]
 
     def _assemble_jac(self, blocks):
         sizes = [10, 10]

@@ -116,6 +116,8 @@ STATE_LAYOUT = [
     ('spring10', 'q', 19, 1),
 ]
 N_STATES = 20
+#: Named tables in the sidecar (e.g. which mesh node and direction each field state belongs to).
+TABLES = {}
 #: Default scene for `bondgraph run` (horizon, solver, outputs).
 SCENE = {'atol': 1e-10, 'method': 'RK45', 'plot': ['mass1.p', 'spring1.q'], 'rtol': 1e-08, 't_end': 20.0}
 
@@ -239,6 +241,7 @@ class Model:
         self._k = (_k0,)
         self._x0 = numpy.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], dtype=float)
         self.state_names = _state_names()
+        self._tables = {}
         self._jac_const = None
         self._jac_const = numpy.zeros((20, 20))
         self._jac_const[0, 0] = -2*c/m
@@ -307,6 +310,12 @@ class Model:
         self._jac_const[18, 19] = -k
         self._jac_const[19, 16] = -1/m
         self._jac_const[19, 18] = 1/m
+
+    def table(self, name):
+        """A named table as {column: array}; e.g. table("block.dofs") maps field states to mesh nodes."""
+        if name not in self._tables:
+            raise KeyError(f"no table '{name}' (known: {', '.join(sorted(self._tables)) or 'none'})")
+        return dict(self._tables[name])
 
     @property
     def x0(self):

@@ -52,6 +52,8 @@ STATE_LAYOUT = [
     ('rotor', 'p', 1, 1),
 ]
 N_STATES = 2
+#: Named tables in the sidecar (e.g. which mesh node and direction each field state belongs to).
+TABLES = {}
 #: Default scene for `bondgraph run` (horizon, solver, outputs).
 SCENE = {'atol': 1e-10, 'method': 'Radau', 'plot': ['armature_L.p', 'rotor.p'], 'rtol': 1e-08, 't_end': 2.0}
 
@@ -144,12 +146,19 @@ class Model:
         self._k = (_k0, _k1, _k2, _k3, _k4, _k5, _k6, _k7, _k8, _k9, _k10, _k11)
         self._x0 = numpy.array([0.0, 0.0], dtype=float)
         self.state_names = _state_names()
+        self._tables = {}
         self._jac_const = None
         self._jac_const = numpy.zeros((2, 2))
         self._jac_const[0, 0] = -R_a/L_a
         self._jac_const[0, 1] = -K_m/J_rotor
         self._jac_const[1, 0] = J_rotor*K_m*ratio**2/(L_a*(J_load + J_rotor*ratio**2))
         self._jac_const[1, 1] = -b_load/(J_load + J_rotor*ratio**2)
+
+    def table(self, name):
+        """A named table as {column: array}; e.g. table("block.dofs") maps field states to mesh nodes."""
+        if name not in self._tables:
+            raise KeyError(f"no table '{name}' (known: {', '.join(sorted(self._tables)) or 'none'})")
+        return dict(self._tables[name])
 
     @property
     def x0(self):

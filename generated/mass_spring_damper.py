@@ -41,6 +41,8 @@ STATE_LAYOUT = [
     ('spring', 'q', 1, 1),
 ]
 N_STATES = 2
+#: Named tables in the sidecar (e.g. which mesh node and direction each field state belongs to).
+TABLES = {}
 #: Default scene for `bondgraph run` (horizon, solver, outputs).
 SCENE = {'atol': 1e-10, 'method': 'RK45', 'plot': ['spring.q', 'mass.p'], 'rtol': 1e-08, 't_end': 10.0}
 
@@ -110,11 +112,18 @@ class Model:
         self._k = (_k0,)
         self._x0 = numpy.array([0.0, 0.0], dtype=float)
         self.state_names = _state_names()
+        self._tables = {}
         self._jac_const = None
         self._jac_const = numpy.zeros((2, 2))
         self._jac_const[0, 0] = -c/m
         self._jac_const[0, 1] = -k
         self._jac_const[1, 0] = 1/m
+
+    def table(self, name):
+        """A named table as {column: array}; e.g. table("block.dofs") maps field states to mesh nodes."""
+        if name not in self._tables:
+            raise KeyError(f"no table '{name}' (known: {', '.join(sorted(self._tables)) or 'none'})")
+        return dict(self._tables[name])
 
     @property
     def x0(self):

@@ -43,6 +43,8 @@ STATE_LAYOUT = [
     ('spring', 'q', 3, 3),
 ]
 N_STATES = 6
+#: Named tables in the sidecar (e.g. which mesh node and direction each field state belongs to).
+TABLES = {}
 #: Default scene for `bondgraph run` (horizon, solver, outputs).
 SCENE = {'atol': 1e-10, 'method': 'RK45', 'plot': ['spring.q[0]', 'spring.q[1]', 'spring.q[2]'], 'rtol': 1e-08, 't_end': 5.0}
 
@@ -113,6 +115,7 @@ class Model:
         self._k = (_k0, _k1)
         self._x0 = numpy.array([0.0, 0.0, 0.0, 0.05, -0.02, 0.0], dtype=float)
         self.state_names = _state_names()
+        self._tables = {}
         self._jac_const = None
         self._jac_const = numpy.zeros((6, 6))
         self._jac_const[0, 0] = -c/m
@@ -124,6 +127,12 @@ class Model:
         self._jac_const[3, 0] = 1/m
         self._jac_const[4, 1] = 1/m
         self._jac_const[5, 2] = 1/m
+
+    def table(self, name):
+        """A named table as {column: array}; e.g. table("block.dofs") maps field states to mesh nodes."""
+        if name not in self._tables:
+            raise KeyError(f"no table '{name}' (known: {', '.join(sorted(self._tables)) or 'none'})")
+        return dict(self._tables[name])
 
     @property
     def x0(self):

@@ -55,6 +55,8 @@ STATE_LAYOUT = [
     ('body', 'p', 3, 1),
 ]
 N_STATES = 4
+#: Named tables in the sidecar (e.g. which mesh node and direction each field state belongs to).
+TABLES = {}
 #: Default scene for `bondgraph run` (horizon, solver, outputs).
 SCENE = {'atol': 1e-10, 'method': 'RK45', 'plot': ['body.p', 'wheel.p', 'susp_k.q', 'tyre_k.q'], 'rtol': 1e-08, 't_end': 3.0}
 
@@ -137,6 +139,7 @@ class Model:
         self._k = (_k0, _k1, _k2, _k3)
         self._x0 = numpy.array([0.0, 0.0, 0.0, 0.0], dtype=float)
         self.state_names = _state_names()
+        self._tables = {}
         self._jac_const = None
         self._jac_const = numpy.zeros((4, 4))
         self._jac_const[0, 1] = -1/m_wheel
@@ -149,6 +152,12 @@ class Model:
         self._jac_const[3, 1] = c_susp/m_wheel
         self._jac_const[3, 2] = k_susp
         self._jac_const[3, 3] = -c_susp/m_body
+
+    def table(self, name):
+        """A named table as {column: array}; e.g. table("block.dofs") maps field states to mesh nodes."""
+        if name not in self._tables:
+            raise KeyError(f"no table '{name}' (known: {', '.join(sorted(self._tables)) or 'none'})")
+        return dict(self._tables[name])
 
     @property
     def x0(self):
