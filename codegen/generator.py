@@ -312,7 +312,7 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
         structural=sorted((structural or {}).items()),
         matrices=matrices,
         symmetric={m.symbol.name: m.symmetric for m in system.matrices.values()},
-        solves=sorted({str(a.args[0]) for a in _atoms_solve(system)}),
+        solves=_solve_plans(system),
         state_names=state_names if len(state_names) <= 200 else None,
         state_layout=state_layout,
         n_states=system.n_states,
@@ -335,6 +335,34 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
         block_level=system.is_block_level,
     )
     return GeneratedModule(system.name, source, ctx.sidecar)
+
+
+def _solve_plans(system: EquationSystem) -> list[dict[str, Any]]:
+    """How each matrix that is solved with is factorised once: a mass matrix of a 3-D vector field is
+    kron(S, I3) (node-major DOFs), so only the scalar S is factorised and the three directions are solved
+    together; symmetric matrices get a symmetric fill-reducing ordering."""
+    by_symbol = {m.symbol.name: m for m in system.matrices.values()}
+    plans = []
+    for name in sorted({str(a.args[0]) for a in _atoms_solve(system)}):
+        matrix = by_symbol[name].value.tocsr()
+        plans.append({"name": name, "kron3": _is_kron3(matrix),
+                      "ordering": "MMD_AT_PLUS_A" if by_symbol[name].symmetric else "COLAMD"})
+    return plans
+
+
+def _is_kron3(matrix: sps.csr_matrix) -> bool:
+    """True when matrix == kron(S, identity(3)) for some S."""
+    n = matrix.shape[0]
+    if n % 3 or matrix.shape[1] != n:
+        return False
+    coo = matrix.tocoo()
+    if np.any(coo.row % 3 != coo.col % 3):
+        return False
+    blocks = [matrix[a::3][:, a::3] for a in range(3)]
+    if not blocks[0].nnz:
+        return False
+    scale = abs(blocks[0]).max()
+    return all(abs(blocks[0] - b).max() <= 1e-14 * scale for b in blocks[1:])
 
 
 def _unpack(names: list[str], source: str) -> str:

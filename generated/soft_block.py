@@ -130,7 +130,8 @@ class Model:
         _k1 = alpha*rho
         _k2 = -block_load_z*g_acc*rho
         self._k = (_k0, _k1, _k2)
-        self._solve_block_M1 = scipy.sparse.linalg.factorized(block_M1.tocsc())
+        # block_M1 = kron(S, I3): factorise the scalar S once, solve x, y, z together
+        self._factor_block_M1 = scipy.sparse.linalg.splu(block_M1[0::3][:, 0::3].tocsc(), permc_spec='MMD_AT_PLUS_A')
         self._x0 = numpy.array(data["x0"], dtype=float)
         self.state_names = _state_names()
         self._tables = {name: {col: data[f"table.{name}.{col}"] for col in cols} for name, cols in TABLES.items()}
@@ -156,6 +157,10 @@ class Model:
     def _mv_block_M1(self, x):
         """block_M1 @ x, specialised to the matrix's structure at compile time."""
         return self._mat_block_M1 @ x
+
+    def _solve_block_M1(self, x):
+        """block_M1^-1 x with the factorisation cached in __init__."""
+        return self._factor_block_M1.solve(x.reshape(-1, 3)).ravel()
 
     def rhs(self, t, x):
         """dx/dt at time t and state x."""

@@ -81,27 +81,47 @@ def _assemble(mesh: HexMesh, blocks: np.ndarray) -> sps.csr_matrix:
     return matrix
 
 
+def _distinct_shapes(mesh: HexMesh) -> tuple[HexMesh, np.ndarray]:
+    """Elements that are translates of each other have equal element matrices: return a mesh of one
+    representative per shape and, per element, the index of its representative (a structured box has one)."""
+    X = mesh.nodes[mesh.elements]
+    rel = X - X[:, :1, :]
+    scale = np.abs(rel).max()
+    key = np.round(rel.reshape(len(rel), -1) / scale, 12)
+    shapes, inverse = np.unique(key, axis=0, return_inverse=True)
+    first = np.zeros(len(shapes), dtype=np.int64)
+    first[inverse[::-1]] = np.arange(len(inverse))[::-1]
+    return HexMesh(mesh.nodes, mesh.elements[first]), inverse.ravel()
+
+
 def stiffness(mesh: HexMesh, E: float, nu: float) -> sps.csr_matrix:
     """Global stiffness matrix (3 n_nodes square, symmetric)."""
     D = elasticity_matrix(E, nu)
-    Ke = np.zeros((len(mesh.elements), 24, 24))
+    shapes, which = _distinct_shapes(mesh)
+    Ke = np.zeros((len(shapes.elements), 24, 24))
     for xi in GAUSS:
-        _, dN_dx, det = _geometry(mesh, xi)
+        _, dN_dx, det = _geometry(shapes, xi)
         B = strain_displacement(dN_dx)
         Ke += np.einsum("eki,kl,elj->eij", B, D, B, optimize=True) * det[:, None, None]
-    return _assemble(mesh, Ke)
+    return _assemble(mesh, Ke[which])
 
 
 def mass(mesh: HexMesh, rho: float, lumped: bool = False) -> sps.csr_matrix:
     """Consistent mass matrix (or its row-sum lumping), 3 n_nodes square."""
     if not (rho > 0):
         raise ParameterError(f"density rho = {rho} must be > 0")
-    Me = np.zeros((len(mesh.elements), 8, 8))
+    shapes, which = _distinct_shapes(mesh)
+    Me = np.zeros((len(shapes.elements), 8, 8))
     for xi in GAUSS:
-        N, _, det = _geometry(mesh, xi)
+        N, _, det = _geometry(shapes, xi)
         Me += rho * det[:, None, None] * np.outer(N, N)[None, :, :]
-    blocks = np.einsum("eab,ij->eaibj", Me, np.eye(3)).reshape(len(mesh.elements), 24, 24)
-    matrix = _assemble(mesh, blocks)
+    # the vector mass matrix is kron(S, I3) for the scalar one S: assemble S, then expand exactly
+    nodes = mesh.elements
+    rows = np.repeat(nodes, 8, axis=1).ravel()
+    cols = np.tile(nodes, (1, 8)).ravel()
+    scalar = sps.coo_matrix((Me[which].ravel(), (rows, cols)), shape=(mesh.n_nodes, mesh.n_nodes)).tocsr()
+    matrix = sps.kron(scalar, sps.identity(3), format="csr")
+    matrix.sort_indices()
     if lumped:
         matrix = sps.diags(np.asarray(matrix.sum(axis=1)).ravel(), format="csr")
     return matrix
