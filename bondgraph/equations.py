@@ -294,7 +294,8 @@ class _Deriver:
         lane_values = {p.symbol: p.value for p in self.g.parameters.values() if p.lanes > 1}
         for con in self.constraints:
             if sp.sympify(con.expr).free_symbols & set(lane_values):
-                value = sp.lambdify(list(lane_values), con.expr, "numpy")(*lane_values.values())
+                every = {p.symbol: p.value for p in self.g.parameters.values()}
+                value = np.asarray(sp.lambdify(list(every), con.expr, "numpy")(*every.values()))
                 ok = {">": np.all(value > 0), ">=": np.all(value >= 0), "!=": np.all(value != 0)}[con.relation]
                 if not ok:
                     raise ParameterError(f"{con.message} (some entries of a per-instance parameter are not)")

@@ -23,6 +23,11 @@ class MatVec(sp.Function):
 
     nargs = 2
 
+    @classmethod
+    def eval(cls, matrix, x):
+        if x == 0:
+            return sp.S.Zero  # A 0 = 0 (a source with zero components)
+
     def _eval_derivative(self, s):  # d/ds (A x) = A dx/ds for an element-wise parameter s
         return MatVec(self.args[0], sp.diff(self.args[1], s))
 
@@ -37,6 +42,11 @@ class Solve(sp.Function):
     """``A^{-1} x`` with a factorisation of the numeric matrix named ``A`` cached once."""
 
     nargs = 2
+
+    @classmethod
+    def eval(cls, matrix, x):
+        if x == 0:
+            return sp.S.Zero
 
 
 def state(element: str, size: int | None = None):

@@ -15,7 +15,13 @@ from sympy.functions.elementary.piecewise import ExprCondPair
 
 from bondgraph.symbols import LaneSum, MatVec, Solve
 
-MAX_BANDS = 4  # a matrix with at most this many nonzero diagonals gets slice arithmetic
+MAX_BANDS = 4
+
+
+class Full(sp.Function):
+    """``numpy.full(n, value)``: a constant spread over a lane."""
+
+    nargs = 2  # a matrix with at most this many nonzero diagonals gets slice arithmetic
 
 
 class ConstantHoister:
@@ -25,6 +31,20 @@ class ConstantHoister:
         self.constants = set(constants)
         self.names: dict[sp.Expr, sp.Symbol] = {}
         self.order: list[tuple[sp.Symbol, sp.Expr]] = []
+        self.lane_constants: set = set()
+
+    def full(self, lanes: int, expr: sp.Expr) -> sp.Expr:
+        """``expr`` broadcast to a lane of ``lanes`` entries: a hoisted constant array when ``expr`` is
+        parameter-only, else a per-call ``numpy.full``."""
+        if self._is_constant(expr):
+            key = Full(sp.Integer(lanes), expr)
+            if key not in self.names:
+                sym = sp.Symbol(f"_k{len(self.order)}", real=True)
+                self.names[key] = sym
+                self.order.append((sym, key))
+                self.lane_constants.add(sym)
+            return self.names[key]
+        return expr + Full(sp.Integer(lanes), sp.S.Zero)
 
     def _is_constant(self, expr: sp.Expr) -> bool:
         return not expr.has(LaneSum, Solve) and expr.free_symbols <= self.constants

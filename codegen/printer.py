@@ -21,13 +21,18 @@ class _Common:
     lanes: set
 
     def _is_lane(self, expr: sp.Expr) -> bool:
-        return bool(expr.free_symbols & self.lanes) or expr.has(MatVec, Solve)
+        from .optimize import Full
+
+        return bool(expr.free_symbols & self.lanes) or expr.has(MatVec, Solve, Full)
 
     def _print_MatVec(self, expr):
         return f"self._mv_{self._print(expr.args[0])}({self._print(expr.args[1])})"
 
     def _print_Solve(self, expr):
         return f"self._solve_{self._print(expr.args[0])}({self._print(expr.args[1])})"
+
+    def _print_Full(self, expr):
+        return f"numpy.full({self._print(expr.args[0])}, {self._print(expr.args[1])})"
 
     def _print_LaneSum(self, expr):
         arg = expr.args[0]
@@ -96,8 +101,10 @@ class CodePrinter:
         self.lane = LanePrinter(self.lanes)
 
     def is_lane(self, expr) -> bool:
+        from .optimize import Full
+
         expr = sp.sympify(expr)
-        return bool(expr.free_symbols & self.lanes) or expr.has(MatVec, Solve)
+        return bool(expr.free_symbols & self.lanes) or expr.has(MatVec, Solve, Full)
 
     def __call__(self, expr) -> str:
         expr = sp.sympify(expr)
