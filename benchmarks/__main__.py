@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import argparse
 
-from . import chain
+from . import chain, fem
 
-SUITES = {"chain": chain.main}
+SUITES = {"chain": chain.main, "fem": fem.main}
 
 
 def main() -> None:

@@ -58,6 +58,7 @@ class NumericMatrix:
     symbol: sp.Symbol
     value: Any  # scipy.sparse CSR matrix or ndarray
     symmetric: bool
+    structure: str | None = None  # a known structure, e.g. "kron3" (= kron(S, I3)), for the code generator
 
 
 class BondGraph:
@@ -101,8 +102,10 @@ class BondGraph:
         """Register several parameters at once: ``m, k = g.parameters_from(m=m, k=k)``."""
         return [self.parameter(name, value) for name, value in values.items()]
 
-    def matrix(self, name: str, value: Any) -> Modulus:
-        """Register a numeric matrix (dense or sparse) and return it as a block-level operator."""
+    def matrix(self, name: str, value: Any, *, symmetric: bool | None = None, structure: str | None = None
+               ) -> Modulus:
+        """Register a numeric matrix (dense or sparse) and return it as a block-level operator. A caller that
+        knows the matrix is symmetric, or has a structure such as "kron3", may say so (it is not re-checked)."""
         if name in self.matrices:
             raise ModelError(f"matrix '{name}' is declared twice")
         mat = sps.csr_matrix(value, dtype=float) if (sps.issparse(value) or np.asarray(value).size > 0) else None
@@ -111,9 +114,10 @@ class BondGraph:
         mat.sort_indices()
         if not np.all(np.isfinite(mat.data)):
             raise ModelError(f"matrix '{name}' has non-finite entries")
-        symmetric = mat.shape[0] == mat.shape[1] and abs(mat - mat.T).max() <= 1e-12 * max(abs(mat).max(), 1e-300)
+        if symmetric is None:
+            symmetric = mat.shape[0] == mat.shape[1] and abs(mat - mat.T).max() <= 1e-12 * max(abs(mat).max(), 1e-300)
         sym = sp.Symbol(_identifier(name))
-        self.matrices[name] = NumericMatrix(name, sym, mat, bool(symmetric))
+        self.matrices[name] = NumericMatrix(name, sym, mat, bool(symmetric), structure)
         sym_T = sym
         if not symmetric:
             name_T = name + "_T"

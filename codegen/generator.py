@@ -177,8 +177,8 @@ class _Context:
             key = m.symbol.name
             mat = m.value.tocsr()
             self.sidecar[f"{key}.data"] = mat.data
-            self.sidecar[f"{key}.indices"] = mat.indices.astype(np.int64)
-            self.sidecar[f"{key}.indptr"] = mat.indptr.astype(np.int64)
+            self.sidecar[f"{key}.indices"] = mat.indices  # scipy's own index dtype: no copy
+            self.sidecar[f"{key}.indptr"] = mat.indptr
             self.sidecar[f"{key}.shape"] = np.asarray(mat.shape, dtype=np.int64)
             names.append(key)
         return names
@@ -296,7 +296,8 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
     x0_literal = ctx.initial_state()
     tables = ctx.tables()
     power_in, dissipation = ctx.power_lines()
-    state_names = [name for block in system.states for name in block.names()]
+    state_names = ([name for block in system.states for name in block.names()]
+                   if system.n_states <= 200 else None)  # large models name their states at run time
     state_layout = [(b.element, b.letter, b.offset, b.size) for b in system.states]
     constraints = [(ctx.print(c.expr), c.relation, c.message) for c in system.constraints]
     template = _ENV.get_template("model.py.j2")
@@ -321,7 +322,7 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
         matrices=matrices,
         symmetric={m.symbol.name: m.symmetric for m in system.matrices.values()},
         solves=_solve_plans(system),
-        state_names=state_names if len(state_names) <= 200 else None,
+        state_names=state_names,
         state_layout=state_layout,
         n_states=system.n_states,
         x0=x0_literal,
@@ -353,7 +354,9 @@ def _solve_plans(system: EquationSystem) -> list[dict[str, Any]]:
     plans = []
     for name in sorted({str(a.args[0]) for a in _atoms_solve(system)}):
         matrix = by_symbol[name].value.tocsr()
-        plans.append({"name": name, "kron3": _is_kron3(matrix),
+        known = by_symbol[name].structure
+        kron3 = known == "kron3" if known is not None else (matrix.shape[0] <= 30000 and _is_kron3(matrix))
+        plans.append({"name": name, "kron3": kron3,
                       "ordering": "MMD_AT_PLUS_A" if by_symbol[name].symmetric else "COLAMD"})
     return plans
 

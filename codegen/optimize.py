@@ -82,8 +82,10 @@ def _fmt(value: float) -> str:
 
 def matvec_code(name: str, matrix: sps.csr_matrix, sidecar: dict[str, np.ndarray]) -> list[str]:
     """Body lines of ``_mv_<name>(self, x)`` returning ``matrix @ x``."""
-    coo = matrix.tocoo()
     n_rows, n_cols = matrix.shape
+    if matrix.nnz > MAX_BANDS * max(n_rows, n_cols):
+        return [f"return self._mat_{name} @ x"]  # too many entries to be banded (checked in O(1))
+    coo = matrix.tocoo()
     offsets = np.unique(coo.col - coo.row) if coo.nnz else np.zeros(0, dtype=int)
     if coo.nnz == 0:
         return [f"return numpy.zeros({n_rows})"]

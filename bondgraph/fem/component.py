@@ -69,14 +69,14 @@ def add_soft_body(graph: BondGraph, name: str, mesh: HexMesh, *, E, rho, nu: flo
     n = dofmap.n_free
     E, rho, alpha, beta, c_node = (sp.sympify(v) for v in (E, rho, alpha, beta, node_damping))
 
-    K = graph.matrix(f"{name}_K1", K1)
+    K = graph.matrix(f"{name}_K1", K1, symmetric=True)
     v = f"{name}.v"
     graph.add(One(v, size=1, lanes=n))
     if lumped:
         m1 = graph.parameter(f"{name}_m1", M1.diagonal())
         graph.add(I(f"{name}.inertia", mass=rho * m1, lanes=n))
     else:
-        M = graph.matrix(f"{name}_M1", M1)
+        M = graph.matrix(f"{name}_M1", M1, symmetric=True, structure="kron3")
         graph.add(I(f"{name}.inertia", mass=rho * M))
     graph.add(C(f"{name}.stiffness", stiffness=E * K))
     graph.connect(v, f"{name}.inertia")
@@ -84,7 +84,7 @@ def add_soft_body(graph: BondGraph, name: str, mesh: HexMesh, *, E, rho, nu: flo
 
     damping = []
     if alpha != 0:
-        damping.append(alpha * rho * (graph.matrix(f"{name}_M1", M1) if lumped else M))
+        damping.append(alpha * rho * (graph.matrix(f"{name}_M1", M1, symmetric=True) if lumped else M))
     if beta != 0:
         damping.append(beta * E * K)
     if damping or c_node != 0:
