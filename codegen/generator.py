@@ -104,15 +104,15 @@ class _Context:
         self.print = CodePrinter(set(system.lanes) | {p.symbol for p in system.parameters.values() if p.lanes > 1})
         self.sidecar: dict[str, np.ndarray] = {}
         self.hoist = ConstantHoister({p.symbol for p in system.parameters.values()})
-        self.assignments = [(a, self._broadcast(a.target, self.hoist(a.expr))) for a in system.assignments]
+        self.assignments = [(a, self._broadcast(a.target, a.expr, self.hoist(a.expr))) for a in system.assignments]
         self.derivative_exprs = [(sym, self.hoist(expr), el) for sym, expr, el in system.derivatives]
         self._mark_hoisted_lanes()
 
-    def _broadcast(self, target: sp.Symbol, expr: sp.Expr) -> sp.Expr:
+    def _broadcast(self, target: sp.Symbol, original: sp.Expr, expr: sp.Expr) -> sp.Expr:
         """A lane variable whose expression has no lane in it (a constant or time-only source component)
         still has to be an array of the lane's length."""
         lanes = self.s.lanes.get(target)
-        if not lanes or self.print.is_lane(expr) or any(s in self.hoist.lane_constants for s in expr.free_symbols):
+        if not lanes or self.print.is_lane(original):
             return expr
         return self.hoist.full(lanes, expr)
 

@@ -163,7 +163,7 @@ class Model:
         p_cell_mass = x[0:10]
         q_cell_spring = x[10:20]
         # cell.load (Se)
-        e_cell_load = _k0*(1.0 if t >= 0 else 0.0) + numpy.full(10, 0)
+        e_cell_load = _k0*(1.0 if t >= 0 else 0.0)
         # cell.mass (I)
         f_cell_mass = _k1*p_cell_mass
         # cell.spring (C)
@@ -242,7 +242,7 @@ class Model:
         _k0, _k1 = self._k
         p_cell_mass = x[0:10]
         q_cell_spring = x[10:20]
-        e_cell_load = _k0*(1.0 if t >= 0 else 0.0) + numpy.full(10, 0)
+        e_cell_load = _k0*(1.0 if t >= 0 else 0.0)
         f_cell_mass = _k1*p_cell_mass
         e_cell_spring = k*q_cell_spring
         f_coupling_cell_stretch = self._mv_coupling_M(f_cell_mass)
@@ -261,7 +261,7 @@ class Model:
         _k0, _k1 = self._k
         p_cell_mass = x[0:10]
         q_cell_spring = x[10:20]
-        e_cell_load = _k0*(1.0 if t >= 0 else 0.0) + numpy.full(10, 0)
+        e_cell_load = _k0*(1.0 if t >= 0 else 0.0)
         f_cell_mass = _k1*p_cell_mass
         e_cell_spring = k*q_cell_spring
         f_coupling_cell_stretch = self._mv_coupling_M(f_cell_mass)

@@ -175,7 +175,7 @@ class Model:
         # block.damping (R)
         e_block_damping = _k1*self._mv_block_M1(f_block_inertia)
         # block.gravity (Se)
-        e_block_gravity = _k2 + numpy.full(1620, 0)
+        e_block_gravity = _k2
         # block.v (1)
         e_block_inertia = -e_block_damping + e_block_gravity - e_block_stiffness
         dx = numpy.empty(3240)
@@ -245,7 +245,7 @@ class Model:
         f_block_inertia = _k0*self._solve_block_M1(p_block_inertia)
         e_block_stiffness = E*self._mv_block_K1(q_block_stiffness)
         e_block_damping = _k1*self._mv_block_M1(f_block_inertia)
-        e_block_gravity = _k2 + numpy.full(1620, 0)
+        e_block_gravity = _k2
         e_block_inertia = -e_block_damping + e_block_gravity - e_block_stiffness
         found = dict(locals())
         for key in ("self", "t", "x", "found"):
@@ -261,7 +261,7 @@ class Model:
         f_block_inertia = _k0*self._solve_block_M1(p_block_inertia)
         e_block_stiffness = E*self._mv_block_K1(q_block_stiffness)
         e_block_damping = _k1*self._mv_block_M1(f_block_inertia)
-        e_block_gravity = _k2 + numpy.full(1620, 0)
+        e_block_gravity = _k2
         e_block_inertia = -e_block_damping + e_block_gravity - e_block_stiffness
         power_in = 0.0
         power_in += (e_block_gravity @ f_block_inertia)  # block.gravity
