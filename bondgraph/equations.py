@@ -542,7 +542,6 @@ def _eliminate_dependent(d, assignments, derivatives, full_derivatives, full, st
             dependent.append(Assignment(a.target, expr, a.element, a.kind, "dependent"))
         else:
             kept.append(a)
-    dep_targets = {a.target for a in dependent}
     # state derivatives no longer reference dependent variables: they are explicit in states
     return kept + dependent, [(s, e, n) for s, e, n in new_derivs], new_full
 
@@ -554,7 +553,3 @@ def _chain_rule(expr: sp.Expr, xdot: dict[sp.Symbol, sp.Symbol]) -> sp.Expr:
             total += sp.diff(expr, s) * xdot[s]
     return total
 
-
-def equations_of(graph: BondGraph) -> EquationSystem:
-    """Convenience: validate, assign causality and derive."""
-    return derive(graph)

@@ -297,9 +297,6 @@ class BondGraph:
                 raise ParameterError(f"{el.kind} '{el.name}' uses '{sym}', which is not a declared parameter "
                                      f"(declare it with g.parameter)")
 
-    def parameter_values(self) -> dict[sp.Symbol, Any]:
-        return {p.symbol: p.value for p in self.parameters.values()}
-
     def summary(self) -> str:
         kinds: dict[str, int] = {}
         for el in self.elements:

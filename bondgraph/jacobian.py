@@ -172,7 +172,7 @@ def jacobian(system: EquationSystem) -> JacobianSpec:
     index = {s: i for i, s in enumerate(syms)}
     entries: dict[tuple[int, int], sp.Expr] = {}
     blocks: dict[tuple[int, int], Op] = {}
-    offsets = _offsets(system)
+    offsets = state_offsets(system)
     for s_row in syms:
         expr = system.full_derivatives[s_row]
         row_lane = s_row in lanes
@@ -192,7 +192,7 @@ def jacobian(system: EquationSystem) -> JacobianSpec:
     return JacobianSpec(entries, blocks)
 
 
-def _offsets(system: EquationSystem) -> dict[sp.Symbol, int]:
+def state_offsets(system: EquationSystem) -> dict[sp.Symbol, int]:
     """Position of each state symbol's first entry in the state vector (components-major within a block)."""
     out = {}
     for block in system.states:
@@ -200,5 +200,3 @@ def _offsets(system: EquationSystem) -> dict[sp.Symbol, int]:
             out[s] = block.offset + k * block.lanes
     return out
 
-
-state_offsets = _offsets

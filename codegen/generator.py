@@ -138,9 +138,6 @@ class _Context:
         return out
 
     # ---------------------------------------------------------------- bindings
-    def runtime_parameters(self) -> list:
-        return [p for p in self.s.parameters.values()]
-
     def state_unpack(self) -> list[str]:
         lines = []
         offsets = state_offsets(self.s)

@@ -13,7 +13,7 @@ import scipy.sparse as sps
 import sympy as sp
 from sympy.functions.elementary.piecewise import ExprCondPair
 
-from bondgraph.symbols import LaneSum, MatVec, Solve
+from bondgraph.symbols import LaneSum, Solve
 
 MAX_BANDS = 4
 
@@ -145,6 +145,3 @@ def band_arrays(name: str, sidecar: dict[str, np.ndarray]) -> list[int]:
     prefix = f"{name}.band"
     return sorted(int(k[len(prefix):]) for k in sidecar if k.startswith(prefix))
 
-
-def uses_matvec(expr: sp.Expr) -> bool:
-    return expr.has(MatVec)
