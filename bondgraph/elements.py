@@ -486,7 +486,7 @@ class MGY(GY):
 
 # ----------------------------------------------------------------------------------------------- junctions
 class Junction(Element):
-    ports: ClassVar[tuple[int, int | None]] = (2, None)
+    ports: ClassVar[tuple[int, int | None]] = (1, None)  # one bond: a free body's junction, zero net effort
 
 
 class Zero(Junction):

@@ -128,6 +128,7 @@ class _Deriver:
         self.derivatives: list[tuple[sp.Symbol, sp.Expr, str]] = []
         self.constraints: list[Constraint] = []
         self.components: dict[sp.Symbol, tuple[str, int, int]] = {}  # component -> (vector, index, size)
+        self.kinematic_rates: list[tuple[sp.Symbol, sp.Expr]] = []
         for p in graph.parameters.values():
             if p.lanes > 1:
                 self.lanes[p.symbol] = p.lanes
@@ -195,6 +196,18 @@ class _Deriver:
             elif el.name in self.g.initial:
                 raise ParameterError(f"{el.kind} '{el.name}' is in derivative causality (its state depends on "
                                      f"others), so it takes no initial value")
+        for name, (initial, rates) in self.g.kinematic.items():
+            col = self.column(f"x_{name}", len(rates), 1)
+            block = StateBlock(name, "x", list(col), 1, offset, initial.astype(float))
+            offset += block.size
+            self.states.append(block)
+            self.state_of[name] = col
+            self.kinematic_rates.extend(zip(col, rates))
+
+    def kinematic_derivatives(self) -> None:
+        """Rates of kinematic states (after all element definitions exist, so placeholders resolve)."""
+        for sym, rate in self.kinematic_rates:
+            self.derivatives.append((sym, rate, next(b.element for b in self.states if sym in b.symbols)))
 
     def one_port(self, el) -> None:
         bond = self.g.bonds_of(el.name)[0]
@@ -312,16 +325,24 @@ class _Deriver:
     # ------------------------------------------------------------------------------ placeholders
     def replace_placeholders(self) -> None:
         mapping = {}
-        for var, expr in self.defs.items():
+        users = [(self.owner[var][0], expr) for var, expr in self.defs.items()]
+        users += [(element, expr) for _, expr, element in self.derivatives]
+        for name, value in self.g.outputs.items():
+            exprs = value if isinstance(value, (list, tuple, sp.MatrixBase)) else [value]
+            users += [(f"output '{name}'", sp.sympify(e)) for e in exprs]
+        for user, expr in users:
             for sym in expr.free_symbols:
                 ref = placeholder_element(sym) if isinstance(sym, sp.Symbol) else None
                 if ref is None or sym in mapping:
                     continue
                 element, comp = ref
                 if element not in self.state_of:
-                    raise CausalityError(f"state({element}) is used by {self.owner[var][0]} but '{element}' is "
-                                         f"not a storage element")
+                    raise CausalityError(f"state({element}) is used by {user} but '{element}' is not a storage "
+                                         f"element or a kinematic state")
                 col = self.state_of[element]
+                if (comp or 0) >= len(col):
+                    raise CausalityError(f"state({element})[{comp}] is used by {user} but '{element}' has "
+                                         f"{len(col)} components")
                 mapping[sym] = col[comp or 0]
         if mapping:
             self.defs = {v: e.xreplace(mapping) for v, e in self.defs.items()}
@@ -445,6 +466,7 @@ def derive(graph: BondGraph, causality: CausalityResult | None = None) -> Equati
             d.two_port(el)
         else:
             d.one_port(el)
+    d.kinematic_derivatives()
     d.replace_placeholders()
 
     order, loops = _order(d)

@@ -74,7 +74,8 @@ class BondGraph:
         self.outputs: dict[str, Any] = {}
         self.scene: dict[str, Any] = {}
         self.initial: dict[str, Any] = {}
-        self.tables: dict[str, dict[str, Any]] = {}  # named numeric tables for the generated module
+        self.tables: dict[str, dict[str, Any]] = {}
+        self.kinematic: dict[str, tuple[np.ndarray, list]] = {}  # name -> (initial, rates)  # named numeric tables for the generated module
         self._prefix: list[str] = []
         self._lanes: list[int] = []
 
@@ -191,6 +192,18 @@ class BondGraph:
                 return scoped
         return name
 
+    def kinematic_state(self, name: str, initial: Any, rate: Any) -> None:
+        """A state that stores no energy and has no bond: its rate is an expression of other states (through
+        ``state(...)`` placeholders), parameters and time, e.g. a body's position or its orientation
+        quaternion. ``state(name, size)`` refers to it in laws and moduli."""
+        if name in self.kinematic or name in self.nx:
+            raise ModelError(f"kinematic state '{name}' clashes with an element or another state")
+        rate = list(rate) if isinstance(rate, (list, tuple, sp.MatrixBase)) else [rate]
+        init = np.atleast_1d(np.asarray(initial, dtype=float))
+        if init.size != len(rate):
+            raise ModelError(f"kinematic state '{name}': {init.size} initial values for {len(rate)} rates")
+        self.kinematic[name] = (init, [sp.sympify(r) for r in rate])
+
     def set_initial(self, element: str, value: Any) -> None:
         """Initial state of a storage element (default zero)."""
         self.initial[element] = value
@@ -290,6 +303,11 @@ class BondGraph:
 
     def _check_symbols(self) -> None:
         known = {p.symbol for p in self.parameters.values()} | {t}
+        for name, (_, rates) in self.kinematic.items():
+            for sym in set().union(*[r.free_symbols for r in rates]):
+                if sym not in known and placeholder_element(sym) is None:
+                    raise ParameterError(f"kinematic state '{name}' uses '{sym}', which is not a declared "
+                                         f"parameter")
         for el in self.elements:
             for sym in el.symbols_used():
                 if sym in known or placeholder_element(sym) is not None:
