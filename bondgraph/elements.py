@@ -16,7 +16,7 @@ import scipy.sparse as sps
 import sympy as sp
 
 from .errors import CausalityError, ModelError
-from .symbols import LaneSum, MatVec, Solve
+from .symbols import Broadcast, LaneSum, MatVec, Solve
 
 Law = Callable[[Any], Any]
 
@@ -55,10 +55,16 @@ class Modulus:
     terms: tuple = ()  # ((scale, op, op_T), ...)
     shape: tuple[int, int] | None = None  # numeric (rows, cols)
     select: tuple = ()  # (Modulus, ...) per output component
+    broadcast: int = 0  # > 0: spread a scalar bond over that many lanes (its transpose sums them)
 
     @property
     def is_numeric(self) -> bool:
-        return bool(self.terms or self.select)
+        return bool(self.terms or self.select or self.broadcast)
+
+    @staticmethod
+    def spread(lanes: int) -> "Modulus":
+        """The modulus of a TF from a scalar bond to ``lanes`` instances: f2 = f1 in every lane, e1 = sum e2."""
+        return Modulus(broadcast=int(lanes))
 
     def __mul__(self, factor):
         if not self.terms:
@@ -81,6 +87,8 @@ class Modulus:
             return x * self.scalar
         if self.matrix is not None:
             return (self.matrix.T if transpose else self.matrix) * x
+        if self.broadcast:
+            return x.applyfunc(LaneSum) if transpose else x.applyfunc(lambda v: Broadcast(v, self.broadcast))
         if self.select:
             if transpose:
                 return sp.Matrix([sp.Add(*[m._combine(x[k], True) for k, m in enumerate(self.select)])])
@@ -436,6 +444,8 @@ class _TwoPort(Element):
         m = self.modulus
         if m.matrix is not None:
             return (m.matrix.cols, self.lanes), (m.matrix.rows, self.lanes)
+        if m.broadcast:
+            return (None, 1), (None, m.broadcast)
         if m.select:
             return (1, m.shape[1]), (len(m.select), m.shape[0])
         if m.terms:

@@ -266,6 +266,9 @@ class BondGraph:
             for bond in self.bonds_of(el.name):
                 if sizes is not None:
                     size, lanes = sizes[0] if bond.dst == el.name else sizes[1]
+                    if size is None:  # a broadcast: the size comes from the neighbours
+                        merge(bond, None, lanes, f"{el.kind} '{el.name}'")
+                        continue
                     merge(bond, size, lanes, f"{el.kind} '{el.name}'")
                 elif not isinstance(el, Junction):
                     merge(bond, el.size, el.lanes, f"{el.kind} '{el.name}'")
@@ -273,10 +276,14 @@ class BondGraph:
         while changed:
             changed = False
             for el in self.elements:
-                if not (isinstance(el, Junction) or (isinstance(el, _TwoPort) and el.port_sizes() is None)):
+                if isinstance(el, Junction) or (isinstance(el, _TwoPort) and el.port_sizes() is None):
+                    shared = (0, 1)  # size and lane count are the same on all its bonds
+                elif isinstance(el, _TwoPort) and el.modulus.broadcast:
+                    shared = (0,)  # a broadcast keeps the size and changes the lane count
+                else:
                     continue
                 bonds = self.bonds_of(el.name)
-                for attr in (0, 1):
+                for attr in shared:
                     known = {spec[b.name][attr] for b in bonds} - {None}
                     if len(known) > 1:
                         word = "size" if attr == 0 else "lane count"

@@ -14,7 +14,7 @@ import sympy as sp
 
 from .equations import EquationSystem
 from .errors import ModelError
-from .symbols import LaneSum, MatVec, Solve, t
+from .symbols import Broadcast, LaneSum, MatVec, Solve, t
 
 
 class Op:
@@ -52,6 +52,26 @@ class InvMat(Op):
 
     def free_symbols(self) -> set:
         return set()
+
+
+@dataclass(frozen=True)
+class Col(Op):
+    """A column (lane x 1): the derivative of a lane expression with respect to a scalar state."""
+
+    d: sp.Expr
+
+    def free_symbols(self) -> set:
+        return set(self.d.free_symbols)
+
+
+@dataclass(frozen=True)
+class Row(Op):
+    """ones^T op (1 x lane): the derivative of a lane sum with respect to a lane state."""
+
+    op: Op
+
+    def free_symbols(self) -> set:
+        return self.op.free_symbols()
 
 
 @dataclass(frozen=True)
@@ -132,11 +152,14 @@ def fast_diff(expr: sp.Expr, s: sp.Symbol) -> sp.Expr:
     return sp.diff(expr, s)
 
 
-def lane_derivative(expr: sp.Expr, s: sp.Symbol) -> Op | None:
-    """d expr / d s for a lane expression and a lane state ``s``: an operator, or None when zero."""
+def lane_derivative(expr: sp.Expr, s: sp.Symbol, row_lane: bool = True) -> Op | None:
+    """d expr / d s for a lane state ``s``: an operator (lane x lane, or 1 x lane when ``expr`` is a scalar
+    that depends on s through lane sums), or None when zero. A lane sum inside a lane expression would make a
+    dense block and is reported."""
     if s not in expr.free_symbols:
         return None
-    nodes = sorted({n for n in expr.atoms(MatVec, Solve, LaneSum) if s in n.free_symbols}, key=sp.default_sort_key)
+    nodes = sorted({n for n in expr.atoms(MatVec, Solve, LaneSum, Broadcast) if s in n.free_symbols},
+                   key=sp.default_sort_key)
     # keep only outermost nodes (inner ones are reached through recursion)
     outer = [n for n in nodes if not any(m != n and m.has(n) for m in nodes)]
     stand_in = {n: sp.Dummy(f"m{k}") for k, n in enumerate(outer)}
@@ -150,11 +173,19 @@ def lane_derivative(expr: sp.Expr, s: sp.Symbol) -> Op | None:
             inner = compose(Mat(node.args[0]), lane_derivative(node.args[1], s))
         elif isinstance(node, Solve):
             inner = compose(InvMat(node.args[0]), lane_derivative(node.args[1], s))
+        elif isinstance(node, LaneSum) and not row_lane:
+            inner = Row(lane_derivative(node.args[0], s))  # scalar row, lane column
         else:
             raise ModelError(f"exact Jacobian through {type(node).__name__} is not supported yet "
                              f"(in d/d{s} of {node})")
         terms.append(compose(outer_factor, inner))
     return add(terms)
+
+
+def scalar_derivative(expr: sp.Expr, s: sp.Symbol) -> Op | None:
+    """d expr / d s for a lane expression and a scalar state: a column."""
+    d = sp.diff(expr, s)
+    return None if d == 0 else Col(d)
 
 
 @dataclass
@@ -182,13 +213,11 @@ def jacobian(system: EquationSystem) -> JacobianSpec:
                 value = fast_diff(expr, s_col)
                 if value != 0:
                     entries[(offsets[s_row], offsets[s_col])] = value
-            elif row_lane and col_lane:
-                op = lane_derivative(expr, s_col)
+            else:
+                op = (scalar_derivative(expr, s_col) if not col_lane
+                      else lane_derivative(expr, s_col, row_lane=row_lane))
                 if op is not None:
                     blocks[(index[s_row], index[s_col])] = op
-            else:
-                raise ModelError(f"exact Jacobian between scalar and block-level states ({s_row}, {s_col}) "
-                                 f"is not supported yet")
     return JacobianSpec(entries, blocks)
 
 

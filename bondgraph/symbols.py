@@ -37,6 +37,18 @@ class LaneSum(sp.Function):
 
     nargs = 1
 
+    def _eval_derivative(self, s):  # valid for a scalar s (the same in every entry)
+        return LaneSum(sp.diff(self.args[0], s))
+
+
+class Broadcast(sp.Function):
+    """A scalar expression spread over a lane of ``n`` entries (a scalar bond feeding an array)."""
+
+    nargs = 2
+
+    def _eval_derivative(self, s):
+        return Broadcast(sp.diff(self.args[0], s), self.args[1])
+
 
 class Solve(sp.Function):
     """``A^{-1} x`` with a factorisation of the numeric matrix named ``A`` cached once."""
@@ -82,7 +94,7 @@ def block_simplify(expr: sp.Expr, lanes: set) -> sp.Expr:
     This keeps products such as ``alpha * M * M^{-1} p`` from turning into a dense Jacobian."""
 
     def is_scalar(e) -> bool:
-        return not (e.free_symbols & lanes) and not e.has(MatVec, Solve, LaneSum)
+        return not (e.free_symbols & lanes) and not e.has(MatVec, Solve, LaneSum, Broadcast)
 
     def split(arg):
         factors = sp.Mul.make_args(arg)

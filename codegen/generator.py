@@ -245,7 +245,7 @@ class _Context:
         grid_const: dict[tuple[int, int], str] = {}
         grid_vary: dict[tuple[int, int], str] = {}
         for (i, j), op in sorted(blocks.items()):
-            code = self.print.op(op, lanes[syms[i]])
+            code = self.print.op(op, lanes[syms[i]], lanes[syms[j]])
             (grid_const if op.is_constant(states) else grid_vary)[(i, j)] = code
         for (r, c), expr in sorted(spec.entries.items()):
             i = next(index[s] for s in syms if offsets[s] == r)

@@ -11,8 +11,8 @@ import sympy as sp
 from sympy.printing.numpy import NumPyPrinter
 from sympy.printing.pycode import PythonCodePrinter
 
-from bondgraph.jacobian import Compose, Diag, InvMat, Mat, Op, SumOp
-from bondgraph.symbols import LaneSum, MatVec, Solve
+from bondgraph.jacobian import Col, Compose, Diag, InvMat, Mat, Op, Row, SumOp
+from bondgraph.symbols import Broadcast, LaneSum, MatVec, Solve
 
 
 class _Common:
@@ -23,13 +23,16 @@ class _Common:
     def _is_lane(self, expr: sp.Expr) -> bool:
         from .optimize import Full
 
-        return bool(expr.free_symbols & self.lanes) or expr.has(MatVec, Solve, Full)
+        return bool(expr.free_symbols & self.lanes) or expr.has(MatVec, Solve, Full, Broadcast)
 
     def _print_MatVec(self, expr):
         return f"self._mv_{self._print(expr.args[0])}({self._print(expr.args[1])})"
 
     def _print_Solve(self, expr):
         return f"self._solve_{self._print(expr.args[0])}({self._print(expr.args[1])})"
+
+    def _print_Broadcast(self, expr):
+        return f"numpy.broadcast_to({self._print(expr.args[0])}, ({self._print(expr.args[1])},))"
 
     def _print_Full(self, expr):
         return f"numpy.full({self._print(expr.args[0])}, {self._print(expr.args[1])})"
@@ -104,7 +107,7 @@ class CodePrinter:
         from .optimize import Full
 
         expr = sp.sympify(expr)
-        return bool(expr.free_symbols & self.lanes) or expr.has(MatVec, Solve, Full)
+        return bool(expr.free_symbols & self.lanes) or expr.has(MatVec, Solve, Full, Broadcast)
 
     def __call__(self, expr) -> str:
         expr = sp.sympify(expr)
@@ -112,8 +115,16 @@ class CodePrinter:
             return self.lane.doprint(expr)
         return self.scalar.doprint(expr)
 
-    def op(self, op: Op, size: int) -> str:
-        """Print a lane operator (a Jacobian block) as scipy.sparse code for a ``size``-entry lane."""
+    def op(self, op: Op, size: int, cols: int | None = None) -> str:
+        """Print a lane operator (a Jacobian block, ``size`` rows by ``cols`` columns) as scipy.sparse code."""
+        cols = size if cols is None else cols
+        if isinstance(op, Col):
+            return f"scipy.sparse.csr_matrix(numpy.broadcast_to({self(op.d)}, ({size},)).reshape(-1, 1))"
+        if isinstance(op, Row):
+            inner = op.op
+            if isinstance(inner, Diag):
+                return f"scipy.sparse.csr_matrix(numpy.broadcast_to({self(inner.d)}, ({cols},)).reshape(1, -1))"
+            return f"scipy.sparse.csr_matrix(({self.op(inner, cols, cols)}).sum(axis=0))"
         if isinstance(op, Mat):
             return op.name.name
         if isinstance(op, InvMat):
@@ -125,8 +136,8 @@ class CodePrinter:
         if isinstance(op, Compose):
             for scale, other in ((op.left, op.right), (op.right, op.left)):
                 if isinstance(scale, Diag) and not self.is_lane(scale.d):
-                    return f"(({self(scale.d)})*{self.op(other, size)})"
-            return f"({self.op(op.left, size)} @ {self.op(op.right, size)})"
+                    return f"(({self(scale.d)})*{self.op(other, size, cols)})"
+            return f"({self.op(op.left, size, cols)} @ {self.op(op.right, size, cols)})"
         if isinstance(op, SumOp):
-            return "(" + " + ".join(self.op(term, size) for term in op.terms) + ")"
+            return "(" + " + ".join(self.op(term, size, cols) for term in op.terms) + ")"
         raise TypeError(op)

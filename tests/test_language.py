@@ -178,3 +178,45 @@ def test_step_source_switches_on_at_t0(tmp_path):
     g.connect("push", "mass")
     res = compile_graph(g, tmp_path).Model().simulate(2.0, method="RK45", max_step=0.01, t_eval=[0.5, 2.0])
     assert res.y[0, 0] == 0.0 and abs(res.y[0, 1] - 3.0) < 0.05
+
+
+def tray_on_springs(N=5):
+    """A scalar mass resting on N parallel springs and dampers (an array), joined by a spread TF."""
+    from bondgraph.elements import Modulus
+
+    g = BondGraph("tray")
+    m = g.parameter("m", 2.0)
+    k = g.parameter("k", np.linspace(100.0, 300.0, N))
+    c = g.parameter("c", np.full(N, 0.5))
+    g.add(One("v"))
+    g.add(I("tray", mass=m))
+    g.add(Se("weight", effort=-m * 9.81))
+    g.connect("v", "tray")
+    g.connect("weight", "v")
+    g.add(TF("spread", Modulus.spread(N)))
+    g.connect("v", "spread")
+    with g.array("leg", N):
+        g.add(One("stretch"))
+        g.add(C("spring", effort=lambda q: k * q + 1e3 * q ** 3))
+        g.add(R("damper", r=c))
+        g.connect("stretch", "spring")
+        g.connect("stretch", "damper")
+    g.connect("spread", "leg.stretch")
+    return g
+
+
+def test_scalar_body_on_an_array_of_springs(tmp_path):
+    N = 5
+    model = compile_graph(tray_on_springs(N), tmp_path).Model()
+    k, c = np.linspace(100.0, 300.0, N), np.full(N, 0.5)
+    x = np.random.default_rng(8).normal(size=1 + N) * 0.1
+    p, q = x[0], x[1:]
+    v = p / 2.0
+    dx = model.rhs(0.0, x)
+    assert np.isclose(dx[0], -2.0 * 9.81 - np.sum(k * q + 1e3 * q ** 3 + c * v))
+    assert np.allclose(dx[1:], v)
+    J = model.jac(0.0, x).toarray()
+    fd = np.column_stack([(model.rhs(0, x + 1e-6 * e) - model.rhs(0, x - 1e-6 * e)) / 2e-6 for e in np.eye(1 + N)])
+    assert np.allclose(J, fd, rtol=1e-6, atol=1e-7)
+    residual, allowed = power_residual(model, x)
+    assert abs(residual) <= allowed
