@@ -123,6 +123,14 @@ class _Assigner:
             port1 = next(b for b in bonds if b.dst == name)
             port2 = next(b for b in bonds if b.src == name)
             gyrator = isinstance(el, GY)
+            if port1.name in self.effort_by and port2.name in self.effort_by:
+                sets1 = self.effort_by[port1.name] == name
+                sets2 = self.effort_by[port2.name] == name
+                if (sets1 != sets2) if gyrator else (sets1 == sets2):
+                    rule = ("sets the efforts on both ports or on neither" if gyrator
+                            else "sets the effort on exactly one port")
+                    raise CausalityError(f"causal conflict at {el.kind} '{name}': it {rule}, but "
+                                         f"{self.describe(port1)} and {self.describe(port2)} disagree")
             for known, unknown in ((port1, port2), (port2, port1)):
                 if known.name in self.effort_by and unknown.name not in self.effort_by:
                     sets_known = self.effort_by[known.name] == name
@@ -169,7 +177,10 @@ def assign_causality(graph: BondGraph) -> CausalityResult:
             integral_setter = el.name if el.kind == "C" else a.other(bond, el.name)
             seed(el.name, bond, integral_setter, f"{el.kind} '{el.name}'")
             result.storage[el.name] = "integral" if a.effort_by[bond.name] == integral_setter else "derivative"
-    for el in elements:  # resistors
+    # resistors: those whose law works one way only first, so a free choice never takes their causality away
+    resistors = [el for el in elements if isinstance(el, R)]
+    resistors.sort(key=lambda el: el.accepts_resistance and el.accepts_conductance)
+    for el in resistors:
         if isinstance(el, R):
             bond = a.bonds_at[el.name][0]
             if bond.name not in a.effort_by:

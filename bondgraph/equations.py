@@ -20,7 +20,7 @@ import sympy as sp
 from .causality import CausalityResult, assign_causality
 from .elements import GY, R, Junction, One, Se, Sf, Zero, _Storage, _TwoPort, dot
 from .errors import CausalityError, ParameterError
-from .graph import Bond, BondGraph, NumericMatrix, Parameter, _identifier
+from .graph import RESERVED_NAMES, Bond, BondGraph, NumericMatrix, Parameter, _identifier
 from .symbols import LaneSum, MatVec, Solve, block_simplify, placeholder_element, t
 
 
@@ -141,7 +141,7 @@ class _Deriver:
     def fresh(self, base: str) -> str:
         ident = _identifier(base)
         name, k = ident, 2
-        while name in self.used_names or name in ("t", "x", "self", "np", "sps", "math", "dx"):
+        while name in self.used_names or name in RESERVED_NAMES or name.startswith("_k"):
             name, k = f"{ident}_{k}", k + 1
         self.used_names.add(name)
         return name
@@ -216,7 +216,7 @@ class _Deriver:
         if isinstance(el, Se):
             self.define_col(e, el.law(bond.size), el, "effort")
         elif isinstance(el, Sf):
-            self.define_col(f, -sigma * el.law(bond.size), el, "flow")
+            self.define_col(f, el.law(bond.size), el, "flow")  # a source imposes its bond's value
         elif isinstance(el, R):
             if self.c.resistors[el.name] == "resistance":
                 self.define_col(e, el.effort_of(sigma * f), el, "effort")
@@ -266,6 +266,13 @@ class _Deriver:
         self.define_col(summed[strong.name], -sign[strong.name] * total, el, role_sum)
 
     def two_port(self, el) -> None:
+        try:
+            self._two_port(el)
+        except ValueError as exc:  # a modulus that cannot be inverted in the causality it got
+            raise CausalityError(f"{el.kind} '{el.name}': its modulus cannot be inverted, but causality needs "
+                                 f"the inverse ({exc})") from None
+
+    def _two_port(self, el) -> None:
         bonds = self.g.bonds_of(el.name)
         b1 = next(b for b in bonds if b.dst == el.name)
         b2 = next(b for b in bonds if b.src == el.name)
@@ -482,7 +489,8 @@ def derive(graph: BondGraph, causality: CausalityResult | None = None) -> Equati
     assignments: list[Assignment] = []
     for v in order:
         expr = d.defs[v].xreplace(alias) if alias else d.defs[v]
-        if isinstance(expr, sp.Symbol) or (expr.is_number and v not in d.components):
+        same_kind = (v in d.lanes) == (isinstance(expr, sp.Symbol) and expr in d.lanes)
+        if same_kind and (isinstance(expr, sp.Symbol) or (expr.is_number and v not in d.components)):
             alias[v] = expr
             continue
         element, kind, role = d.owner[v]

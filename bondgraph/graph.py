@@ -8,6 +8,7 @@ array of components is kept as lanes, one symbol per component standing for a wh
 from __future__ import annotations
 
 import contextlib
+import keyword
 import re
 from dataclasses import dataclass
 from typing import Any, Iterator
@@ -20,6 +21,24 @@ import sympy as sp
 from .elements import KINDS, Element, Junction, Modulus, _TwoPort
 from .errors import ModelError, ParameterError
 from .symbols import placeholder_element, t
+
+
+#: Names the generated module uses in the methods that bind parameters (arguments, modules, globals); its
+#: other locals start with "_", which a parameter name cannot.
+RESERVED_NAMES = frozenset("""
+    t x self math os time numpy scipy Model ParameterError SimulationError SimulationResult PARAMETERS
+    LANE_PARAMETERS STRUCTURAL_PARAMETERS SCENE TABLES ELEMENTS STATE_LAYOUT N_STATES GENERATOR_VERSION
+    SOURCE_HASH
+""".split())
+
+
+def check_identifier(name: str, what: str) -> None:
+    """A user-chosen name that becomes an identifier in generated code must not be code or clash with it."""
+    if not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", name) or keyword.iskeyword(name):
+        raise ParameterError(f"{what} name '{name}' is not a plain identifier (letters, digits, '_'; "
+                             f"starting with a letter; not a Python keyword)")
+    if name in RESERVED_NAMES:
+        raise ParameterError(f"{what} name '{name}' is reserved in generated code; choose another")
 
 
 @dataclass
@@ -84,8 +103,7 @@ class BondGraph:
         """Register a parameter and return its symbol; its value can be overridden in ``Model(**overrides)``."""
         if name in self.parameters:
             raise ParameterError(f"parameter '{name}' is declared twice")
-        if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name):
-            raise ParameterError(f"parameter name '{name}' is not an identifier")
+        check_identifier(name, "parameter")
         arr = np.asarray(value)
         if arr.dtype.kind not in "biuf":
             raise ParameterError(f"parameter '{name}' = {value!r} is not numeric")
@@ -118,6 +136,9 @@ class BondGraph:
         if symmetric is None:
             symmetric = mat.shape[0] == mat.shape[1] and abs(mat - mat.T).max() <= 1e-12 * max(abs(mat).max(), 1e-300)
         sym = sp.Symbol(_identifier(name))
+        if sym.name in RESERVED_NAMES or sym.name in self.parameters or any(
+                m.symbol == sym for m in self.matrices.values()):
+            raise ModelError(f"matrix name '{name}' clashes with a reserved or existing name")
         self.matrices[name] = NumericMatrix(name, sym, mat, bool(symmetric), structure)
         sym_T = sym
         if not symmetric:
@@ -139,6 +160,12 @@ class BondGraph:
         if element.name in self.nx:
             raise ModelError(f"duplicate element name '{element.name}'")
         element.prepare(self.matrix)
+        modulus = getattr(element, "modulus", None)
+        if element.kind in ("C", "I") and modulus is not None and modulus.terms:
+            for _, op, _ in modulus.terms:
+                if not next(m for m in self.matrices.values() if m.symbol == op).symmetric:
+                    raise ModelError(f"{element.kind} '{element.name}': a storage field's matrix must be "
+                                     f"symmetric (its energy is q.K q / 2)")
         self.nx.add_node(element.name, element=element)
         return element
 

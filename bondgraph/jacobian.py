@@ -132,23 +132,35 @@ def fast_diff(expr: sp.Expr, s: sp.Symbol) -> sp.Expr:
     """d expr / d s by the sum, product and power rules, falling back to sympy for functions.
 
     Exact, like ``sympy.diff``, but it skips sympy's Derivative machinery and assumption queries, which
-    dominate compile time for the thousands of small entries of a large Jacobian."""
+    dominate compile time for the thousands of small entries of a large Jacobian. The derivative of a step
+    (a switch in a law) is taken as zero: it is a Dirac delta only on the switching surface, where the
+    Jacobian is not defined anyway."""
+    return _no_delta(_fast_diff(expr, s))
+
+
+def _no_delta(expr: sp.Expr) -> sp.Expr:
+    if expr.has(sp.DiracDelta):
+        return expr.replace(lambda e: isinstance(e, sp.DiracDelta), lambda e: sp.S.Zero)
+    return expr
+
+
+def _fast_diff(expr: sp.Expr, s: sp.Symbol) -> sp.Expr:
     if expr is s:
         return sp.S.One
     if s not in expr.free_symbols:
         return sp.S.Zero
     if isinstance(expr, sp.Add):
-        return sp.Add(*[fast_diff(a, s) for a in expr.args])
+        return sp.Add(*[_fast_diff(a, s) for a in expr.args])
     if isinstance(expr, sp.Mul):
         args = expr.args
         terms = []
         for i, a in enumerate(args):
             if s in a.free_symbols:
-                terms.append(sp.Mul(*args[:i], fast_diff(a, s), *args[i + 1:]))
+                terms.append(sp.Mul(*args[:i], _fast_diff(a, s), *args[i + 1:]))
         return sp.Add(*terms)
     if isinstance(expr, sp.Pow) and s not in expr.exp.free_symbols:
         base, exp = expr.args
-        return exp * base ** (exp - 1) * fast_diff(base, s)
+        return exp * base ** (exp - 1) * _fast_diff(base, s)
     return sp.diff(expr, s)
 
 
@@ -163,10 +175,11 @@ def lane_derivative(expr: sp.Expr, s: sp.Symbol, row_lane: bool = True) -> Op | 
     # keep only outermost nodes (inner ones are reached through recursion)
     outer = [n for n in nodes if not any(m != n and m.has(n) for m in nodes)]
     stand_in = {n: sp.Dummy(f"m{k}") for k, n in enumerate(outer)}
+    back = {d: n for n, d in stand_in.items()}
     flat = expr.xreplace(stand_in)
-    terms: list[Op | None] = [_diag(fast_diff(flat, s))]
+    terms: list[Op | None] = [_diag(fast_diff(flat, s).xreplace(back))]
     for node, dummy in stand_in.items():
-        outer_factor = _diag(fast_diff(flat, dummy))
+        outer_factor = _diag(fast_diff(flat, dummy).xreplace(back))
         if outer_factor is None:
             continue
         if isinstance(node, MatVec):
@@ -184,7 +197,7 @@ def lane_derivative(expr: sp.Expr, s: sp.Symbol, row_lane: bool = True) -> Op | 
 
 def scalar_derivative(expr: sp.Expr, s: sp.Symbol) -> Op | None:
     """d expr / d s for a lane expression and a scalar state: a column."""
-    d = sp.diff(expr, s)
+    d = _no_delta(sp.diff(expr, s))
     return None if d == 0 else Col(d)
 
 

@@ -164,7 +164,7 @@ class _Context:
         lanes = {s: b.lanes for b in self.s.states for s in b.symbols}
         lines = []
         for sym, expr, element in self.derivative_exprs:
-            lines.append(f"dx[{_block_slice(offsets[sym], lanes[sym])}] = {self.print(expr)}  "
+            lines.append(f"_dx[{_block_slice(offsets[sym], lanes[sym])}] = {self.print(expr)}  "
                          f"# d{sym.name}/dt ({element})")
         return lines
 

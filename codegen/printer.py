@@ -45,8 +45,8 @@ class _Common:
             lane = [a for a in arg.args if self._is_lane(a)]
             if len(lane) == 2:
                 rest = sp.Mul(*[a for a in arg.args if not self._is_lane(a)])
-                prod = f"({self._print(lane[0])} @ {self._print(lane[1])})"
-                return prod if rest == 1 else f"{self._print(rest)}*{prod}"
+                prod = f"(({self._print(lane[0])}) @ ({self._print(lane[1])}))"
+                return prod if rest == 1 else f"({self._print(rest)})*{prod}"
         return f"numpy.sum({self._print(arg)})"
 
     def _print_Heaviside(self, expr):
@@ -93,6 +93,18 @@ class LanePrinter(_Common, NumPyPrinter):
         if expr.exp == -1:
             return f"1/{self.parenthesize(expr.base, 100)}"
         return super()._print_Pow(expr, rational=rational)
+
+    def _fold(self, name, args):
+        out = self._print(args[-1])
+        for a in reversed(args[:-1]):
+            out = f"numpy.{name}({self._print(a)}, {out})"
+        return out
+
+    def _print_Max(self, expr):
+        return self._fold("maximum", expr.args)
+
+    def _print_Min(self, expr):
+        return self._fold("minimum", expr.args)
 
 
 class CodePrinter:

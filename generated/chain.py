@@ -82,34 +82,34 @@ class Model:
 
     state_layout = STATE_LAYOUT
 
-    def __init__(self, **overrides):
-        values = dict(PARAMETERS)
-        for key, value in overrides.items():
-            if key in STRUCTURAL_PARAMETERS:
-                raise ParameterError(f"parameter '{key}' changes the graph; recompile with --set {key}=...")
-            if key not in PARAMETERS and key not in LANE_PARAMETERS:
-                raise ParameterError(f"unknown parameter '{key}' (known: {', '.join(sorted(PARAMETERS) + LANE_PARAMETERS)})")
-            if key in PARAMETERS:
+    def __init__(self, **_overrides):
+        _values = dict(PARAMETERS)
+        for _key, _value in _overrides.items():
+            if _key in STRUCTURAL_PARAMETERS:
+                raise ParameterError(f"parameter '{_key}' changes the graph; recompile with --set {_key}=...")
+            if _key not in PARAMETERS and _key not in LANE_PARAMETERS:
+                raise ParameterError(f"unknown parameter '{_key}' (known: {', '.join(sorted(PARAMETERS) + LANE_PARAMETERS)})")
+            if _key in PARAMETERS:
                 try:
-                    value = float(value)
+                    _value = float(_value)
                 except (TypeError, ValueError):
-                    raise ParameterError(f"parameter '{key}' = {value!r} is not a number") from None
-                if not math.isfinite(value):
-                    raise ParameterError(f"parameter '{key}' = {value!r} is not finite")
-            values[key] = value
-        data = numpy.load(os.path.splitext(os.path.abspath(__file__))[0] + ".npz")  # the sidecar beside this file
-        for key in LANE_PARAMETERS:
-            value = numpy.asarray(values[key] if key in values else data["param." + key], dtype=float)
-            default = data["param." + key]
-            if value.shape != default.shape:
-                raise ParameterError(f"parameter '{key}' needs shape {default.shape}, got {value.shape}")
-            values[key] = value
-        self.parameters = values
-        m = values['m']
-        k = values['k']
-        c = values['c']
-        F = values['F']
-        load_pattern = values['load_pattern']
+                    raise ParameterError(f"parameter '{_key}' = {_value!r} is not a number") from None
+                if not math.isfinite(_value):
+                    raise ParameterError(f"parameter '{_key}' = {_value!r} is not finite")
+            _values[_key] = _value
+        _data = numpy.load(os.path.splitext(os.path.abspath(__file__))[0] + ".npz")  # the sidecar beside this file
+        for _key in LANE_PARAMETERS:
+            _value = numpy.asarray(_values[_key] if _key in _values else _data["param." + _key], dtype=float)
+            _default = _data["param." + _key]
+            if _value.shape != _default.shape:
+                raise ParameterError(f"parameter '{_key}' needs shape {_default.shape}, got {_value.shape}")
+            _values[_key] = _value
+        self.parameters = _values
+        m = _values['m']
+        k = _values['k']
+        c = _values['c']
+        F = _values['F']
+        load_pattern = _values['load_pattern']
         if not numpy.all((m) > 0):
             raise ParameterError("I 'cell.mass': mass must be > 0")
         if not numpy.all((k) > 0):
@@ -117,8 +117,8 @@ class Model:
         if not numpy.all((c) >= 0):
             raise ParameterError("R 'cell.damper': resistance must be >= 0")
         self._p = (m, k, c, F, load_pattern)
-        coupling_M = scipy.sparse.csr_matrix((data['coupling_M.data'], data['coupling_M.indices'], data['coupling_M.indptr']), shape=tuple(data['coupling_M.shape']))
-        coupling_M_T = scipy.sparse.csr_matrix((data['coupling_M_T.data'], data['coupling_M_T.indices'], data['coupling_M_T.indptr']), shape=tuple(data['coupling_M_T.shape']))
+        coupling_M = scipy.sparse.csr_matrix((_data['coupling_M.data'], _data['coupling_M.indices'], _data['coupling_M.indptr']), shape=tuple(_data['coupling_M.shape']))
+        coupling_M_T = scipy.sparse.csr_matrix((_data['coupling_M_T.data'], _data['coupling_M_T.indices'], _data['coupling_M_T.indptr']), shape=tuple(_data['coupling_M_T.shape']))
         self._m = (coupling_M, coupling_M_T)
         self._mat_coupling_M = coupling_M
         self._mat_coupling_M_T = coupling_M_T
@@ -126,11 +126,11 @@ class Model:
         _k0 = F*load_pattern
         _k1 = 1/m
         self._k = (_k0, _k1)
-        self._x0 = numpy.array(data["x0"], dtype=float)
+        self._x0 = numpy.array(_data["x0"], dtype=float)
         self.state_names = _state_names()
         self._tables = {}
         self._jac_const = None
-        self._jac_fixed = None  # constant blocks are built on the first jac() call
+        self._jac_fixed = None  # constant _blocks are built on the first jac() call
         self._inverses = {}
 
     def table(self, name):
@@ -178,10 +178,10 @@ class Model:
         e_cell_v_coupling = self._mv_coupling_M_T(e_coupling_cell_stretch)
         # cell.v (1)
         e_cell_mass = e_cell_load - e_cell_v_coupling
-        dx = numpy.empty(20)
-        dx[0:10] = e_cell_mass  # dp_cell_mass/dt (cell.mass)
-        dx[10:20] = f_coupling_cell_stretch  # dq_cell_spring/dt (cell.spring)
-        return dx
+        _dx = numpy.empty(20)
+        _dx[0:10] = e_cell_mass  # dp_cell_mass/dt (cell.mass)
+        _dx[10:20] = f_coupling_cell_stretch  # dq_cell_spring/dt (cell.spring)
+        return _dx
 
     def jac(self, t, x):
         """Exact Jacobian d rhs / d x (scipy.sparse)."""
@@ -189,18 +189,18 @@ class Model:
             self._jac_const = self._constant_jacobian_blocks()
         if self._jac_fixed is None:
             self._jac_fixed = self._assemble_jac({})
-        return self._jac_fixed
+        return self._jac_fixed.copy()  # a copy: a caller may modify it
 
     def _constant_jacobian_blocks(self):
-        """Jacobian blocks that depend on parameters only."""
+        """Jacobian _blocks that depend on parameters only."""
         m, k, c, F, load_pattern = self._p
         _k0, _k1 = self._k
         coupling_M, coupling_M_T = self._m
-        blocks = {}
-        blocks[0, 0] = ((-1)*(coupling_M_T @ ((c/m)*coupling_M)))
-        blocks[0, 1] = ((-1)*((k)*coupling_M_T))
-        blocks[1, 0] = ((1/m)*coupling_M)
-        return blocks
+        _blocks = {}
+        _blocks[0, 0] = ((-1)*(coupling_M_T @ ((c/m)*coupling_M)))
+        _blocks[0, 1] = ((-1)*((k)*coupling_M_T))
+        _blocks[1, 0] = ((1/m)*coupling_M)
+        return _blocks
 
     def _inverse(self, name, limit=4000):
         """Dense inverse of a numeric matrix (an exact Jacobian through a consistent mass), built once."""
@@ -214,10 +214,10 @@ class Model:
             self._inverses[name] = scipy.sparse.csr_matrix(inverse)
         return self._inverses[name]
 
-    def _assemble_jac(self, blocks):
+    def _assemble_jac(self, _blocks):
         sizes = [10, 10]
         merged = dict(self._jac_const or {})
-        merged.update(blocks)
+        merged.update(_blocks)
         grid = [[merged.get((i, j)) for j in range(2)] for i in range(2)]
         for i in range(2):
             if all(block is None for block in grid[i]) or all(grid[k][i] is None for k in range(2)):
@@ -231,10 +231,10 @@ class Model:
         _k0, _k1 = self._k
         p_cell_mass = x[0:10]
         q_cell_spring = x[10:20]
-        total = 0.0
-        total += (1/2)*numpy.sum(p_cell_mass**2/m)  # cell.mass
-        total += (1/2)*numpy.sum(k*q_cell_spring**2)  # cell.spring
-        return float(total)
+        _total = 0.0
+        _total += (1/2)*numpy.sum(p_cell_mass**2/m)  # cell.mass
+        _total += (1/2)*numpy.sum(k*q_cell_spring**2)  # cell.spring
+        return float(_total)
 
     def signals(self, t, x):
         """Every named effort and flow of the causal assignments at (t, x), for inspection."""
@@ -250,10 +250,7 @@ class Model:
         e_coupling_cell_stretch = e_cell_damper + e_cell_spring
         e_cell_v_coupling = self._mv_coupling_M_T(e_coupling_cell_stretch)
         e_cell_mass = e_cell_load - e_cell_v_coupling
-        found = dict(locals())
-        for key in ("self", "t", "x", "found"):
-            found.pop(key, None)
-        return found
+        return {_key: _value for _key, _value in locals().items() if _key not in ("self", "t", "x")}
 
     def power(self, t, x):
         """{"in": power delivered by sources, "dissipated": power into R elements}, in watts."""
@@ -269,11 +266,11 @@ class Model:
         e_coupling_cell_stretch = e_cell_damper + e_cell_spring
         e_cell_v_coupling = self._mv_coupling_M_T(e_coupling_cell_stretch)
         e_cell_mass = e_cell_load - e_cell_v_coupling
-        power_in = 0.0
-        power_in += (e_cell_load @ f_cell_mass)  # cell.load
-        dissipated = 0.0
-        dissipated += (e_cell_damper @ f_coupling_cell_stretch)  # cell.damper
-        return {"in": float(power_in), "dissipated": float(dissipated)}
+        _power_in = 0.0
+        _power_in += ((e_cell_load) @ (f_cell_mass))  # cell.load
+        _dissipated = 0.0
+        _dissipated += ((e_cell_damper) @ (f_coupling_cell_stretch))  # cell.damper
+        return {"in": float(_power_in), "dissipated": float(_dissipated)}
 
     def outputs(self, t, x):
         """Named outputs of the model at (t, x)."""
@@ -305,8 +302,8 @@ class Model:
         outputs = {}
         if sol.t.size:
             samples = [self.outputs(tk, sol.y[:, k]) for k, tk in enumerate(sol.t)]
-            for key in samples[0]:
-                outputs[key] = numpy.array([sample[key] for sample in samples]).T
+            for _key in samples[0]:
+                outputs[_key] = numpy.array([sample[_key] for sample in samples]).T
         stats = {"method": method, "rtol": rtol, "atol": atol, "nfev": int(sol.nfev), "njev": int(sol.njev),
                  "nlu": int(sol.nlu), "n_points": int(sol.t.size), "wall_time": wall}
         return SimulationResult(sol.t, sol.y, outputs, stats, self.state_names)

@@ -154,26 +154,26 @@ class Model:
 
     state_layout = STATE_LAYOUT
 
-    def __init__(self, **overrides):
-        values = dict(PARAMETERS)
-        for key, value in overrides.items():
-            if key in STRUCTURAL_PARAMETERS:
-                raise ParameterError(f"parameter '{key}' changes the graph; recompile with --set {key}=...")
-            if key not in PARAMETERS and key not in LANE_PARAMETERS:
-                raise ParameterError(f"unknown parameter '{key}' (known: {', '.join(sorted(PARAMETERS) + LANE_PARAMETERS)})")
-            if key in PARAMETERS:
+    def __init__(self, **_overrides):
+        _values = dict(PARAMETERS)
+        for _key, _value in _overrides.items():
+            if _key in STRUCTURAL_PARAMETERS:
+                raise ParameterError(f"parameter '{_key}' changes the graph; recompile with --set {_key}=...")
+            if _key not in PARAMETERS and _key not in LANE_PARAMETERS:
+                raise ParameterError(f"unknown parameter '{_key}' (known: {', '.join(sorted(PARAMETERS) + LANE_PARAMETERS)})")
+            if _key in PARAMETERS:
                 try:
-                    value = float(value)
+                    _value = float(_value)
                 except (TypeError, ValueError):
-                    raise ParameterError(f"parameter '{key}' = {value!r} is not a number") from None
-                if not math.isfinite(value):
-                    raise ParameterError(f"parameter '{key}' = {value!r} is not finite")
-            values[key] = value
-        self.parameters = values
-        m = values['m']
-        k = values['k']
-        c = values['c']
-        F = values['F']
+                    raise ParameterError(f"parameter '{_key}' = {_value!r} is not a number") from None
+                if not math.isfinite(_value):
+                    raise ParameterError(f"parameter '{_key}' = {_value!r} is not finite")
+            _values[_key] = _value
+        self.parameters = _values
+        m = _values['m']
+        k = _values['k']
+        c = _values['c']
+        F = _values['F']
         if not numpy.all((m) > 0):
             raise ParameterError("I 'mass1': mass must be > 0")
         if not numpy.all((k) > 0):
@@ -466,28 +466,28 @@ class Model:
         e_load = F*(1.0 if t >= 0 else 0.0)
         # v10 (1)
         e_mass10 = e_load - e_z10_s10
-        dx = numpy.empty(20)
-        dx[0] = e_mass1  # dp_mass1/dt (mass1)
-        dx[1] = f_mass1  # dq_spring1/dt (spring1)
-        dx[2] = e_mass2  # dp_mass2/dt (mass2)
-        dx[3] = f_z2_s2  # dq_spring2/dt (spring2)
-        dx[4] = e_mass3  # dp_mass3/dt (mass3)
-        dx[5] = f_z3_s3  # dq_spring3/dt (spring3)
-        dx[6] = e_mass4  # dp_mass4/dt (mass4)
-        dx[7] = f_z4_s4  # dq_spring4/dt (spring4)
-        dx[8] = e_mass5  # dp_mass5/dt (mass5)
-        dx[9] = f_z5_s5  # dq_spring5/dt (spring5)
-        dx[10] = e_mass6  # dp_mass6/dt (mass6)
-        dx[11] = f_z6_s6  # dq_spring6/dt (spring6)
-        dx[12] = e_mass7  # dp_mass7/dt (mass7)
-        dx[13] = f_z7_s7  # dq_spring7/dt (spring7)
-        dx[14] = e_mass8  # dp_mass8/dt (mass8)
-        dx[15] = f_z8_s8  # dq_spring8/dt (spring8)
-        dx[16] = e_mass9  # dp_mass9/dt (mass9)
-        dx[17] = f_z9_s9  # dq_spring9/dt (spring9)
-        dx[18] = e_mass10  # dp_mass10/dt (mass10)
-        dx[19] = f_z10_s10  # dq_spring10/dt (spring10)
-        return dx
+        _dx = numpy.empty(20)
+        _dx[0] = e_mass1  # dp_mass1/dt (mass1)
+        _dx[1] = f_mass1  # dq_spring1/dt (spring1)
+        _dx[2] = e_mass2  # dp_mass2/dt (mass2)
+        _dx[3] = f_z2_s2  # dq_spring2/dt (spring2)
+        _dx[4] = e_mass3  # dp_mass3/dt (mass3)
+        _dx[5] = f_z3_s3  # dq_spring3/dt (spring3)
+        _dx[6] = e_mass4  # dp_mass4/dt (mass4)
+        _dx[7] = f_z4_s4  # dq_spring4/dt (spring4)
+        _dx[8] = e_mass5  # dp_mass5/dt (mass5)
+        _dx[9] = f_z5_s5  # dq_spring5/dt (spring5)
+        _dx[10] = e_mass6  # dp_mass6/dt (mass6)
+        _dx[11] = f_z6_s6  # dq_spring6/dt (spring6)
+        _dx[12] = e_mass7  # dp_mass7/dt (mass7)
+        _dx[13] = f_z7_s7  # dq_spring7/dt (spring7)
+        _dx[14] = e_mass8  # dp_mass8/dt (mass8)
+        _dx[15] = f_z8_s8  # dq_spring8/dt (spring8)
+        _dx[16] = e_mass9  # dp_mass9/dt (mass9)
+        _dx[17] = f_z9_s9  # dq_spring9/dt (spring9)
+        _dx[18] = e_mass10  # dp_mass10/dt (mass10)
+        _dx[19] = f_z10_s10  # dq_spring10/dt (spring10)
+        return _dx
 
     def jac(self, t, x):
         """Exact Jacobian d rhs / d x (dense)."""
@@ -517,28 +517,28 @@ class Model:
         q_spring9 = x[17]
         p_mass10 = x[18]
         q_spring10 = x[19]
-        total = 0.0
-        total += (1/2)*p_mass1**2/m  # mass1
-        total += (1/2)*k*q_spring1**2  # spring1
-        total += (1/2)*p_mass2**2/m  # mass2
-        total += (1/2)*k*q_spring2**2  # spring2
-        total += (1/2)*p_mass3**2/m  # mass3
-        total += (1/2)*k*q_spring3**2  # spring3
-        total += (1/2)*p_mass4**2/m  # mass4
-        total += (1/2)*k*q_spring4**2  # spring4
-        total += (1/2)*p_mass5**2/m  # mass5
-        total += (1/2)*k*q_spring5**2  # spring5
-        total += (1/2)*p_mass6**2/m  # mass6
-        total += (1/2)*k*q_spring6**2  # spring6
-        total += (1/2)*p_mass7**2/m  # mass7
-        total += (1/2)*k*q_spring7**2  # spring7
-        total += (1/2)*p_mass8**2/m  # mass8
-        total += (1/2)*k*q_spring8**2  # spring8
-        total += (1/2)*p_mass9**2/m  # mass9
-        total += (1/2)*k*q_spring9**2  # spring9
-        total += (1/2)*p_mass10**2/m  # mass10
-        total += (1/2)*k*q_spring10**2  # spring10
-        return float(total)
+        _total = 0.0
+        _total += (1/2)*p_mass1**2/m  # mass1
+        _total += (1/2)*k*q_spring1**2  # spring1
+        _total += (1/2)*p_mass2**2/m  # mass2
+        _total += (1/2)*k*q_spring2**2  # spring2
+        _total += (1/2)*p_mass3**2/m  # mass3
+        _total += (1/2)*k*q_spring3**2  # spring3
+        _total += (1/2)*p_mass4**2/m  # mass4
+        _total += (1/2)*k*q_spring4**2  # spring4
+        _total += (1/2)*p_mass5**2/m  # mass5
+        _total += (1/2)*k*q_spring5**2  # spring5
+        _total += (1/2)*p_mass6**2/m  # mass6
+        _total += (1/2)*k*q_spring6**2  # spring6
+        _total += (1/2)*p_mass7**2/m  # mass7
+        _total += (1/2)*k*q_spring7**2  # spring7
+        _total += (1/2)*p_mass8**2/m  # mass8
+        _total += (1/2)*k*q_spring8**2  # spring8
+        _total += (1/2)*p_mass9**2/m  # mass9
+        _total += (1/2)*k*q_spring9**2  # spring9
+        _total += (1/2)*p_mass10**2/m  # mass10
+        _total += (1/2)*k*q_spring10**2  # spring10
+        return float(_total)
 
     def signals(self, t, x):
         """Every named effort and flow of the causal assignments at (t, x), for inspection."""
@@ -624,10 +624,7 @@ class Model:
         e_mass9 = e_z10_s10 - e_z9_s9
         e_load = F*(1.0 if t >= 0 else 0.0)
         e_mass10 = e_load - e_z10_s10
-        found = dict(locals())
-        for key in ("self", "t", "x", "found"):
-            found.pop(key, None)
-        return found
+        return {_key: _value for _key, _value in locals().items() if _key not in ("self", "t", "x")}
 
     def power(self, t, x):
         """{"in": power delivered by sources, "dissipated": power into R elements}, in watts."""
@@ -713,20 +710,20 @@ class Model:
         e_mass9 = e_z10_s10 - e_z9_s9
         e_load = F*(1.0 if t >= 0 else 0.0)
         e_mass10 = e_load - e_z10_s10
-        power_in = 0.0
-        power_in += e_load*f_mass10  # load
-        dissipated = 0.0
-        dissipated += e_damper1*f_mass1  # damper1
-        dissipated += e_damper2*f_z2_s2  # damper2
-        dissipated += e_damper3*f_z3_s3  # damper3
-        dissipated += e_damper4*f_z4_s4  # damper4
-        dissipated += e_damper5*f_z5_s5  # damper5
-        dissipated += e_damper6*f_z6_s6  # damper6
-        dissipated += e_damper7*f_z7_s7  # damper7
-        dissipated += e_damper8*f_z8_s8  # damper8
-        dissipated += e_damper9*f_z9_s9  # damper9
-        dissipated += e_damper10*f_z10_s10  # damper10
-        return {"in": float(power_in), "dissipated": float(dissipated)}
+        _power_in = 0.0
+        _power_in += e_load*f_mass10  # load
+        _dissipated = 0.0
+        _dissipated += e_damper1*f_mass1  # damper1
+        _dissipated += e_damper2*f_z2_s2  # damper2
+        _dissipated += e_damper3*f_z3_s3  # damper3
+        _dissipated += e_damper4*f_z4_s4  # damper4
+        _dissipated += e_damper5*f_z5_s5  # damper5
+        _dissipated += e_damper6*f_z6_s6  # damper6
+        _dissipated += e_damper7*f_z7_s7  # damper7
+        _dissipated += e_damper8*f_z8_s8  # damper8
+        _dissipated += e_damper9*f_z9_s9  # damper9
+        _dissipated += e_damper10*f_z10_s10  # damper10
+        return {"in": float(_power_in), "dissipated": float(_dissipated)}
 
     def outputs(self, t, x):
         """Named outputs of the model at (t, x)."""
@@ -758,8 +755,8 @@ class Model:
         outputs = {}
         if sol.t.size:
             samples = [self.outputs(tk, sol.y[:, k]) for k, tk in enumerate(sol.t)]
-            for key in samples[0]:
-                outputs[key] = numpy.array([sample[key] for sample in samples]).T
+            for _key in samples[0]:
+                outputs[_key] = numpy.array([sample[_key] for sample in samples]).T
         stats = {"method": method, "rtol": rtol, "atol": atol, "nfev": int(sol.nfev), "njev": int(sol.njev),
                  "nlu": int(sol.nlu), "n_points": int(sol.t.size), "wall_time": wall}
         return SimulationResult(sol.t, sol.y, outputs, stats, self.state_names)

@@ -90,30 +90,30 @@ class Model:
 
     state_layout = STATE_LAYOUT
 
-    def __init__(self, **overrides):
-        values = dict(PARAMETERS)
-        for key, value in overrides.items():
-            if key in STRUCTURAL_PARAMETERS:
-                raise ParameterError(f"parameter '{key}' changes the graph; recompile with --set {key}=...")
-            if key not in PARAMETERS and key not in LANE_PARAMETERS:
-                raise ParameterError(f"unknown parameter '{key}' (known: {', '.join(sorted(PARAMETERS) + LANE_PARAMETERS)})")
-            if key in PARAMETERS:
+    def __init__(self, **_overrides):
+        _values = dict(PARAMETERS)
+        for _key, _value in _overrides.items():
+            if _key in STRUCTURAL_PARAMETERS:
+                raise ParameterError(f"parameter '{_key}' changes the graph; recompile with --set {_key}=...")
+            if _key not in PARAMETERS and _key not in LANE_PARAMETERS:
+                raise ParameterError(f"unknown parameter '{_key}' (known: {', '.join(sorted(PARAMETERS) + LANE_PARAMETERS)})")
+            if _key in PARAMETERS:
                 try:
-                    value = float(value)
+                    _value = float(_value)
                 except (TypeError, ValueError):
-                    raise ParameterError(f"parameter '{key}' = {value!r} is not a number") from None
-                if not math.isfinite(value):
-                    raise ParameterError(f"parameter '{key}' = {value!r} is not finite")
-            values[key] = value
-        self.parameters = values
-        V = values['V']
-        R_a = values['R_a']
-        L_a = values['L_a']
-        K_m = values['K_m']
-        J_rotor = values['J_rotor']
-        ratio = values['ratio']
-        J_load = values['J_load']
-        b_load = values['b_load']
+                    raise ParameterError(f"parameter '{_key}' = {_value!r} is not a number") from None
+                if not math.isfinite(_value):
+                    raise ParameterError(f"parameter '{_key}' = {_value!r} is not finite")
+            _values[_key] = _value
+        self.parameters = _values
+        V = _values['V']
+        R_a = _values['R_a']
+        L_a = _values['L_a']
+        K_m = _values['K_m']
+        J_rotor = _values['J_rotor']
+        ratio = _values['ratio']
+        J_load = _values['J_load']
+        b_load = _values['b_load']
         if not numpy.all((R_a) >= 0):
             raise ParameterError("R 'armature_R': resistance must be >= 0")
         if not numpy.all((L_a) > 0):
@@ -197,10 +197,10 @@ class Model:
         e_rotor_speed_gear = _k9*(_k6*p_armature_L + _k7*p_rotor)
         # rotor_speed (1, derivative causality eliminated)
         e_rotor = _k9*(_k3*p_rotor + _k4*p_armature_L)
-        dx = numpy.empty(2)
-        dx[0] = V*(1.0 if t >= 0 else 0.0) + _k10*p_rotor + _k11*p_armature_L  # dp_armature_L/dt (armature_L)
-        dx[1] = _k9*(_k3*p_rotor + _k4*p_armature_L)  # dp_rotor/dt (rotor)
-        return dx
+        _dx = numpy.empty(2)
+        _dx[0] = V*(1.0 if t >= 0 else 0.0) + _k10*p_rotor + _k11*p_armature_L  # dp_armature_L/dt (armature_L)
+        _dx[1] = _k9*(_k3*p_rotor + _k4*p_armature_L)  # dp_rotor/dt (rotor)
+        return _dx
 
     def jac(self, t, x):
         """Exact Jacobian d rhs / d x (dense)."""
@@ -212,11 +212,11 @@ class Model:
         _k0, _k1, _k2, _k3, _k4, _k5, _k6, _k7, _k8, _k9, _k10, _k11 = self._k
         p_armature_L = x[0]
         p_rotor = x[1]
-        total = 0.0
-        total += (1/2)*p_armature_L**2/L_a  # armature_L
-        total += (1/2)*p_rotor**2/J_rotor  # rotor
-        total += (1/2)*J_load*p_rotor**2/(J_rotor**2*ratio**2)  # load
-        return float(total)
+        _total = 0.0
+        _total += (1/2)*p_armature_L**2/L_a  # armature_L
+        _total += (1/2)*p_rotor**2/J_rotor  # rotor
+        _total += (1/2)*J_load*p_rotor**2/(J_rotor**2*ratio**2)  # load
+        return float(_total)
 
     def signals(self, t, x):
         """Every named effort and flow of the causal assignments at (t, x), for inspection."""
@@ -237,10 +237,7 @@ class Model:
         e_gear_load_speed = _k8*(_k6*p_armature_L + _k7*p_rotor)
         e_rotor_speed_gear = _k9*(_k6*p_armature_L + _k7*p_rotor)
         e_rotor = _k9*(_k3*p_rotor + _k4*p_armature_L)
-        found = dict(locals())
-        for key in ("self", "t", "x", "found"):
-            found.pop(key, None)
-        return found
+        return {_key: _value for _key, _value in locals().items() if _key not in ("self", "t", "x")}
 
     def power(self, t, x):
         """{"in": power delivered by sources, "dissipated": power into R elements}, in watts."""
@@ -261,12 +258,12 @@ class Model:
         e_gear_load_speed = _k8*(_k6*p_armature_L + _k7*p_rotor)
         e_rotor_speed_gear = _k9*(_k6*p_armature_L + _k7*p_rotor)
         e_rotor = _k9*(_k3*p_rotor + _k4*p_armature_L)
-        power_in = 0.0
-        power_in += e_voltage*f_armature_L  # voltage
-        dissipated = 0.0
-        dissipated += e_armature_R*f_armature_L  # armature_R
-        dissipated += e_friction*f_gear_load_speed  # friction
-        return {"in": float(power_in), "dissipated": float(dissipated)}
+        _power_in = 0.0
+        _power_in += e_voltage*f_armature_L  # voltage
+        _dissipated = 0.0
+        _dissipated += e_armature_R*f_armature_L  # armature_R
+        _dissipated += e_friction*f_gear_load_speed  # friction
+        return {"in": float(_power_in), "dissipated": float(_dissipated)}
 
     def outputs(self, t, x):
         """Named outputs of the model at (t, x)."""
@@ -298,8 +295,8 @@ class Model:
         outputs = {}
         if sol.t.size:
             samples = [self.outputs(tk, sol.y[:, k]) for k, tk in enumerate(sol.t)]
-            for key in samples[0]:
-                outputs[key] = numpy.array([sample[key] for sample in samples]).T
+            for _key in samples[0]:
+                outputs[_key] = numpy.array([sample[_key] for sample in samples]).T
         stats = {"method": method, "rtol": rtol, "atol": atol, "nfev": int(sol.nfev), "njev": int(sol.njev),
                  "nlu": int(sol.nlu), "n_points": int(sol.t.size), "wall_time": wall}
         return SimulationResult(sol.t, sol.y, outputs, stats, self.state_names)

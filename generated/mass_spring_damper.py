@@ -79,26 +79,26 @@ class Model:
 
     state_layout = STATE_LAYOUT
 
-    def __init__(self, **overrides):
-        values = dict(PARAMETERS)
-        for key, value in overrides.items():
-            if key in STRUCTURAL_PARAMETERS:
-                raise ParameterError(f"parameter '{key}' changes the graph; recompile with --set {key}=...")
-            if key not in PARAMETERS and key not in LANE_PARAMETERS:
-                raise ParameterError(f"unknown parameter '{key}' (known: {', '.join(sorted(PARAMETERS) + LANE_PARAMETERS)})")
-            if key in PARAMETERS:
+    def __init__(self, **_overrides):
+        _values = dict(PARAMETERS)
+        for _key, _value in _overrides.items():
+            if _key in STRUCTURAL_PARAMETERS:
+                raise ParameterError(f"parameter '{_key}' changes the graph; recompile with --set {_key}=...")
+            if _key not in PARAMETERS and _key not in LANE_PARAMETERS:
+                raise ParameterError(f"unknown parameter '{_key}' (known: {', '.join(sorted(PARAMETERS) + LANE_PARAMETERS)})")
+            if _key in PARAMETERS:
                 try:
-                    value = float(value)
+                    _value = float(_value)
                 except (TypeError, ValueError):
-                    raise ParameterError(f"parameter '{key}' = {value!r} is not a number") from None
-                if not math.isfinite(value):
-                    raise ParameterError(f"parameter '{key}' = {value!r} is not finite")
-            values[key] = value
-        self.parameters = values
-        m = values['m']
-        k = values['k']
-        c = values['c']
-        F = values['F']
+                    raise ParameterError(f"parameter '{_key}' = {_value!r} is not a number") from None
+                if not math.isfinite(_value):
+                    raise ParameterError(f"parameter '{_key}' = {_value!r} is not finite")
+            _values[_key] = _value
+        self.parameters = _values
+        m = _values['m']
+        k = _values['k']
+        c = _values['c']
+        F = _values['F']
         if not numpy.all((m) > 0):
             raise ParameterError("I 'mass': mass must be > 0")
         if not numpy.all((k) > 0):
@@ -146,10 +146,10 @@ class Model:
         e_damper = c*f_mass
         # velocity (1)
         e_mass = -e_damper + e_force - e_spring
-        dx = numpy.empty(2)
-        dx[0] = e_mass  # dp_mass/dt (mass)
-        dx[1] = f_mass  # dq_spring/dt (spring)
-        return dx
+        _dx = numpy.empty(2)
+        _dx[0] = e_mass  # dp_mass/dt (mass)
+        _dx[1] = f_mass  # dq_spring/dt (spring)
+        return _dx
 
     def jac(self, t, x):
         """Exact Jacobian d rhs / d x (dense)."""
@@ -161,10 +161,10 @@ class Model:
         _k0, = self._k
         p_mass = x[0]
         q_spring = x[1]
-        total = 0.0
-        total += (1/2)*p_mass**2/m  # mass
-        total += (1/2)*k*q_spring**2  # spring
-        return float(total)
+        _total = 0.0
+        _total += (1/2)*p_mass**2/m  # mass
+        _total += (1/2)*k*q_spring**2  # spring
+        return float(_total)
 
     def signals(self, t, x):
         """Every named effort and flow of the causal assignments at (t, x), for inspection."""
@@ -177,10 +177,7 @@ class Model:
         e_spring = k*q_spring
         e_damper = c*f_mass
         e_mass = -e_damper + e_force - e_spring
-        found = dict(locals())
-        for key in ("self", "t", "x", "found"):
-            found.pop(key, None)
-        return found
+        return {_key: _value for _key, _value in locals().items() if _key not in ("self", "t", "x")}
 
     def power(self, t, x):
         """{"in": power delivered by sources, "dissipated": power into R elements}, in watts."""
@@ -193,11 +190,11 @@ class Model:
         e_spring = k*q_spring
         e_damper = c*f_mass
         e_mass = -e_damper + e_force - e_spring
-        power_in = 0.0
-        power_in += e_force*f_mass  # force
-        dissipated = 0.0
-        dissipated += e_damper*f_mass  # damper
-        return {"in": float(power_in), "dissipated": float(dissipated)}
+        _power_in = 0.0
+        _power_in += e_force*f_mass  # force
+        _dissipated = 0.0
+        _dissipated += e_damper*f_mass  # damper
+        return {"in": float(_power_in), "dissipated": float(_dissipated)}
 
     def outputs(self, t, x):
         """Named outputs of the model at (t, x)."""
@@ -229,8 +226,8 @@ class Model:
         outputs = {}
         if sol.t.size:
             samples = [self.outputs(tk, sol.y[:, k]) for k, tk in enumerate(sol.t)]
-            for key in samples[0]:
-                outputs[key] = numpy.array([sample[key] for sample in samples]).T
+            for _key in samples[0]:
+                outputs[_key] = numpy.array([sample[_key] for sample in samples]).T
         stats = {"method": method, "rtol": rtol, "atol": atol, "nfev": int(sol.nfev), "njev": int(sol.njev),
                  "nlu": int(sol.nlu), "n_points": int(sol.t.size), "wall_time": wall}
         return SimulationResult(sol.t, sol.y, outputs, stats, self.state_names)

@@ -81,26 +81,26 @@ class Model:
 
     state_layout = STATE_LAYOUT
 
-    def __init__(self, **overrides):
-        values = dict(PARAMETERS)
-        for key, value in overrides.items():
-            if key in STRUCTURAL_PARAMETERS:
-                raise ParameterError(f"parameter '{key}' changes the graph; recompile with --set {key}=...")
-            if key not in PARAMETERS and key not in LANE_PARAMETERS:
-                raise ParameterError(f"unknown parameter '{key}' (known: {', '.join(sorted(PARAMETERS) + LANE_PARAMETERS)})")
-            if key in PARAMETERS:
+    def __init__(self, **_overrides):
+        _values = dict(PARAMETERS)
+        for _key, _value in _overrides.items():
+            if _key in STRUCTURAL_PARAMETERS:
+                raise ParameterError(f"parameter '{_key}' changes the graph; recompile with --set {_key}=...")
+            if _key not in PARAMETERS and _key not in LANE_PARAMETERS:
+                raise ParameterError(f"unknown parameter '{_key}' (known: {', '.join(sorted(PARAMETERS) + LANE_PARAMETERS)})")
+            if _key in PARAMETERS:
                 try:
-                    value = float(value)
+                    _value = float(_value)
                 except (TypeError, ValueError):
-                    raise ParameterError(f"parameter '{key}' = {value!r} is not a number") from None
-                if not math.isfinite(value):
-                    raise ParameterError(f"parameter '{key}' = {value!r} is not finite")
-            values[key] = value
-        self.parameters = values
-        m = values['m']
-        k = values['k']
-        c = values['c']
-        g_acc = values['g_acc']
+                    raise ParameterError(f"parameter '{_key}' = {_value!r} is not a number") from None
+                if not math.isfinite(_value):
+                    raise ParameterError(f"parameter '{_key}' = {_value!r} is not finite")
+            _values[_key] = _value
+        self.parameters = _values
+        m = _values['m']
+        k = _values['k']
+        c = _values['c']
+        g_acc = _values['g_acc']
         if not numpy.all((m) > 0):
             raise ParameterError("I 'mass': mass must be > 0")
         if not numpy.all((k) > 0):
@@ -169,14 +169,14 @@ class Model:
         e_mass_0 = -e_damper_0 + e_gravity_0 - e_spring_0
         e_mass_1 = -e_damper_1 + e_gravity_1 - e_spring_1
         e_mass_2 = -e_damper_2 + e_gravity_2 - e_spring_2
-        dx = numpy.empty(6)
-        dx[0] = e_mass_0  # dp_mass_0/dt (mass)
-        dx[1] = e_mass_1  # dp_mass_1/dt (mass)
-        dx[2] = e_mass_2  # dp_mass_2/dt (mass)
-        dx[3] = f_mass_0  # dq_spring_0/dt (spring)
-        dx[4] = f_mass_1  # dq_spring_1/dt (spring)
-        dx[5] = f_mass_2  # dq_spring_2/dt (spring)
-        return dx
+        _dx = numpy.empty(6)
+        _dx[0] = e_mass_0  # dp_mass_0/dt (mass)
+        _dx[1] = e_mass_1  # dp_mass_1/dt (mass)
+        _dx[2] = e_mass_2  # dp_mass_2/dt (mass)
+        _dx[3] = f_mass_0  # dq_spring_0/dt (spring)
+        _dx[4] = f_mass_1  # dq_spring_1/dt (spring)
+        _dx[5] = f_mass_2  # dq_spring_2/dt (spring)
+        return _dx
 
     def jac(self, t, x):
         """Exact Jacobian d rhs / d x (dense)."""
@@ -192,10 +192,10 @@ class Model:
         q_spring_0 = x[3]
         q_spring_1 = x[4]
         q_spring_2 = x[5]
-        total = 0.0
-        total += (1/2)*p_mass_0**2/m + (1/2)*p_mass_1**2/m + (1/2)*p_mass_2**2/m  # mass
-        total += (1/2)*k*q_spring_0**2 + (1/2)*k*q_spring_1**2 + (1/2)*k*q_spring_2**2  # spring
-        return float(total)
+        _total = 0.0
+        _total += (1/2)*p_mass_0**2/m + (1/2)*p_mass_1**2/m + (1/2)*p_mass_2**2/m  # mass
+        _total += (1/2)*k*q_spring_0**2 + (1/2)*k*q_spring_1**2 + (1/2)*k*q_spring_2**2  # spring
+        return float(_total)
 
     def signals(self, t, x):
         """Every named effort and flow of the causal assignments at (t, x), for inspection."""
@@ -222,10 +222,7 @@ class Model:
         e_mass_0 = -e_damper_0 + e_gravity_0 - e_spring_0
         e_mass_1 = -e_damper_1 + e_gravity_1 - e_spring_1
         e_mass_2 = -e_damper_2 + e_gravity_2 - e_spring_2
-        found = dict(locals())
-        for key in ("self", "t", "x", "found"):
-            found.pop(key, None)
-        return found
+        return {_key: _value for _key, _value in locals().items() if _key not in ("self", "t", "x")}
 
     def power(self, t, x):
         """{"in": power delivered by sources, "dissipated": power into R elements}, in watts."""
@@ -252,11 +249,11 @@ class Model:
         e_mass_0 = -e_damper_0 + e_gravity_0 - e_spring_0
         e_mass_1 = -e_damper_1 + e_gravity_1 - e_spring_1
         e_mass_2 = -e_damper_2 + e_gravity_2 - e_spring_2
-        power_in = 0.0
-        power_in += e_gravity_0*f_mass_0 + e_gravity_1*f_mass_1 + e_gravity_2*f_mass_2  # gravity
-        dissipated = 0.0
-        dissipated += e_damper_0*f_mass_0 + e_damper_1*f_mass_1 + e_damper_2*f_mass_2  # damper
-        return {"in": float(power_in), "dissipated": float(dissipated)}
+        _power_in = 0.0
+        _power_in += e_gravity_0*f_mass_0 + e_gravity_1*f_mass_1 + e_gravity_2*f_mass_2  # gravity
+        _dissipated = 0.0
+        _dissipated += e_damper_0*f_mass_0 + e_damper_1*f_mass_1 + e_damper_2*f_mass_2  # damper
+        return {"in": float(_power_in), "dissipated": float(_dissipated)}
 
     def outputs(self, t, x):
         """Named outputs of the model at (t, x)."""
@@ -288,8 +285,8 @@ class Model:
         outputs = {}
         if sol.t.size:
             samples = [self.outputs(tk, sol.y[:, k]) for k, tk in enumerate(sol.t)]
-            for key in samples[0]:
-                outputs[key] = numpy.array([sample[key] for sample in samples]).T
+            for _key in samples[0]:
+                outputs[_key] = numpy.array([sample[_key] for sample in samples]).T
         stats = {"method": method, "rtol": rtol, "atol": atol, "nfev": int(sol.nfev), "njev": int(sol.njev),
                  "nlu": int(sol.nlu), "n_points": int(sol.t.size), "wall_time": wall}
         return SimulationResult(sol.t, sol.y, outputs, stats, self.state_names)

@@ -93,30 +93,30 @@ class Model:
 
     state_layout = STATE_LAYOUT
 
-    def __init__(self, **overrides):
-        values = dict(PARAMETERS)
-        for key, value in overrides.items():
-            if key in STRUCTURAL_PARAMETERS:
-                raise ParameterError(f"parameter '{key}' changes the graph; recompile with --set {key}=...")
-            if key not in PARAMETERS and key not in LANE_PARAMETERS:
-                raise ParameterError(f"unknown parameter '{key}' (known: {', '.join(sorted(PARAMETERS) + LANE_PARAMETERS)})")
-            if key in PARAMETERS:
+    def __init__(self, **_overrides):
+        _values = dict(PARAMETERS)
+        for _key, _value in _overrides.items():
+            if _key in STRUCTURAL_PARAMETERS:
+                raise ParameterError(f"parameter '{_key}' changes the graph; recompile with --set {_key}=...")
+            if _key not in PARAMETERS and _key not in LANE_PARAMETERS:
+                raise ParameterError(f"unknown parameter '{_key}' (known: {', '.join(sorted(PARAMETERS) + LANE_PARAMETERS)})")
+            if _key in PARAMETERS:
                 try:
-                    value = float(value)
+                    _value = float(_value)
                 except (TypeError, ValueError):
-                    raise ParameterError(f"parameter '{key}' = {value!r} is not a number") from None
-                if not math.isfinite(value):
-                    raise ParameterError(f"parameter '{key}' = {value!r} is not finite")
-            values[key] = value
-        self.parameters = values
-        m_body = values['m_body']
-        m_wheel = values['m_wheel']
-        k_susp = values['k_susp']
-        c_susp = values['c_susp']
-        k_tyre = values['k_tyre']
-        c_tyre = values['c_tyre']
-        bump_height = values['bump_height']
-        bump_length = values['bump_length']
+                    raise ParameterError(f"parameter '{_key}' = {_value!r} is not a number") from None
+                if not math.isfinite(_value):
+                    raise ParameterError(f"parameter '{_key}' = {_value!r} is not finite")
+            _values[_key] = _value
+        self.parameters = _values
+        m_body = _values['m_body']
+        m_wheel = _values['m_wheel']
+        k_susp = _values['k_susp']
+        c_susp = _values['c_susp']
+        k_tyre = _values['k_tyre']
+        c_tyre = _values['c_tyre']
+        bump_height = _values['bump_height']
+        bump_length = _values['bump_length']
         if not numpy.all((k_tyre) > 0):
             raise ParameterError("C 'tyre_k': stiffness must be > 0")
         if not numpy.all((c_tyre) >= 0):
@@ -196,12 +196,12 @@ class Model:
         e_susp_force_susp_deflection = e_susp_c + e_susp_k
         # wheel_speed (1)
         e_wheel = -e_susp_force_susp_deflection + e_tyre_force_tyre_deflection
-        dx = numpy.empty(4)
-        dx[0] = f_tyre_force_tyre_deflection  # dq_tyre_k/dt (tyre_k)
-        dx[1] = e_wheel  # dp_wheel/dt (wheel)
-        dx[2] = f_susp_force_susp_deflection  # dq_susp_k/dt (susp_k)
-        dx[3] = e_susp_force_susp_deflection  # dp_body/dt (body)
-        return dx
+        _dx = numpy.empty(4)
+        _dx[0] = f_tyre_force_tyre_deflection  # dq_tyre_k/dt (tyre_k)
+        _dx[1] = e_wheel  # dp_wheel/dt (wheel)
+        _dx[2] = f_susp_force_susp_deflection  # dq_susp_k/dt (susp_k)
+        _dx[3] = e_susp_force_susp_deflection  # dp_body/dt (body)
+        return _dx
 
     def jac(self, t, x):
         """Exact Jacobian d rhs / d x (dense)."""
@@ -215,12 +215,12 @@ class Model:
         p_wheel = x[1]
         q_susp_k = x[2]
         p_body = x[3]
-        total = 0.0
-        total += (1/2)*k_tyre*q_tyre_k**2  # tyre_k
-        total += (1/2)*p_wheel**2/m_wheel  # wheel
-        total += (1/2)*k_susp*q_susp_k**2  # susp_k
-        total += (1/2)*p_body**2/m_body  # body
-        return float(total)
+        _total = 0.0
+        _total += (1/2)*k_tyre*q_tyre_k**2  # tyre_k
+        _total += (1/2)*p_wheel**2/m_wheel  # wheel
+        _total += (1/2)*k_susp*q_susp_k**2  # susp_k
+        _total += (1/2)*p_body**2/m_body  # body
+        return float(_total)
 
     def signals(self, t, x):
         """Every named effort and flow of the causal assignments at (t, x), for inspection."""
@@ -242,10 +242,7 @@ class Model:
         e_susp_c = c_susp*f_susp_force_susp_deflection
         e_susp_force_susp_deflection = e_susp_c + e_susp_k
         e_wheel = -e_susp_force_susp_deflection + e_tyre_force_tyre_deflection
-        found = dict(locals())
-        for key in ("self", "t", "x", "found"):
-            found.pop(key, None)
-        return found
+        return {_key: _value for _key, _value in locals().items() if _key not in ("self", "t", "x")}
 
     def power(self, t, x):
         """{"in": power delivered by sources, "dissipated": power into R elements}, in watts."""
@@ -267,12 +264,12 @@ class Model:
         e_susp_c = c_susp*f_susp_force_susp_deflection
         e_susp_force_susp_deflection = e_susp_c + e_susp_k
         e_wheel = -e_susp_force_susp_deflection + e_tyre_force_tyre_deflection
-        power_in = 0.0
-        power_in += e_tyre_force_tyre_deflection*f_road  # road
-        dissipated = 0.0
-        dissipated += e_tyre_c*f_tyre_force_tyre_deflection  # tyre_c
-        dissipated += e_susp_c*f_susp_force_susp_deflection  # susp_c
-        return {"in": float(power_in), "dissipated": float(dissipated)}
+        _power_in = 0.0
+        _power_in += e_tyre_force_tyre_deflection*f_road  # road
+        _dissipated = 0.0
+        _dissipated += e_tyre_c*f_tyre_force_tyre_deflection  # tyre_c
+        _dissipated += e_susp_c*f_susp_force_susp_deflection  # susp_c
+        return {"in": float(_power_in), "dissipated": float(_dissipated)}
 
     def outputs(self, t, x):
         """Named outputs of the model at (t, x)."""
@@ -304,8 +301,8 @@ class Model:
         outputs = {}
         if sol.t.size:
             samples = [self.outputs(tk, sol.y[:, k]) for k, tk in enumerate(sol.t)]
-            for key in samples[0]:
-                outputs[key] = numpy.array([sample[key] for sample in samples]).T
+            for _key in samples[0]:
+                outputs[_key] = numpy.array([sample[_key] for sample in samples]).T
         stats = {"method": method, "rtol": rtol, "atol": atol, "nfev": int(sol.nfev), "njev": int(sol.njev),
                  "nlu": int(sol.nlu), "n_points": int(sol.t.size), "wall_time": wall}
         return SimulationResult(sol.t, sol.y, outputs, stats, self.state_names)

@@ -79,26 +79,26 @@ class Model:
 
     state_layout = STATE_LAYOUT
 
-    def __init__(self, **overrides):
-        values = dict(PARAMETERS)
-        for key, value in overrides.items():
-            if key in STRUCTURAL_PARAMETERS:
-                raise ParameterError(f"parameter '{key}' changes the graph; recompile with --set {key}=...")
-            if key not in PARAMETERS and key not in LANE_PARAMETERS:
-                raise ParameterError(f"unknown parameter '{key}' (known: {', '.join(sorted(PARAMETERS) + LANE_PARAMETERS)})")
-            if key in PARAMETERS:
+    def __init__(self, **_overrides):
+        _values = dict(PARAMETERS)
+        for _key, _value in _overrides.items():
+            if _key in STRUCTURAL_PARAMETERS:
+                raise ParameterError(f"parameter '{_key}' changes the graph; recompile with --set {_key}=...")
+            if _key not in PARAMETERS and _key not in LANE_PARAMETERS:
+                raise ParameterError(f"unknown parameter '{_key}' (known: {', '.join(sorted(PARAMETERS) + LANE_PARAMETERS)})")
+            if _key in PARAMETERS:
                 try:
-                    value = float(value)
+                    _value = float(_value)
                 except (TypeError, ValueError):
-                    raise ParameterError(f"parameter '{key}' = {value!r} is not a number") from None
-                if not math.isfinite(value):
-                    raise ParameterError(f"parameter '{key}' = {value!r} is not finite")
-            values[key] = value
-        self.parameters = values
-        m1 = values['m1']
-        m2 = values['m2']
-        b = values['b']
-        F = values['F']
+                    raise ParameterError(f"parameter '{_key}' = {_value!r} is not a number") from None
+                if not math.isfinite(_value):
+                    raise ParameterError(f"parameter '{_key}' = {_value!r} is not finite")
+            _values[_key] = _value
+        self.parameters = _values
+        m1 = _values['m1']
+        m2 = _values['m2']
+        b = _values['b']
+        F = _values['F']
         if not numpy.all((m1) > 0):
             raise ParameterError("I 'first': mass must be > 0")
         if not numpy.all((m2) > 0):
@@ -146,9 +146,9 @@ class Model:
         e_second = _k2*(_k1*(1.0 if t >= 0 else 0.0) + (-b)*p_first)
         # common (1, derivative causality eliminated)
         e_first = _k3*(_k1*(1.0 if t >= 0 else 0.0) + (-b)*p_first)
-        dx = numpy.empty(1)
-        dx[0] = _k3*(_k1*(1.0 if t >= 0 else 0.0) + (-b)*p_first)  # dp_first/dt (first)
-        return dx
+        _dx = numpy.empty(1)
+        _dx[0] = _k3*(_k1*(1.0 if t >= 0 else 0.0) + (-b)*p_first)  # dp_first/dt (first)
+        return _dx
 
     def jac(self, t, x):
         """Exact Jacobian d rhs / d x (dense)."""
@@ -159,10 +159,10 @@ class Model:
         m1, m2, b, F = self._p
         _k0, _k1, _k2, _k3 = self._k
         p_first = x[0]
-        total = 0.0
-        total += (1/2)*p_first**2/m1  # first
-        total += (1/2)*m2*p_first**2/m1**2  # second
-        return float(total)
+        _total = 0.0
+        _total += (1/2)*p_first**2/m1  # first
+        _total += (1/2)*m2*p_first**2/m1**2  # second
+        return float(_total)
 
     def signals(self, t, x):
         """Every named effort and flow of the causal assignments at (t, x), for inspection."""
@@ -174,10 +174,7 @@ class Model:
         e_drag = b*f_first
         e_second = _k2*(_k1*(1.0 if t >= 0 else 0.0) + (-b)*p_first)
         e_first = _k3*(_k1*(1.0 if t >= 0 else 0.0) + (-b)*p_first)
-        found = dict(locals())
-        for key in ("self", "t", "x", "found"):
-            found.pop(key, None)
-        return found
+        return {_key: _value for _key, _value in locals().items() if _key not in ("self", "t", "x")}
 
     def power(self, t, x):
         """{"in": power delivered by sources, "dissipated": power into R elements}, in watts."""
@@ -189,11 +186,11 @@ class Model:
         e_drag = b*f_first
         e_second = _k2*(_k1*(1.0 if t >= 0 else 0.0) + (-b)*p_first)
         e_first = _k3*(_k1*(1.0 if t >= 0 else 0.0) + (-b)*p_first)
-        power_in = 0.0
-        power_in += e_push*f_first  # push
-        dissipated = 0.0
-        dissipated += e_drag*f_first  # drag
-        return {"in": float(power_in), "dissipated": float(dissipated)}
+        _power_in = 0.0
+        _power_in += e_push*f_first  # push
+        _dissipated = 0.0
+        _dissipated += e_drag*f_first  # drag
+        return {"in": float(_power_in), "dissipated": float(_dissipated)}
 
     def outputs(self, t, x):
         """Named outputs of the model at (t, x)."""
@@ -225,8 +222,8 @@ class Model:
         outputs = {}
         if sol.t.size:
             samples = [self.outputs(tk, sol.y[:, k]) for k, tk in enumerate(sol.t)]
-            for key in samples[0]:
-                outputs[key] = numpy.array([sample[key] for sample in samples]).T
+            for _key in samples[0]:
+                outputs[_key] = numpy.array([sample[_key] for sample in samples]).T
         stats = {"method": method, "rtol": rtol, "atol": atol, "nfev": int(sol.nfev), "njev": int(sol.njev),
                  "nlu": int(sol.nlu), "n_points": int(sol.t.size), "wall_time": wall}
         return SimulationResult(sol.t, sol.y, outputs, stats, self.state_names)

@@ -79,26 +79,26 @@ class Model:
 
     state_layout = STATE_LAYOUT
 
-    def __init__(self, **overrides):
-        values = dict(PARAMETERS)
-        for key, value in overrides.items():
-            if key in STRUCTURAL_PARAMETERS:
-                raise ParameterError(f"parameter '{key}' changes the graph; recompile with --set {key}=...")
-            if key not in PARAMETERS and key not in LANE_PARAMETERS:
-                raise ParameterError(f"unknown parameter '{key}' (known: {', '.join(sorted(PARAMETERS) + LANE_PARAMETERS)})")
-            if key in PARAMETERS:
+    def __init__(self, **_overrides):
+        _values = dict(PARAMETERS)
+        for _key, _value in _overrides.items():
+            if _key in STRUCTURAL_PARAMETERS:
+                raise ParameterError(f"parameter '{_key}' changes the graph; recompile with --set {_key}=...")
+            if _key not in PARAMETERS and _key not in LANE_PARAMETERS:
+                raise ParameterError(f"unknown parameter '{_key}' (known: {', '.join(sorted(PARAMETERS) + LANE_PARAMETERS)})")
+            if _key in PARAMETERS:
                 try:
-                    value = float(value)
+                    _value = float(_value)
                 except (TypeError, ValueError):
-                    raise ParameterError(f"parameter '{key}' = {value!r} is not a number") from None
-                if not math.isfinite(value):
-                    raise ParameterError(f"parameter '{key}' = {value!r} is not finite")
-            values[key] = value
-        self.parameters = values
-        V = values['V']
-        R_ohm = values['R_ohm']
-        L = values['L']
-        C_farad = values['C_farad']
+                    raise ParameterError(f"parameter '{_key}' = {_value!r} is not a number") from None
+                if not math.isfinite(_value):
+                    raise ParameterError(f"parameter '{_key}' = {_value!r} is not finite")
+            _values[_key] = _value
+        self.parameters = _values
+        V = _values['V']
+        R_ohm = _values['R_ohm']
+        L = _values['L']
+        C_farad = _values['C_farad']
         if not numpy.all((R_ohm) >= 0):
             raise ParameterError("R 'resistor': resistance must be >= 0")
         if not numpy.all((L) > 0):
@@ -147,10 +147,10 @@ class Model:
         e_capacitor = _k1*q_capacitor
         # loop (1)
         e_inductor = -e_capacitor - e_resistor + e_source
-        dx = numpy.empty(2)
-        dx[0] = e_inductor  # dp_inductor/dt (inductor)
-        dx[1] = f_inductor  # dq_capacitor/dt (capacitor)
-        return dx
+        _dx = numpy.empty(2)
+        _dx[0] = e_inductor  # dp_inductor/dt (inductor)
+        _dx[1] = f_inductor  # dq_capacitor/dt (capacitor)
+        return _dx
 
     def jac(self, t, x):
         """Exact Jacobian d rhs / d x (dense)."""
@@ -162,10 +162,10 @@ class Model:
         _k0, _k1 = self._k
         p_inductor = x[0]
         q_capacitor = x[1]
-        total = 0.0
-        total += (1/2)*p_inductor**2/L  # inductor
-        total += (1/2)*q_capacitor**2/C_farad  # capacitor
-        return float(total)
+        _total = 0.0
+        _total += (1/2)*p_inductor**2/L  # inductor
+        _total += (1/2)*q_capacitor**2/C_farad  # capacitor
+        return float(_total)
 
     def signals(self, t, x):
         """Every named effort and flow of the causal assignments at (t, x), for inspection."""
@@ -178,10 +178,7 @@ class Model:
         e_resistor = R_ohm*f_inductor
         e_capacitor = _k1*q_capacitor
         e_inductor = -e_capacitor - e_resistor + e_source
-        found = dict(locals())
-        for key in ("self", "t", "x", "found"):
-            found.pop(key, None)
-        return found
+        return {_key: _value for _key, _value in locals().items() if _key not in ("self", "t", "x")}
 
     def power(self, t, x):
         """{"in": power delivered by sources, "dissipated": power into R elements}, in watts."""
@@ -194,11 +191,11 @@ class Model:
         e_resistor = R_ohm*f_inductor
         e_capacitor = _k1*q_capacitor
         e_inductor = -e_capacitor - e_resistor + e_source
-        power_in = 0.0
-        power_in += e_source*f_inductor  # source
-        dissipated = 0.0
-        dissipated += e_resistor*f_inductor  # resistor
-        return {"in": float(power_in), "dissipated": float(dissipated)}
+        _power_in = 0.0
+        _power_in += e_source*f_inductor  # source
+        _dissipated = 0.0
+        _dissipated += e_resistor*f_inductor  # resistor
+        return {"in": float(_power_in), "dissipated": float(_dissipated)}
 
     def outputs(self, t, x):
         """Named outputs of the model at (t, x)."""
@@ -230,8 +227,8 @@ class Model:
         outputs = {}
         if sol.t.size:
             samples = [self.outputs(tk, sol.y[:, k]) for k, tk in enumerate(sol.t)]
-            for key in samples[0]:
-                outputs[key] = numpy.array([sample[key] for sample in samples]).T
+            for _key in samples[0]:
+                outputs[_key] = numpy.array([sample[_key] for sample in samples]).T
         stats = {"method": method, "rtol": rtol, "atol": atol, "nfev": int(sol.nfev), "njev": int(sol.njev),
                  "nlu": int(sol.nlu), "n_points": int(sol.t.size), "wall_time": wall}
         return SimulationResult(sol.t, sol.y, outputs, stats, self.state_names)

@@ -83,27 +83,27 @@ class Model:
 
     state_layout = STATE_LAYOUT
 
-    def __init__(self, **overrides):
-        values = dict(PARAMETERS)
-        for key, value in overrides.items():
-            if key in STRUCTURAL_PARAMETERS:
-                raise ParameterError(f"parameter '{key}' changes the graph; recompile with --set {key}=...")
-            if key not in PARAMETERS and key not in LANE_PARAMETERS:
-                raise ParameterError(f"unknown parameter '{key}' (known: {', '.join(sorted(PARAMETERS) + LANE_PARAMETERS)})")
-            if key in PARAMETERS:
+    def __init__(self, **_overrides):
+        _values = dict(PARAMETERS)
+        for _key, _value in _overrides.items():
+            if _key in STRUCTURAL_PARAMETERS:
+                raise ParameterError(f"parameter '{_key}' changes the graph; recompile with --set {_key}=...")
+            if _key not in PARAMETERS and _key not in LANE_PARAMETERS:
+                raise ParameterError(f"unknown parameter '{_key}' (known: {', '.join(sorted(PARAMETERS) + LANE_PARAMETERS)})")
+            if _key in PARAMETERS:
                 try:
-                    value = float(value)
+                    _value = float(_value)
                 except (TypeError, ValueError):
-                    raise ParameterError(f"parameter '{key}' = {value!r} is not a number") from None
-                if not math.isfinite(value):
-                    raise ParameterError(f"parameter '{key}' = {value!r} is not finite")
-            values[key] = value
-        self.parameters = values
-        V = values['V']
-        R1 = values['R1']
-        R2 = values['R2']
-        R3 = values['R3']
-        Cap = values['Cap']
+                    raise ParameterError(f"parameter '{_key}' = {_value!r} is not a number") from None
+                if not math.isfinite(_value):
+                    raise ParameterError(f"parameter '{_key}' = {_value!r} is not finite")
+            _values[_key] = _value
+        self.parameters = _values
+        V = _values['V']
+        R1 = _values['R1']
+        R2 = _values['R2']
+        R3 = _values['R3']
+        Cap = _values['Cap']
         if not numpy.all((R1) >= 0):
             raise ParameterError("R 'R1': resistance must be >= 0")
         if not numpy.all((R2) >= 0):
@@ -159,9 +159,9 @@ class Model:
         f_series_mid = f_R2 + f_R3
         # R1 (R)
         e_R1 = R1*f_series_mid
-        dx = numpy.empty(1)
-        dx[0] = f_R3  # dq_cap/dt (cap)
-        return dx
+        _dx = numpy.empty(1)
+        _dx[0] = f_R3  # dq_cap/dt (cap)
+        return _dx
 
     def jac(self, t, x):
         """Exact Jacobian d rhs / d x (dense)."""
@@ -172,9 +172,9 @@ class Model:
         V, R1, R2, R3, Cap = self._p
         _k0, _k1, _k2, _k3 = self._k
         q_cap = x[0]
-        total = 0.0
-        total += (1/2)*q_cap**2/Cap  # cap
-        return float(total)
+        _total = 0.0
+        _total += (1/2)*q_cap**2/Cap  # cap
+        return float(_total)
 
     def signals(self, t, x):
         """Every named effort and flow of the causal assignments at (t, x), for inspection."""
@@ -189,10 +189,7 @@ class Model:
         f_R3 = _k3*e_R3
         f_series_mid = f_R2 + f_R3
         e_R1 = R1*f_series_mid
-        found = dict(locals())
-        for key in ("self", "t", "x", "found"):
-            found.pop(key, None)
-        return found
+        return {_key: _value for _key, _value in locals().items() if _key not in ("self", "t", "x")}
 
     def power(self, t, x):
         """{"in": power delivered by sources, "dissipated": power into R elements}, in watts."""
@@ -207,13 +204,13 @@ class Model:
         f_R3 = _k3*e_R3
         f_series_mid = f_R2 + f_R3
         e_R1 = R1*f_series_mid
-        power_in = 0.0
-        power_in += e_source*f_series_mid  # source
-        dissipated = 0.0
-        dissipated += e_R1*f_series_mid  # R1
-        dissipated += e_series_mid*f_R2  # R2
-        dissipated += e_R3*f_R3  # R3
-        return {"in": float(power_in), "dissipated": float(dissipated)}
+        _power_in = 0.0
+        _power_in += e_source*f_series_mid  # source
+        _dissipated = 0.0
+        _dissipated += e_R1*f_series_mid  # R1
+        _dissipated += e_series_mid*f_R2  # R2
+        _dissipated += e_R3*f_R3  # R3
+        return {"in": float(_power_in), "dissipated": float(_dissipated)}
 
     def outputs(self, t, x):
         """Named outputs of the model at (t, x)."""
@@ -245,8 +242,8 @@ class Model:
         outputs = {}
         if sol.t.size:
             samples = [self.outputs(tk, sol.y[:, k]) for k, tk in enumerate(sol.t)]
-            for key in samples[0]:
-                outputs[key] = numpy.array([sample[key] for sample in samples]).T
+            for _key in samples[0]:
+                outputs[_key] = numpy.array([sample[_key] for sample in samples]).T
         stats = {"method": method, "rtol": rtol, "atol": atol, "nfev": int(sol.nfev), "njev": int(sol.njev),
                  "nlu": int(sol.nlu), "n_points": int(sol.t.size), "wall_time": wall}
         return SimulationResult(sol.t, sol.y, outputs, stats, self.state_names)

@@ -91,37 +91,37 @@ class Model:
 
     state_layout = STATE_LAYOUT
 
-    def __init__(self, **overrides):
-        values = dict(PARAMETERS)
-        for key, value in overrides.items():
-            if key in STRUCTURAL_PARAMETERS:
-                raise ParameterError(f"parameter '{key}' changes the graph; recompile with --set {key}=...")
-            if key not in PARAMETERS and key not in LANE_PARAMETERS:
-                raise ParameterError(f"unknown parameter '{key}' (known: {', '.join(sorted(PARAMETERS) + LANE_PARAMETERS)})")
-            if key in PARAMETERS:
+    def __init__(self, **_overrides):
+        _values = dict(PARAMETERS)
+        for _key, _value in _overrides.items():
+            if _key in STRUCTURAL_PARAMETERS:
+                raise ParameterError(f"parameter '{_key}' changes the graph; recompile with --set {_key}=...")
+            if _key not in PARAMETERS and _key not in LANE_PARAMETERS:
+                raise ParameterError(f"unknown parameter '{_key}' (known: {', '.join(sorted(PARAMETERS) + LANE_PARAMETERS)})")
+            if _key in PARAMETERS:
                 try:
-                    value = float(value)
+                    _value = float(_value)
                 except (TypeError, ValueError):
-                    raise ParameterError(f"parameter '{key}' = {value!r} is not a number") from None
-                if not math.isfinite(value):
-                    raise ParameterError(f"parameter '{key}' = {value!r} is not finite")
-            values[key] = value
-        data = numpy.load(os.path.splitext(os.path.abspath(__file__))[0] + ".npz")  # the sidecar beside this file
-        for key in LANE_PARAMETERS:
-            value = numpy.asarray(values[key] if key in values else data["param." + key], dtype=float)
-            default = data["param." + key]
-            if value.shape != default.shape:
-                raise ParameterError(f"parameter '{key}' needs shape {default.shape}, got {value.shape}")
-            values[key] = value
-        self.parameters = values
-        E = values['E']
-        rho = values['rho']
-        alpha = values['alpha']
-        g_acc = values['g_acc']
-        block_load_z = values['block_load_z']
+                    raise ParameterError(f"parameter '{_key}' = {_value!r} is not a number") from None
+                if not math.isfinite(_value):
+                    raise ParameterError(f"parameter '{_key}' = {_value!r} is not finite")
+            _values[_key] = _value
+        _data = numpy.load(os.path.splitext(os.path.abspath(__file__))[0] + ".npz")  # the sidecar beside this file
+        for _key in LANE_PARAMETERS:
+            _value = numpy.asarray(_values[_key] if _key in _values else _data["param." + _key], dtype=float)
+            _default = _data["param." + _key]
+            if _value.shape != _default.shape:
+                raise ParameterError(f"parameter '{_key}' needs shape {_default.shape}, got {_value.shape}")
+            _values[_key] = _value
+        self.parameters = _values
+        E = _values['E']
+        rho = _values['rho']
+        alpha = _values['alpha']
+        g_acc = _values['g_acc']
+        block_load_z = _values['block_load_z']
         self._p = (E, rho, alpha, g_acc, block_load_z)
-        block_K1 = scipy.sparse.csr_matrix((data['block_K1.data'], data['block_K1.indices'], data['block_K1.indptr']), shape=tuple(data['block_K1.shape']))
-        block_M1 = scipy.sparse.csr_matrix((data['block_M1.data'], data['block_M1.indices'], data['block_M1.indptr']), shape=tuple(data['block_M1.shape']))
+        block_K1 = scipy.sparse.csr_matrix((_data['block_K1.data'], _data['block_K1.indices'], _data['block_K1.indptr']), shape=tuple(_data['block_K1.shape']))
+        block_M1 = scipy.sparse.csr_matrix((_data['block_M1.data'], _data['block_M1.indices'], _data['block_M1.indptr']), shape=tuple(_data['block_M1.shape']))
         self._m = (block_K1, block_M1)
         self._mat_block_K1 = block_K1
         self._mat_block_M1 = block_M1
@@ -132,11 +132,11 @@ class Model:
         self._k = (_k0, _k1, _k2)
         # block_M1 = kron(S, I3): factorise the scalar S once, solve x, y, z together
         self._factor_block_M1 = scipy.sparse.linalg.splu(block_M1[0::3][:, 0::3].tocsc(), permc_spec='MMD_AT_PLUS_A')
-        self._x0 = numpy.array(data["x0"], dtype=float)
+        self._x0 = numpy.array(_data["x0"], dtype=float)
         self.state_names = _state_names()
-        self._tables = {name: {col: data[f"table.{name}.{col}"] for col in cols} for name, cols in TABLES.items()}
+        self._tables = {name: {col: _data[f"table.{name}.{col}"] for col in cols} for name, cols in TABLES.items()}
         self._jac_const = None
-        self._jac_fixed = None  # constant blocks are built on the first jac() call
+        self._jac_fixed = None  # constant _blocks are built on the first jac() call
         self._inverses = {}
 
     def table(self, name):
@@ -178,10 +178,10 @@ class Model:
         e_block_gravity = _k2
         # block.v (1)
         e_block_inertia = -e_block_damping + e_block_gravity - e_block_stiffness
-        dx = numpy.empty(3240)
-        dx[0:1620] = e_block_inertia  # dp_block_inertia/dt (block.inertia)
-        dx[1620:3240] = f_block_inertia  # dq_block_stiffness/dt (block.stiffness)
-        return dx
+        _dx = numpy.empty(3240)
+        _dx[0:1620] = e_block_inertia  # dp_block_inertia/dt (block.inertia)
+        _dx[1620:3240] = f_block_inertia  # dq_block_stiffness/dt (block.stiffness)
+        return _dx
 
     def jac(self, t, x):
         """Exact Jacobian d rhs / d x (scipy.sparse)."""
@@ -189,18 +189,18 @@ class Model:
             self._jac_const = self._constant_jacobian_blocks()
         if self._jac_fixed is None:
             self._jac_fixed = self._assemble_jac({})
-        return self._jac_fixed
+        return self._jac_fixed.copy()  # a copy: a caller may modify it
 
     def _constant_jacobian_blocks(self):
-        """Jacobian blocks that depend on parameters only."""
+        """Jacobian _blocks that depend on parameters only."""
         E, rho, alpha, g_acc, block_load_z = self._p
         _k0, _k1, _k2 = self._k
         block_K1, block_M1 = self._m
-        blocks = {}
-        blocks[0, 0] = ((-alpha)*scipy.sparse.identity(1620, format='csr'))
-        blocks[0, 1] = ((-E)*block_K1)
-        blocks[1, 0] = ((1/rho)*self._inverse('block_M1'))
-        return blocks
+        _blocks = {}
+        _blocks[0, 0] = ((-alpha)*scipy.sparse.identity(1620, format='csr'))
+        _blocks[0, 1] = ((-E)*block_K1)
+        _blocks[1, 0] = ((1/rho)*self._inverse('block_M1'))
+        return _blocks
 
     def _inverse(self, name, limit=4000):
         """Dense inverse of a numeric matrix (an exact Jacobian through a consistent mass), built once."""
@@ -214,10 +214,10 @@ class Model:
             self._inverses[name] = scipy.sparse.csr_matrix(inverse)
         return self._inverses[name]
 
-    def _assemble_jac(self, blocks):
+    def _assemble_jac(self, _blocks):
         sizes = [1620, 1620]
         merged = dict(self._jac_const or {})
-        merged.update(blocks)
+        merged.update(_blocks)
         grid = [[merged.get((i, j)) for j in range(2)] for i in range(2)]
         for i in range(2):
             if all(block is None for block in grid[i]) or all(grid[k][i] is None for k in range(2)):
@@ -231,10 +231,10 @@ class Model:
         _k0, _k1, _k2 = self._k
         p_block_inertia = x[0:1620]
         q_block_stiffness = x[1620:3240]
-        total = 0.0
-        total += (1/2)*1/rho*(p_block_inertia @ self._solve_block_M1(p_block_inertia))  # block.inertia
-        total += (1/2)*E*(q_block_stiffness @ self._mv_block_K1(q_block_stiffness))  # block.stiffness
-        return float(total)
+        _total = 0.0
+        _total += (1/2)*(1/rho)*((p_block_inertia) @ (self._solve_block_M1(p_block_inertia)))  # block.inertia
+        _total += (1/2)*(E)*((q_block_stiffness) @ (self._mv_block_K1(q_block_stiffness)))  # block.stiffness
+        return float(_total)
 
     def signals(self, t, x):
         """Every named effort and flow of the causal assignments at (t, x), for inspection."""
@@ -247,10 +247,7 @@ class Model:
         e_block_damping = _k1*self._mv_block_M1(f_block_inertia)
         e_block_gravity = _k2
         e_block_inertia = -e_block_damping + e_block_gravity - e_block_stiffness
-        found = dict(locals())
-        for key in ("self", "t", "x", "found"):
-            found.pop(key, None)
-        return found
+        return {_key: _value for _key, _value in locals().items() if _key not in ("self", "t", "x")}
 
     def power(self, t, x):
         """{"in": power delivered by sources, "dissipated": power into R elements}, in watts."""
@@ -263,11 +260,11 @@ class Model:
         e_block_damping = _k1*self._mv_block_M1(f_block_inertia)
         e_block_gravity = _k2
         e_block_inertia = -e_block_damping + e_block_gravity - e_block_stiffness
-        power_in = 0.0
-        power_in += (e_block_gravity @ f_block_inertia)  # block.gravity
-        dissipated = 0.0
-        dissipated += (e_block_damping @ f_block_inertia)  # block.damping
-        return {"in": float(power_in), "dissipated": float(dissipated)}
+        _power_in = 0.0
+        _power_in += ((e_block_gravity) @ (f_block_inertia))  # block.gravity
+        _dissipated = 0.0
+        _dissipated += ((e_block_damping) @ (f_block_inertia))  # block.damping
+        return {"in": float(_power_in), "dissipated": float(_dissipated)}
 
     def outputs(self, t, x):
         """Named outputs of the model at (t, x)."""
@@ -299,8 +296,8 @@ class Model:
         outputs = {}
         if sol.t.size:
             samples = [self.outputs(tk, sol.y[:, k]) for k, tk in enumerate(sol.t)]
-            for key in samples[0]:
-                outputs[key] = numpy.array([sample[key] for sample in samples]).T
+            for _key in samples[0]:
+                outputs[_key] = numpy.array([sample[_key] for sample in samples]).T
         stats = {"method": method, "rtol": rtol, "atol": atol, "nfev": int(sol.nfev), "njev": int(sol.njev),
                  "nlu": int(sol.nlu), "n_points": int(sol.t.size), "wall_time": wall}
         return SimulationResult(sol.t, sol.y, outputs, stats, self.state_names)
