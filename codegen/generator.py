@@ -101,7 +101,8 @@ class _Context:
     def __init__(self, system: EquationSystem, jac: JacobianSpec | None):
         self.s = system
         self.jac = jac
-        self.print = CodePrinter(set(system.lanes) | {p.symbol for p in system.parameters.values() if p.lanes > 1})
+        self.print = CodePrinter(set(system.lanes) | {p.symbol for p in system.parameters.values() if p.lanes > 1},
+                                 {m.symbol.name: m.value.shape for m in system.matrices.values()})
         self.sidecar: dict[str, np.ndarray] = {}
         self.hoist = ConstantHoister({p.symbol for p in system.parameters.values()})
         self.assignments = [(a, self._broadcast(a.target, a.expr, self.hoist(a.expr))) for a in system.assignments]

@@ -110,10 +110,24 @@ class LanePrinter(_Common, NumPyPrinter):
 class CodePrinter:
     """Chooses the backend per expression: math for scalars, numpy for anything touching a lane."""
 
-    def __init__(self, lanes: set):
+    def __init__(self, lanes: set, shapes: dict | None = None):
         self.lanes = set(lanes)
+        self.shapes = dict(shapes or {})  # numeric matrix name -> (rows, cols), to size identities
         self.scalar = ScalarPrinter(self.lanes)
         self.lane = LanePrinter(self.lanes)
+
+    def _shape(self, op: Op) -> tuple[int, int] | None:
+        """Shape of an operator when it is fixed by a numeric matrix in it."""
+        if isinstance(op, (Mat, InvMat)):
+            return self.shapes.get(op.name.name)
+        if isinstance(op, Compose):
+            left, right = self._shape(op.left), self._shape(op.right)
+            if left and right:
+                return left[0], right[1]
+            return None
+        if isinstance(op, SumOp):
+            return next((s for s in map(self._shape, op.terms) if s), None)
+        return None
 
     def is_lane(self, expr) -> bool:
         from .optimize import Full
@@ -149,7 +163,9 @@ class CodePrinter:
             for scale, other in ((op.left, op.right), (op.right, op.left)):
                 if isinstance(scale, Diag) and not self.is_lane(scale.d):
                     return f"(({self(scale.d)})*{self.op(other, size, cols)})"
-            return f"({self.op(op.left, size, cols)} @ {self.op(op.right, size, cols)})"
+            left, right = self._shape(op.left), self._shape(op.right)
+            inner = left[1] if left else (right[0] if right else cols)
+            return f"({self.op(op.left, size, inner)} @ {self.op(op.right, inner, cols)})"
         if isinstance(op, SumOp):
             return "(" + " + ".join(self.op(term, size, cols) for term in op.terms) + ")"
         raise TypeError(op)

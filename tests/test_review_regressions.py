@@ -178,3 +178,14 @@ def test_non_square_gyrator_in_the_wrong_causality_is_reported():
     g.connect("gy", "b")
     with pytest.raises(CausalityError, match="gy"):
         derive(g)
+
+
+def test_identity_inside_a_rectangular_product_takes_the_inner_size():
+    from bondgraph.jacobian import lane_derivative
+    from bondgraph.symbols import MatVec
+    from codegen.printer import CodePrinter
+
+    x, S, A = sp.symbols("x S A")
+    op = lane_derivative(MatVec(S, 2 * x + MatVec(A, x)), x)
+    code = CodePrinter({x}, {"S": (3, 5), "A": (5, 5)}).op(op, 3, 5)
+    assert "identity(5" in code and "identity(3" not in code
