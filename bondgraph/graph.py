@@ -336,7 +336,7 @@ class BondGraph:
                 raise ModelError(f"lane count mismatch on {bond.label()}: {el.kind} '{el.name}' has {el.lanes}")
 
     def _check_symbols(self) -> None:
-        known = {p.symbol for p in self.parameters.values()} | {t}
+        known = {p.symbol for p in self.parameters.values()} | {m.symbol for m in self.matrices.values()} | {t}
         for name, (_, rates) in self.kinematic.items():
             for sym in set().union(*[r.free_symbols for r in rates]):
                 if sym not in known and placeholder_element(sym) is None:

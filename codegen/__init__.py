@@ -16,7 +16,8 @@ def compile_loaded(model: LoadedModel, system: EquationSystem | None = None) -> 
     """Derive (unless given) and generate the simulator for a loaded model file."""
     system = system or derive(model.graph)
     return generate(system, source_name=f"models/{model.path.name}", source_bytes=model.source,
-                    overrides=model.overrides, structural=model.structural, scene=model.scene)
+                    overrides=model.overrides, structural=model.structural, scene=model.scene,
+                    exact_jacobian=bool(model.scene.get("jacobian", True)))
 
 
 def is_generated(path: Path) -> bool:

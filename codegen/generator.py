@@ -208,6 +208,8 @@ class _Context:
     def jacobian_code(self) -> dict[str, Any]:
         n = self.s.n_states
         spec = self.jac
+        if spec is None:
+            return {"kind": "none", "n": n, "const": [], "vary": []}
         states = set(self.s.state_symbols)
         if spec.blocks or self.s.is_block_level:
             return self._block_jacobian(spec, states)
@@ -284,10 +286,11 @@ class _Context:
 
 def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = b"",
              overrides: dict[str, Any] | None = None, structural: dict[str, Any] | None = None,
-             scene: dict[str, Any] | None = None) -> GeneratedModule:
-    """Render the simulator module for ``system``."""
+             scene: dict[str, Any] | None = None, exact_jacobian: bool = True) -> GeneratedModule:
+    """Render the simulator module for ``system``. ``exact_jacobian=False`` (or ``"jacobian": False`` in a
+    model's SCENE) leaves the Jacobian out: its ``jac`` then says so, and implicit methods are refused."""
     overrides = overrides or {}
-    ctx = _Context(system, jacobian(system))
+    ctx = _Context(system, jacobian(system) if exact_jacobian else None)
     matrices = ctx.matrices()
     matvecs = ctx.matvec_methods()
     lane_params = ctx.lane_parameters()

@@ -130,7 +130,7 @@ class Model:
         self.state_names = _state_names()
         self._tables = {}
         self._jac_const = None
-        self._jac_fixed = None  # constant _blocks are built on the first jac() call
+        self._jac_fixed = None  # constant blocks are built on the first jac() call
         self._inverses = {}
 
     def table(self, name):

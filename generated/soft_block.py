@@ -136,7 +136,7 @@ class Model:
         self.state_names = _state_names()
         self._tables = {name: {col: _data[f"table.{name}.{col}"] for col in cols} for name, cols in TABLES.items()}
         self._jac_const = None
-        self._jac_fixed = None  # constant _blocks are built on the first jac() call
+        self._jac_fixed = None  # constant blocks are built on the first jac() call
         self._inverses = {}
 
     def table(self, name):

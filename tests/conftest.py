@@ -47,13 +47,13 @@ def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
                           cwd=cwd or ROOT, timeout=300)
 
 
-def compile_graph(graph, out_dir: Path, name: str | None = None):
+def compile_graph(graph, out_dir: Path, name: str | None = None, exact_jacobian: bool = True):
     """Derive, generate and import a BondGraph built in a test."""
     from bondgraph.cli import import_generated
     from bondgraph.equations import derive
     from codegen import generate
 
-    module = generate(derive(graph), source_name="tests")
+    module = generate(derive(graph), source_name="tests", exact_jacobian=exact_jacobian)
     target = out_dir / f"{name or graph.name}.py"
     module.write(target)
     return import_generated(target)

@@ -35,13 +35,26 @@ class SoftBody:
     junction: str
     K1: sps.csr_matrix
     M1: sps.csr_matrix
+    selections: dict = None  # attached junction -> (nodes, [selection matrix symbol per direction])
+
+    def __post_init__(self):
+        self.selections = {} if self.selections is None else self.selections
+
+    def displacement(self, junction: str) -> list:
+        """x, y, z displacement (lane expressions of the field state) of the nodes attached at ``junction``."""
+        from ..symbols import MatVec, state
+
+        _, ops = self.selections[junction]
+        q = state(f"{self.name}.stiffness")
+        return [MatVec(op, q) for op in ops]
 
     def attach(self, graph: BondGraph, nodes: np.ndarray, name: str) -> str:
         """Add a 1-junction ``name`` (3 components x len(nodes) lanes) carrying the velocities of ``nodes``,
         joined to the field by a selection TF; return the junction's name."""
         nodes = np.asarray(nodes, dtype=np.int64)
-        picks = [graph.matrix(f"{name}_select_{axis}", S)
+        picks = [graph.matrix(f"{name}_select_{axis}", S, symmetric=False)
                  for axis, S in zip("xyz", self.dofmap.selection(self.mesh, nodes))]
+        self.selections[name] = (nodes, [p.terms[0][1] for p in picks])
         graph.add(TF(f"{name}.select", Modulus.selection(picks)))
         graph.add(One(name, size=3, lanes=len(nodes)))
         graph.connect(self.junction, f"{name}.select")

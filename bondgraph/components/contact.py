@@ -1,0 +1,86 @@
+"""Penalty contact between a rigid sphere and an array of soft-body nodes (normal direction).
+
+Per node i (one lane each), with d_i = s_i - c the vector from the sphere's centre c to the node's current
+position s_i, the normal n_i = d_i / |d_i| (eq. 6 of the paper) and the gap g_i = R - |d_i| (the penetration,
+positive in contact):
+
+    sphere.v -> spread -> 0_contact <- spread <- sphere.omega ... arm (-[r_i x] R(q), r_i = R n_i)
+    0_contact -> node junction (the soft body's attached nodes)
+    0_contact -> MTF (n_i^T) -> 1_gap: gap (C, one-sided spring), damping (R, non-tensile)
+
+The gap is a true C state: its rate is the flow n_i . (v_P - v_S), which is exactly the rate of the
+geometric gap (n_i . (omega x r_i) = 0), so it is started at the geometric value and stays equal to it; the
+spring stores (k/2) max(g, 0)^2. The damper force is max(c dg/dt, -k g) in contact and zero outside, so the
+total normal force k g + f_R is never tensile (no glue on unloading) and the damper only dissipates.
+The force on the node is f_n n_i; the sphere receives -f_n n_i at P_i = c + R n_i.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import sympy as sp
+
+from ..elements import MTF, TF, C, Modulus, One, R, Zero
+from ..fem.component import SoftBody
+from ..graph import BondGraph
+from ..symbols import state
+from .rigid_body import RigidBody, quaternion_matrix, skew
+
+
+@dataclass
+class SphereContact:
+    """Handle of a contact array: its name, the nodes and the expressions of its geometry."""
+
+    name: str
+    nodes: np.ndarray
+    gap: sp.Expr  # lane expression of the geometric gap (placeholders of the body and field states)
+    normal: list  # lane expressions of n_i
+
+
+def add_sphere_contact(graph: BondGraph, name: str, body: RigidBody, radius, soft: SoftBody, junction: str,
+                       *, stiffness, damping) -> SphereContact:
+    """Contact between ``body`` (a sphere of ``radius``) and the soft-body nodes attached at ``junction``."""
+    nodes, _ = soft.selections[junction]
+    n = len(nodes)
+    radius, k, c = (sp.sympify(v) for v in (radius, stiffness, damping))
+    X = soft.mesh.nodes[nodes]
+    ref = [graph.parameter(f"{name}_X{axis}", X[:, a]) for a, axis in enumerate("xyz")]
+    u = soft.displacement(junction)
+    centre = body.position()
+    d = [ref[a] + u[a] - centre[a] for a in range(3)]
+    dist = sp.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2)
+    normal = [d[a] / dist for a in range(3)]
+    gap_geometric = radius - dist
+
+    contact = f"{name}.point"
+    graph.add(Zero(contact, size=3, lanes=n))
+    graph.add(TF(f"{name}.spread_v", Modulus.spread(n)))
+    graph.connect(body.velocity_junction, f"{name}.spread_v")
+    graph.connect(f"{name}.spread_v", contact)
+    rotation = quaternion_matrix(body.orientation())
+    arm = -skew([radius * nk for nk in normal]) * rotation  # omega_world x r = -[r x] R omega_body
+    graph.add(TF(f"{name}.spread_w", Modulus.spread(n)))
+    graph.add(MTF(f"{name}.arm", arm, lanes=n))
+    graph.connect(body.omega_junction, f"{name}.spread_w")
+    graph.connect(f"{name}.spread_w", f"{name}.arm")
+    graph.connect(f"{name}.arm", contact)
+    graph.connect(contact, junction)
+
+    graph.add(MTF(f"{name}.normal", sp.Matrix([normal]), lanes=n))
+    graph.add(One(f"{name}.gap_rate", size=1, lanes=n))
+    gap_state = state(f"{name}.gap")
+    graph.add(C(f"{name}.gap", energy=lambda g: k / 2 * sp.Max(g, 0) ** 2, lanes=n))
+    graph.add(R(f"{name}.damping", effort=lambda f: sp.Heaviside(gap_state, 0)
+                * sp.Max(c * f, -k * sp.Max(gap_state, 0)), lanes=n))
+    graph.connect(contact, f"{name}.normal")
+    graph.connect(f"{name}.normal", f"{name}.gap_rate")
+    graph.connect(f"{name}.gap_rate", f"{name}.gap")
+    graph.connect(f"{name}.gap_rate", f"{name}.damping")
+    # the gap state starts at the geometric gap of the initial configuration (undeformed block)
+    c0 = graph.kinematic[f"{body.name}.position"][0]
+    r0 = float(sp.sympify(radius).evalf(subs={p.symbol: p.value for p in graph.parameters.values()
+                                              if p.lanes == 1}))
+    graph.set_initial(f"{name}.gap", r0 - np.linalg.norm(X - c0[None, :], axis=1))
+    return SphereContact(name, np.asarray(nodes), gap_geometric, normal)

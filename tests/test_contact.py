@@ -1,0 +1,74 @@
+"""The sphere-on-nodes penalty contact (normal direction): geometry, power balance, a bounce.
+
+Compiled without the exact Jacobian: differentiating the fully substituted contact geometry is too slow yet
+(see the issue note); the rhs, energy and power are exact."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from bondgraph import BondGraph
+from bondgraph.components import add_rigid_body, add_sphere_contact
+from bondgraph.fem import add_soft_body, box_mesh
+
+from .conftest import compile_graph, power_residual
+
+RADIUS, MASS = 0.02, 2.0
+
+
+def drop_scene(height=0.0205, k_n=2e4, c_n=5.0):
+    g = BondGraph("small_drop")
+    E, rho, alpha, g_acc, k, c = g.parameters_from(E=1.75971e6, rho=1148.0, alpha=400.0, g_acc=9.81, k_n=k_n,
+                                                   c_n=c_n)
+    mesh = box_mesh((0.2, 0.04, 0.03), (7, 2, 2))
+    soft = add_soft_body(g, "block", mesh, E=E, rho=rho, nu=0.45, alpha=alpha, gravity=(0, 0, -g_acc),
+                         lumped=True)
+    junction = soft.attach(g, mesh.faces["zmax"], "top")
+    body = add_rigid_body(g, "ball", MASS, sp.eye(3) * 0.4 * MASS * RADIUS ** 2, gravity=(0, 0, -g_acc),
+                          position=(0.0857142857, 0.02, 0.03 + height))
+    add_sphere_contact(g, "contact", body, RADIUS, soft, junction, stiffness=k, damping=c)
+    return g
+
+
+@pytest.fixture(scope="module")
+def drop(tmp_path_factory):
+    return compile_graph(drop_scene(), tmp_path_factory.mktemp("contact"), exact_jacobian=False)
+
+
+def test_gap_state_starts_at_the_geometric_gap(drop):
+    model = drop.Model()
+    names = model.state_names
+    gaps = np.array([model.x0[names.index(f"contact.gap.q[{i}]")] for i in range(24)])
+    assert gaps.max() == pytest.approx(-0.0005, abs=1e-12)  # the node under the ball: 0.5 mm below it
+    assert np.all(gaps < 0)
+
+
+def test_power_balance_in_and_out_of_contact(drop):
+    model = drop.Model()
+    rng = np.random.default_rng(4)
+    z = model.state_names.index("ball.position.x[2]")
+    for shift in (0.0, -0.001, -0.002):  # out of contact, then pressed 0.5 and 1.5 mm in
+        x = model.x0.copy()
+        x[z] += shift
+        gaps = [i for i, n in enumerate(model.state_names) if n.startswith("contact.gap")]
+        x[gaps] -= shift  # keep the gap states equal to the geometry
+        x += rng.normal(size=len(x)) * 1e-7
+        residual, allowed = power_residual(model, x)
+        assert abs(residual) <= allowed
+        if shift < 0:
+            assert model.power(0.0, x)["dissipated"] >= 0.0
+
+
+def test_the_ball_bounces_off_the_block(drop):
+    model = drop.Model()
+    names = model.state_names
+    z, pz = names.index("ball.position.x[2]"), names.index("ball.linear.p[2]")
+    res = model.simulate(0.12, method="RK45", rtol=1e-6, atol=1e-9, max_step=2e-4, t_eval=np.linspace(0, 0.12, 241))
+    height = res.y[z] - (0.03 + RADIUS)
+    assert height.min() < -5e-4  # it presses into the block ...
+    first = np.argmax(res.y[pz] > 0)
+    assert first > 0 and res.y[pz, first:].max() > 0.05 * MASS  # ... and is thrown back up
+    energy = np.array([model.energy(res.y[:, k]) for k in range(res.t.size)])
+    assert np.all(np.isfinite(energy))
