@@ -15,7 +15,7 @@ import numpy as np
 from .common import ROOT, compile_model, interleaved, markdown_table, workdir
 
 ARRAY_SIZES = (10, 100, 1000, 10000)
-SCALAR_SIZES = (10, 100, 1000)
+SCALAR_SIZES = (10, 100, 300, 1000)
 
 
 def hand_written_rhs(N: int, m=1.0, k=100.0, c=0.4, F=1.0):
@@ -91,11 +91,13 @@ def _summary(rows: list[list[str]]) -> str:
     lines = [f"- chain.py: slowest compile {max(c for _, c, _ in chain):.2f} s (target < 2 s for every N); "
              f"worst rhs ratio for N >= 100: {max((r for n, _, r in chain if n >= 100), default=float('nan')):.2f}"
              f" (target <= 1.5)"]
-    if len(scalar) >= 2:
-        (n0, c0), (n1, c1) = scalar[-2], scalar[-1]
-        exponent = np.log(c1 / c0) / np.log(n1 / n0)
-        lines.append(f"- chain_scalar.py: compile {c1:.2f} s at N = {n1} (target < 30 s); growth exponent "
-                     f"from N = {n0} to {n1}: {exponent:.2f} (target <= 1, linear)")
+    big = [(n, c) for n, c in scalar if n >= 100]
+    if len(big) >= 2:
+        n_big, c_big = np.log([n for n, _ in big]), np.log([c for _, c in big])
+        exponent = np.polyfit(n_big, c_big, 1)[0]
+        lines.append(f"- chain_scalar.py: compile {big[-1][1]:.2f} s at N = {big[-1][0]} (target < 30 s); growth "
+                     f"exponent fitted over N = {', '.join(str(n) for n, _ in big)}: {exponent:.2f} "
+                     f"(target <= 1, linear)")
     return "\n".join(lines)
 
 
