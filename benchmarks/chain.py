@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import ROOT, compile_model, interleaved, markdown_table, workdir
+from .common import ROOT, write_report, compile_model, interleaved, markdown_table, workdir
 
 ARRAY_SIZES = (10, 100, 1000, 10000)
 SCALAR_SIZES = (10, 100, 300, 1000)
@@ -102,8 +102,4 @@ def _summary(rows: list[list[str]]) -> str:
 
 
 def main(quick: bool = False) -> None:
-    text = run(quick)
-    out = ROOT / "docs" / "benchmarks" / "chain.md"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(text)
-    print(f"wrote {out.relative_to(ROOT)}")
+    write_report("chain", run(quick))

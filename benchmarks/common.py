@@ -64,6 +64,14 @@ def workdir() -> tempfile.TemporaryDirectory:
     return tempfile.TemporaryDirectory(prefix="bondgraph-bench-")
 
 
+def write_report(name: str, text: str) -> None:
+    """Write docs/benchmarks/<name>.md."""
+    out = ROOT / "docs" / "benchmarks" / f"{name}.md"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(text)
+    print(f"wrote {out.relative_to(ROOT)}")
+
+
 def markdown_table(header: list[str], rows: list[list[str]]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     lines += ["| " + " | ".join(row) + " |" for row in rows]

@@ -16,7 +16,7 @@ import numpy as np
 import scipy.sparse.linalg as sla
 from sympy.core.cache import clear_cache
 
-from .common import ROOT, interleaved, markdown_table, workdir
+from .common import ROOT, write_report, interleaved, markdown_table, workdir
 
 MESHES = ((35, 4, 3), (70, 8, 6), (140, 16, 12))
 
@@ -127,8 +127,4 @@ def run(quick: bool = False) -> str:
 
 
 def main(quick: bool = False) -> None:
-    text = run(quick)
-    out = ROOT / "docs" / "benchmarks" / "fem.md"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(text)
-    print(f"wrote {out.relative_to(ROOT)}")
+    write_report("fem", run(quick))
