@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import ROOT, write_report, compile_model, interleaved, markdown_table, workdir
+from .common import compile_model, interleaved, markdown_table, workdir, write_report
 
 ARRAY_SIZES = (10, 100, 1000, 10000)
 SCALAR_SIZES = (10, 100, 300, 1000)

@@ -16,7 +16,7 @@ import numpy as np
 import scipy.sparse.linalg as sla
 from sympy.core.cache import clear_cache
 
-from .common import ROOT, write_report, interleaved, markdown_table, workdir
+from .common import ROOT, interleaved, markdown_table, workdir, write_report
 
 MESHES = ((35, 4, 3), (70, 8, 6), (140, 16, 12))
 

@@ -16,7 +16,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .errors import BondGraphError, ModelError
+from .errors import BondGraphError
 
 EXIT_BAD_INPUT = 2
 

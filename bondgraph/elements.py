@@ -8,7 +8,7 @@ component is a scalar or, on a lane, a whole numpy array (see :mod:`bondgraph.sy
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Callable, ClassVar
 
 import numpy as np

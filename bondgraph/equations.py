@@ -18,10 +18,10 @@ import numpy as np
 import sympy as sp
 
 from .causality import CausalityResult, assign_causality
-from .elements import GY, R, Junction, One, Se, Sf, Zero, _Storage, _TwoPort, dot
+from .elements import GY, R, Junction, Se, Sf, Zero, _Storage, _TwoPort, dot
 from .errors import CausalityError, ParameterError
 from .graph import RESERVED_NAMES, Bond, BondGraph, NumericMatrix, Parameter, _identifier
-from .symbols import LaneSum, MatVec, Solve, block_simplify, placeholder_element, t
+from .symbols import block_simplify, placeholder_element, t
 
 
 class Ddt(sp.Function):
