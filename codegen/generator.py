@@ -108,6 +108,35 @@ class _Context:
         self.assignments = [(a, self._broadcast(a.target, a.expr, self.hoist(a.expr))) for a in system.assignments]
         self.derivative_exprs = [(sym, self.hoist(expr), el) for sym, expr, el in system.derivatives]
         self._mark_hoisted_lanes()
+        self.temporaries = self._common_subexpressions()
+
+    def _common_subexpressions(self) -> dict[int, list[tuple[sp.Symbol, sp.Expr]]]:
+        """CSE over every assignment and state derivative of rhs (the outputs of one evaluation): each
+        temporary ``_w<k>`` is computed once, just before the first line that needs it."""
+        exprs = [e for _, e in self.assignments] + [e for _, e, _ in self.derivative_exprs]
+        if not exprs:
+            return {}
+        replacements, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_w"), order="none")
+        if not replacements:
+            return {}
+        n = len(self.assignments)
+        self.assignments = [(a, e) for (a, _), e in zip(self.assignments, reduced[:n])]
+        self.derivative_exprs = [(s, e, el) for (s, _, el), e in zip(self.derivative_exprs, reduced[n:])]
+        first_use: dict[sp.Symbol, int] = {}
+        for index, e in enumerate(reduced):
+            for sym in e.free_symbols:
+                first_use.setdefault(sym, index)
+        for sym, e in reversed(replacements):  # a temporary is needed by the first user of its users
+            for dep in e.free_symbols:
+                if sym in first_use:
+                    first_use[dep] = min(first_use.get(dep, first_use[sym]), first_use[sym])
+        placed: dict[int, list[tuple[sp.Symbol, sp.Expr]]] = {}
+        for sym, e in replacements:
+            if self.print.is_lane(e) or any(s in self.print.lanes for s in e.free_symbols):
+                for printer in (self.print, self.print.scalar, self.print.lane):
+                    printer.lanes.add(sym)
+            placed.setdefault(first_use.get(sym, n), []).append((sym, e))
+        return placed
 
     def _broadcast(self, target: sp.Symbol, original: sp.Expr, expr: sp.Expr) -> sp.Expr:
         """A lane variable whose expression has no lane in it (a constant or time-only source component)
@@ -151,12 +180,14 @@ class _Context:
         """[(comment, [code lines])] grouped by consecutive element."""
         groups: list[tuple[str, list[str]]] = []
         current = None
-        for a, expr in (self.assignments if assignments is None else assignments):
+        for index, (a, expr) in enumerate(self.assignments if assignments is None else assignments):
             key = (a.element, a.role == "loop")
             if key != current:
                 note = {"loop": ", algebraic loop solved", "dependent": ", derivative causality eliminated"}
                 groups.append((f"{a.element} ({a.kind}{note.get(a.role, '')})", []))
                 current = key
+            for sym, e in self.temporaries.get(index, []):
+                groups[-1][1].append(f"{sym.name} = {self.print(e)}")
             groups[-1][1].append(f"{a.target.name} = {self.print(expr)}")
         return groups
 
@@ -164,7 +195,9 @@ class _Context:
         offsets = state_offsets(self.s)
         lanes = {s: b.lanes for b in self.s.states for s in b.symbols}
         lines = []
-        for sym, expr, element in self.derivative_exprs:
+        start = len(self.assignments)
+        for k, (sym, expr, element) in enumerate(self.derivative_exprs):
+            lines += [f"{w.name} = {self.print(e)}" for w, e in self.temporaries.get(start + k, [])]
             lines.append(f"_dx[{_block_slice(offsets[sym], lanes[sym])}] = {self.print(expr)}  "
                          f"# d{sym.name}/dt ({element})")
         return lines

@@ -250,7 +250,8 @@ class Model:
         e_coupling_cell_stretch = e_cell_damper + e_cell_spring
         e_cell_v_coupling = self._mv_coupling_M_T(e_coupling_cell_stretch)
         e_cell_mass = e_cell_load - e_cell_v_coupling
-        return {_key: _value for _key, _value in locals().items() if _key not in ("self", "t", "x")}
+        return {_key: _value for _key, _value in locals().items() if _key not in ("self", "t", "x")
+                and not _key.startswith("_")}
 
     def power(self, t, x):
         """{"in": power delivered by sources, "dissipated": power into R elements}, in watts."""

@@ -441,7 +441,8 @@ class Model:
         # mass9 (I)
         f_mass9 = _k0*p_mass9
         # z9 (0)
-        f_z9_s9 = -f_mass8 + f_mass9
+        _w0 = -f_mass9
+        f_z9_s9 = -_w0 - f_mass8
         # spring9 (C)
         e_spring9 = k*q_spring9
         # damper9 (R)
@@ -449,11 +450,12 @@ class Model:
         # s9 (1)
         e_z9_s9 = e_damper9 + e_spring9
         # v8 (1)
-        e_mass8 = -e_z8_s8 + e_z9_s9
+        _w1 = -e_z9_s9
+        e_mass8 = -_w1 - e_z8_s8
         # mass10 (I)
         f_mass10 = _k0*p_mass10
         # z10 (0)
-        f_z10_s10 = f_mass10 - f_mass9
+        f_z10_s10 = _w0 + f_mass10
         # spring10 (C)
         e_spring10 = k*q_spring10
         # damper10 (R)
@@ -461,7 +463,7 @@ class Model:
         # s10 (1)
         e_z10_s10 = e_damper10 + e_spring10
         # v9 (1)
-        e_mass9 = e_z10_s10 - e_z9_s9
+        e_mass9 = _w1 + e_z10_s10
         # load (Se)
         e_load = F*(1.0 if t >= 0 else 0.0)
         # v10 (1)
@@ -611,20 +613,23 @@ class Model:
         e_z8_s8 = e_damper8 + e_spring8
         e_mass7 = -e_z7_s7 + e_z8_s8
         f_mass9 = _k0*p_mass9
-        f_z9_s9 = -f_mass8 + f_mass9
+        _w0 = -f_mass9
+        f_z9_s9 = -_w0 - f_mass8
         e_spring9 = k*q_spring9
         e_damper9 = c*f_z9_s9
         e_z9_s9 = e_damper9 + e_spring9
-        e_mass8 = -e_z8_s8 + e_z9_s9
+        _w1 = -e_z9_s9
+        e_mass8 = -_w1 - e_z8_s8
         f_mass10 = _k0*p_mass10
-        f_z10_s10 = f_mass10 - f_mass9
+        f_z10_s10 = _w0 + f_mass10
         e_spring10 = k*q_spring10
         e_damper10 = c*f_z10_s10
         e_z10_s10 = e_damper10 + e_spring10
-        e_mass9 = e_z10_s10 - e_z9_s9
+        e_mass9 = _w1 + e_z10_s10
         e_load = F*(1.0 if t >= 0 else 0.0)
         e_mass10 = e_load - e_z10_s10
-        return {_key: _value for _key, _value in locals().items() if _key not in ("self", "t", "x")}
+        return {_key: _value for _key, _value in locals().items() if _key not in ("self", "t", "x")
+                and not _key.startswith("_")}
 
     def power(self, t, x):
         """{"in": power delivered by sources, "dissipated": power into R elements}, in watts."""
@@ -697,17 +702,19 @@ class Model:
         e_z8_s8 = e_damper8 + e_spring8
         e_mass7 = -e_z7_s7 + e_z8_s8
         f_mass9 = _k0*p_mass9
-        f_z9_s9 = -f_mass8 + f_mass9
+        _w0 = -f_mass9
+        f_z9_s9 = -_w0 - f_mass8
         e_spring9 = k*q_spring9
         e_damper9 = c*f_z9_s9
         e_z9_s9 = e_damper9 + e_spring9
-        e_mass8 = -e_z8_s8 + e_z9_s9
+        _w1 = -e_z9_s9
+        e_mass8 = -_w1 - e_z8_s8
         f_mass10 = _k0*p_mass10
-        f_z10_s10 = f_mass10 - f_mass9
+        f_z10_s10 = _w0 + f_mass10
         e_spring10 = k*q_spring10
         e_damper10 = c*f_z10_s10
         e_z10_s10 = e_damper10 + e_spring10
-        e_mass9 = e_z10_s10 - e_z9_s9
+        e_mass9 = _w1 + e_z10_s10
         e_load = F*(1.0 if t >= 0 else 0.0)
         e_mass10 = e_load - e_z10_s10
         _power_in = 0.0

@@ -172,7 +172,8 @@ class Model:
         p_armature_L = x[0]
         p_rotor = x[1]
         # voltage (Se)
-        e_voltage = V*(1.0 if t >= 0 else 0.0)
+        _w0 = V*(1.0 if t >= 0 else 0.0)
+        e_voltage = _w0
         # armature_L (I)
         f_armature_L = _k0*p_armature_L
         # armature_R (R)
@@ -190,16 +191,19 @@ class Model:
         # friction (R)
         e_friction = b_load*f_gear_load_speed
         # load (I, derivative causality eliminated)
-        e_load = _k5*(_k3*p_rotor + _k4*p_armature_L)
+        _w1 = _k3*p_rotor + _k4*p_armature_L
+        e_load = _k5*_w1
         # load_speed (1, derivative causality eliminated)
-        e_gear_load_speed = _k8*(_k6*p_armature_L + _k7*p_rotor)
+        _w2 = _k6*p_armature_L + _k7*p_rotor
+        e_gear_load_speed = _k8*_w2
         # gear (TF, derivative causality eliminated)
-        e_rotor_speed_gear = _k9*(_k6*p_armature_L + _k7*p_rotor)
+        e_rotor_speed_gear = _k9*_w2
         # rotor_speed (1, derivative causality eliminated)
-        e_rotor = _k9*(_k3*p_rotor + _k4*p_armature_L)
+        _w3 = _k9*_w1
+        e_rotor = _w3
         _dx = numpy.empty(2)
-        _dx[0] = V*(1.0 if t >= 0 else 0.0) + _k10*p_rotor + _k11*p_armature_L  # dp_armature_L/dt (armature_L)
-        _dx[1] = _k9*(_k3*p_rotor + _k4*p_armature_L)  # dp_rotor/dt (rotor)
+        _dx[0] = _k10*p_rotor + _k11*p_armature_L + _w0  # dp_armature_L/dt (armature_L)
+        _dx[1] = _w3  # dp_rotor/dt (rotor)
         return _dx
 
     def jac(self, t, x):
@@ -224,7 +228,8 @@ class Model:
         _k0, _k1, _k2, _k3, _k4, _k5, _k6, _k7, _k8, _k9, _k10, _k11 = self._k
         p_armature_L = x[0]
         p_rotor = x[1]
-        e_voltage = V*(1.0 if t >= 0 else 0.0)
+        _w0 = V*(1.0 if t >= 0 else 0.0)
+        e_voltage = _w0
         f_armature_L = _k0*p_armature_L
         e_armature_R = R_a*f_armature_L
         e_motor_rotor_speed = K_m*f_armature_L
@@ -233,11 +238,15 @@ class Model:
         e_armature_L = -e_armature_R - e_electrical_motor + e_voltage
         f_gear_load_speed = _k2*f_rotor
         e_friction = b_load*f_gear_load_speed
-        e_load = _k5*(_k3*p_rotor + _k4*p_armature_L)
-        e_gear_load_speed = _k8*(_k6*p_armature_L + _k7*p_rotor)
-        e_rotor_speed_gear = _k9*(_k6*p_armature_L + _k7*p_rotor)
-        e_rotor = _k9*(_k3*p_rotor + _k4*p_armature_L)
-        return {_key: _value for _key, _value in locals().items() if _key not in ("self", "t", "x")}
+        _w1 = _k3*p_rotor + _k4*p_armature_L
+        e_load = _k5*_w1
+        _w2 = _k6*p_armature_L + _k7*p_rotor
+        e_gear_load_speed = _k8*_w2
+        e_rotor_speed_gear = _k9*_w2
+        _w3 = _k9*_w1
+        e_rotor = _w3
+        return {_key: _value for _key, _value in locals().items() if _key not in ("self", "t", "x")
+                and not _key.startswith("_")}
 
     def power(self, t, x):
         """{"in": power delivered by sources, "dissipated": power into R elements}, in watts."""
@@ -245,7 +254,8 @@ class Model:
         _k0, _k1, _k2, _k3, _k4, _k5, _k6, _k7, _k8, _k9, _k10, _k11 = self._k
         p_armature_L = x[0]
         p_rotor = x[1]
-        e_voltage = V*(1.0 if t >= 0 else 0.0)
+        _w0 = V*(1.0 if t >= 0 else 0.0)
+        e_voltage = _w0
         f_armature_L = _k0*p_armature_L
         e_armature_R = R_a*f_armature_L
         e_motor_rotor_speed = K_m*f_armature_L
@@ -254,10 +264,13 @@ class Model:
         e_armature_L = -e_armature_R - e_electrical_motor + e_voltage
         f_gear_load_speed = _k2*f_rotor
         e_friction = b_load*f_gear_load_speed
-        e_load = _k5*(_k3*p_rotor + _k4*p_armature_L)
-        e_gear_load_speed = _k8*(_k6*p_armature_L + _k7*p_rotor)
-        e_rotor_speed_gear = _k9*(_k6*p_armature_L + _k7*p_rotor)
-        e_rotor = _k9*(_k3*p_rotor + _k4*p_armature_L)
+        _w1 = _k3*p_rotor + _k4*p_armature_L
+        e_load = _k5*_w1
+        _w2 = _k6*p_armature_L + _k7*p_rotor
+        e_gear_load_speed = _k8*_w2
+        e_rotor_speed_gear = _k9*_w2
+        _w3 = _k9*_w1
+        e_rotor = _w3
         _power_in = 0.0
         _power_in += e_voltage*f_armature_L  # voltage
         _dissipated = 0.0

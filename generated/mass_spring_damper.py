@@ -177,7 +177,8 @@ class Model:
         e_spring = k*q_spring
         e_damper = c*f_mass
         e_mass = -e_damper + e_force - e_spring
-        return {_key: _value for _key, _value in locals().items() if _key not in ("self", "t", "x")}
+        return {_key: _value for _key, _value in locals().items() if _key not in ("self", "t", "x")
+                and not _key.startswith("_")}
 
     def power(self, t, x):
         """{"in": power delivered by sources, "dissipated": power into R elements}, in watts."""

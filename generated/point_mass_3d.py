@@ -222,7 +222,8 @@ class Model:
         e_mass_0 = -e_damper_0 + e_gravity_0 - e_spring_0
         e_mass_1 = -e_damper_1 + e_gravity_1 - e_spring_1
         e_mass_2 = -e_damper_2 + e_gravity_2 - e_spring_2
-        return {_key: _value for _key, _value in locals().items() if _key not in ("self", "t", "x")}
+        return {_key: _value for _key, _value in locals().items() if _key not in ("self", "t", "x")
+                and not _key.startswith("_")}
 
     def power(self, t, x):
         """{"in": power delivered by sources, "dissipated": power into R elements}, in watts."""

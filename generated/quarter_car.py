@@ -179,7 +179,8 @@ class Model:
         # wheel (I)
         f_wheel = _k2*p_wheel
         # tyre_force (0)
-        f_tyre_force_tyre_deflection = f_road - f_wheel
+        _w0 = -f_wheel
+        f_tyre_force_tyre_deflection = _w0 + f_road
         # tyre_c (R)
         e_tyre_c = c_tyre*f_tyre_force_tyre_deflection
         # tyre_deflection (1)
@@ -189,7 +190,7 @@ class Model:
         # body (I)
         f_body = _k3*p_body
         # susp_force (0)
-        f_susp_force_susp_deflection = -f_body + f_wheel
+        f_susp_force_susp_deflection = -_w0 - f_body
         # susp_c (R)
         e_susp_c = c_susp*f_susp_force_susp_deflection
         # susp_deflection (1)
@@ -233,16 +234,18 @@ class Model:
         f_road = ((_k1*math.sin(_k0*t)) if (bump_length >= t) else (0))
         e_tyre_k = k_tyre*q_tyre_k
         f_wheel = _k2*p_wheel
-        f_tyre_force_tyre_deflection = f_road - f_wheel
+        _w0 = -f_wheel
+        f_tyre_force_tyre_deflection = _w0 + f_road
         e_tyre_c = c_tyre*f_tyre_force_tyre_deflection
         e_tyre_force_tyre_deflection = e_tyre_c + e_tyre_k
         e_susp_k = k_susp*q_susp_k
         f_body = _k3*p_body
-        f_susp_force_susp_deflection = -f_body + f_wheel
+        f_susp_force_susp_deflection = -_w0 - f_body
         e_susp_c = c_susp*f_susp_force_susp_deflection
         e_susp_force_susp_deflection = e_susp_c + e_susp_k
         e_wheel = -e_susp_force_susp_deflection + e_tyre_force_tyre_deflection
-        return {_key: _value for _key, _value in locals().items() if _key not in ("self", "t", "x")}
+        return {_key: _value for _key, _value in locals().items() if _key not in ("self", "t", "x")
+                and not _key.startswith("_")}
 
     def power(self, t, x):
         """{"in": power delivered by sources, "dissipated": power into R elements}, in watts."""
@@ -255,12 +258,13 @@ class Model:
         f_road = ((_k1*math.sin(_k0*t)) if (bump_length >= t) else (0))
         e_tyre_k = k_tyre*q_tyre_k
         f_wheel = _k2*p_wheel
-        f_tyre_force_tyre_deflection = f_road - f_wheel
+        _w0 = -f_wheel
+        f_tyre_force_tyre_deflection = _w0 + f_road
         e_tyre_c = c_tyre*f_tyre_force_tyre_deflection
         e_tyre_force_tyre_deflection = e_tyre_c + e_tyre_k
         e_susp_k = k_susp*q_susp_k
         f_body = _k3*p_body
-        f_susp_force_susp_deflection = -f_body + f_wheel
+        f_susp_force_susp_deflection = -_w0 - f_body
         e_susp_c = c_susp*f_susp_force_susp_deflection
         e_susp_force_susp_deflection = e_susp_c + e_susp_k
         e_wheel = -e_susp_force_susp_deflection + e_tyre_force_tyre_deflection

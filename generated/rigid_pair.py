@@ -137,17 +137,20 @@ class Model:
         _k0, _k1, _k2, _k3 = self._k
         p_first = x[0]
         # push (Se)
-        e_push = F*(1.0 if t >= 0 else 0.0)
+        _w0 = (1.0 if t >= 0 else 0.0)
+        e_push = F*_w0
         # first (I)
         f_first = _k0*p_first
         # drag (R)
         e_drag = b*f_first
         # second (I, derivative causality eliminated)
-        e_second = _k2*(_k1*(1.0 if t >= 0 else 0.0) + (-b)*p_first)
+        _w1 = _k1*_w0 - b*p_first
+        e_second = _k2*_w1
         # common (1, derivative causality eliminated)
-        e_first = _k3*(_k1*(1.0 if t >= 0 else 0.0) + (-b)*p_first)
+        _w2 = _k3*_w1
+        e_first = _w2
         _dx = numpy.empty(1)
-        _dx[0] = _k3*(_k1*(1.0 if t >= 0 else 0.0) + (-b)*p_first)  # dp_first/dt (first)
+        _dx[0] = _w2  # dp_first/dt (first)
         return _dx
 
     def jac(self, t, x):
@@ -169,23 +172,30 @@ class Model:
         m1, m2, b, F = self._p
         _k0, _k1, _k2, _k3 = self._k
         p_first = x[0]
-        e_push = F*(1.0 if t >= 0 else 0.0)
+        _w0 = (1.0 if t >= 0 else 0.0)
+        e_push = F*_w0
         f_first = _k0*p_first
         e_drag = b*f_first
-        e_second = _k2*(_k1*(1.0 if t >= 0 else 0.0) + (-b)*p_first)
-        e_first = _k3*(_k1*(1.0 if t >= 0 else 0.0) + (-b)*p_first)
-        return {_key: _value for _key, _value in locals().items() if _key not in ("self", "t", "x")}
+        _w1 = _k1*_w0 - b*p_first
+        e_second = _k2*_w1
+        _w2 = _k3*_w1
+        e_first = _w2
+        return {_key: _value for _key, _value in locals().items() if _key not in ("self", "t", "x")
+                and not _key.startswith("_")}
 
     def power(self, t, x):
         """{"in": power delivered by sources, "dissipated": power into R elements}, in watts."""
         m1, m2, b, F = self._p
         _k0, _k1, _k2, _k3 = self._k
         p_first = x[0]
-        e_push = F*(1.0 if t >= 0 else 0.0)
+        _w0 = (1.0 if t >= 0 else 0.0)
+        e_push = F*_w0
         f_first = _k0*p_first
         e_drag = b*f_first
-        e_second = _k2*(_k1*(1.0 if t >= 0 else 0.0) + (-b)*p_first)
-        e_first = _k3*(_k1*(1.0 if t >= 0 else 0.0) + (-b)*p_first)
+        _w1 = _k1*_w0 - b*p_first
+        e_second = _k2*_w1
+        _w2 = _k3*_w1
+        e_first = _w2
         _power_in = 0.0
         _power_in += e_push*f_first  # push
         _dissipated = 0.0

@@ -178,7 +178,8 @@ class Model:
         e_resistor = R_ohm*f_inductor
         e_capacitor = _k1*q_capacitor
         e_inductor = -e_capacitor - e_resistor + e_source
-        return {_key: _value for _key, _value in locals().items() if _key not in ("self", "t", "x")}
+        return {_key: _value for _key, _value in locals().items() if _key not in ("self", "t", "x")
+                and not _key.startswith("_")}
 
     def power(self, t, x):
         """{"in": power delivered by sources, "dissipated": power into R elements}, in watts."""

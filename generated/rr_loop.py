@@ -189,7 +189,8 @@ class Model:
         f_R3 = _k3*e_R3
         f_series_mid = f_R2 + f_R3
         e_R1 = R1*f_series_mid
-        return {_key: _value for _key, _value in locals().items() if _key not in ("self", "t", "x")}
+        return {_key: _value for _key, _value in locals().items() if _key not in ("self", "t", "x")
+                and not _key.startswith("_")}
 
     def power(self, t, x):
         """{"in": power delivered by sources, "dissipated": power into R elements}, in watts."""

@@ -247,7 +247,8 @@ class Model:
         e_block_damping = _k1*self._mv_block_M1(f_block_inertia)
         e_block_gravity = _k2
         e_block_inertia = -e_block_damping + e_block_gravity - e_block_stiffness
-        return {_key: _value for _key, _value in locals().items() if _key not in ("self", "t", "x")}
+        return {_key: _value for _key, _value in locals().items() if _key not in ("self", "t", "x")
+                and not _key.startswith("_")}
 
     def power(self, t, x):
         """{"in": power delivered by sources, "dissipated": power into R elements}, in watts."""
