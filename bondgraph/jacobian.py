@@ -242,3 +242,70 @@ def state_offsets(system: EquationSystem) -> dict[sp.Symbol, int]:
             out[s] = block.offset + k * block.lanes
     return out
 
+
+
+@dataclass
+class DerivativeProgram:
+    """The Jacobian as a forward-mode program over the causal assignments.
+
+    Each statement ``name = sum(partial @ source)`` is the derivative of one intermediate variable (or state
+    rate) with respect to one state, built from the small local partials of its own assignment and the
+    derivatives of the variables it reads. Nothing is substituted, so the program grows with the number of
+    assignments, not with the size of the substituted expressions (contact geometry, say)."""
+
+    #: (name, [(partial, source statement or None for the state itself, source lanes)], row lanes, col lanes)
+    statements: list[tuple[str, list[tuple[object, str | None, int]], int, int]]
+    blocks: dict[tuple[int, int], str]  # (row state index, col state index) -> statement name
+
+
+def derivative_program(system: EquationSystem) -> DerivativeProgram:
+    """Forward-mode derivative program of ``system`` (see :class:`DerivativeProgram`)."""
+    states = system.state_symbols
+    state_set = set(states)
+    lanes = system.lanes
+    index = {s: i for i, s in enumerate(states)}
+    derivs: dict[sp.Symbol, dict[sp.Symbol, str]] = {}
+    statements: list = []
+
+    def width(sym) -> int:
+        return lanes.get(sym, 1)
+
+    def partial(expr, a, row_lane):
+        if not row_lane and a not in lanes:
+            d = fast_diff(expr, a)
+            return None if d == 0 else d
+        if a not in lanes:
+            return scalar_derivative(expr, a)
+        return lane_derivative(expr, a, row_lane=row_lane)
+
+    def process(expr, row_sym) -> dict[sp.Symbol, str]:
+        row_lane = row_sym in lanes
+        terms: dict[sp.Symbol, list] = {}
+        reads = sorted((a for a in expr.free_symbols if a in derivs or a in state_set), key=lambda a: a.name)
+        for a in reads:
+            p = partial(expr, a, row_lane)
+            if p is None:
+                continue
+            if a in state_set:
+                terms.setdefault(a, []).append((p, None, width(a)))
+            for x, source in derivs.get(a, {}).items():
+                terms.setdefault(x, []).append((p, source, width(a)))
+        out = {}
+        for x in sorted(terms, key=lambda s: index[s]):
+            name = f"_d{len(statements)}"
+            statements.append((name, terms[x], width(row_sym), width(x)))
+            out[x] = name
+        return out
+
+    for a in system.assignments:
+        derivs[a.target] = process(a.expr, a.target)
+    blocks = {}
+    for s, expr, _ in system.derivatives:
+        for x, name in process(expr, s).items():
+            blocks[(index[s], index[x])] = name
+    return DerivativeProgram(statements, blocks)
+
+
+def is_large(system: EquationSystem, limit: int = 1500) -> bool:
+    """Whether the substituted equations are too large to differentiate directly (use the program)."""
+    return sum(sp.count_ops(e) for e in system.full_derivatives.values()) > limit

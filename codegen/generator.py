@@ -23,7 +23,7 @@ import sympy as sp
 
 from bondgraph import __version__
 from bondgraph.equations import EquationSystem
-from bondgraph.jacobian import JacobianSpec, jacobian, state_offsets
+from bondgraph.jacobian import DerivativeProgram, JacobianSpec, derivative_program, is_large, jacobian, state_offsets
 
 from .optimize import ConstantHoister, band_arrays, matvec_code
 from .printer import CodePrinter
@@ -243,6 +243,8 @@ class _Context:
         spec = self.jac
         if spec is None:
             return {"kind": "none", "n": n, "const": [], "vary": []}
+        if isinstance(spec, DerivativeProgram):
+            return self._program_jacobian(spec)
         states = set(self.s.state_symbols)
         if spec.blocks or self.s.is_block_level:
             return self._block_jacobian(spec, states)
@@ -296,7 +298,38 @@ class _Context:
             "sizes": [lanes[s] for s in syms],
             "const": sorted(grid_const.items()),
             "vary": sorted(grid_vary.items()),
+            "program": [],
         }
+
+    def _program_jacobian(self, program: DerivativeProgram) -> dict[str, Any]:
+        """Print the forward-mode program: the rhs assignments, then one line per derivative statement."""
+        syms = self.s.state_symbols
+        lanes = {s: b.lanes for b in self.s.states for s in b.symbols}
+        lines = [line for _, group in self.assignment_blocks() for line in group]
+        for name, terms, rows, cols in program.statements:
+            parts = []
+            for partial, source, inner in terms:
+                sparse = rows > 1 or cols > 1 or inner > 1
+                if isinstance(partial, sp.Basic):  # a scalar local partial
+                    code = f"({self.print(partial)})"
+                    if source is not None:
+                        code = f"{code}*{source}"
+                    elif sparse:
+                        code = f"scipy.sparse.csr_matrix([[{self.print(partial)}]])"
+                else:
+                    code = self.print.op(partial, rows, inner)
+                    if source is not None:  # a scalar-by-scalar source is a float: scale, do not multiply
+                        code = f"({code}*{source})" if inner == 1 and cols == 1 else f"({code} @ {source})"
+                    if rows == 1 and cols == 1:  # a 1 x 1 product through a lane: back to a float
+                        code = f"{code}.toarray()[0, 0]"
+                parts.append(code)
+            lines.append(f"{name} = " + " + ".join(parts))
+        vary = []
+        for (i, j), name in sorted(program.blocks.items()):
+            scalar = lanes[syms[i]] == 1 and lanes[syms[j]] == 1
+            vary.append(((i, j), f"scipy.sparse.csr_matrix([[{name}]])" if scalar else name))
+        return {"kind": "blocks", "n": self.s.n_states, "nblocks": len(syms),
+                "sizes": [lanes[s] for s in syms], "const": [], "vary": vary, "program": lines}
 
     # ---------------------------------------------------------------- energy, power, outputs
     def energy_lines(self) -> list[tuple[str, str]]:
@@ -323,7 +356,9 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
     """Render the simulator module for ``system``. ``exact_jacobian=False`` (or ``"jacobian": False`` in a
     model's SCENE) leaves the Jacobian out: its ``jac`` then says so, and implicit methods are refused."""
     overrides = overrides or {}
-    ctx = _Context(system, jacobian(system) if exact_jacobian else None)
+    program = exact_jacobian and system.is_block_level and is_large(system)
+    ctx = _Context(system, derivative_program(system) if program else (jacobian(system) if exact_jacobian
+                                                                        else None))
     matrices = ctx.matrices()
     matvecs = ctx.matvec_methods()
     lane_params = ctx.lane_parameters()

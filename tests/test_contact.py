@@ -1,7 +1,5 @@
-"""The sphere-on-nodes penalty contact (normal direction): geometry, power balance, a bounce.
-
-Compiled without the exact Jacobian: differentiating the fully substituted contact geometry is too slow yet
-(see the issue note); the rhs, energy and power are exact."""
+"""The sphere-on-nodes penalty contact (normal direction): geometry, power balance, a bounce, and the exact
+Jacobian, which for this scene comes from the forward-mode derivative program over the assignments."""
 
 from __future__ import annotations
 
@@ -34,7 +32,7 @@ def drop_scene(height=0.0205, k_n=2e4, c_n=5.0):
 
 @pytest.fixture(scope="module")
 def drop(tmp_path_factory):
-    return compile_graph(drop_scene(), tmp_path_factory.mktemp("contact"), exact_jacobian=False)
+    return compile_graph(drop_scene(), tmp_path_factory.mktemp("contact"))
 
 
 def test_gap_state_starts_at_the_geometric_gap(drop):
@@ -72,3 +70,35 @@ def test_the_ball_bounces_off_the_block(drop):
     assert first > 0 and res.y[pz, first:].max() > 0.05 * MASS  # ... and is thrown back up
     energy = np.array([model.energy(res.y[:, k]) for k in range(res.t.size)])
     assert np.all(np.isfinite(energy))
+
+
+def test_exact_jacobian_in_contact(drop):
+    model = drop.Model()
+    names = model.state_names
+    x = model.x0.copy()
+    x[names.index("ball.position.x[2]")] -= 0.0015  # 1 mm into the block
+    gaps = [i for i, n in enumerate(names) if n.startswith("contact.gap")]
+    x[gaps] += 0.0015
+    x += np.random.default_rng(6).normal(size=len(x)) * 1e-7
+    J = model.jac(0.0, x).toarray()
+    for j in list(range(0, len(x), 7)) + [names.index(f"ball.position.x[{k}]") for k in range(3)]:
+        def central(h):
+            e = np.zeros(len(x))
+            e[j] = h
+            return (model.rhs(0.0, x + e) - model.rhs(0.0, x - e)) / (2 * h)
+        h = 1e-5 * max(1e-3, abs(x[j]))
+        reference = (4 * central(h / 2) - central(h)) / 3
+        rounding = 1e3 * np.finfo(float).eps * (np.abs(model.rhs(0.0, x)) + 1.0) / h  # |q| ~ 1 in rates
+        assert np.all(np.abs(J[:, j] - reference) <= 1e-5 * np.abs(reference).max() + rounding), names[j]
+
+
+def test_module_compiled_without_jacobian_says_so(tmp_path):
+    from .test_language import duffing
+
+    mod = compile_graph(duffing("no_jac"), tmp_path, exact_jacobian=False)
+    model = mod.Model()
+    with pytest.raises(mod.SimulationError, match="Jacobian"):
+        model.jac(0.0, model.x0)
+    with pytest.raises(mod.SimulationError, match="Radau"):
+        model.simulate(1.0, method="Radau")
+    assert model.simulate(1.0, method="RK45").y.shape[0] == 2
