@@ -102,3 +102,52 @@ def test_module_compiled_without_jacobian_says_so(tmp_path):
     with pytest.raises(mod.SimulationError, match="Radau"):
         model.simulate(1.0, method="Radau")
     assert model.simulate(1.0, method="RK45").y.shape[0] == 2
+
+
+def sliding_scene():
+    g = BondGraph("sliding_ball")
+    E, rho, alpha, g_acc, k, c = g.parameters_from(E=1.75971e6, rho=1148.0, alpha=400.0, g_acc=9.81, k_n=2e4,
+                                                   c_n=5.0)
+    mesh = box_mesh((0.2, 0.04, 0.03), (7, 2, 2))
+    soft = add_soft_body(g, "block", mesh, E=E, rho=rho, nu=0.45, alpha=alpha, gravity=(0, 0, -g_acc),
+                         lumped=True)
+    junction = soft.attach(g, mesh.faces["zmax"], "top")
+    body = add_rigid_body(g, "ball", MASS, sp.eye(3) * 0.4 * MASS * RADIUS ** 2, gravity=(0, 0, -g_acc),
+                          position=(0.0857142857, 0.02, 0.0495), velocity=(0.2, 0, 0))
+    add_sphere_contact(g, "contact", body, RADIUS, soft, junction, stiffness=k, damping=c, friction=0.5,
+                       stick_stiffness=2e4, stick_damping=1.0, slip_viscosity=1.0)
+    return g
+
+
+@pytest.fixture(scope="module")
+def sliding(tmp_path_factory):
+    return compile_graph(sliding_scene(), tmp_path_factory.mktemp("friction")).Model()
+
+
+def test_friction_power_balance_sticking_and_slipping(sliding):
+    names = sliding.state_names
+    stick = [i for i, n in enumerate(names) if n.startswith("contact.stick")]
+    rng = np.random.default_rng(2)
+    for scale in (1e-6, 1e-3):  # stretch well below, and far above, the Coulomb limit
+        x = sliding.x0.copy()
+        x[stick] = rng.normal(size=len(stick)) * scale
+        residual, allowed = power_residual(sliding, x)
+        assert abs(residual) <= allowed
+        assert sliding.power(0.0, x)["dissipated"] >= 0.0
+
+
+def test_zero_slip_velocity_is_well_defined(sliding):
+    x = sliding.x0.copy()
+    x[sliding.state_names.index("ball.linear.p[0]")] = 0.0  # no sliding, no stretch: tangent undefined in eq. 7
+    dx = sliding.rhs(0.0, x)
+    assert np.all(np.isfinite(dx))
+    assert np.all(np.isfinite(sliding.jac(0.0, x).toarray()))
+
+
+def test_friction_slows_sliding_and_spins_the_ball_up(sliding):
+    names = sliding.state_names
+    res = sliding.simulate(0.02, method="RK45", rtol=1e-6, atol=1e-10, max_step=1e-4)
+    vx = res.y[names.index("ball.linear.p[0]")] / MASS
+    omega_y = res.y[names.index("ball.angular.p[1]")] / (0.4 * MASS * RADIUS ** 2)
+    assert vx[-1] < 0.19  # friction takes momentum out of the slide ...
+    assert omega_y[-1] > 1.0  # ... and its torque rolls the ball forward (omega_y > 0 for +x)

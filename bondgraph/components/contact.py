@@ -40,8 +40,19 @@ class SphereContact:
 
 
 def add_sphere_contact(graph: BondGraph, name: str, body: RigidBody, radius, soft: SoftBody, junction: str,
-                       *, stiffness, damping) -> SphereContact:
-    """Contact between ``body`` (a sphere of ``radius``) and the soft-body nodes attached at ``junction``."""
+                       *, stiffness, damping, friction=None, stick_stiffness=None, stick_damping=0,
+                       slip_viscosity=1e-3) -> SphereContact:
+    """Contact between ``body`` (a sphere of ``radius``) and the soft-body nodes attached at ``junction``.
+
+    With ``friction`` (the coefficient mu), each node also gets a stick-slip friction branch on the
+    tangential relative velocity P v_rel (P = I - n n^T): a stick spring (``stick_stiffness``, a 3-vector C
+    state per node) in series with a slip element, plus a tangential damper (``stick_damping``) in parallel.
+    The slip element lets the spring force F slide at v_slip = F max(|F| - mu k_n max(g, 0), 0) /
+    (``slip_viscosity`` |F|): zero while |F| is below the Coulomb limit (stick), fast enough above it to hold
+    |F| at the limit (slip). The stretch is therefore defined through every switch: held while sticking,
+    limited while slipping, and relaxed to zero when contact is lost (the limit is then zero). Using the
+    projection P instead of the paper's tangent t = v_t / |v_t| (eq. 7) gives the same force for isotropic
+    friction and has no division by zero when the sliding velocity vanishes."""
     nodes, _ = soft.selections[junction]
     n = len(nodes)
     radius, k, c = (sp.sympify(v) for v in (radius, stiffness, damping))
@@ -68,16 +79,41 @@ def add_sphere_contact(graph: BondGraph, name: str, body: RigidBody, radius, sof
     graph.connect(f"{name}.arm", contact)
     graph.connect(contact, junction)
 
+    rel = f"{name}.relative"  # common flow v_P - v_S; effort = normal + tangential force
+    graph.add(One(rel, size=3, lanes=n))
+    graph.connect(contact, rel)
     graph.add(MTF(f"{name}.normal", sp.Matrix([normal]), lanes=n))
     graph.add(One(f"{name}.gap_rate", size=1, lanes=n))
     gap_state = state(f"{name}.gap")
     graph.add(C(f"{name}.gap", energy=lambda g: k / 2 * sp.Max(g, 0) ** 2, lanes=n))
     graph.add(R(f"{name}.damping", effort=lambda f: sp.Heaviside(gap_state, 0)
                 * sp.Max(c * f, -k * sp.Max(gap_state, 0)), lanes=n))
-    graph.connect(contact, f"{name}.normal")
+    graph.connect(rel, f"{name}.normal")
     graph.connect(f"{name}.normal", f"{name}.gap_rate")
     graph.connect(f"{name}.gap_rate", f"{name}.gap")
     graph.connect(f"{name}.gap_rate", f"{name}.damping")
+    if friction is not None:
+        mu, k_t, c_t, eta = (sp.sympify(v) for v in (friction, stick_stiffness, stick_damping, slip_viscosity))
+        nn = sp.Matrix(normal)
+        graph.add(MTF(f"{name}.tangent", sp.eye(3) - nn * nn.T, lanes=n))
+        graph.add(One(f"{name}.slide", size=3, lanes=n))
+        graph.add(Zero(f"{name}.friction", size=3, lanes=n))
+        graph.add(C(f"{name}.stick", stiffness=k_t, size=3, lanes=n))
+        limit = mu * k * sp.Max(gap_state, 0)
+
+        def slip(force):
+            magnitude = sp.sqrt(force[0] ** 2 + force[1] ** 2 + force[2] ** 2 + sp.Float(1e-30))
+            return force * (sp.Max(magnitude - limit, 0) / (eta * magnitude))
+
+        graph.add(R(f"{name}.slip", flow=slip, size=3, lanes=n))
+        graph.connect(rel, f"{name}.tangent")
+        graph.connect(f"{name}.tangent", f"{name}.slide")
+        graph.connect(f"{name}.slide", f"{name}.friction")
+        graph.connect(f"{name}.friction", f"{name}.stick")
+        graph.connect(f"{name}.friction", f"{name}.slip")
+        if c_t != 0:
+            graph.add(R(f"{name}.tangential_damping", r=c_t, size=3, lanes=n))
+            graph.connect(f"{name}.slide", f"{name}.tangential_damping")
     # the gap state starts at the geometric gap of the initial configuration (undeformed block)
     c0 = graph.kinematic[f"{body.name}.position"][0]
     r0 = float(sp.sympify(radius).evalf(subs={p.symbol: p.value for p in graph.parameters.values()
