@@ -151,3 +151,15 @@ def test_friction_slows_sliding_and_spins_the_ball_up(sliding):
     omega_y = res.y[names.index("ball.angular.p[1]")] / (0.4 * MASS * RADIUS ** 2)
     assert vx[-1] < 0.19  # friction takes momentum out of the slide ...
     assert omega_y[-1] > 1.0  # ... and its torque rolls the ball forward (omega_y > 0 for +x)
+
+
+def test_friction_without_a_stick_spring_is_reported():
+    from bondgraph import ModelError
+
+    g = BondGraph("no_stick")
+    mesh = box_mesh((0.2, 0.04, 0.03), (2, 1, 1))
+    soft = add_soft_body(g, "block", mesh, E=1e6, rho=1000.0, nu=0.4, lumped=True)
+    junction = soft.attach(g, mesh.faces["zmax"], "top")
+    body = add_rigid_body(g, "ball", 1.0, sp.eye(3) * 1e-4, position=(0.1, 0.02, 0.06))
+    with pytest.raises(ModelError, match="stick_stiffness"):
+        add_sphere_contact(g, "contact", body, 0.02, soft, junction, stiffness=1e4, damping=1.0, friction=0.5)

@@ -24,6 +24,7 @@ import sympy as sp
 
 from ..elements import MTF, TF, C, Modulus, One, R, Zero
 from ..fem.component import SoftBody
+from ..errors import ModelError
 from ..graph import BondGraph
 from ..symbols import state
 from .rigid_body import RigidBody, quaternion_matrix, skew
@@ -93,6 +94,8 @@ def add_sphere_contact(graph: BondGraph, name: str, body: RigidBody, radius, sof
     graph.connect(f"{name}.gap_rate", f"{name}.gap")
     graph.connect(f"{name}.gap_rate", f"{name}.damping")
     if friction is not None:
+        if stick_stiffness is None:
+            raise ModelError(f"contact '{name}': friction needs stick_stiffness (the stick spring's k_t)")
         mu, k_t, c_t, eta = (sp.sympify(v) for v in (friction, stick_stiffness, stick_damping, slip_viscosity))
         nn = sp.Matrix(normal)
         graph.add(MTF(f"{name}.tangent", sp.eye(3) - nn * nn.T, lanes=n))
