@@ -176,25 +176,23 @@ def assign_causality(graph: BondGraph) -> CausalityResult:
             bond = a.bonds_at[el.name][0]
             integral_setter = el.name if el.kind == "C" else a.other(bond, el.name)
             seed(el.name, bond, integral_setter, f"{el.kind} '{el.name}'")
-            result.storage[el.name] = "integral" if a.effort_by[bond.name] == integral_setter else "derivative"
     # resistors: those whose law works one way only first, so a free choice never takes their causality away
     resistors = [el for el in elements if isinstance(el, R)]
     resistors.sort(key=lambda el: el.accepts_resistance and el.accepts_conductance)
     for el in resistors:
-        if isinstance(el, R):
-            bond = a.bonds_at[el.name][0]
-            if bond.name not in a.effort_by:
-                result.arbitrary.append(el.name)
-                prefer_resistance = el.accepts_resistance
-                seed(el.name, bond, el.name if prefer_resistance else a.other(bond, el.name), f"R '{el.name}'")
-            mode = "resistance" if a.effort_by[bond.name] == el.name else "conductance"
-            if mode == "resistance" and not el.accepts_resistance:
-                raise CausalityError(f"R '{el.name}' is forced into resistance causality (effort from flow) "
-                                     f"but only flow=... was given")
-            if mode == "conductance" and not el.accepts_conductance:
-                raise CausalityError(f"R '{el.name}' is forced into conductance causality (flow from effort) "
-                                     f"but its law cannot be inverted; give flow=... too")
-            result.resistors[el.name] = mode
+        bond = a.bonds_at[el.name][0]
+        if bond.name not in a.effort_by:
+            result.arbitrary.append(el.name)
+            prefer_resistance = el.accepts_resistance
+            seed(el.name, bond, el.name if prefer_resistance else a.other(bond, el.name), f"R '{el.name}'")
+        mode = "resistance" if a.effort_by[bond.name] == el.name else "conductance"
+        if mode == "resistance" and not el.accepts_resistance:
+            raise CausalityError(f"R '{el.name}' is forced into resistance causality (effort from flow) "
+                                 f"but only flow=... was given")
+        if mode == "conductance" and not el.accepts_conductance:
+            raise CausalityError(f"R '{el.name}' is forced into conductance causality (flow from effort) "
+                                 f"but its law cannot be inverted; give flow=... too")
+        result.resistors[el.name] = mode
     for bond in graph.bonds.values():  # what is left: junction structure between junctions
         if bond.name not in a.effort_by:
             seed(bond.src, bond, bond.src, f"open {bond.label()}")
