@@ -419,6 +419,18 @@ def _order(deriver: _Deriver) -> tuple[list[sp.Symbol], list[list[sp.Symbol]]]:
     return flat, loops
 
 
+def _solve_linear(eqs: list, unknowns: list, *, nonlinear: str, singular: str) -> sp.Matrix:
+    """Solve eqs = 0 for unknowns symbolically; CausalityError with the given message if it is nonlinear
+    in them or singular."""
+    try:
+        A, b = sp.linear_eq_to_matrix(eqs, unknowns)
+    except (sp.PolynomialError, ValueError, NotImplementedError):
+        raise CausalityError(nonlinear) from None
+    if A.det() == 0:
+        raise CausalityError(singular)
+    return A.LUsolve(b)
+
+
 def _solve_loop(deriver: _Deriver, loop: list[sp.Symbol]) -> None:
     """Solve a linear algebraic loop by tearing: choose tear variables that cut every cycle, express the
     other loop variables through them, and solve the (small) linear system for the tear variables only."""
@@ -445,14 +457,12 @@ def _solve_loop(deriver: _Deriver, loop: list[sp.Symbol]) -> None:
         v = loop[i]
         through[v] = deriver.defs[v].xreplace(through)
     eqs = [v - deriver.defs[v].xreplace(through) for v in tear_syms]
-    try:
-        A, b = sp.linear_eq_to_matrix(eqs, tear_syms)
-    except (sp.PolynomialError, ValueError, NotImplementedError):
-        raise CausalityError("nonlinear algebraic loop through elements " + ", ".join(elements)
-                             + " (variables " + ", ".join(map(str, loop)) + ")") from None
-    if A.det() == 0:
-        raise CausalityError("singular algebraic loop through elements " + ", ".join(elements))
-    for v, sol in zip(tear_syms, A.LUsolve(b)):
+    solution = _solve_linear(
+        eqs, tear_syms,
+        nonlinear="nonlinear algebraic loop through elements " + ", ".join(elements)
+                  + " (variables " + ", ".join(map(str, loop)) + ")",
+        singular="singular algebraic loop through elements " + ", ".join(elements))
+    for v, sol in zip(tear_syms, solution):
         deriver.defs[v] = sp.factor_terms(sp.cancel(sol))
         deriver.owner[v] = (deriver.owner[v][0], deriver.owner[v][1], "loop")
 
@@ -552,15 +562,10 @@ def _eliminate_dependent(d, assignments, derivatives, full_derivatives, full, st
 
     lhs = [xdot[s] for s, _, _ in derivatives]
     eqs = [xdot[s] - expand(full_derivatives[s]) for s, _, _ in derivatives]
-    try:
-        A, b = sp.linear_eq_to_matrix(eqs, lhs)
-    except (sp.PolynomialError, ValueError, NotImplementedError):
-        raise CausalityError("derivative causality of " + ", ".join(d.c.derivative)
-                             + " is not linear in the state derivatives") from None
-    if A.det() == 0:
-        raise CausalityError("derivative causality of " + ", ".join(d.c.derivative)
-                             + " gives a singular system (the dependent storage has no independent state)")
-    sol = [sp.simplify(s) for s in A.LUsolve(b)]
+    which = "derivative causality of " + ", ".join(d.c.derivative)
+    sol = [sp.simplify(s) for s in _solve_linear(
+        eqs, lhs, nonlinear=which + " is not linear in the state derivatives",
+        singular=which + " gives a singular system (the dependent storage has no independent state)")]
     solved = dict(zip(lhs, sol))
     new_derivs = [(s, solved[xdot[s]], n) for s, _, n in derivatives]
     new_full = {s: solved[xdot[s]] for s, _, _ in derivatives}
