@@ -75,3 +75,11 @@ def power_residual(model, x, t=0.1) -> tuple[float, float]:
     rounding = 1e3 * np.finfo(float).eps * abs(model.energy(x, t)) / h
     allowed = 1e-7 * (abs(dH) + abs(p["in"]) + abs(p["dissipated"])) + rounding
     return dH - (p["in"] - p["dissipated"]), allowed
+
+
+def fd_jacobian(model, x, t=0.0, h=1e-6):
+    """Central-difference Jacobian of model.rhs at (t, x), column by column."""
+    import numpy as np
+
+    return np.column_stack([(model.rhs(t, x + h * e) - model.rhs(t, x - h * e)) / (2 * h)
+                            for e in np.eye(len(x))])

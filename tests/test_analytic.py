@@ -9,7 +9,7 @@ import sympy as sp
 from bondgraph.equations import derive
 from bondgraph.loader import load_model
 
-from .conftest import MODELS
+from .conftest import MODELS, fd_jacobian
 
 
 def second_order_step(t, gain, wn, zeta):
@@ -164,7 +164,5 @@ def test_jacobian_matches_finite_differences(compiled, name):
     x = rng.normal(size=len(model.x0)) * 0.1
     J = model.jac(0.3, x)
     J = J.toarray() if hasattr(J, "toarray") else np.asarray(J)
-    h = 1e-6
-    fd = np.column_stack([(model.rhs(0.3, x + h * e) - model.rhs(0.3, x - h * e)) / (2 * h)
-                          for e in np.eye(len(x))])
+    fd = fd_jacobian(model, x, t=0.3)
     assert np.allclose(J, fd, rtol=1e-6, atol=1e-6 * max(1.0, np.abs(fd).max()))

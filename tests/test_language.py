@@ -9,7 +9,7 @@ import sympy as sp
 from bondgraph import MTF, TF, BondGraph, C, CausalityError, I, ModelError, One, R, Se, state, step
 from bondgraph.equations import derive
 
-from .conftest import compile_graph, power_residual
+from .conftest import compile_graph, fd_jacobian, power_residual
 
 
 def duffing(name="duffing", damping=0.0):
@@ -47,7 +47,7 @@ def test_nonlinear_spring_power_balance_and_jacobian(tmp_path):
         residual, allowed = power_residual(model, x)
         assert abs(residual) <= allowed
         J = model.jac(0.0, x)
-        fd = np.column_stack([(model.rhs(0, x + 1e-6 * e) - model.rhs(0, x - 1e-6 * e)) / 2e-6 for e in np.eye(2)])
+        fd = fd_jacobian(model, x)
         assert np.allclose(J, fd, rtol=1e-6, atol=1e-8)
 
 
@@ -123,7 +123,7 @@ def test_array_with_nonlinear_elementwise_law_matches_scalars(tmp_path):
     assert np.allclose(rhs[:N], -(4 * q + 2 * q ** 3) - 0.1 * p)
     assert np.allclose(rhs[N:], p)
     J = arr.jac(0.0, x).toarray()
-    fd = np.column_stack([(arr.rhs(0, x + 1e-6 * e) - arr.rhs(0, x - 1e-6 * e)) / 2e-6 for e in np.eye(2 * N)])
+    fd = fd_jacobian(arr, x)
     assert np.allclose(J, fd, rtol=1e-6, atol=1e-7)
     residual, allowed = power_residual(arr, x)
     assert abs(residual) <= allowed
@@ -216,7 +216,7 @@ def test_scalar_body_on_an_array_of_springs(tmp_path):
     assert np.isclose(dx[0], -2.0 * 9.81 - np.sum(k * q + 1e3 * q ** 3 + c * v))
     assert np.allclose(dx[1:], v)
     J = model.jac(0.0, x).toarray()
-    fd = np.column_stack([(model.rhs(0, x + 1e-6 * e) - model.rhs(0, x - 1e-6 * e)) / 2e-6 for e in np.eye(1 + N)])
+    fd = fd_jacobian(model, x)
     assert np.allclose(J, fd, rtol=1e-6, atol=1e-7)
     residual, allowed = power_residual(model, x)
     assert abs(residual) <= allowed

@@ -13,12 +13,7 @@ from bondgraph.causality import assign_causality
 from bondgraph.equations import derive
 from models.chain import incidence
 
-from .conftest import compile_graph, power_residual
-
-
-def fd_jacobian(model, x, h=1e-6):
-    return np.column_stack([(model.rhs(0.0, x + h * e) - model.rhs(0.0, x - h * e)) / (2 * h)
-                            for e in np.eye(len(x))])
+from .conftest import compile_graph, fd_jacobian, power_residual
 
 
 def chain_with(damper=None, N=4, energy=None, drive=None):

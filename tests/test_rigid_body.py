@@ -10,7 +10,7 @@ from bondgraph import BondGraph, Se
 from bondgraph.components import add_rigid_body
 from bondgraph.components.rigid_body import quaternion_matrix
 
-from .conftest import compile_graph, power_residual
+from .conftest import compile_graph, fd_jacobian, power_residual
 
 J = np.diag([0.01, 0.02, 0.03])
 
@@ -77,5 +77,5 @@ def test_rigid_body_jacobian_matches_finite_differences(tmp_path):
     model = compile_graph(pushed_body(), tmp_path, name="pushed_jac").Model()
     x = np.random.default_rng(1).normal(size=13)
     J_exact = model.jac(0.0, x)
-    fd = np.column_stack([(model.rhs(0, x + 1e-6 * e) - model.rhs(0, x - 1e-6 * e)) / 2e-6 for e in np.eye(13)])
+    fd = fd_jacobian(model, x)
     assert np.allclose(J_exact, fd, rtol=1e-6, atol=1e-7)
