@@ -19,9 +19,9 @@ import sympy as sp
 
 from .causality import CausalityResult, assign_causality
 from .elements import GY, R, Junction, Se, Sf, Zero, _Storage, _TwoPort, dot
-from .errors import CausalityError, ParameterError
+from .errors import CausalityError, ModelError, ParameterError
 from .graph import RESERVED_NAMES, Bond, BondGraph, NumericMatrix, Parameter, _identifier
-from .symbols import block_simplify, placeholder_element, t
+from .symbols import block_simplify, placeholder_element, placeholder_signal, t
 
 
 class Ddt(sp.Function):
@@ -100,6 +100,7 @@ class EquationSystem:
     element_kinds: dict[str, str] = field(default_factory=dict)
     components: dict[sp.Symbol, tuple[str, int, int]] = field(default_factory=dict)
     tables: dict[str, dict[str, Any]] = field(default_factory=dict)
+    static_outputs: list[str] = field(default_factory=list)
 
     @property
     def n_states(self) -> int:
@@ -537,8 +538,8 @@ def derive(graph: BondGraph, causality: CausalityResult | None = None) -> Equati
                 dissipation.append((el.name, sigma * power))
             else:
                 power_in.append((el.name, -sigma * power))
-    outputs = {name: (sp.sympify(expr) if not isinstance(expr, (list, tuple, sp.MatrixBase))
-                      else sp.Matrix(expr)).xreplace(d.placeholder_map)
+    outputs = {name: _signals_replaced(d, name, (sp.sympify(expr) if not isinstance(expr, (list, tuple, sp.MatrixBase))
+                                                 else sp.Matrix(expr)).xreplace(d.placeholder_map), alias)
                for name, expr in graph.outputs.items()}
     return EquationSystem(
         name=graph.name, states=d.states, assignments=assignments, derivatives=derivatives,
@@ -547,7 +548,26 @@ def derive(graph: BondGraph, causality: CausalityResult | None = None) -> Equati
         constraints=d.constraints, causality=causality, eliminated=eliminated,
         loops=[sorted({d.owner[v][0] for v in loop}) for loop in loops],
         element_kinds={el.name: el.kind for el in graph.elements}, components=d.components,
-        tables=graph.tables)
+        tables=graph.tables, static_outputs=list(graph.static_outputs))
+
+
+def _signals_replaced(d, output: str, expr, alias):
+    """Replace effort<bond>/flow<bond> placeholders of an output by the bond's (assigned) signals."""
+    mapping = {}
+    for sym in expr.free_symbols:
+        ref = placeholder_signal(sym) if isinstance(sym, sp.Symbol) else None
+        if ref is None:
+            continue
+        kind, bond, comp = ref
+        table = d.e if kind == "effort" else d.f
+        if bond not in table:
+            raise ModelError(f"output '{output}' uses {kind}<{bond}>, but there is no bond named '{bond}'")
+        col = table[bond]
+        if (comp or 0) >= len(col):
+            raise ModelError(f"output '{output}' uses {kind}<{bond}>[{comp}], but the bond has {len(col)} "
+                             f"components")
+        mapping[sym] = col[comp or 0].xreplace(alias) if alias else col[comp or 0]
+    return expr.xreplace(mapping) if mapping else expr
 
 
 def _eliminate_dependent(d, assignments, derivatives, full_derivatives, full, state_syms):

@@ -94,6 +94,7 @@ class BondGraph:
         self.scene: dict[str, Any] = {}
         self.initial: dict[str, Any] = {}
         self.tables: dict[str, dict[str, Any]] = {}
+        self.static_outputs: list[str] = []
         self.kinematic: dict[str, tuple[np.ndarray, list]] = {}  # name -> (initial, rates)  # named numeric tables for the generated module
         self._prefix: list[str] = []
         self._lanes: list[int] = []
@@ -236,8 +237,14 @@ class BondGraph:
         self.initial[element] = value
 
     def output(self, name: str, expr: Any) -> None:
-        """A named output computed alongside the simulation (a sympy expression of states and time)."""
+        """A named output computed alongside the simulation: a sympy expression (or list of them) of states,
+        time, and the ``effort``/``flow`` placeholders of bonds."""
         self.outputs[name] = expr
+
+    def static_output(self, name: str, table: dict[str, Any]) -> None:
+        """A constant output (e.g. node coordinates): the table's columns side by side, (n_rows, n_columns)."""
+        self.tables[name] = table
+        self.static_outputs.append(name)
 
     # ------------------------------------------------------------------------------------ queries
     def element(self, name: str) -> Element:

@@ -75,6 +75,8 @@ def _import(path: Path):
         raise ModelError(f"'{path}' is not a Python file")
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module
+    folder = str(path.resolve().parent)
+    sys.path.insert(0, folder)  # a model file may import its sibling model files (shared parameters)
     try:
         spec.loader.exec_module(module)
     except BondGraphError:
@@ -85,6 +87,8 @@ def _import(path: Path):
         raise ModelError(f"model file '{path}' failed to import: {_where(exc, path)}") from None
     finally:
         sys.modules.pop(name, None)
+        if folder in sys.path:
+            sys.path.remove(folder)
     return module
 
 

@@ -41,6 +41,18 @@ class LaneSum(sp.Function):
         return LaneSum(sp.diff(self.args[0], s))
 
 
+class LaneMax(sp.Function):
+    """Largest entry of a lane expression: a scalar, for outputs (it has no derivative for the Jacobian)."""
+
+    nargs = 1
+
+
+class LaneMin(sp.Function):
+    """Smallest entry of a lane expression: a scalar, for outputs."""
+
+    nargs = 1
+
+
 class Broadcast(sp.Function):
     """A scalar expression spread over a lane of ``n`` entries (a scalar bond feeding an array)."""
 
@@ -81,6 +93,32 @@ def placeholder_element(sym: sp.Symbol) -> tuple[str, int | None] | None:
     if rest.startswith("[") and rest.endswith("]"):
         return element, int(rest[1:-1])
     return element, None
+
+
+def effort(bond: str, size: int | None = None):
+    """Placeholder for the effort on the bond named ``bond``, for outputs (e.g. a contact force)."""
+    return _signal("effort", bond, size)
+
+
+def flow(bond: str, size: int | None = None):
+    """Placeholder for the flow on the bond named ``bond``, for outputs (e.g. a sliding velocity)."""
+    return _signal("flow", bond, size)
+
+
+def _signal(kind: str, bond: str, size: int | None):
+    if size is None:
+        return sp.Symbol(f"{kind}<{bond}>", real=True)
+    return sp.Matrix([sp.Symbol(f"{kind}<{bond}>[{i}]", real=True) for i in range(size)])
+
+
+def placeholder_signal(sym: sp.Symbol) -> tuple[str, str, int | None] | None:
+    """Inverse of :func:`effort` and :func:`flow`: (kind, bond name, component) of a placeholder, or None."""
+    for kind in ("effort", "flow"):
+        head = kind + "<"
+        if sym.name.startswith(head) and ">" in sym.name:
+            bond, _, rest = sym.name[len(head):].rpartition(">")
+            return kind, bond, int(rest[1:-1]) if rest.startswith("[") else None
+    return None
 
 
 def step(t0=0) -> sp.Expr:

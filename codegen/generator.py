@@ -23,7 +23,9 @@ import sympy as sp
 
 from bondgraph import __version__
 from bondgraph.equations import EquationSystem
-from bondgraph.jacobian import DerivativeProgram, JacobianSpec, derivative_program, is_large, jacobian, state_offsets
+from bondgraph.jacobian import (Col, Compose, DerivativeProgram, Diag, JacobianSpec, Row, SumOp, derivative_program,
+                                is_large, jacobian, state_offsets)
+from bondgraph.symbols import Broadcast, LaneMax, LaneMin, LaneSum, MatVec, Solve
 
 from .optimize import ConstantHoister, band_arrays, matvec_code
 from .printer import CodePrinter
@@ -306,7 +308,10 @@ class _Context:
         syms = self.s.state_symbols
         lanes = {s: b.lanes for b in self.s.states for s in b.symbols}
         lines = [line for _, group in self.assignment_blocks() for line in group]
-        for name, terms, rows, cols in program.statements:
+        statements, temporaries = self._program_cse(program.statements)
+        for sym, expr in temporaries:
+            lines.append(f"{sym.name} = {self.print(expr)}")
+        for name, terms, rows, cols in statements:
             parts = []
             for partial, source, inner in terms:
                 sparse = rows > 1 or cols > 1 or inner > 1
@@ -331,6 +336,33 @@ class _Context:
         return {"kind": "blocks", "n": self.s.n_states, "nblocks": len(syms),
                 "sizes": [lanes[s] for s in syms], "const": [], "vary": vary, "program": lines}
 
+    def _program_cse(self, statements):
+        """CSE over every local partial of the derivative program (scalars and the entries of lane
+        operators): the geometry of a contact (normals, distances) appears in many partials."""
+        exprs: list[sp.Expr] = []
+        for _, terms, _, _ in statements:
+            for partial, _, _ in terms:
+                if isinstance(partial, sp.Basic):
+                    exprs.append(partial)
+                else:
+                    exprs.extend(_op_exprs(partial))
+        if not exprs:
+            return statements, []
+        replacements, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_v"), order="none")
+        for sym, e in replacements:
+            if self.print.is_lane(e):
+                for printer in (self.print, self.print.scalar, self.print.lane):
+                    printer.lanes.add(sym)
+        feed = iter(reduced)
+        out = []
+        for name, terms, rows, cols in statements:
+            new_terms = []
+            for partial, source, inner in terms:
+                partial = next(feed) if isinstance(partial, sp.Basic) else _op_rebuild(partial, feed)
+                new_terms.append((partial, source, inner))
+            out.append((name, new_terms, rows, cols))
+        return out, replacements
+
     # ---------------------------------------------------------------- energy, power, outputs
     def energy_lines(self) -> list[tuple[str, str]]:
         return [(name, self.print(expr)) for name, expr in self.s.energy]
@@ -339,11 +371,25 @@ class _Context:
         return ([(n, self.print(e)) for n, e in self.s.power_in],
                 [(n, self.print(e)) for n, e in self.s.dissipation])
 
+    def outputs_use_signals(self) -> bool:
+        """Whether an output reads an assigned effort or flow (then outputs() runs the assignments)."""
+        assigned = {a.target for a in self.s.assignments}
+        return any(sp.sympify(e).free_symbols & assigned for e in self.s.outputs.values())
+
+    def lane_outputs(self) -> list[str]:
+        """Outputs with one value per lane (a field over nodes): they are sampled time-first."""
+        return [name for name, expr in self.s.outputs.items()
+                if any(_lane_valued(e, self.s.lanes) for e in
+                       (expr if isinstance(expr, sp.MatrixBase) else [expr]))]
+
     def output_lines(self) -> list[tuple[str, str]]:
         out = []
+        lane_outputs = set(self.lane_outputs())
         for name, expr in self.s.outputs.items():
             if isinstance(expr, sp.MatrixBase):
-                code = "numpy.array([" + ", ".join(self.print(e) for e in expr) + "])"
+                items = ", ".join(self.print(e) for e in expr)
+                code = (f"numpy.stack(numpy.broadcast_arrays({items}), axis=-1)" if name in lane_outputs
+                        else f"numpy.array([{items}])")
             else:
                 code = self.print(expr)
             out.append((name, code))
@@ -403,6 +449,9 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
         power_in=power_in,
         dissipation=dissipation,
         outputs=ctx.output_lines(),
+        outputs_use_signals=ctx.outputs_use_signals(),
+        lane_outputs=ctx.lane_outputs(),
+        static_outputs=system.static_outputs,
         constraints=constraints,
         scene=repr(_plain(scene or {})),
         eliminated=system.eliminated,
@@ -413,6 +462,43 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
         block_level=system.is_block_level,
     )
     return GeneratedModule(system.name, source, ctx.sidecar)
+
+
+def _op_exprs(op) -> list[sp.Expr]:
+    """The sympy expressions inside a lane operator, in a fixed order (see :func:`_op_rebuild`)."""
+    if isinstance(op, (Diag, Col)):
+        return [op.d]
+    if isinstance(op, Row):
+        return _op_exprs(op.op)
+    if isinstance(op, Compose):
+        return _op_exprs(op.left) + _op_exprs(op.right)
+    if isinstance(op, SumOp):
+        return [e for term in op.terms for e in _op_exprs(term)]
+    return []
+
+
+def _op_rebuild(op, feed):
+    """``op`` with its expressions replaced, in :func:`_op_exprs` order, by the next items of ``feed``."""
+    if isinstance(op, (Diag, Col)):
+        return type(op)(next(feed))
+    if isinstance(op, Row):
+        return Row(_op_rebuild(op.op, feed))
+    if isinstance(op, Compose):
+        left = _op_rebuild(op.left, feed)
+        return Compose(left, _op_rebuild(op.right, feed))
+    if isinstance(op, SumOp):
+        return SumOp(tuple(_op_rebuild(term, feed) for term in op.terms))
+    return op
+
+
+def _lane_valued(expr, lanes) -> bool:
+    """Whether ``expr`` is an array over lanes (a lane symbol or a matrix product not summed by LaneSum)."""
+    expr = sp.sympify(expr)
+    if isinstance(expr, (LaneSum, LaneMax, LaneMin)):
+        return False
+    if isinstance(expr, (MatVec, Solve, Broadcast)) or (isinstance(expr, sp.Symbol) and expr in lanes):
+        return True
+    return any(_lane_valued(a, lanes) for a in expr.args)
 
 
 def _solve_plans(system: EquationSystem) -> list[dict[str, Any]]:

@@ -12,7 +12,7 @@ from sympy.printing.numpy import NumPyPrinter
 from sympy.printing.pycode import PythonCodePrinter
 
 from bondgraph.jacobian import Col, Compose, Diag, InvMat, Mat, Op, Row, SumOp
-from bondgraph.symbols import Broadcast, LaneSum, MatVec, Solve
+from bondgraph.symbols import Broadcast, LaneMax, LaneMin, LaneSum, MatVec, Solve
 
 
 class _Common:
@@ -48,6 +48,12 @@ class _Common:
                 prod = f"(({self._print(lane[0])}) @ ({self._print(lane[1])}))"
                 return prod if rest == 1 else f"({self._print(rest)})*{prod}"
         return f"numpy.sum({self._print(arg)})"
+
+    def _print_LaneMax(self, expr):
+        return f"numpy.max({self._print(expr.args[0])})" if self._is_lane(expr.args[0]) else self._print(expr.args[0])
+
+    def _print_LaneMin(self, expr):
+        return f"numpy.min({self._print(expr.args[0])})" if self._is_lane(expr.args[0]) else self._print(expr.args[0])
 
     def _print_Heaviside(self, expr):
         arg = self._print(expr.args[0])
@@ -137,7 +143,7 @@ class CodePrinter:
 
     def __call__(self, expr) -> str:
         expr = sp.sympify(expr)
-        if self.is_lane(expr) or expr.has(LaneSum):
+        if self.is_lane(expr) or expr.has(LaneSum, LaneMax, LaneMin):
             return self.lane.doprint(expr)
         return self.scalar.doprint(expr)
 

@@ -118,6 +118,10 @@ STATE_LAYOUT = [
 N_STATES = 20
 #: Named tables in the sidecar (e.g. which mesh node and direction each field state belongs to).
 TABLES = {}
+#: Outputs with one value per lane (per node): sampled as (n_t, n_lanes[, 3]); others as (n_t,) or (3, n_t).
+LANE_OUTPUTS = []
+#: Constant outputs (tables, e.g. node coordinates), returned as (n_rows, n_columns).
+STATIC_OUTPUTS = []
 #: Default scene for `bondgraph run` (horizon, solver, outputs).
 SCENE = {'atol': 1e-10, 'method': 'RK45', 'plot': ['mass1.p', 'spring1.q'], 'rtol': 1e-08, 't_end': 20.0}
 
@@ -763,7 +767,11 @@ class Model:
         if sol.t.size:
             samples = [self.outputs(tk, sol.y[:, k]) for k, tk in enumerate(sol.t)]
             for _key in samples[0]:
-                outputs[_key] = numpy.array([sample[_key] for sample in samples]).T
+                stacked = numpy.array([sample[_key] for sample in samples])
+                # fields over lanes (e.g. per-node forces) are time-first; scalars and vectors time-last, like y
+                outputs[_key] = stacked if _key in LANE_OUTPUTS else stacked.T
+        for _key in STATIC_OUTPUTS:
+            outputs[_key] = numpy.column_stack(list(self._tables[_key].values()))
         stats = {"method": method, "rtol": rtol, "atol": atol, "nfev": int(sol.nfev), "njev": int(sol.njev),
                  "nlu": int(sol.nlu), "n_points": int(sol.t.size), "wall_time": wall}
         return SimulationResult(sol.t, sol.y, outputs, stats, self.state_names)

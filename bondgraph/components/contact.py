@@ -41,22 +41,29 @@ class SphereContact:
 
 
 def add_sphere_contact(graph: BondGraph, name: str, body: RigidBody, radius, soft: SoftBody, junction: str,
-                       *, stiffness, damping, friction=None, stick_stiffness=None, stick_damping=0,
+                       *, stiffness, damping, exponent=1, friction=None, stick_stiffness=None, stick_damping=0,
                        slip_viscosity=1e-3) -> SphereContact:
     """Contact between ``body`` (a sphere of ``radius``) and the soft-body nodes attached at ``junction``.
 
+    The normal law per node is a spring k g^e (``exponent`` e; 1 is the paper's linear penalty, 1.5 a
+    Hertz-like node law) and a damper: c dg/dt for e = 1, the Hunt-Crossley c g^e dg/dt for e > 1, clipped so
+    that the total is never tensile. With e > 1 the force rises from zero as a node touches, so the damper
+    has no jump at contact, and a bounce loses energy in proportion to its impact speed
+    (restitution about 1 - 2 c v / (3 k))
+
     With ``friction`` (the coefficient mu), each node also gets a stick-slip friction branch on the
-    tangential relative velocity P v_rel (P = I - n n^T): a stick spring (``stick_stiffness``, a 3-vector C
-    state per node) in series with a slip element, plus a tangential damper (``stick_damping``) in parallel.
-    The slip element lets the spring force F slide at v_slip = F max(|F| - mu k_n max(g, 0), 0) /
-    (``slip_viscosity`` |F|): zero while |F| is below the Coulomb limit (stick), fast enough above it to hold
-    |F| at the limit (slip). The stretch is therefore defined through every switch: held while sticking,
-    limited while slipping, and relaxed to zero when contact is lost (the limit is then zero). Using the
-    projection P instead of the paper's tangent t = v_t / |v_t| (eq. 7) gives the same force for isotropic
-    friction and has no division by zero when the sliding velocity vanishes."""
+    tangential relative velocity H(g) P v_rel (P = I - n n^T, gated by contact): a stick spring
+    (``stick_stiffness``, a 3-vector C state per node) in series with a slip element, plus a tangential damper
+    (``stick_damping``) in parallel. The slip element lets the tangential part F_t of the spring force slide
+    at v_slip = F_t max(|F_t| - mu k g^e, 0) / (``slip_viscosity`` |F_t|): zero while |F_t| is below the
+    Coulomb limit (stick), fast enough above it to hold |F_t| at the limit (slip); a normal part of the
+    stretch, left behind as the normal turns, relaxes at the same rate. The stretch is therefore defined
+    through every switch: held while sticking, limited while slipping, relaxed to zero when contact is lost
+    (the limit is then zero), and zero again when contact is made. P = t t^T + b b^T for the paper's moving
+    frame (eqs. 7-9), so the projection gives the same force for isotropic friction and has no division by zero when the sliding velocity vanishes."""
     nodes, _ = soft.selections[junction]
     n = len(nodes)
-    radius, k, c = (sp.sympify(v) for v in (radius, stiffness, damping))
+    radius, k, c, power = (sp.sympify(v) for v in (radius, stiffness, damping, exponent))
     X = soft.mesh.nodes[nodes]
     ref = [graph.parameter(f"{name}_X{axis}", X[:, a]) for a, axis in enumerate("xyz")]
     u = soft.displacement(junction)
@@ -86,9 +93,12 @@ def add_sphere_contact(graph: BondGraph, name: str, body: RigidBody, radius, sof
     graph.add(MTF(f"{name}.normal", sp.Matrix([normal]), lanes=n))
     graph.add(One(f"{name}.gap_rate", size=1, lanes=n))
     gap_state = state(f"{name}.gap")
-    graph.add(C(f"{name}.gap", energy=lambda g: k / 2 * sp.Max(g, 0) ** 2, lanes=n))
+    penetration = sp.Max(gap_state, 0)
+    spring_force = k * penetration ** power
+    damper_scale = sp.Heaviside(gap_state, 0) if power == 1 else penetration ** power
+    graph.add(C(f"{name}.gap", energy=lambda g: k / (power + 1) * sp.Max(g, 0) ** (power + 1), lanes=n))
     graph.add(R(f"{name}.damping", effort=lambda f: sp.Heaviside(gap_state, 0)
-                * sp.Max(c * f, -k * sp.Max(gap_state, 0)), lanes=n))
+                * sp.Max(c * damper_scale * f, -spring_force), lanes=n))
     graph.connect(rel, f"{name}.normal")
     graph.connect(f"{name}.normal", f"{name}.gap_rate")
     graph.connect(f"{name}.gap_rate", f"{name}.gap")
@@ -98,15 +108,21 @@ def add_sphere_contact(graph: BondGraph, name: str, body: RigidBody, radius, sof
             raise ModelError(f"contact '{name}': friction needs stick_stiffness (the stick spring's k_t)")
         mu, k_t, c_t, eta = (sp.sympify(v) for v in (friction, stick_stiffness, stick_damping, slip_viscosity))
         nn = sp.Matrix(normal)
-        graph.add(MTF(f"{name}.tangent", sp.eye(3) - nn * nn.T, lanes=n))
+        # gated by contact: out of contact the friction branch sees no sliding and exerts no force
+        graph.add(MTF(f"{name}.tangent", sp.Heaviside(gap_state, 0) * (sp.eye(3) - nn * nn.T), lanes=n))
         graph.add(One(f"{name}.slide", size=3, lanes=n))
         graph.add(Zero(f"{name}.friction", size=3, lanes=n))
         graph.add(C(f"{name}.stick", stiffness=k_t, size=3, lanes=n))
-        limit = mu * k * sp.Max(gap_state, 0)
+        limit = mu * spring_force
 
         def slip(force):
-            magnitude = sp.sqrt(force[0] ** 2 + force[1] ** 2 + force[2] ** 2 + sp.Float(1e-30))
-            return force * (sp.Max(magnitude - limit, 0) / (eta * magnitude))
+            # the tangential part slides at the Coulomb limit; a normal part (left by the normal's turning)
+            # relaxes at once, so the stretch stays in the tangent plane
+            along = force[0] * nn[0] + force[1] * nn[1] + force[2] * nn[2]
+            tangential = [force[a] - along * nn[a] for a in range(3)]
+            magnitude = sp.sqrt(sum(f ** 2 for f in tangential) + sp.Float(1e-30))
+            rate = sp.Max(magnitude - limit, 0) / (eta * magnitude)
+            return sp.Matrix([tangential[a] * rate + along * nn[a] / eta for a in range(3)])
 
         graph.add(R(f"{name}.slip", flow=slip, size=3, lanes=n))
         graph.connect(rel, f"{name}.tangent")

@@ -1,0 +1,135 @@
+"""Reproduce the paper's scenes: compile and run Case 1 (drop) and Case 2 (roll), write Figs. 4-7, the
+contact-force map and the measured figures.
+
+    python -m bondgraph.paper [--case 1|2|both] [--out docs/figures] [--t-end T]
+
+Each run's measured numbers go to ``<out>/case<N>.json``; the figures are PNGs beside them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+CASES = {1: "sphere_drop", 2: "sphere_roll"}
+REST_LINE = 0.03 + 0.02  # CM height of the sphere resting on the undeformed block
+
+
+def run_case(case: int, t_end: float | None = None, n_eval_per_s: int = 2000):
+    """Compile models/<scene>.py into a temporary module and simulate its SCENE; return (module, result)."""
+    from codegen import compile_loaded
+
+    from .cli import import_generated
+    from .loader import load_model
+
+    loaded = load_model(ROOT / "models" / f"{CASES[case]}.py")
+    with tempfile.TemporaryDirectory() as tmp:
+        target = Path(tmp) / f"{CASES[case]}.py"
+        started = time.perf_counter()
+        compile_loaded(loaded).write(target)
+        compile_time = time.perf_counter() - started
+        module = import_generated(target)
+        model = module.Model()
+        scene = module.SCENE
+        t_end = float(t_end or scene["t_end"])
+        t_eval = np.linspace(0.0, t_end, int(round(t_end * n_eval_per_s)) + 1)
+        result = model.simulate(t_end, method=scene["method"], rtol=scene["rtol"], atol=scene["atol"],
+                                max_step=scene.get("max_step", np.inf), t_eval=t_eval)
+        result.stats["compile_time"] = compile_time
+        result.dofs = model.table("block.dofs")
+    return module, result
+
+
+def measure(case: int, result) -> dict:
+    """The numbers the paper reports, measured on a run."""
+    o, t = result.outputs, result.t
+    z = o["cm"][2]
+    first = _first_impact_window(t, z)
+    rest = t >= t[-1] - 0.1 * t[-1]
+    forces = o["contact_forces"]
+    out = {
+        "wall_time_s": result.stats["wall_time"], "compile_time_s": result.stats["compile_time"],
+        "rhs_evaluations": result.stats["nfev"], "t_end": float(t[-1]),
+        "first_impact_indentation_mm": float(o["indentation"][first].max() * 1e3),
+        "first_impact_top_face_mm": float(o["max_deformation"][first].max() * 1e3),
+        "rest_indentation_mm": float(o["indentation"][-1] * 1e3),
+        "rest_top_face_mm": float(o["max_deformation"][-1] * 1e3),
+        "rest_contact_force_over_mg": float(-forces[-1, :, 2].sum() / (2.0 * 9.81)),
+        "rest_speed_mm_s": float(np.abs(o["p"][:, rest] / 2.0).max() * 1e3),
+        "rest_contact_nodes": int(o["contact_count"][-1]),
+        "rest_contact_area_mm2": float(o["contact_area"][-1] * 1e6),
+        "lateral_drift_mm": float(np.abs(o["cm"][:2] - o["cm"][:2, :1]).max() * 1e3),
+        "max_angular_momentum": float(np.abs(o["L"]).max()),
+        "bounce_apexes_m": [float(v) for v in _apexes(t, z)],
+    }
+    if case == 2:
+        engage = np.searchsorted(t, 1.5)
+        out["rolled_distance_at_1.5s_m"] = float(o["cm"][0, engage] - o["cm"][0, 0])
+        vx, wy = o["p"][0] / 2.0, o["L"][1] / (0.4 * 2.0 * 0.02 ** 2)
+        rolling = (t > 0.8) & (t < 1.5)
+        out["rolling_ratio_omega_y_R_over_vx"] = float(np.median(wy[rolling] * 0.02 / vx[rolling]))
+        moving = np.abs(o["p"][:2] / 2.0).max(axis=0) > 1e-3
+        out["at_rest_from_s"] = float(t[np.nonzero(moving)[0][-1]]) if moving.any() else 0.0
+    return out
+
+
+def _first_impact_window(t, z):
+    """Samples from the start to the first rebound apex (or the end)."""
+    contact = np.nonzero(z < REST_LINE)[0]
+    if not contact.size:
+        return slice(0, len(t))
+    rising = np.nonzero((np.arange(len(t)) > contact[0]) & (z >= REST_LINE))[0]
+    return slice(0, rising[0] if rising.size else len(t))
+
+
+def _apexes(t, z):
+    """Heights of the local maxima of the CM above the rest line (the bounces)."""
+    inner = (z[1:-1] > z[:-2]) & (z[1:-1] >= z[2:]) & (z[1:-1] > REST_LINE + 1e-4)
+    return z[1:-1][inner][:20]
+
+
+def figures(case: int, result, out: Path) -> list[Path]:
+    from . import plots
+
+    out.mkdir(parents=True, exist_ok=True)
+    written = [plots.cm_height(result, out / f"fig4_case{case}_cm_height.png", REST_LINE),
+               plots.contact_force_map(result, out / f"contact_forces_case{case}.png")]
+    if case == 2:
+        written += [plots.sphere_on_mesh(result, out / "fig5_case2_sphere_on_mesh.png", (0.0, 1.312)),
+                    plots.cm_xyz(result, out / "fig6_case2_cm_xyz.png"),
+                    plots.momenta(result, out / "fig7_case2_momenta.png")]
+    return written
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m bondgraph.paper", description=__doc__.splitlines()[0])
+    parser.add_argument("--case", choices=["1", "2", "both"], default="1")
+    parser.add_argument("--out", default=str(ROOT / "docs" / "figures"))
+    parser.add_argument("--t-end", type=float, default=None, help="override the scene's horizon (s)")
+    args = parser.parse_args(argv)
+    cases = [1, 2] if args.case == "both" else [int(args.case)]
+    out = Path(args.out)
+    for case in cases:
+        print(f"case {case} ({CASES[case]}): compiling and simulating ...", file=sys.stderr, flush=True)
+        _, result = run_case(case, args.t_end)
+        numbers = measure(case, result)
+        for path in figures(case, result, out):
+            print(f"wrote {path}")
+        summary = out / f"case{case}.json"
+        summary.write_text(json.dumps(numbers, indent=2) + "\n")
+        print(f"wrote {summary}")
+        for key, value in numbers.items():
+            if not isinstance(value, list):
+                print(f"  {key}: {value:.6g}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,142 @@
+"""Matplotlib figures of a sphere-on-block run (the paper's Figs. 4-7 and a contact-force map)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    _pyplot().close(fig)
+    return path
+
+
+def cm_height(result, path: Path, rest_line: float) -> Path:
+    """Fig. 4: CM height against time, with the CM height resting on the undeformed block."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    ax.plot(result.t, result.outputs["cm"][2], lw=1.0, label="CM z")
+    ax.axhline(rest_line, color="red", lw=0.8, label="resting on the undeformed block")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("z (m)")
+    ax.legend(loc="upper right")
+    ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def cm_xyz(result, path: Path) -> Path:
+    """Fig. 6: CM x, y and z against time."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(3, 1, figsize=(7, 6), sharex=True)
+    for ax, row, label in zip(axes, result.outputs["cm"], "xyz"):
+        ax.plot(result.t, row, lw=1.0)
+        ax.set_ylabel(f"{label} (m)")
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("t (s)")
+    return _save(fig, path)
+
+
+def momenta(result, path: Path) -> Path:
+    """Fig. 7: x linear momentum and y angular momentum (about the CM) against time."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(2, 1, figsize=(7, 4.8), sharex=True)
+    axes[0].plot(result.t, result.outputs["p"][0], lw=1.0)
+    axes[0].set_ylabel("p_x (kg m/s)")
+    axes[1].plot(result.t, result.outputs["L"][1], lw=1.0)
+    axes[1].set_ylabel("L_y (kg m^2/s)")
+    axes[1].set_xlabel("t (s)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def contact_force_map(result, path: Path, instants: int = 4) -> Path:
+    """Normal force on each top-face node at a few instants of the first impact (the spatiotemporal map)."""
+    plt = _pyplot()
+    o = result.outputs
+    force = -o["contact_forces"][:, :, 2]
+    total = force.sum(axis=1)
+    touching = np.nonzero(total > 1e-9)[0]
+    fig, axes = plt.subplots(1, instants, figsize=(3.2 * instants, 3.0), sharey=True)
+    if not touching.size:
+        for ax in axes:
+            ax.set_title("no contact")
+        return _save(fig, path)
+    gaps = np.nonzero(np.diff(touching) > 1)[0]
+    end = touching[gaps[0]] if gaps.size else touching[-1]
+    picks = np.linspace(touching[0], end, instants + 2)[1:-1].astype(int)
+    nodes = o["contact_nodes"]
+    vmax = force[picks].max()
+    centre = o["cm"][:, picks[len(picks) // 2]]
+    for ax, k in zip(axes, picks):
+        image = ax.scatter(nodes[:, 0], nodes[:, 1], c=force[k], s=30, cmap="viridis", vmin=0, vmax=vmax)
+        ax.set_xlim(centre[0] - 0.035, centre[0] + 0.035)
+        ax.set_title(f"t = {result.t[k] * 1e3:.1f} ms, {total[k]:.0f} N")
+        ax.set_xlabel("x (m)")
+        ax.set_aspect("equal")
+    axes[0].set_ylabel("y (m)")
+    fig.colorbar(image, ax=list(axes), label="normal force on node (N)", shrink=0.8)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def sphere_on_mesh(result, path: Path, times=(0.0, 1.312), radius: float = 0.02) -> Path:
+    """Fig. 5: the sphere on the deformed block at two instants, the marker showing the roll."""
+    plt = _pyplot()
+    dofs = result.dofs
+    rows = [i for i, n in enumerate(result.state_names) if n.startswith("block.stiffness.q")]
+    fig = plt.figure(figsize=(6.5 * len(times), 4))
+    for panel, when in enumerate(times):
+        k = int(np.argmin(np.abs(result.t - when)))
+        ax = fig.add_subplot(1, len(times), panel + 1, projection="3d")
+        _draw_top_face(ax, dofs, result.y[rows, k])
+        c = result.outputs["cm"][:, k]
+        u, v = np.mgrid[0:2 * np.pi:24j, 0:np.pi:12j]
+        ax.plot_surface(c[0] + radius * np.cos(u) * np.sin(v), c[1] + radius * np.sin(u) * np.sin(v),
+                        c[2] + radius * np.cos(v), color="lightsteelblue", alpha=0.6, linewidth=0)
+        marker = result.outputs["marker"][:, k]
+        ax.scatter(*marker, color="red", s=40, depthshade=False)
+        ax.set_title(f"t = {result.t[k]:.3f} s")
+        ax.set_xlim(0, 0.2)
+        ax.set_ylim(-0.03, 0.07)
+        ax.set_zlim(0, 0.08)
+        ax.set_box_aspect((0.2, 0.1, 0.08))
+        ax.view_init(elev=18, azim=-70)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def _draw_top_face(ax, dofs, q) -> None:
+    """Wireframe of the block's deformed top face plus its undeformed outline."""
+    x, y, z = dofs["x"], dofs["y"], dofs["z"]
+    top = z == z.max()
+    keys = np.unique(np.round(np.column_stack([x[top], y[top]]), 9), axis=0)
+    xs, ys = np.unique(keys[:, 0]), np.unique(keys[:, 1])
+    grid = np.zeros((len(ys), len(xs), 3))
+    for axis in range(3):
+        sel = top & (dofs["direction"] == axis)
+        i = np.searchsorted(xs, np.round(x[sel], 9))
+        j = np.searchsorted(ys, np.round(y[sel], 9))
+        base = (x, y, z)[axis][sel]
+        grid[j, i, axis] = base + q[sel]
+    ax.plot_wireframe(grid[..., 0], grid[..., 1], grid[..., 2], color="dimgray", linewidth=0.4)
+    lo, hi = (x.min(), y.min(), 0.0), (x.max(), y.max(), z.max())
+    for a, b in [((lo[0], lo[1]), (hi[0], lo[1])), ((lo[0], hi[1]), (hi[0], hi[1]))]:
+        ax.plot([a[0], b[0]], [a[1], b[1]], [0, 0], color="gray", lw=0.6)
+    for xv in (lo[0], hi[0]):
+        for yv in (lo[1], hi[1]):
+            ax.plot([xv, xv], [yv, yv], [0, hi[2]], color="gray", lw=0.6)

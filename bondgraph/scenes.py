@@ -1,0 +1,136 @@
+"""The paper's scene: a rigid sphere on the FEM silicone-rubber block (its Fig. 2), assembled from components.
+
+    block (C-, I-, R-fields, bottom face fixed) -- top-face nodes -- contact array -- sphere (rigid body)
+    gravity on both; optional push (a time-windowed Se on the sphere) and optional PD controllers
+
+Only what a scene asks for is added: Case 1 has no push and no controllers. The PD controllers hold the
+sphere where it is when they engage: their P term acts on the displacement since the engagement time t_c,
+a kinematic state e with de/dt = step(t - t_c) v (for rotation, the body-frame rotation vector integrated
+the same way), so F = -step(t - t_c) (K_p e + K_d v).
+
+Outputs (``result.outputs``): ``cm``, ``p``, ``L`` (world frame, about the CM), ``orientation``, ``marker``,
+``indentation`` (how far the CM is below its height resting on the undeformed block: the paper's
+"deformation"), ``max_deformation`` (the largest downward top-face displacement), ``contact_count``,
+``contact_area``, ``contact_forces`` (n_t x n_top x 3, force on each top-face node) and ``contact_nodes``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import sympy as sp
+
+from .components import add_rigid_body, add_sphere_contact
+from .elements import Se
+from .fem import add_soft_body, box_mesh
+from .graph import BondGraph
+from .symbols import LaneMin, LaneSum, effort, state, step, t
+
+
+@dataclass
+class Push:
+    """A force ``force`` (3-vector, N) on the sphere's CM from ``start`` for ``duration`` seconds."""
+
+    force: tuple
+    start: float
+    duration: float
+
+
+@dataclass
+class Controllers:
+    """PD controllers on x and y translation and on rotation, engaging at ``start``."""
+
+    start: float
+    kp: float  # N/m
+    kd: float  # N s/m
+    kp_rot: float  # N m/rad
+    kd_rot: float  # N m s/rad
+
+
+def tributary_areas(points: np.ndarray) -> np.ndarray:
+    """Area carried by each node of a structured planar grid (x, y columns): a quarter of each adjacent cell."""
+
+    def widths(values):
+        axis = np.unique(values)
+        half = np.diff(axis) / 2
+        width = np.zeros(len(axis))
+        width[:-1] += half
+        width[1:] += half
+        return width[np.searchsorted(axis, values)]
+
+    return widths(points[:, 0]) * widths(points[:, 1])
+
+
+def sphere_on_block(name: str, *, divisions=(35, 4, 3), size=(0.2, 0.04, 0.03), E=1.75971e6, rho=1148.0,
+                    nu=0.45, alpha=0.0, beta=0.0, lumped=True, radius=0.02, mass=2.0, start=(0.1, 0.02, 0.08),
+                    velocity=(0.0, 0.0, 0.0), g_acc=9.81, contact_stiffness=2e4, contact_damping=5.0,
+                    contact_exponent=1.0, friction=None, stick_stiffness=None, stick_damping=0.0,
+                    slip_viscosity=1.0, push: Push | None = None, controllers: Controllers | None = None,
+                    marker=(1.0, 0.0, 0.0)) -> BondGraph:
+    """The sphere-on-block graph; every number that a run may change is a run-time parameter."""
+    g = BondGraph(name)
+    params = dict(E=E, rho=rho, alpha=alpha, beta=beta, g_acc=g_acc, radius=radius, mass=mass, k_n=contact_stiffness,
+                  c_n=contact_damping)
+    if friction is not None:
+        params.update(mu=friction, k_t=stick_stiffness, c_t=stick_damping, eta=slip_viscosity)
+    symbols = dict(zip(params, g.parameters_from(**params)))
+    E, rho, alpha, beta, g_acc = (symbols[k] for k in ("E", "rho", "alpha", "beta", "g_acc"))
+    R, m = symbols["radius"], symbols["mass"]
+
+    mesh = box_mesh(size, divisions)
+    block = add_soft_body(g, "block", mesh, E=E, rho=rho, nu=nu, alpha=alpha, beta=beta, gravity=(0, 0, -g_acc),
+                          fixed_faces=("zmin",), lumped=lumped)
+    top_nodes = mesh.faces["zmax"]
+    top = block.attach(g, top_nodes, "top")
+    sphere = add_rigid_body(g, "ball", m, sp.eye(3) * sp.Rational(2, 5) * m * R ** 2, gravity=(0, 0, -g_acc),
+                            position=start, velocity=velocity)
+    friction_args = {}
+    if friction is not None:
+        friction_args = dict(friction=symbols["mu"], stick_stiffness=symbols["k_t"],
+                             stick_damping=symbols["c_t"], slip_viscosity=symbols["eta"])
+    contact = add_sphere_contact(g, "contact", sphere, R, block, top, stiffness=symbols["k_n"],
+                                 damping=symbols["c_n"], exponent=contact_exponent, **friction_args)
+
+    velocity_cm = sphere.momentum() / m
+    if push is not None:
+        F, t0, T = g.parameters_from(push_force=float(np.linalg.norm(push.force)), push_start=push.start,
+                                     push_duration=push.duration)
+        direction = np.asarray(push.force, dtype=float) / np.linalg.norm(push.force)
+        window = step(t0) - step(t0 + T)
+        g.add(Se("push", effort=[F * window * float(d) for d in direction]))
+        g.connect("push", sphere.velocity_junction)
+    if controllers is not None:
+        tc, kp, kd, kr, dr = g.parameters_from(pd_start=controllers.start, pd_kp=controllers.kp,
+                                               pd_kd=controllers.kd, pd_kp_rot=controllers.kp_rot,
+                                               pd_kd_rot=controllers.kd_rot)
+        on = step(tc)
+        g.kinematic_state("pd.translation", (0.0, 0.0), [on * velocity_cm[0], on * velocity_cm[1]])
+        e = state("pd.translation", 2)
+        g.add(Se("pd.force", effort=[-on * (kp * e[0] + kd * velocity_cm[0]),
+                                     -on * (kp * e[1] + kd * velocity_cm[1]), 0]))
+        g.connect("pd.force", sphere.velocity_junction)
+        w = sphere.omega_body()
+        g.kinematic_state("pd.rotation", (0.0, 0.0, 0.0), [on * w[a] for a in range(3)])
+        theta = state("pd.rotation", 3)
+        g.add(Se("pd.torque", effort=[-on * (kr * theta[a] + dr * w[a]) for a in range(3)]))
+        g.connect("pd.torque", sphere.omega_junction)
+
+    # outputs
+    centre = sphere.position()
+    g.output("cm", list(centre))
+    g.output("p", list(sphere.momentum()))
+    g.output("L", list(sphere.world_angular_momentum()))
+    g.output("orientation", list(sphere.orientation()))
+    g.output("marker", list(centre + sphere.rotation() * sp.Matrix(marker) * R))
+    g.output("indentation", size[2] + R - centre[2])
+    uz = block.displacement(top)[2]
+    g.output("max_deformation", -LaneMin(uz))
+    touching = sp.Heaviside(state("contact.gap"), 0)
+    g.output("contact_count", LaneSum(touching))
+    area = g.parameter("contact_area_weights", tributary_areas(mesh.nodes[top_nodes][:, :2]))
+    g.output("contact_area", LaneSum(area * touching))
+    g.output("contact_forces", list(effort(f"{contact.name}.point->{top}", 3)))
+    g.static_output("contact_nodes", {"x": mesh.nodes[top_nodes, 0], "y": mesh.nodes[top_nodes, 1],
+                                      "z": mesh.nodes[top_nodes, 2]})
+    return g

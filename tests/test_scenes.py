@@ -1,0 +1,164 @@
+"""The paper's sphere-on-block scene on a coarse block: outputs, power balance while sticking and slipping,
+the zero-slip tangent, a symmetric drop, and the static force balance. The full-size cases are the slow
+tests at the end."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from bondgraph.scenes import Controllers, Push, sphere_on_block, tributary_areas
+
+from .conftest import compile_graph, power_residual
+
+MASS, RADIUS, G = 2.0, 0.02, 9.81
+COARSE = dict(divisions=(8, 2, 2), contact_stiffness=2.0e5, contact_exponent=1.5, contact_damping=2.0e5,
+              alpha=100.0, friction=0.5, stick_stiffness=2e4, slip_viscosity=1.0)
+
+
+@pytest.fixture(scope="module")
+def coarse(tmp_path_factory):
+    """Sphere 0.5 mm above the middle node (x = 0.1, y = 0.02) of an 8 x 2 x 2 block, with friction."""
+    graph = sphere_on_block("coarse_drop", start=(0.1, 0.02, 0.0505), **COARSE)
+    return compile_graph(graph, tmp_path_factory.mktemp("scene"))
+
+
+def pressed(model, depth, rng=None, stretch=0.0, velocity=1e-7):
+    """A state with the sphere ``depth`` below touching, gaps consistent, random small velocities and a
+    random stick-spring stretch of size ``stretch``."""
+    names = model.state_names
+    rng = rng or np.random.default_rng(0)
+    x = model.x0.copy()
+    x[names.index("ball.position.x[2]")] -= depth + 0.0005
+    gaps = [i for i, n in enumerate(names) if n.startswith("contact.gap")]
+    x[gaps] += depth + 0.0005
+    moving = [i for i, n in enumerate(names) if ".p[" in n]
+    x[moving] += rng.normal(size=len(moving)) * velocity
+    stick = [i for i, n in enumerate(names) if n.startswith("contact.stick")]
+    nodes = model.table("contact_nodes")
+    d = np.column_stack([nodes["x"], nodes["y"], nodes["z"]]) - x[[names.index(f"ball.position.x[{a}]")
+                                                                  for a in range(3)]]
+    normal = d / np.linalg.norm(d, axis=1)[:, None]  # the block is undeformed in these states
+    s = rng.normal(size=(len(normal), 3)) * stretch
+    s -= np.sum(s * normal, axis=1)[:, None] * normal  # a stretch in each node's tangent plane
+    x[stick] = s.T.ravel()  # component-major: all x, then all y, then all z
+    return x
+
+
+def test_outputs_have_the_documented_shapes(coarse):
+    model = coarse.Model()
+    res = model.simulate(0.004, max_step=2e-4, t_eval=np.linspace(0, 0.004, 5))
+    o = res.outputs
+    n_top = 9 * 3
+    for name, shape in [("cm", (3, 5)), ("p", (3, 5)), ("L", (3, 5)), ("orientation", (4, 5)),
+                        ("marker", (3, 5)), ("max_deformation", (5,)), ("contact_count", (5,)),
+                        ("contact_area", (5,)), ("contact_forces", (5, n_top, 3)), ("contact_nodes", (n_top, 3)),
+                        ("indentation", (5,))]:
+        assert np.shape(o[name]) == shape, name
+    assert np.allclose(o["contact_nodes"][:, 2], 0.03)
+    assert o["cm"][2, 0] == pytest.approx(0.0505)
+    assert o["marker"][:, 0] == pytest.approx([0.1 + RADIUS, 0.02, 0.0505])
+    assert o["orientation"][:, 0] == pytest.approx([1, 0, 0, 0])
+
+
+def test_tributary_areas_cover_the_face():
+    xs, ys = np.meshgrid(np.linspace(0, 0.2, 36), np.linspace(0, 0.04, 5))
+    areas = tributary_areas(np.column_stack([xs.ravel(), ys.ravel()]))
+    assert areas.sum() == pytest.approx(0.2 * 0.04, rel=1e-12)
+    assert areas.max() == pytest.approx(0.2 / 35 * 0.01)
+
+
+@pytest.mark.parametrize("stretch", [1e-7, 1e-3])  # within the Coulomb limit (stick), far beyond it (slip)
+def test_power_balance_in_contact_sticking_and_slipping(coarse, stretch):
+    model = coarse.Model()
+    rng = np.random.default_rng(3)
+    for depth in (0.0005, 0.002):
+        x = pressed(model, depth, rng, stretch=stretch, velocity=1e-3)
+        residual, allowed = power_residual(model, x)
+        assert abs(residual) <= allowed
+        assert model.power(0.0, x)["dissipated"] >= 0.0
+        signals = model.signals(0.0, x)
+        touching = x[[i for i, n in enumerate(model.state_names) if n.startswith("contact.gap")]] > 0
+        assert touching.sum() >= 1
+        slip = np.array([signals[f"f_contact_slip_{a}"] for a in range(3)])[:, touching]
+        if stretch > 1e-5:
+            assert np.abs(slip).max(axis=0).min() > 0  # beyond the limit every touching node slips
+        else:
+            assert np.abs(slip).max() < 1e-12  # within it, it holds (up to the normal part's round-off)
+
+
+def test_zero_sliding_velocity_is_well_defined(coarse):
+    """At rest in contact the relative velocity is exactly zero: no division by zero, no NaN (eq. 7)."""
+    model = coarse.Model()
+    x = pressed(model, 0.001, velocity=0.0)
+    dx = model.rhs(0.0, x)
+    assert np.all(np.isfinite(dx))
+    jac = model.jac(0.0, x)
+    assert np.all(np.isfinite(jac.data))
+    assert np.all(np.isfinite(model.outputs(0.0, x)["contact_forces"]))
+
+
+def test_symmetric_drop_stays_symmetric_and_settles_with_force_balance(coarse):
+    model = coarse.Model(c_n=2e6)  # more contact damping than Case 1, to settle within 0.35 s
+    res = model.simulate(0.35, method="RK45", rtol=1e-6, atol=1e-10, max_step=2e-4,
+                         t_eval=np.linspace(0, 0.35, 351))
+    o = res.outputs
+    assert np.abs(o["cm"][:2] - o["cm"][:2, :1]).max() < 1e-9  # no lateral drift
+    assert np.abs(o["L"]).max() < 1e-12  # no spin
+    assert o["indentation"].max() > 0.0005  # it did press in
+    assert np.abs(o["p"][:, -10:]).max() / MASS < 1e-4  # at rest (below 0.1 mm/s)
+    total = -o["contact_forces"][-1, :, 2].sum()
+    assert total == pytest.approx(MASS * G, rel=1e-3)  # contact forces carry the weight
+    assert np.abs(o["contact_forces"][-1, :, :2].sum(axis=0)).max() < 1e-6 * MASS * G
+
+
+def test_case_2_elements_are_only_in_case_2(tmp_path):
+    """Model only what a scene needs: Case 1 has no push and no controllers."""
+    drop = sphere_on_block("drop_only", **COARSE)
+    roll = sphere_on_block("roll", push=Push((5.0, 0, 0), 0.0, 0.05),
+                           controllers=Controllers(1.5, 200, 40, 0.128, 0.0128), **COARSE)
+    names = {el.name for el in drop.elements}
+    assert not names & {"push", "pd.force", "pd.torque"}
+    assert {"push", "pd.force", "pd.torque"} <= {el.name for el in roll.elements}
+    assert "push_force" in roll.parameters and "push_force" not in drop.parameters
+
+
+def test_push_and_controllers(tmp_path):
+    """The push gives the impulse F T along x; once the PD controllers engage they bring the sphere to rest
+    and hold it there (in the air here, without contact, to isolate them)."""
+    graph = sphere_on_block("pd", start=(0.1, 0.02, 0.5), g_acc=0.0, push=Push((5.0, 0, 0), 0.0, 0.04),
+                            controllers=Controllers(0.1, 200, 40, 0.128, 0.0128), velocity=(0, 0.01, 0),
+                            **COARSE)
+    model = compile_graph(graph, tmp_path).Model()
+    res = model.simulate(1.2, rtol=1e-8, atol=1e-11, max_step=1e-3, t_eval=np.linspace(0, 1.2, 1201))
+    p = res.outputs["p"]
+    assert p[0, 60] == pytest.approx(5.0 * 0.04, rel=1e-4)  # the impulse (the window's edges cost ~1e-5)
+    x_engage = res.outputs["cm"][:, 100]
+    assert np.abs(p[:, -1]).max() < 1e-3 * 0.2
+    assert np.abs(res.outputs["cm"][:2, -1] - x_engage[:2]).max() < 0.2 * 0.06  # held near where it engaged
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", [1, 2])
+def test_paper_case(case, tmp_path):
+    """The paper's numbers (issue 4, item 5), on the full-size scenes; writes the figures into tmp_path."""
+    from bondgraph.paper import figures, measure, run_case
+
+    _, result = run_case(case)
+    numbers = measure(case, result)
+    figures(case, result, tmp_path)
+    (tmp_path / "numbers.json").write_text(json.dumps(numbers))
+    assert numbers["rest_contact_force_over_mg"] == pytest.approx(1.0, abs=1e-3)
+    assert numbers["rest_speed_mm_s"] < 1.0
+    if case == 1:
+        assert numbers["first_impact_indentation_mm"] == pytest.approx(7.7, abs=0.3)
+        assert numbers["rest_indentation_mm"] == pytest.approx(2.42, abs=0.1)
+        assert numbers["lateral_drift_mm"] < 1e-6
+        assert len(numbers["bounce_apexes_m"]) >= 2
+        assert np.all(np.diff(numbers["bounce_apexes_m"]) < 0)
+    else:
+        assert numbers["rolled_distance_at_1.5s_m"] == pytest.approx(0.1511, abs=0.005)
+        assert numbers["rolling_ratio_omega_y_R_over_vx"] == pytest.approx(1.0, abs=0.05)
+        assert numbers["at_rest_from_s"] < 2.6
