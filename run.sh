@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # One entry point for a fresh machine: creates .venv on first use, installs the project, then
-#   ./run.sh          compile and run the demo scene, writing results/ (plot and data)
+#   ./run.sh          compile and run the paper's Case 1 (sphere drop), writing its figures to docs/figures/
+#   ./run.sh paper    both of the paper's cases
 #   ./run.sh test     run the test suite (what CI runs)
 #   ./run.sh bench    run the benchmarks, writing docs/benchmarks/
 set -euo pipefail
@@ -17,11 +18,12 @@ fi
 export MPLBACKEND=Agg
 case "${1:-demo}" in
   demo)
-    mkdir -p results
-    .venv/bin/bondgraph compile models/quarter_car.py
-    .venv/bin/bondgraph run generated/quarter_car.py --out results/quarter_car.npz --plot results/quarter_car.png
-    .venv/bin/bondgraph compile models/chain.py
-    .venv/bin/bondgraph run generated/chain.py --out results/chain.npz --plot results/chain.png
+    # the paper's Case 1: compile models/sphere_drop.py, simulate 3 s, write docs/figures/ (Fig. 4, force map)
+    .venv/bin/python -m bondgraph.paper --case 1
+    ;;
+  paper)
+    # both of the paper's cases (Figs. 4-7 and the contact-force maps)
+    .venv/bin/python -m bondgraph.paper --case both
     ;;
   test)
     shift
@@ -32,7 +34,7 @@ case "${1:-demo}" in
     .venv/bin/python -m benchmarks "$@"
     ;;
   *)
-    echo "usage: ./run.sh [demo|test|bench]" >&2
+    echo "usage: ./run.sh [demo|paper|test|bench]" >&2
     exit 2
     ;;
 esac

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import argparse
 
-from . import chain, fem
+from . import calibration, chain, fem
 
-SUITES = {"chain": chain.main, "fem": fem.main}
+SUITES = {"chain": chain.main, "fem": fem.main, "calibration": calibration.main}
 
 
 def main() -> None:

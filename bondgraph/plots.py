@@ -69,7 +69,8 @@ def contact_force_map(result, path: Path, instants: int = 4) -> Path:
     force = -o["contact_forces"][:, :, 2]
     total = force.sum(axis=1)
     touching = np.nonzero(total > 1e-9)[0]
-    fig, axes = plt.subplots(1, instants, figsize=(3.2 * instants, 3.0), sharey=True)
+    fig, axes = plt.subplots(1, instants, figsize=(2.9 * instants + 1.2, 2.4), sharey=True,
+                             constrained_layout=True)
     if not touching.size:
         for ax in axes:
             ax.set_title("no contact")
@@ -87,7 +88,7 @@ def contact_force_map(result, path: Path, instants: int = 4) -> Path:
         ax.set_xlabel("x (m)")
         ax.set_aspect("equal")
     axes[0].set_ylabel("y (m)")
-    fig.colorbar(image, ax=list(axes), label="normal force on node (N)", shrink=0.8)
+    fig.colorbar(image, ax=list(axes), label="normal force on node (N)")
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path

@@ -65,13 +65,16 @@ def tributary_areas(points: np.ndarray) -> np.ndarray:
 def sphere_on_block(name: str, *, divisions=(35, 4, 3), size=(0.2, 0.04, 0.03), E=1.75971e6, rho=1148.0,
                     nu=0.45, alpha=0.0, beta=0.0, lumped=True, radius=0.02, mass=2.0, start=(0.1, 0.02, 0.08),
                     velocity=(0.0, 0.0, 0.0), g_acc=9.81, contact_stiffness=2e4, contact_damping=5.0,
-                    contact_exponent=1.0, friction=None, stick_stiffness=None, stick_damping=0.0,
+                    contact_exponent=1.0, relaxation_stiffness=None, relaxation_time=0.01, friction=None,
+                    stick_stiffness=None, stick_damping=0.0,
                     slip_viscosity=1.0, push: Push | None = None, controllers: Controllers | None = None,
                     marker=(1.0, 0.0, 0.0)) -> BondGraph:
     """The sphere-on-block graph; every number that a run may change is a run-time parameter."""
     g = BondGraph(name)
     params = dict(E=E, rho=rho, alpha=alpha, beta=beta, g_acc=g_acc, radius=radius, mass=mass, k_n=contact_stiffness,
                   c_n=contact_damping)
+    if relaxation_stiffness is not None:
+        params.update(k_m=relaxation_stiffness, tau_m=relaxation_time)
     if friction is not None:
         params.update(mu=friction, k_t=stick_stiffness, c_t=stick_damping, eta=slip_viscosity)
     symbols = dict(zip(params, g.parameters_from(**params)))
@@ -90,7 +93,9 @@ def sphere_on_block(name: str, *, divisions=(35, 4, 3), size=(0.2, 0.04, 0.03), 
         friction_args = dict(friction=symbols["mu"], stick_stiffness=symbols["k_t"],
                              stick_damping=symbols["c_t"], slip_viscosity=symbols["eta"])
     contact = add_sphere_contact(g, "contact", sphere, R, block, top, stiffness=symbols["k_n"],
-                                 damping=symbols["c_n"], exponent=contact_exponent, **friction_args)
+                                 damping=symbols["c_n"], exponent=contact_exponent,
+                                 relaxation_stiffness=symbols.get("k_m"), relaxation_time=symbols.get("tau_m", 0.01),
+                                 **friction_args)
 
     velocity_cm = sphere.momentum() / m
     if push is not None:

@@ -17,22 +17,24 @@ explained). Added for this scene only:
 
 from bondgraph.scenes import Controllers, Push, sphere_on_block
 
-from sphere_drop import CONTACT_DAMPING, CONTACT_STIFFNESS  # noqa: E402  (same material and contact)
+from sphere_drop import CONTACT_DAMPING, CONTACT_STIFFNESS, RELAXATION_STIFFNESS  # same material and contact
 
 
 def build(nx=35, ny=4, nz=3, E=1.75971e6, rho=1148.0, nu=0.45, alpha=100.0, beta=1e-4, x0=0.02,
-          height=0.01, push_force=5.0, push_duration=0.05, pd_start=1.5, contact_stiffness=CONTACT_STIFFNESS,
-          contact_damping=CONTACT_DAMPING, contact_exponent=1.5, friction=0.5, stick_stiffness=2e4,
+          height=0.01, push_force=5.0, push_duration=0.068, pd_start=1.5, contact_stiffness=CONTACT_STIFFNESS,
+          contact_damping=CONTACT_DAMPING, contact_exponent=1.5, relaxation_stiffness=RELAXATION_STIFFNESS,
+          relaxation_time=0.01, friction=0.5, stick_stiffness=2e4,
           slip_viscosity=1.0, lumped=True):
     return sphere_on_block("sphere_roll", divisions=(nx, ny, nz), E=E, rho=rho, nu=nu, alpha=alpha, beta=beta,
                            lumped=lumped, start=(x0, 0.02, 0.03 + 0.02 + height),
                            contact_stiffness=contact_stiffness, contact_damping=contact_damping,
-                           contact_exponent=contact_exponent, friction=friction, stick_stiffness=stick_stiffness,
+                           contact_exponent=contact_exponent, relaxation_stiffness=relaxation_stiffness,
+                           relaxation_time=relaxation_time, friction=friction, stick_stiffness=stick_stiffness,
                            slip_viscosity=slip_viscosity,
                            push=Push(force=(push_force, 0.0, 0.0), start=0.0, duration=push_duration),
                            controllers=Controllers(start=pd_start, kp=200.0, kd=40.0, kp_rot=0.128,
                                                    kd_rot=0.0128))
 
 
-SCENE = {"t_end": 4.0, "method": "RK45", "rtol": 1e-6, "atol": 1e-9, "max_step": 2e-4,
+SCENE = {"t_end": 4.0, "method": "RK45", "rtol": 1e-5, "atol": 1e-8, "max_step": 2e-4,
          "plot": ["ball.position.x[0]", "ball.position.x[2]"]}

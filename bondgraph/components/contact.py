@@ -40,16 +40,38 @@ class SphereContact:
     normal: list  # lane expressions of n_i
 
 
+def _add_relaxation(graph: BondGraph, name: str, n: int, gap_state, k_m, tau) -> None:
+    """The Maxwell branch: 1_gap_rate -> MTF H(g) -> 0: one-sided spring C and relaxing R."""
+    junction = f"{name}.relaxation"
+    stretch = state(f"{name}.relaxation_spring")
+    graph.add(MTF(f"{name}.relaxation_gate", sp.Matrix([[sp.Heaviside(gap_state, 0)]]), lanes=n))
+    graph.add(Zero(junction, size=1, lanes=n))
+    graph.add(C(f"{name}.relaxation_spring", energy=lambda s: k_m / 2 * sp.Max(s, 0) ** 2, lanes=n))
+    # the flow through the dashpot is s / tau whatever the force: power k_m max(s, 0) s / tau >= 0
+    graph.add(R(f"{name}.relaxation_dashpot", flow=lambda e: stretch / tau, lanes=n))
+    graph.connect(f"{name}.gap_rate", f"{name}.relaxation_gate")
+    graph.connect(f"{name}.relaxation_gate", junction)
+    graph.connect(junction, f"{name}.relaxation_spring")
+    graph.connect(junction, f"{name}.relaxation_dashpot")
+
+
 def add_sphere_contact(graph: BondGraph, name: str, body: RigidBody, radius, soft: SoftBody, junction: str,
-                       *, stiffness, damping, exponent=1, friction=None, stick_stiffness=None, stick_damping=0,
-                       slip_viscosity=1e-3) -> SphereContact:
+                       *, stiffness, damping, exponent=1, relaxation_stiffness=None, relaxation_time=0.01,
+                       friction=None, stick_stiffness=None, stick_damping=0, slip_viscosity=1e-3) -> SphereContact:
     """Contact between ``body`` (a sphere of ``radius``) and the soft-body nodes attached at ``junction``.
 
     The normal law per node is a spring k g^e (``exponent`` e; 1 is the paper's linear penalty, 1.5 a
     Hertz-like node law) and a damper: c dg/dt for e = 1, the Hunt-Crossley c g^e dg/dt for e > 1, clipped so
     that the total is never tensile. With e > 1 the force rises from zero as a node touches, so the damper
     has no jump at contact, and a bounce loses energy in proportion to its impact speed
-    (restitution about 1 - 2 c v / (3 k))
+    (restitution about 1 - 2 c v / (3 k)).
+
+    With ``relaxation_stiffness`` k_m, each node also gets a Maxwell branch in parallel (a standard linear
+    solid, the usual model of a rubber's rate dependence): a one-sided spring k_m max(s, 0) whose stretch s
+    follows the penetration rate and relaxes with the time ``relaxation_time`` tau, ds/dt = H(g) dg/dt -
+    s / tau. A fast impact meets the extra stiffness k_m and loses energy in the relaxation; at rest s
+    relaxes to zero, so the static law is k g^e alone. The branch never pulls (its force is k_m max(s, 0))
+    and, gated by H(g), it exerts nothing out of contact.
 
     With ``friction`` (the coefficient mu), each node also gets a stick-slip friction branch on the
     tangential relative velocity H(g) P v_rel (P = I - n n^T, gated by contact): a stick spring
@@ -103,6 +125,8 @@ def add_sphere_contact(graph: BondGraph, name: str, body: RigidBody, radius, sof
     graph.connect(f"{name}.normal", f"{name}.gap_rate")
     graph.connect(f"{name}.gap_rate", f"{name}.gap")
     graph.connect(f"{name}.gap_rate", f"{name}.damping")
+    if relaxation_stiffness is not None:
+        _add_relaxation(graph, name, n, gap_state, sp.sympify(relaxation_stiffness), sp.sympify(relaxation_time))
     if friction is not None:
         if stick_stiffness is None:
             raise ModelError(f"contact '{name}': friction needs stick_stiffness (the stick spring's k_t)")
