@@ -65,7 +65,9 @@ def measure(case: int, result) -> dict:
         "rest_speed_mm_s": float(np.abs(o["p"][:, rest] / 2.0).max() * 1e3),
         "rest_contact_nodes": int(o["contact_count"][-1]),
         "rest_contact_area_mm2": float(o["contact_area"][-1] * 1e6),
-        "lateral_drift_mm": float(np.abs(o["cm"][:2] - o["cm"][:2, :1]).max() * 1e3),
+        # sideways: x and y for the drop, y only for the roll (which moves along x)
+        "lateral_drift_mm": float(np.abs(o["cm"][(0 if case == 1 else 1):2]
+                                         - o["cm"][(0 if case == 1 else 1):2, :1]).max() * 1e3),
         "max_angular_momentum": float(np.abs(o["L"]).max()),
         "bounce_apexes_m": [float(v) for v in _apexes(t, z)],
     }
@@ -73,8 +75,9 @@ def measure(case: int, result) -> dict:
         engage = np.searchsorted(t, 1.5)
         out["rolled_distance_at_1.5s_m"] = float(o["cm"][0, engage] - o["cm"][0, 0])
         vx, wy = o["p"][0] / 2.0, o["L"][1] / (0.4 * 2.0 * 0.02 ** 2)
-        rolling = (t > 0.8) & (t < 1.5)
-        out["rolling_ratio_omega_y_R_over_vx"] = float(np.median(wy[rolling] * 0.02 / vx[rolling]))
+        rolling = (t > 0.8) & (t < 1.5) & (np.abs(vx) > 0.02)  # after the bounces, while it still moves
+        out["rolling_ratio_omega_y_R_over_vx"] = (float(np.median(wy[rolling] * 0.02 / vx[rolling]))
+                                                  if rolling.any() else float("nan"))
         moving = np.abs(o["p"][:2] / 2.0).max(axis=0) > 1e-3
         out["at_rest_from_s"] = float(t[np.nonzero(moving)[0][-1]]) if moving.any() else 0.0
     return out

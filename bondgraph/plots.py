@@ -99,23 +99,26 @@ def sphere_on_mesh(result, path: Path, times=(0.0, 1.312), radius: float = 0.02)
     plt = _pyplot()
     dofs = result.dofs
     rows = [i for i, n in enumerate(result.state_names) if n.startswith("block.stiffness.q")]
-    fig = plt.figure(figsize=(6.5 * len(times), 4))
+    fig = plt.figure(figsize=(6.0 * len(times), 3.6))
     for panel, when in enumerate(times):
         k = int(np.argmin(np.abs(result.t - when)))
-        ax = fig.add_subplot(1, len(times), panel + 1, projection="3d")
+        ax = fig.add_subplot(1, len(times), panel + 1, projection="3d", computed_zorder=False)
         _draw_top_face(ax, dofs, result.y[rows, k])
         c = result.outputs["cm"][:, k]
         u, v = np.mgrid[0:2 * np.pi:24j, 0:np.pi:12j]
         ax.plot_surface(c[0] + radius * np.cos(u) * np.sin(v), c[1] + radius * np.sin(u) * np.sin(v),
-                        c[2] + radius * np.cos(v), color="lightsteelblue", alpha=0.6, linewidth=0)
+                        c[2] + radius * np.cos(v), color="lightsteelblue", alpha=0.9, linewidth=0, zorder=5)
         marker = result.outputs["marker"][:, k]
-        ax.scatter(*marker, color="red", s=40, depthshade=False)
-        ax.set_title(f"t = {result.t[k]:.3f} s")
+        ax.scatter(*marker, color="red", s=40, depthshade=False, zorder=6)
+        ax.set_title(f"t = {result.t[k]:.3f} s", y=0.92)
         ax.set_xlim(0, 0.2)
-        ax.set_ylim(-0.03, 0.07)
-        ax.set_zlim(0, 0.08)
-        ax.set_box_aspect((0.2, 0.1, 0.08))
-        ax.view_init(elev=18, azim=-70)
+        ax.set_ylim(-0.01, 0.05)
+        ax.set_zlim(0, 0.07)
+        ax.set_box_aspect((0.2, 0.06, 0.07), zoom=1.35)
+        ax.view_init(elev=22, azim=-62)
+        ax.set_xlabel("x (m)")
+        ax.tick_params(labelsize=7)
+    fig.subplots_adjust(left=0, right=1, bottom=0.02, top=0.98, wspace=0.0)
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
@@ -134,10 +137,11 @@ def _draw_top_face(ax, dofs, q) -> None:
         j = np.searchsorted(ys, np.round(y[sel], 9))
         base = (x, y, z)[axis][sel]
         grid[j, i, axis] = base + q[sel]
-    ax.plot_wireframe(grid[..., 0], grid[..., 1], grid[..., 2], color="dimgray", linewidth=0.4)
-    lo, hi = (x.min(), y.min(), 0.0), (x.max(), y.max(), z.max())
-    for a, b in [((lo[0], lo[1]), (hi[0], lo[1])), ((lo[0], hi[1]), (hi[0], hi[1]))]:
-        ax.plot([a[0], b[0]], [a[1], b[1]], [0, 0], color="gray", lw=0.6)
-    for xv in (lo[0], hi[0]):
-        for yv in (lo[1], hi[1]):
-            ax.plot([xv, xv], [yv, yv], [0, hi[2]], color="gray", lw=0.6)
+    ax.plot_surface(grid[..., 0], grid[..., 1], grid[..., 2], color="burlywood", edgecolor="saddlebrown",
+                    linewidth=0.3, alpha=0.9, shade=True)
+    front = grid[0]  # the y = min edge of the top face: the block's front side hangs from it
+    ax.plot_surface(np.vstack([front[:, 0], front[:, 0]]), np.vstack([front[:, 1], front[:, 1]]),
+                    np.vstack([np.zeros(len(front)), front[:, 2]]), color="tan", alpha=0.8, linewidth=0)
+    end = grid[:, -1]  # the x = max end
+    ax.plot_surface(np.vstack([end[:, 0], end[:, 0]]), np.vstack([end[:, 1], end[:, 1]]),
+                    np.vstack([np.zeros(len(end)), end[:, 2]]), color="peru", alpha=0.8, linewidth=0)

@@ -17,16 +17,18 @@ Chosen here (the paper does not give them), each calibrated where one of its num
   stiffer; at this mesh the lowest block frequency differs by 2.8 % (tests/test_fem.py).
 * Normal contact per node, a standard linear solid: a spring k g^1.5 (the Hertz exponent) with a light
   Hunt-Crossley damper c g^1.5 dg/dt, and in parallel a one-sided Maxwell branch (spring k_m, relaxation
-  time tau = 10 ms) that meets a fast impact with extra stiffness and dissipates in relaxation; never
-  tensile. Why not the paper's linear spring-damper: with the FEM block in series, a law whose rest is at
-  2.42 mm stores at most about 0.5-0.6 J of elastic work at 7.7 mm (quasi-static solve,
-  `python -m benchmarks calibration`), while the fall releases m g (0.03 + 0.0077) = 0.74 J; a parallel
-  damper strong enough to close the gap makes the ODE stiff (c = 4e6 reaches 7.8 mm at 60 000 rhs calls per
-  0.1 s) and still rings. The rate-dependent stiffness of the Maxwell branch is how rubber behaves.
+  time tau) that dissipates when a node is loaded fast; never tensile. Why not the paper's linear
+  spring-damper: with the FEM block in series, a law whose rest is at 2.42 mm stores only about 0.5 J of
+  elastic work at 7.7 mm (quasi-static solve, `./run.sh bench calibration`), while the fall releases
+  m g (0.03 + 0.0077) = 0.74 J; a parallel damper strong enough to dissipate the rest makes the ODE stiff
+  (c = 4e6 reaches 7.8 mm at 60 000 rhs calls per 0.1 s, 3.5x those of this law). The Maxwell branch is a
+  damper k_m tau whose rate is bounded by 1/tau, so it cannot make the ODE stiff, and with tau = 1 ms a
+  slow roll (each node loaded over about 0.2 s) meets little of it: rolling loses about 0.1 m/s^2, against
+  0.16 m/s^2 with tau = 10 ms.
   Calibrated on the dynamic drop: k = 1.87e5 N/m^1.5 puts the rest at the paper's 2.42 mm (friction locks
-  a little tangential stress in, so the quasi-static 2.009e5 lands 0.05 mm short); k_m = 2.3e4 N/m puts
-  the first impact at the paper's 7.7 mm; c = 2e5 N s/m^2.5 and tau = 10 ms give bounces that decay
-  (restitution about 0.7 at the first).
+  a little tangential stress in, so the quasi-static 2.009e5 lands 0.05 mm short); k_m = 8e4 N/m puts the
+  first impact at the paper's 7.7 mm; c = 2e5 N s/m^2.5. The bounces then decay with a restitution of about
+  0.7.
 * Material damping alpha M + beta K with alpha = 100 1/s (the paper's R-field is a constant times the
   identity) and beta = 1e-4 s (rubber's own viscosity, 3 % of critical at 300 Hz): it damps the block's
   ringing and hardly changes the impact (alpha = 3000 or beta = 3e-4 move it by less than 0.1 mm).
@@ -40,13 +42,14 @@ from bondgraph.scenes import sphere_on_block
 #: Calibrated values (see the docstring and benchmarks/calibration.py).
 CONTACT_STIFFNESS = 1.87e5  # N / m^1.5: rest of the dynamic drop at the paper's 2.42 mm
 CONTACT_DAMPING = 2.0e5  # N s / m^2.5: a light Hunt-Crossley damper
-RELAXATION_STIFFNESS = 2.3e4  # N / m: the Maxwell branch, first impact at the paper's 7.7 mm
+RELAXATION_STIFFNESS = 8.0e4  # N / m: the Maxwell branch, first impact at the paper's 7.7 mm
+RELAXATION_TIME = 1e-3  # s: short against an impact (about 30 ms), so a roll loses little
 
 
 def build(nx=35, ny=4, nz=3, E=1.75971e6, rho=1148.0, nu=0.45, alpha=100.0, beta=1e-4, height=0.08,
           contact_stiffness=CONTACT_STIFFNESS, contact_damping=CONTACT_DAMPING, contact_exponent=1.5,
-          relaxation_stiffness=RELAXATION_STIFFNESS, relaxation_time=0.01, friction=0.5, stick_stiffness=2e4,
-          slip_viscosity=1.0, lumped=True):
+          relaxation_stiffness=RELAXATION_STIFFNESS, relaxation_time=RELAXATION_TIME, friction=0.5,
+          stick_stiffness=2e4, slip_viscosity=1.0, lumped=True):
     return sphere_on_block("sphere_drop", divisions=(nx, ny, nz), E=E, rho=rho, nu=nu, alpha=alpha, beta=beta,
                            lumped=lumped, start=(0.1, 0.02, height), contact_stiffness=contact_stiffness,
                            contact_damping=contact_damping, contact_exponent=contact_exponent,

@@ -15,7 +15,8 @@ from .conftest import compile_graph, power_residual
 
 MASS, RADIUS, G = 2.0, 0.02, 9.81
 COARSE = dict(divisions=(8, 2, 2), contact_stiffness=2.0e5, contact_exponent=1.5, contact_damping=2.0e5,
-              alpha=100.0, friction=0.5, stick_stiffness=2e4, slip_viscosity=1.0)
+              relaxation_stiffness=2.3e4, relaxation_time=0.01, alpha=100.0, friction=0.5, stick_stiffness=2e4,
+              slip_viscosity=1.0)
 
 
 @pytest.fixture(scope="module")
@@ -44,6 +45,8 @@ def pressed(model, depth, rng=None, stretch=0.0, velocity=1e-7):
     s = rng.normal(size=(len(normal), 3)) * stretch
     s -= np.sum(s * normal, axis=1)[:, None] * normal  # a stretch in each node's tangent plane
     x[stick] = s.T.ravel()  # component-major: all x, then all y, then all z
+    relaxing = [i for i, n in enumerate(names) if n.startswith("contact.relaxation_spring")]
+    x[relaxing] = rng.normal(size=len(relaxing)) * 1e-4  # loaded and slack Maxwell springs
     return x
 
 
