@@ -38,7 +38,7 @@ def force_indentation(k: float, e: float, depths, E=1.75971e6, nu=0.45, division
     out = []
     for depth in depths:
         c = np.array([centre[0], centre[1], 0.03 + RADIUS - depth])
-        for _ in range(80):
+        for _ in range(400):
             s = X + u[dofs] - c
             r = np.linalg.norm(s, axis=1)
             n = s / r[:, None]
@@ -50,16 +50,19 @@ def force_indentation(k: float, e: float, depths, E=1.75971e6, nu=0.45, division
             tangent = sps.csc_matrix(((w[:, None, None] * n[:, :, None] * n[:, None, :]).ravel(), (rows, cols)),
                                      shape=K.shape)
             du = spla.spsolve((K + tangent).tocsc(), f - K @ u)
-            u += du
+            step = min(1.0, 2e-4 / max(np.abs(du).max(), 1e-300))  # at most 0.2 mm a step: no overshoot
+            u += step * du
             if np.abs(du).max() < 1e-13:
                 break
+        else:
+            raise RuntimeError(f"quasi-static contact did not converge (k = {k:g}, e = {e:g}, depth = {depth:g})")
         out.append((depth, float(-(fn[:, None] * n).sum(axis=0)[2]), int((g > 0).sum())))
     return out
 
 
 def fitted_stiffness(e: float, rest=2.42e-3) -> float:
     """k for which the quasi-static rest (total force m g) is at ``rest``: bisection in log k."""
-    lo, hi = 1e2, 1e15
+    lo, hi = 1e2, {1.0: 1e7, 1.5: 1e9, 2.0: 1e11}.get(e, 1e15)
     while hi / lo > 1.0005:
         k = np.sqrt(lo * hi)
         lo, hi = (lo, k) if force_indentation(k, e, [rest])[0][1] > MASS * G else (k, hi)
@@ -97,7 +100,7 @@ def _compile(model: str, **overrides):
     return import_generated(folder / f"{model}.py")
 
 
-def impact_table(values=(1e4, 2e4, 2.3e4, 3e4, 5e4)) -> list[str]:
+def impact_table(values=(4e4, 8e4, 1e5, 2e5)) -> list[str]:
     module = _compile("sphere_drop")
     lines = ["| k_m (N/m) | first impact (mm) | rhs calls | wall (s) |", "|---|---|---|---|"]
     for km in values:
@@ -110,7 +113,7 @@ def impact_table(values=(1e4, 2e4, 2.3e4, 3e4, 5e4)) -> list[str]:
     return lines
 
 
-def roll_table(values=(0.06, 0.0727, 0.075)) -> list[str]:
+def roll_table(values=(0.085, 0.13, 0.134, 0.145)) -> list[str]:
     module = _compile("sphere_roll")
     lines = ["| push duration (s) | x(1.5 s) - x(0) (m) |", "|---|---|"]
     for duration in values:
@@ -128,8 +131,8 @@ def main(quick: bool = False) -> None:
             "k is fitted so that the rest (m g = 19.62 N) is at 2.42 mm; the fall from 0.08 m to 7.7 mm "
             "releases the 'needed' energy. No elastic law reaches it, so the first impact must dissipate.", ""]
     text += static_table()
-    text += ["", "## 2. Case 1, first impact against the Maxwell branch's stiffness (tau = 10 ms)", ""]
-    text += impact_table((2e4, 2.3e4, 5e4) if quick else (1e4, 2e4, 2.3e4, 3e4, 5e4))
+    text += ["", "## 2. Case 1, first impact against the Maxwell branch's stiffness (tau = 1 ms)", ""]
+    text += impact_table((8e4,) if quick else (4e4, 8e4, 1e5, 2e5))
     if not quick:
         text += ["", "## 3. Case 2, rolled distance at 1.5 s against the push's duration (5 N)", ""]
         text += roll_table()

@@ -308,6 +308,8 @@ class _Deriver:
             elif isinstance(el, _TwoPort):
                 self.constraints.append(Constraint(mod.scalar, "!=", f"{el.kind} '{el.name}': modulus must be "
                                                                      f"nonzero"))
+        for expr, relation, message in self.g.requirements:
+            self.constraints.append(Constraint(sp.sympify(expr), relation, message))
         params = {p.symbol for p in self.g.parameters.values()}
         # only parameter-only conditions are checkable once; state-modulated moduli are the model's business
         self.constraints = [c for c in self.constraints if sp.sympify(c.expr).free_symbols <= params]

@@ -95,6 +95,7 @@ class BondGraph:
         self.initial: dict[str, Any] = {}
         self.tables: dict[str, dict[str, Any]] = {}
         self.static_outputs: list[str] = []
+        self.requirements: list[tuple[Any, str, str]] = []  # (parameter expression, ">"|">="|"!=", message)
         self.kinematic: dict[str, tuple[np.ndarray, list]] = {}  # name -> (initial, rates)  # named numeric tables for the generated module
         self._prefix: list[str] = []
         self._lanes: list[int] = []
@@ -240,6 +241,13 @@ class BondGraph:
         """A named output computed alongside the simulation: a sympy expression (or list of them) of states,
         time, and the ``effort``/``flow`` placeholders of bonds."""
         self.outputs[name] = expr
+
+    def require(self, expr: Any, relation: str, message: str) -> None:
+        """A condition on parameters (``expr relation 0``), checked at compile time and in ``Model(...)``:
+        a violating value is refused with ``message``."""
+        if relation not in (">", ">=", "!="):
+            raise ModelError(f"require: relation must be '>', '>=' or '!=', got {relation!r}")
+        self.requirements.append((expr, relation, message))
 
     def static_output(self, name: str, table: dict[str, Any]) -> None:
         """A constant output (e.g. node coordinates): the table's columns side by side, (n_rows, n_columns)."""

@@ -71,8 +71,8 @@ def sphere_on_block(name: str, *, divisions=(35, 4, 3), size=(0.2, 0.04, 0.03), 
                     marker=(1.0, 0.0, 0.0)) -> BondGraph:
     """The sphere-on-block graph; every number that a run may change is a run-time parameter."""
     g = BondGraph(name)
-    params = dict(E=E, rho=rho, alpha=alpha, beta=beta, g_acc=g_acc, radius=radius, mass=mass, k_n=contact_stiffness,
-                  c_n=contact_damping)
+    params = dict(E=E, rho=rho, alpha=alpha, beta=beta, g_acc=g_acc, radius=radius, mass=mass,
+                  k_n=contact_stiffness, c_n=contact_damping)
     if relaxation_stiffness is not None:
         params.update(k_m=relaxation_stiffness, tau_m=relaxation_time)
     if friction is not None:
@@ -81,6 +81,10 @@ def sphere_on_block(name: str, *, divisions=(35, 4, 3), size=(0.2, 0.04, 0.03), 
     E, rho, alpha, beta, g_acc = (symbols[k] for k in ("E", "rho", "alpha", "beta", "g_acc"))
     R, m = symbols["radius"], symbols["mass"]
 
+    for key in params:
+        positive = key not in ("alpha", "beta", "c_n", "c_t", "mu", "g_acc")
+        g.require(symbols[key], ">" if positive else ">=",
+                  f"parameter '{key}' must be {'positive' if positive else 'non-negative'}")
     mesh = box_mesh(size, divisions)
     block = add_soft_body(g, "block", mesh, E=E, rho=rho, nu=nu, alpha=alpha, beta=beta, gravity=(0, 0, -g_acc),
                           fixed_faces=("zmin",), lumped=lumped)
@@ -101,6 +105,8 @@ def sphere_on_block(name: str, *, divisions=(35, 4, 3), size=(0.2, 0.04, 0.03), 
     if push is not None:
         F, t0, T = g.parameters_from(push_force=float(np.linalg.norm(push.force)), push_start=push.start,
                                      push_duration=push.duration)
+        for symbol in (F, t0, T):
+            g.require(symbol, ">=", f"parameter '{symbol}' must be non-negative")
         direction = np.asarray(push.force, dtype=float) / np.linalg.norm(push.force)
         window = step(t0) - step(t0 + T)
         g.add(Se("push", effort=[F * window * float(d) for d in direction]))
@@ -109,6 +115,8 @@ def sphere_on_block(name: str, *, divisions=(35, 4, 3), size=(0.2, 0.04, 0.03), 
         tc, kp, kd, kr, dr = g.parameters_from(pd_start=controllers.start, pd_kp=controllers.kp,
                                                pd_kd=controllers.kd, pd_kp_rot=controllers.kp_rot,
                                                pd_kd_rot=controllers.kd_rot)
+        for symbol in (tc, kp, kd, kr, dr):
+            g.require(symbol, ">=", f"parameter '{symbol}' must be non-negative")
         on = step(tc)
         g.kinematic_state("pd.translation", (0.0, 0.0), [on * velocity_cm[0], on * velocity_cm[1]])
         e = state("pd.translation", 2)

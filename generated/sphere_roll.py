@@ -219,6 +219,52 @@ class Model:
             raise ParameterError("C 'contact.stick': stiffness must be > 0")
         if not numpy.all((c_t) >= 0):
             raise ParameterError("R 'contact.tangential_damping': resistance must be >= 0")
+        if not numpy.all((E) > 0):
+            raise ParameterError("parameter 'E' must be positive")
+        if not numpy.all((rho) > 0):
+            raise ParameterError("parameter 'rho' must be positive")
+        if not numpy.all((alpha) >= 0):
+            raise ParameterError("parameter 'alpha' must be non-negative")
+        if not numpy.all((beta) >= 0):
+            raise ParameterError("parameter 'beta' must be non-negative")
+        if not numpy.all((g_acc) >= 0):
+            raise ParameterError("parameter 'g_acc' must be non-negative")
+        if not numpy.all((radius) > 0):
+            raise ParameterError("parameter 'radius' must be positive")
+        if not numpy.all((mass) > 0):
+            raise ParameterError("parameter 'mass' must be positive")
+        if not numpy.all((k_n) > 0):
+            raise ParameterError("parameter 'k_n' must be positive")
+        if not numpy.all((c_n) >= 0):
+            raise ParameterError("parameter 'c_n' must be non-negative")
+        if not numpy.all((k_m) > 0):
+            raise ParameterError("parameter 'k_m' must be positive")
+        if not numpy.all((tau_m) > 0):
+            raise ParameterError("parameter 'tau_m' must be positive")
+        if not numpy.all((mu) >= 0):
+            raise ParameterError("parameter 'mu' must be non-negative")
+        if not numpy.all((k_t) > 0):
+            raise ParameterError("parameter 'k_t' must be positive")
+        if not numpy.all((c_t) >= 0):
+            raise ParameterError("parameter 'c_t' must be non-negative")
+        if not numpy.all((eta) > 0):
+            raise ParameterError("parameter 'eta' must be positive")
+        if not numpy.all((push_force) >= 0):
+            raise ParameterError("parameter 'push_force' must be non-negative")
+        if not numpy.all((push_start) >= 0):
+            raise ParameterError("parameter 'push_start' must be non-negative")
+        if not numpy.all((push_duration) >= 0):
+            raise ParameterError("parameter 'push_duration' must be non-negative")
+        if not numpy.all((pd_start) >= 0):
+            raise ParameterError("parameter 'pd_start' must be non-negative")
+        if not numpy.all((pd_kp) >= 0):
+            raise ParameterError("parameter 'pd_kp' must be non-negative")
+        if not numpy.all((pd_kd) >= 0):
+            raise ParameterError("parameter 'pd_kd' must be non-negative")
+        if not numpy.all((pd_kp_rot) >= 0):
+            raise ParameterError("parameter 'pd_kp_rot' must be non-negative")
+        if not numpy.all((pd_kd_rot) >= 0):
+            raise ParameterError("parameter 'pd_kd_rot' must be non-negative")
         self._p = (E, rho, alpha, beta, g_acc, radius, mass, k_n, c_n, k_m, tau_m, mu, k_t, c_t, eta, block_m1, block_load_z, contact_Xx, contact_Xy, contact_Xz, push_force, push_start, push_duration, pd_start, pd_kp, pd_kd, pd_kp_rot, pd_kd_rot, contact_area_weights)
         block_K1 = scipy.sparse.csr_matrix((_data['block_K1.data'], _data['block_K1.indices'], _data['block_K1.indptr']), shape=tuple(_data['block_K1.shape']))
         block_M1 = scipy.sparse.csr_matrix((_data['block_M1.data'], _data['block_M1.indices'], _data['block_M1.indptr']), shape=tuple(_data['block_M1.shape']))

@@ -13,8 +13,9 @@ Chosen here (the paper does not give them), each calibrated where one of its num
 
 * nu = 0.45: silicone rubber is nearly incompressible; 0.45 is a common FEM value that avoids locking of
   the hex8 bricks (0.49 is a hard case of its own).
-* Lumped (row-sum) mass: the consistent mass makes the surface nodes lighter still and the contact dampers
-  stiffer; at this mesh the lowest block frequency differs by 2.8 % (tests/test_fem.py).
+* Lumped (row-sum) mass: measured on the first 0.15 s, the consistent mass gives the same first impact
+  (7.706 mm with either) at 4.5x the rhs calls (85 700 against 19 200: its lighter surface nodes make the
+  ODE stiffer) and 5.6x the wall time; the lowest block frequency differs by 2.8 % (tests/test_fem.py).
 * Normal contact per node, a standard linear solid: a spring k g^1.5 (the Hertz exponent) with a light
   Hunt-Crossley damper c g^1.5 dg/dt, and in parallel a one-sided Maxwell branch (spring k_m, relaxation
   time tau) that dissipates when a node is loaded fast; never tensile. Why not the paper's linear

@@ -165,3 +165,10 @@ def test_paper_case(case, tmp_path):
         assert numbers["rolled_distance_at_1.5s_m"] == pytest.approx(0.1511, abs=0.005)
         assert numbers["rolling_ratio_omega_y_R_over_vx"] == pytest.approx(1.0, abs=0.05)
         assert numbers["at_rest_from_s"] < 2.6
+
+
+def test_a_wrong_scene_parameter_is_refused_by_name(coarse):
+    with pytest.raises(coarse.ParameterError, match="k_m"):
+        coarse.Model(k_m=-1.0)
+    with pytest.raises(coarse.ParameterError, match="mu"):
+        coarse.Model(mu=-0.1)
