@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sps
@@ -90,14 +89,9 @@ def static_table() -> list[str]:
 
 
 def _compile(model: str, **overrides):
-    from bondgraph.cli import import_generated
-    from bondgraph.loader import load_model
-    from codegen import compile_loaded
+    from codegen import compile_file
 
-    loaded = load_model(ROOT / "models" / f"{model}.py", {k: str(v) for k, v in overrides.items()})
-    folder = Path(tempfile.mkdtemp())
-    compile_loaded(loaded).write(folder / f"{model}.py")
-    return import_generated(folder / f"{model}.py")
+    return compile_file(ROOT / "models" / f"{model}.py", tempfile.mkdtemp(), overrides)
 
 
 def impact_table(values=(4e4, 8e4, 1e5, 2e5)) -> list[str]:

@@ -24,18 +24,12 @@ REST_LINE = 0.03 + 0.02  # CM height of the sphere resting on the undeformed blo
 
 def run_case(case: int, t_end: float | None = None, n_eval_per_s: int = 2000):
     """Compile models/<scene>.py into a temporary module and simulate its SCENE; return (module, result)."""
-    from codegen import compile_loaded
+    from codegen import compile_file
 
-    from .cli import import_generated
-    from .loader import load_model
-
-    loaded = load_model(ROOT / "models" / f"{CASES[case]}.py")
     with tempfile.TemporaryDirectory() as tmp:
-        target = Path(tmp) / f"{CASES[case]}.py"
         started = time.perf_counter()
-        compile_loaded(loaded).write(target)
+        module = compile_file(ROOT / "models" / f"{CASES[case]}.py", tmp)
         compile_time = time.perf_counter() - started
-        module = import_generated(target)
         model = module.Model()
         scene = module.SCENE
         t_end = float(t_end or scene["t_end"])
@@ -71,7 +65,7 @@ def measure(case: int, result) -> dict:
         "max_angular_momentum": float(np.abs(o["L"]).max()),
         "bounce_apexes_m": [float(v) for v in _apexes(t, z)],
     }
-    if case == 2:
+    if case == 2 and t[-1] >= 1.5:  # the roll's numbers need the run to reach the controllers' engagement
         engage = np.searchsorted(t, 1.5)
         out["rolled_distance_at_1.5s_m"] = float(o["cm"][0, engage] - o["cm"][0, 0])
         vx, wy = o["p"][0] / 2.0, o["L"][1] / (0.4 * 2.0 * 0.02 ** 2)

@@ -25,7 +25,7 @@ from .components import add_rigid_body, add_sphere_contact
 from .elements import Se
 from .fem import add_soft_body, box_mesh
 from .graph import BondGraph
-from .symbols import LaneMin, LaneSum, effort, state, step, t
+from .symbols import LaneMin, LaneSum, effort, state, step
 
 
 @dataclass

@@ -20,6 +20,18 @@ def compile_loaded(model: LoadedModel, system: EquationSystem | None = None) -> 
                     exact_jacobian=bool(model.scene.get("jacobian", True)))
 
 
+def compile_file(model_path: str | Path, out_dir: str | Path, overrides: dict | None = None):
+    """Load a model file (with ``--set``-style overrides), compile it into ``out_dir`` and import the
+    generated module: what tests, benchmarks and the paper driver need in one call."""
+    from bondgraph.cli import import_generated
+    from bondgraph.loader import load_model
+
+    model = load_model(model_path, {k: str(v) for k, v in (overrides or {}).items()})
+    target = Path(out_dir) / f"{model.stem}.py"
+    compile_loaded(model).write(target)
+    return import_generated(target)
+
+
 def is_generated(path: Path) -> bool:
     """True when ``path`` holds a module this compiler wrote (so it may be replaced without asking)."""
     try:
@@ -29,4 +41,4 @@ def is_generated(path: Path) -> bool:
     return GENERATED_MARKER in head
 
 
-__all__ = ["GeneratedModule", "generate", "compile_loaded", "atomic_write", "deterministic_npz", "is_generated"]
+__all__ = ["GeneratedModule", "generate", "compile_loaded", "compile_file", "atomic_write", "deterministic_npz", "is_generated"]

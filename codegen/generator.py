@@ -135,8 +135,7 @@ class _Context:
         placed: dict[int, list[tuple[sp.Symbol, sp.Expr]]] = {}
         for sym, e in replacements:
             if self.print.is_lane(e) or any(s in self.print.lanes for s in e.free_symbols):
-                for printer in (self.print, self.print.scalar, self.print.lane):
-                    printer.lanes.add(sym)
+                self._mark_lane(sym)
             placed.setdefault(first_use.get(sym, n), []).append((sym, e))
         return placed
 
@@ -151,9 +150,12 @@ class _Context:
     def _mark_hoisted_lanes(self) -> None:
         for sym, expr in self.hoist.order:
             if self.print.is_lane(expr):
-                self.print.lanes.add(sym)
-                self.print.scalar.lanes.add(sym)
-                self.print.lane.lanes.add(sym)
+                self._mark_lane(sym)
+
+    def _mark_lane(self, sym: sp.Symbol) -> None:
+        """Tell every printer that the temporary ``sym`` holds an array over lanes."""
+        for printer in (self.print, self.print.scalar, self.print.lane):
+            printer.lanes.add(sym)
 
     def constant_lines(self) -> list[str]:
         return [f"{sym.name} = {self.print(expr)}" for sym, expr in self.hoist.order]
@@ -351,8 +353,7 @@ class _Context:
         replacements, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_v"), order="none")
         for sym, e in replacements:
             if self.print.is_lane(e):
-                for printer in (self.print, self.print.scalar, self.print.lane):
-                    printer.lanes.add(sym)
+                self._mark_lane(sym)
         feed = iter(reduced)
         out = []
         for name, terms, rows, cols in statements:

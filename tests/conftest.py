@@ -16,14 +16,9 @@ MODEL_NAMES = sorted(p.stem for p in MODELS.glob("*.py") if p.stem != "__init__"
 
 
 def compile_to(path: Path, out_dir: Path, **overrides):
-    from bondgraph.cli import import_generated
-    from bondgraph.loader import load_model
-    from codegen import compile_loaded
+    from codegen import compile_file
 
-    model = load_model(path, {k: str(v) for k, v in overrides.items()})
-    target = out_dir / f"{model.stem}.py"
-    compile_loaded(model).write(target)
-    return import_generated(target)
+    return compile_file(path, out_dir, overrides)
 
 
 @pytest.fixture(scope="session")
