@@ -342,8 +342,14 @@ class _Deriver:
             users += [(f"output '{name}'", sp.sympify(e)) for e in exprs]
         for user, expr in users:
             for sym in expr.free_symbols:
-                ref = placeholder_element(sym) if isinstance(sym, sp.Symbol) else None
-                if ref is None or sym in mapping:
+                if not isinstance(sym, sp.Symbol) or sym in mapping:
+                    continue
+                signal = placeholder_signal(sym)
+                if signal is not None:
+                    mapping[sym] = self._signal(user, *signal)
+                    continue
+                ref = placeholder_element(sym)
+                if ref is None:
                     continue
                 element, comp = ref
                 if element not in self.state_of:
@@ -358,6 +364,19 @@ class _Deriver:
             self.defs = {v: e.xreplace(mapping) for v, e in self.defs.items()}
             self.derivatives = [(s, e.xreplace(mapping), n) for s, e, n in self.derivatives]
         self.placeholder_map = mapping
+
+    def _signal(self, user: str, kind: str, bond: str, comp: int | None) -> sp.Symbol:
+        """The effort or flow symbol that an effort<bond>/flow<bond> placeholder stands for."""
+        table = self.e if kind == "effort" else self.f
+        if bond not in table:
+            raise ModelError(f"{user} uses {kind}<{bond}>, but there is no bond named '{bond}'")
+        col = table[bond]
+        if comp is None and len(col) > 1:
+            raise ModelError(f"{user} uses {kind}<{bond}> without a size, but the bond has {len(col)} "
+                             f"components: use {kind}('{bond}', {len(col)})")
+        if (comp or 0) >= len(col):
+            raise ModelError(f"{user} uses {kind}<{bond}>[{comp}], but the bond has {len(col)} components")
+        return col[comp or 0]
 
 
 def _initial_value(value: Any, bond: Bond, name: str) -> np.ndarray:
@@ -540,8 +559,8 @@ def derive(graph: BondGraph, causality: CausalityResult | None = None) -> Equati
                 dissipation.append((el.name, sigma * power))
             else:
                 power_in.append((el.name, -sigma * power))
-    outputs = {name: _signals_replaced(d, name, (sp.sympify(expr) if not isinstance(expr, (list, tuple, sp.MatrixBase))
-                                                 else sp.Matrix(expr)).xreplace(d.placeholder_map), alias)
+    outputs = {name: (sp.sympify(expr) if not isinstance(expr, (list, tuple, sp.MatrixBase))
+                      else sp.Matrix(expr)).xreplace(d.placeholder_map).xreplace(alias)
                for name, expr in graph.outputs.items()}
     return EquationSystem(
         name=graph.name, states=d.states, assignments=assignments, derivatives=derivatives,
@@ -551,25 +570,6 @@ def derive(graph: BondGraph, causality: CausalityResult | None = None) -> Equati
         loops=[sorted({d.owner[v][0] for v in loop}) for loop in loops],
         element_kinds={el.name: el.kind for el in graph.elements}, components=d.components,
         tables=graph.tables, static_outputs=list(graph.static_outputs))
-
-
-def _signals_replaced(d, output: str, expr, alias):
-    """Replace effort<bond>/flow<bond> placeholders of an output by the bond's (assigned) signals."""
-    mapping = {}
-    for sym in expr.free_symbols:
-        ref = placeholder_signal(sym) if isinstance(sym, sp.Symbol) else None
-        if ref is None:
-            continue
-        kind, bond, comp = ref
-        table = d.e if kind == "effort" else d.f
-        if bond not in table:
-            raise ModelError(f"output '{output}' uses {kind}<{bond}>, but there is no bond named '{bond}'")
-        col = table[bond]
-        if (comp or 0) >= len(col):
-            raise ModelError(f"output '{output}' uses {kind}<{bond}>[{comp}], but the bond has {len(col)} "
-                             f"components")
-        mapping[sym] = col[comp or 0].xreplace(alias) if alias else col[comp or 0]
-    return expr.xreplace(mapping) if mapping else expr
 
 
 def _eliminate_dependent(d, assignments, derivatives, full_derivatives, full, state_syms):

@@ -240,6 +240,8 @@ class BondGraph:
     def output(self, name: str, expr: Any) -> None:
         """A named output computed alongside the simulation: a sympy expression (or list of them) of states,
         time, and the ``effort``/``flow`` placeholders of bonds."""
+        if name in self.static_outputs:
+            raise ModelError(f"output '{name}': the name is already a static output")
         self.outputs[name] = expr
 
     def require(self, expr: Any, relation: str, message: str) -> None:
@@ -247,10 +249,17 @@ class BondGraph:
         a violating value is refused with ``message``."""
         if relation not in (">", ">=", "!="):
             raise ModelError(f"require: relation must be '>', '>=' or '!=', got {relation!r}")
+        known = {p.symbol for p in self.parameters.values()}
+        stray = sorted(str(s) for s in sp.sympify(expr).free_symbols if s not in known)
+        if stray:
+            raise ModelError(f"require({message!r}): {', '.join(stray)} not a parameter of this graph "
+                             f"(declare it with g.parameter first)")
         self.requirements.append((expr, relation, message))
 
     def static_output(self, name: str, table: dict[str, Any]) -> None:
         """A constant output (e.g. node coordinates): the table's columns side by side, (n_rows, n_columns)."""
+        if name in self.outputs or name in self.tables:
+            raise ModelError(f"static output '{name}': the name is already an output or a table")
         self.tables[name] = table
         self.static_outputs.append(name)
 

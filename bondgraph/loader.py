@@ -77,6 +77,7 @@ def _import(path: Path):
     sys.modules[name] = module
     folder = str(path.resolve().parent)
     sys.path.insert(0, folder)  # a model file may import its sibling model files (shared parameters)
+    before = set(sys.modules)
     try:
         spec.loader.exec_module(module)
     except BondGraphError:
@@ -89,6 +90,10 @@ def _import(path: Path):
         sys.modules.pop(name, None)
         if folder in sys.path:
             sys.path.remove(folder)
+        for key in set(sys.modules) - before:  # siblings are read afresh on every load, never from a cache
+            source = getattr(sys.modules[key], "__file__", None) or ""
+            if source and Path(source).resolve().parent == Path(folder):
+                del sys.modules[key]
     return module
 
 

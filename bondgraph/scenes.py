@@ -23,6 +23,7 @@ import sympy as sp
 
 from .components import add_rigid_body, add_sphere_contact
 from .elements import Se
+from .errors import ModelError
 from .fem import add_soft_body, box_mesh
 from .graph import BondGraph
 from .symbols import LaneMin, LaneSum, effort, state, step
@@ -103,6 +104,8 @@ def sphere_on_block(name: str, *, divisions=(35, 4, 3), size=(0.2, 0.04, 0.03), 
 
     velocity_cm = sphere.momentum() / m
     if push is not None:
+        if not np.linalg.norm(push.force) > 0:
+            raise ModelError(f"push: the force must be a nonzero 3-vector, got {push.force!r} (leave push out)")
         F, t0, T = g.parameters_from(push_force=float(np.linalg.norm(push.force)), push_start=push.start,
                                      push_duration=push.duration)
         for symbol in (F, t0, T):

@@ -8,8 +8,11 @@ import json
 
 import numpy as np
 import pytest
+import sympy as sp
 
+from bondgraph.equations import derive
 from bondgraph.scenes import Controllers, Push, sphere_on_block, tributary_areas
+from bondgraph.symbols import effort
 
 from .conftest import compile_graph, power_residual
 
@@ -129,18 +132,53 @@ def test_case_2_elements_are_only_in_case_2(tmp_path):
 
 
 def test_push_and_controllers(tmp_path):
-    """The push gives the impulse F T along x; once the PD controllers engage they bring the sphere to rest
-    and hold it there (in the air here, without contact, to isolate them)."""
+    """The push gives the impulse F T along x; once the PD controllers engage they bring the sphere back to
+    where it was at engagement and stop its spin (in the air here, without contact, to isolate them)."""
     graph = sphere_on_block("pd", start=(0.1, 0.02, 0.5), g_acc=0.0, push=Push((5.0, 0, 0), 0.0, 0.04),
                             controllers=Controllers(0.1, 200, 40, 0.128, 0.0128), velocity=(0, 0.01, 0),
                             **COARSE)
     model = compile_graph(graph, tmp_path).Model()
-    res = model.simulate(1.2, rtol=1e-8, atol=1e-11, max_step=1e-3, t_eval=np.linspace(0, 1.2, 1201))
-    p = res.outputs["p"]
+    x0 = model.x0
+    x0[model.state_names.index("ball.angular.p[1]")] = 0.4 * MASS * RADIUS ** 2 * 3.0  # spinning at 3 rad/s
+    res = model.simulate(2.0, x0=x0, rtol=1e-9, atol=1e-12, max_step=1e-3, t_eval=np.linspace(0, 2.0, 2001))
+    p, L, cm = res.outputs["p"], res.outputs["L"], res.outputs["cm"]
     assert p[0, 60] == pytest.approx(5.0 * 0.04, rel=1e-4)  # the impulse (the window's edges cost ~1e-5)
-    x_engage = res.outputs["cm"][:, 100]
-    assert np.abs(p[:, -1]).max() < 1e-3 * 0.2
-    assert np.abs(res.outputs["cm"][:2, -1] - x_engage[:2]).max() < 0.2 * 0.06  # held near where it engaged
+    assert np.abs(p[:, -1]).max() < 1e-6 and np.abs(L[:, -1]).max() < 1e-9
+    # the P term pulls the sphere back to where it engaged (a D term alone would leave it 5 mm beyond)
+    assert np.abs(cm[:2, -1] - cm[:2, 100]).max() < 1e-5
+    angle = np.arctan2(res.outputs["marker"][2] - cm[2], res.outputs["marker"][0] - cm[0])
+    assert abs(angle[-1] - angle[100]) < 1e-4  # and turns it back to its orientation at engagement
+
+
+def test_exact_jacobian_in_contact_matches_finite_differences(coarse):
+    """Power-law normal, Maxwell branch and slip: the forward-mode program with its CSE against central
+    differences, at a pressed state while sticking and while slipping."""
+    from .conftest import fd_jacobian
+
+    model = coarse.Model()
+    for stretch in (1e-7, 1e-3):
+        x = pressed(model, 0.0015, np.random.default_rng(5), stretch=stretch, velocity=1e-3)
+        exact = model.jac(0.0, x).toarray()
+        approx = fd_jacobian(model, x, h=1e-9)
+        scale = np.abs(exact).max()
+        assert np.abs(exact - approx).max() <= 1e-5 * scale
+
+
+def test_scene_input_errors_name_the_culprit():
+    from bondgraph.errors import ModelError
+
+    with pytest.raises(ModelError, match="exponent"):
+        sphere_on_block("bad", **{**COARSE, "contact_exponent": 0.5})
+    with pytest.raises(ModelError, match="push"):
+        sphere_on_block("bad", push=Push((0.0, 0, 0), 0.0, 0.1), **COARSE)
+    graph = sphere_on_block("ok", **COARSE)
+    with pytest.raises(ModelError, match="not a parameter"):
+        graph.require(sp.Symbol("k_nn") - 1, ">", "k_nn > 1")
+    with pytest.raises(ModelError, match="static output"):
+        graph.output("contact_nodes", 1)
+    graph.output("force", effort("contact.point->top"))  # a 3-vector bond read without its size
+    with pytest.raises(ModelError, match="without a size"):
+        derive(graph)
 
 
 @pytest.mark.slow

@@ -26,7 +26,7 @@ from ..elements import MTF, TF, C, Modulus, One, R, Zero
 from ..fem.component import SoftBody
 from ..errors import ModelError
 from ..graph import BondGraph
-from ..symbols import state
+from ..symbols import effort, state
 from .rigid_body import RigidBody, quaternion_matrix, skew
 
 
@@ -76,9 +76,9 @@ def add_sphere_contact(graph: BondGraph, name: str, body: RigidBody, radius, sof
     With ``friction`` (the coefficient mu), each node also gets a stick-slip friction branch on the
     tangential relative velocity H(g) P v_rel (P = I - n n^T, gated by contact): a stick spring
     (``stick_stiffness``, a 3-vector C state per node) in series with a slip element, plus a tangential damper
-    (``stick_damping``) in parallel. The slip element lets the tangential part F_t of the spring force slide
-    at v_slip = F_t max(|F_t| - mu k g^e, 0) / (``slip_viscosity`` |F_t|): zero while |F_t| is below the
-    Coulomb limit (stick), fast enough above it to hold |F_t| at the limit (slip); a normal part of the
+    (``stick_damping``) in parallel (outside the Coulomb limit: the scenes leave it off). The slip element lets the tangential part F_t of the spring force slide
+    at v_slip = F_t max(|F_t| - mu N, 0) / (``slip_viscosity`` |F_t|), N the node's whole normal force: zero
+    while |F_t| is below the Coulomb limit (stick), fast enough above it to hold |F_t| at the limit (slip); a normal part of the
     stretch, left behind as the normal turns, relaxes at the same rate. The stretch is therefore defined
     through every switch: held while sticking, limited while slipping, relaxed to zero when contact is lost
     (the limit is then zero), and zero again when contact is made. P = t t^T + b b^T for the paper's moving
@@ -86,6 +86,9 @@ def add_sphere_contact(graph: BondGraph, name: str, body: RigidBody, radius, sof
     nodes, _ = soft.selections[junction]
     n = len(nodes)
     radius, k, c, power = (sp.sympify(v) for v in (radius, stiffness, damping, exponent))
+    if not (power.is_number and power >= 1):
+        raise ModelError(f"contact '{name}': exponent must be a number >= 1 (a force with a finite slope at "
+                         f"touch), got {exponent!r}")
     X = soft.mesh.nodes[nodes]
     ref = [graph.parameter(f"{name}_X{axis}", X[:, a]) for a, axis in enumerate("xyz")]
     u = soft.displacement(junction)
@@ -137,7 +140,9 @@ def add_sphere_contact(graph: BondGraph, name: str, body: RigidBody, radius, sof
         graph.add(One(f"{name}.slide", size=3, lanes=n))
         graph.add(Zero(f"{name}.friction", size=3, lanes=n))
         graph.add(C(f"{name}.stick", stiffness=k_t, size=3, lanes=n))
-        limit = mu * spring_force
+        # the Coulomb limit: mu times the whole normal force on the node (spring, damper and Maxwell branch)
+        normal_force = effort(f"{name}.normal->{name}.gap_rate")
+        limit = mu * sp.Max(normal_force, 0)
 
         def slip(force):
             # the tangential part slides at the Coulomb limit; a normal part (left by the normal's turning)
