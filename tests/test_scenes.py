@@ -30,21 +30,21 @@ def coarse(tmp_path_factory):
 
 
 def pressed(model, depth, rng=None, stretch=0.0, velocity=1e-7):
-    """A state with the sphere ``depth`` below touching, gaps consistent, random small velocities and a
-    random stick-spring stretch of size ``stretch``."""
+    """A state with the sphere ``depth`` below touching (the block undeformed, every gap state equal to its
+    node's geometric gap), random small velocities and a random stick-spring stretch of size ``stretch``."""
     names = model.state_names
     rng = rng or np.random.default_rng(0)
     x = model.x0.copy()
     x[names.index("ball.position.x[2]")] -= depth + 0.0005
     gaps = [i for i, n in enumerate(names) if n.startswith("contact.gap")]
-    x[gaps] += depth + 0.0005
+    nodes = model.table("contact_nodes")
+    centre = x[[names.index(f"ball.position.x[{a}]") for a in range(3)]]
+    d = np.column_stack([nodes["x"], nodes["y"], nodes["z"]]) - centre
+    x[gaps] = RADIUS - np.linalg.norm(d, axis=1)
     moving = [i for i, n in enumerate(names) if ".p[" in n]
     x[moving] += rng.normal(size=len(moving)) * velocity
     stick = [i for i, n in enumerate(names) if n.startswith("contact.stick")]
-    nodes = model.table("contact_nodes")
-    d = np.column_stack([nodes["x"], nodes["y"], nodes["z"]]) - x[[names.index(f"ball.position.x[{a}]")
-                                                                  for a in range(3)]]
-    normal = d / np.linalg.norm(d, axis=1)[:, None]  # the block is undeformed in these states
+    normal = d / np.linalg.norm(d, axis=1)[:, None]
     s = rng.normal(size=(len(normal), 3)) * stretch
     s -= np.sum(s * normal, axis=1)[:, None] * normal  # a stretch in each node's tangent plane
     x[stick] = s.T.ravel()  # component-major: all x, then all y, then all z
