@@ -94,7 +94,7 @@ def _compile(model: str, **overrides):
     return compile_file(ROOT / "models" / f"{model}.py", tempfile.mkdtemp(), overrides)
 
 
-def impact_table(values=(4e4, 8e4, 1e5, 2e5)) -> list[str]:
+def impact_table(values=(2e4, 4e4, 4.8e4, 6e4, 1e5)) -> list[str]:
     module = _compile("sphere_drop")
     lines = ["| k_m (N/m) | first impact (mm) | rhs calls | wall (s) |", "|---|---|---|---|"]
     for km in values:
@@ -107,7 +107,7 @@ def impact_table(values=(4e4, 8e4, 1e5, 2e5)) -> list[str]:
     return lines
 
 
-def roll_table(values=(0.085, 0.13, 0.134, 0.145)) -> list[str]:
+def roll_table(values=(0.107, 0.111, 0.12)) -> list[str]:
     module = _compile("sphere_roll")
     lines = ["| push duration (s) | x(1.5 s) - x(0) (m) |", "|---|---|"]
     for duration in values:
@@ -126,7 +126,7 @@ def main(quick: bool = False) -> None:
             "releases the 'needed' energy. No elastic law reaches it, so the first impact must dissipate.", ""]
     text += static_table()
     text += ["", "## 2. Case 1, first impact against the Maxwell branch's stiffness (tau = 1 ms)", ""]
-    text += impact_table((8e4,) if quick else (4e4, 8e4, 1e5, 2e5))
+    text += impact_table((4.8e4,) if quick else (2e4, 4e4, 4.8e4, 6e4, 1e5))
     if not quick:
         text += ["", "## 3. Case 2, rolled distance at 1.5 s against the push's duration (5 N)", ""]
         text += roll_table()

@@ -27,15 +27,16 @@ Chosen here (the paper does not give them), each calibrated where one of its num
   slow roll (each node loaded over about 0.2 s) meets little of it: rolling loses about 0.1 m/s^2, against
   0.16 m/s^2 with tau = 10 ms.
   Calibrated on the dynamic drop: k = 1.87e5 N/m^1.5 puts the rest at the paper's 2.42 mm (friction locks
-  a little tangential stress in, so the quasi-static 2.009e5 lands 0.05 mm short); k_m = 8e4 N/m puts the
+  a little tangential stress in, so the quasi-static 2.009e5 lands 0.05 mm short); k_m = 4.8e4 N/m puts the
   first impact at the paper's 7.7 mm; c = 2e5 N s/m^2.5. The bounces then decay with a restitution of about
   0.7.
 * Material damping alpha M + beta K with alpha = 100 1/s (the paper's R-field is a constant times the
   identity) and beta = 1e-4 s (rubber's own viscosity, 3 % of critical at 300 Hz): it damps the block's
   ringing and hardly changes the impact (alpha = 3000 or beta = 3e-4 move it by less than 0.1 mm).
-* Friction mu = 0.5 (silicone on steel is 0.4-1) with a stick spring k_t = 2e4 N/m per node, a slip
-  viscosity eta = 1 N s/m and no extra tangential damper. A symmetric drop needs friction: resting on the
-  y = 0.02 row of nodes without it is a ball on a ridge.
+* Friction mu = 0.5 (silicone on steel is 0.4-1) on each node's whole normal force (spring, damper and
+  Maxwell branch), with a stick spring k_t = 2e4 N/m per node and a slip viscosity eta = 1 N s/m. No
+  tangential damper: beside the stick spring it would act outside the Coulomb limit. A symmetric drop
+  needs friction: resting on the y = 0.02 row of nodes without it is a ball on a ridge.
 """
 
 from bondgraph.scenes import sphere_on_block
@@ -43,7 +44,7 @@ from bondgraph.scenes import sphere_on_block
 #: Calibrated values (see the docstring and benchmarks/calibration.py).
 CONTACT_STIFFNESS = 1.87e5  # N / m^1.5: rest of the dynamic drop at the paper's 2.42 mm
 CONTACT_DAMPING = 2.0e5  # N s / m^2.5: a light Hunt-Crossley damper
-RELAXATION_STIFFNESS = 8.0e4  # N / m: the Maxwell branch, first impact at the paper's 7.7 mm
+RELAXATION_STIFFNESS = 4.8e4  # N / m: the Maxwell branch, first impact at the paper's 7.7 mm
 RELAXATION_TIME = 1e-3  # s: short against an impact (about 30 ms), so a roll loses little
 
 

@@ -22,7 +22,7 @@ from sphere_drop import (CONTACT_DAMPING, CONTACT_STIFFNESS, RELAXATION_STIFFNES
 
 
 def build(nx=35, ny=4, nz=3, E=1.75971e6, rho=1148.0, nu=0.45, alpha=100.0, beta=1e-4, x0=0.02,
-          height=0.01, push_force=5.0, push_duration=0.134, pd_start=1.5, contact_stiffness=CONTACT_STIFFNESS,
+          height=0.01, push_force=5.0, push_duration=0.111, pd_start=1.5, contact_stiffness=CONTACT_STIFFNESS,
           contact_damping=CONTACT_DAMPING, contact_exponent=1.5, relaxation_stiffness=RELAXATION_STIFFNESS,
           relaxation_time=RELAXATION_TIME, friction=0.5, stick_stiffness=2e4,
           slip_viscosity=1.0, lumped=True):
