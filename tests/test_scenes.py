@@ -210,3 +210,18 @@ def test_a_wrong_scene_parameter_is_refused_by_name(coarse):
         coarse.Model(k_m=-1.0)
     with pytest.raises(coarse.ParameterError, match="mu"):
         coarse.Model(mu=-0.1)
+
+
+@pytest.mark.parametrize("stretch", [1e-7, 1e-3])
+def test_generated_rhs_equals_a_hand_written_one(coarse, stretch):
+    """The compiler's equations against benchmarks/sphere_reference.py, written on paper from the physics:
+    the same numbers to round-off at pressed, moving states, sticking and slipping, Rayleigh damping on."""
+    from benchmarks.sphere_reference import HandWrittenScene
+
+    model = coarse.Model(beta=1e-4)
+    reference = HandWrittenScene(coarse.STATE_LAYOUT, divisions=COARSE["divisions"], k_n=COARSE["contact_stiffness"],
+                                 c_n=COARSE["contact_damping"], k_m=COARSE["relaxation_stiffness"],
+                                 tau_m=COARSE["relaxation_time"], alpha=COARSE["alpha"], beta=1e-4)
+    x = pressed(model, 0.0015, np.random.default_rng(8), stretch=stretch, velocity=1e-2)
+    ours, theirs = model.rhs(0.0, x), reference.rhs(0.0, x)
+    assert np.abs(ours - theirs).max() <= 1e-12 * np.abs(theirs).max()
