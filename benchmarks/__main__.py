@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import argparse
 
-from . import calibration, chain, fem
+from . import calibration, chain, fem, sphere
 
-SUITES = {"chain": chain.main, "fem": fem.main, "calibration": calibration.main}
+SUITES = {"chain": chain.main, "fem": fem.main, "sphere": sphere.main, "calibration": calibration.main}
 
 
 def main() -> None:
