@@ -67,9 +67,8 @@ def sphere_on_block(name: str, *, divisions=(35, 4, 3), size=(0.2, 0.04, 0.03), 
                     nu=0.45, alpha=0.0, beta=0.0, lumped=True, radius=0.02, mass=2.0, start=(0.1, 0.02, 0.08),
                     velocity=(0.0, 0.0, 0.0), g_acc=9.81, contact_stiffness=2e4, contact_damping=5.0,
                     contact_exponent=1.0, relaxation_stiffness=None, relaxation_time=0.01, friction=None,
-                    stick_stiffness=None, stick_damping=0.0,
-                    slip_viscosity=1.0, push: Push | None = None, controllers: Controllers | None = None,
-                    marker=(1.0, 0.0, 0.0)) -> BondGraph:
+                    stick_stiffness=None, stick_damping=0.0, slip_viscosity=1.0, push: Push | None = None,
+                    controllers: Controllers | None = None, marker=(1.0, 0.0, 0.0)) -> BondGraph:
     """The sphere-on-block graph; every number that a run may change is a run-time parameter."""
     g = BondGraph(name)
     params = dict(E=E, rho=rho, alpha=alpha, beta=beta, g_acc=g_acc, radius=radius, mass=mass,
@@ -87,8 +86,8 @@ def sphere_on_block(name: str, *, divisions=(35, 4, 3), size=(0.2, 0.04, 0.03), 
         g.require(symbols[key], ">" if positive else ">=",
                   f"parameter '{key}' must be {'positive' if positive else 'non-negative'}")
     mesh = box_mesh(size, divisions)
-    block = add_soft_body(g, "block", mesh, E=E, rho=rho, nu=nu, alpha=alpha, beta=beta, gravity=(0, 0, -g_acc),
-                          fixed_faces=("zmin",), lumped=lumped)
+    block = add_soft_body(g, "block", mesh, E=E, rho=rho, nu=nu, alpha=alpha, beta=beta,
+                          gravity=(0, 0, -g_acc), fixed_faces=("zmin",), lumped=lumped)
     top_nodes = mesh.faces["zmax"]
     top = block.attach(g, top_nodes, "top")
     sphere = add_rigid_body(g, "ball", m, sp.eye(3) * sp.Rational(2, 5) * m * R ** 2, gravity=(0, 0, -g_acc),
@@ -99,8 +98,8 @@ def sphere_on_block(name: str, *, divisions=(35, 4, 3), size=(0.2, 0.04, 0.03), 
                              stick_damping=symbols["c_t"], slip_viscosity=symbols["eta"])
     contact = add_sphere_contact(g, "contact", sphere, R, block, top, stiffness=symbols["k_n"],
                                  damping=symbols["c_n"], exponent=contact_exponent,
-                                 relaxation_stiffness=symbols.get("k_m"), relaxation_time=symbols.get("tau_m", 0.01),
-                                 **friction_args)
+                                 relaxation_stiffness=symbols.get("k_m"),
+                                 relaxation_time=symbols.get("tau_m", relaxation_time), **friction_args)
 
     velocity_cm = sphere.momentum() / m
     if push is not None:

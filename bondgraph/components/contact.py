@@ -75,14 +75,16 @@ def add_sphere_contact(graph: BondGraph, name: str, body: RigidBody, radius, sof
 
     With ``friction`` (the coefficient mu), each node also gets a stick-slip friction branch on the
     tangential relative velocity H(g) P v_rel (P = I - n n^T, gated by contact): a stick spring
-    (``stick_stiffness``, a 3-vector C state per node) in series with a slip element, plus a tangential damper
-    (``stick_damping``) in parallel (outside the Coulomb limit: the scenes leave it off). The slip element lets the tangential part F_t of the spring force slide
-    at v_slip = F_t max(|F_t| - mu N, 0) / (``slip_viscosity`` |F_t|), N the node's whole normal force: zero
-    while |F_t| is below the Coulomb limit (stick), fast enough above it to hold |F_t| at the limit (slip); a normal part of the
-    stretch, left behind as the normal turns, relaxes at the same rate. The stretch is therefore defined
-    through every switch: held while sticking, limited while slipping, relaxed to zero when contact is lost
-    (the limit is then zero), and zero again when contact is made. P = t t^T + b b^T for the paper's moving
-    frame (eqs. 7-9), so the projection gives the same force for isotropic friction and has no division by zero when the sliding velocity vanishes."""
+    (``stick_stiffness``, a 3-vector C state per node) in series with a slip element, plus a tangential
+    damper (``stick_damping``) in parallel (outside the Coulomb limit: the scenes leave it off). The slip
+    element lets the tangential part F_t of the spring force slide at
+    v_slip = F_t max(|F_t| - mu N, 0) / (``slip_viscosity`` |F_t|), N the node's whole normal force: zero
+    while |F_t| is below the Coulomb limit (stick), fast enough above it to hold |F_t| at the limit (slip);
+    a normal part of the stretch, left behind as the normal turns, relaxes at the same rate. The stretch is
+    therefore defined through every switch: held while sticking, limited while slipping, relaxed to zero
+    when contact is lost (the limit is then zero), and zero again when contact is made. P = t t^T + b b^T
+    for the paper's moving frame (eqs. 7-9), so the projection gives the same force for isotropic friction
+    and has no division by zero when the sliding velocity vanishes."""
     nodes, _ = soft.selections[junction]
     n = len(nodes)
     radius, k, c, power = (sp.sympify(v) for v in (radius, stiffness, damping, exponent))
