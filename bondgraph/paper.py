@@ -19,11 +19,10 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 CASES = {1: "sphere_drop", 2: "sphere_roll"}
-REST_LINE = 0.03 + 0.02  # CM height of the sphere resting on the undeformed block
 
 
 def run_case(case: int, t_end: float | None = None, n_eval_per_s: int = 2000):
-    """Compile models/<scene>.py into a temporary module and simulate its SCENE; return (module, result)."""
+    """Compile models/<scene>.py into a temporary module and simulate its SCENE; return (model, result)."""
     from codegen import compile_file
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -37,15 +36,20 @@ def run_case(case: int, t_end: float | None = None, n_eval_per_s: int = 2000):
         result = model.simulate(t_end, method=scene["method"], rtol=scene["rtol"], atol=scene["atol"],
                                 max_step=scene.get("max_step", np.inf), t_eval=t_eval)
         result.stats["compile_time"] = compile_time
-        result.dofs = model.table("block.dofs")
-    return module, result
+    return model, result
 
 
-def measure(case: int, result) -> dict:
-    """The numbers the paper reports, measured on a run."""
+def rest_line(result) -> float:
+    """CM height of the sphere resting on the undeformed block (the red line of Fig. 4)."""
+    return float(result.outputs["cm"][2, 0] + result.outputs["indentation"][0])
+
+
+def measure(case: int, model, result) -> dict:
+    """The numbers the paper reports, measured on a run of ``model`` (whose parameters give m, R, g)."""
     o, t = result.outputs, result.t
+    mass, radius, g_acc = (model.parameters[k] for k in ("mass", "radius", "g_acc"))
     z = o["cm"][2]
-    first = _first_impact_window(t, z)
+    first = _first_impact_window(t, z, rest_line(result))
     rest = t >= t[-1] - 0.1 * t[-1]
     forces = o["contact_forces"]
     out = {
@@ -55,51 +59,52 @@ def measure(case: int, result) -> dict:
         "first_impact_top_face_mm": float(o["max_deformation"][first].max() * 1e3),
         "rest_indentation_mm": float(o["indentation"][-1] * 1e3),
         "rest_top_face_mm": float(o["max_deformation"][-1] * 1e3),
-        "rest_contact_force_over_mg": float(-forces[-1, :, 2].sum() / (2.0 * 9.81)),
-        "rest_speed_mm_s": float(np.abs(o["p"][:, rest] / 2.0).max() * 1e3),
+        "rest_contact_force_over_mg": float(-forces[-1, :, 2].sum() / (mass * g_acc)),
+        "rest_speed_mm_s": float(np.abs(o["p"][:, rest] / mass).max() * 1e3),
         "rest_contact_nodes": int(o["contact_count"][-1]),
         "rest_contact_area_mm2": float(o["contact_area"][-1] * 1e6),
         # sideways: x and y for the drop, y only for the roll (which moves along x)
         "lateral_drift_mm": float(np.abs(o["cm"][(0 if case == 1 else 1):2]
                                          - o["cm"][(0 if case == 1 else 1):2, :1]).max() * 1e3),
         "max_angular_momentum": float(np.abs(o["L"]).max()),
-        "bounce_apexes_m": [float(v) for v in _apexes(t, z)],
+        "bounce_apexes_m": [float(v) for v in _apexes(z, rest_line(result))],
     }
     if case == 2 and t[-1] >= 1.5:  # the roll's numbers need the run to reach the controllers' engagement
         engage = np.searchsorted(t, 1.5)
         out["rolled_distance_at_1.5s_m"] = float(o["cm"][0, engage] - o["cm"][0, 0])
-        vx, wy = o["p"][0] / 2.0, o["L"][1] / (0.4 * 2.0 * 0.02 ** 2)
+        vx, wy = o["p"][0] / mass, o["L"][1] / (0.4 * mass * radius ** 2)
         rolling = (t > 0.8) & (t < 1.5) & (np.abs(vx) > 0.02)  # after the bounces, while it still moves
-        out["rolling_ratio_omega_y_R_over_vx"] = (float(np.median(wy[rolling] * 0.02 / vx[rolling]))
+        out["rolling_ratio_omega_y_R_over_vx"] = (float(np.median(wy[rolling] * radius / vx[rolling]))
                                                   if rolling.any() else float("nan"))
-        moving = np.abs(o["p"][:2] / 2.0).max(axis=0) > 1e-3
+        moving = np.abs(o["p"][:2] / mass).max(axis=0) > 1e-3
         out["at_rest_from_s"] = float(t[np.nonzero(moving)[0][-1]]) if moving.any() else 0.0
     return out
 
 
-def _first_impact_window(t, z):
+def _first_impact_window(t, z, line):
     """Samples from the start to the first rebound apex (or the end)."""
-    contact = np.nonzero(z < REST_LINE)[0]
+    contact = np.nonzero(z < line)[0]
     if not contact.size:
         return slice(0, len(t))
-    rising = np.nonzero((np.arange(len(t)) > contact[0]) & (z >= REST_LINE))[0]
+    rising = np.nonzero((np.arange(len(t)) > contact[0]) & (z >= line))[0]
     return slice(0, rising[0] if rising.size else len(t))
 
 
-def _apexes(t, z):
+def _apexes(z, line):
     """Heights of the local maxima of the CM above the rest line (the bounces)."""
-    inner = (z[1:-1] > z[:-2]) & (z[1:-1] >= z[2:]) & (z[1:-1] > REST_LINE + 1e-4)
+    inner = (z[1:-1] > z[:-2]) & (z[1:-1] >= z[2:]) & (z[1:-1] > line + 1e-4)
     return z[1:-1][inner][:20]
 
 
-def figures(case: int, result, out: Path) -> list[Path]:
+def figures(case: int, model, result, out: Path) -> list[Path]:
     from . import plots
 
     out.mkdir(parents=True, exist_ok=True)
-    written = [plots.cm_height(result, out / f"fig4_case{case}_cm_height.png", REST_LINE),
+    written = [plots.cm_height(result, out / f"fig4_case{case}_cm_height.png", rest_line(result)),
                plots.contact_force_map(result, out / f"contact_forces_case{case}.png")]
     if case == 2:
-        written += [plots.sphere_on_mesh(result, out / "fig5_case2_sphere_on_mesh.png", (0.0, 1.312)),
+        written += [plots.sphere_on_mesh(result, model.table("block.dofs"), out / "fig5_case2_sphere_on_mesh.png",
+                                            (0.0, 1.312), radius=model.parameters["radius"]),
                     plots.cm_xyz(result, out / "fig6_case2_cm_xyz.png"),
                     plots.momenta(result, out / "fig7_case2_momenta.png")]
     return written
@@ -115,9 +120,9 @@ def main(argv=None) -> int:
     out = Path(args.out)
     for case in cases:
         print(f"case {case} ({CASES[case]}): compiling and simulating ...", file=sys.stderr, flush=True)
-        _, result = run_case(case, args.t_end)
-        numbers = measure(case, result)
-        for path in figures(case, result, out):
+        model, result = run_case(case, args.t_end)
+        numbers = measure(case, model, result)
+        for path in figures(case, model, result, out):
             print(f"wrote {path}")
         summary = out / f"case{case}.json"
         summary.write_text(json.dumps(numbers, indent=2) + "\n")

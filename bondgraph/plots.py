@@ -94,10 +94,9 @@ def contact_force_map(result, path: Path, instants: int = 4) -> Path:
     return path
 
 
-def sphere_on_mesh(result, path: Path, times=(0.0, 1.312), radius: float = 0.02) -> Path:
+def sphere_on_mesh(result, dofs: dict, path: Path, times=(0.0, 1.312), radius: float = 0.02) -> Path:
     """Fig. 5: the sphere on the deformed block at two instants, the marker showing the roll."""
     plt = _pyplot()
-    dofs = result.dofs
     rows = [i for i, n in enumerate(result.state_names) if n.startswith("block.stiffness.q")]
     fig = plt.figure(figsize=(6.0 * len(times), 3.6))
     for panel, when in enumerate(times):

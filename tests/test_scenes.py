@@ -187,9 +187,9 @@ def test_paper_case(case, tmp_path):
     """The paper's numbers (issue 4, item 5), on the full-size scenes; writes the figures into tmp_path."""
     from bondgraph.paper import figures, measure, run_case
 
-    _, result = run_case(case)
-    numbers = measure(case, result)
-    figures(case, result, tmp_path)
+    model, result = run_case(case)
+    numbers = measure(case, model, result)
+    figures(case, model, result, tmp_path)
     (tmp_path / "numbers.json").write_text(json.dumps(numbers))
     assert numbers["rest_contact_force_over_mg"] == pytest.approx(1.0, abs=1e-3)
     assert numbers["rest_speed_mm_s"] < 1.0
