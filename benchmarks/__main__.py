@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import argparse
 
-from . import calibration, chain, fem, sphere
+from . import calibration, chain, fem, sphere, work_precision
 
-SUITES = {"chain": chain.main, "fem": fem.main, "sphere": sphere.main, "calibration": calibration.main}
+SUITES = {"chain": chain.main, "fem": fem.main, "sphere": sphere.main, "calibration": calibration.main,
+          "work_precision": work_precision.main}
 
 
 def main() -> None:

@@ -47,7 +47,8 @@ def _parser() -> argparse.ArgumentParser:
                        description="Compile (if given a model file) and simulate; defaults come from SCENE.")
     r.add_argument("model", metavar="MODEL.py|GENERATED.py")
     r.add_argument("--t-end", type=float, help="horizon in seconds")
-    r.add_argument("--method", choices=["RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA"])
+    r.add_argument("--method", choices=["RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA", "RosenbrockW"],
+                   help="integrator (default: the scene's); RosenbrockW is the project's own, for stiff contact scenes")
     r.add_argument("--rtol", type=float)
     r.add_argument("--atol", type=float)
     r.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")

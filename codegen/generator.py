@@ -8,6 +8,7 @@ and a sidecar zip with fixed timestamps.
 from __future__ import annotations
 
 import hashlib
+import re
 import io
 import os
 import tempfile
@@ -29,8 +30,10 @@ from bondgraph.symbols import Broadcast, LaneMax, LaneMin, LaneSum, MatVec, Solv
 
 from .optimize import ConstantHoister, band_arrays, matvec_code
 from .printer import CodePrinter
+from .structure import jacobian_structure
 
 DENSE_JAC_LIMIT = 64  # scalar systems up to this many states get a dense Jacobian
+JACOBIAN_STRUCTURE_MIN_STATES = 250  # larger program-Jacobian models carry their Jacobian's structure
 
 
 @dataclass
@@ -93,6 +96,25 @@ def source_hash(text: bytes, overrides: dict[str, Any]) -> str:
 _ENV = jinja2.Environment(loader=jinja2.PackageLoader("codegen", "templates"), keep_trailing_newline=True,
                           trim_blocks=True, lstrip_blocks=True, undefined=jinja2.StrictUndefined)
 _ENV.filters["repr"] = repr
+
+
+RUNTIME_FILES = ("linear.py", "colored.py", "rosenbrock.py")  # in dependency order
+
+
+def runtime_source() -> str:
+    """The integrator runtime (codegen/runtime), embedded in every generated module so that it stays standalone:
+    each file's docstring becomes a comment and its intra-package imports are dropped."""
+    folder = Path(__file__).parent / "runtime"
+    parts = []
+    for name in RUNTIME_FILES:
+        text = (folder / name).read_text()
+        docstring = re.match(r'\s*"""(.*?)"""\n', text, re.S)
+        if docstring:
+            comment = "\n".join(("# " + line).rstrip() for line in docstring.group(1).strip().splitlines())
+            text = comment + "\n" + text[docstring.end():]
+        lines = [line for line in text.splitlines() if not line.startswith("from .")]
+        parts.append(f"# ---- codegen/runtime/{name} " + "-" * (80 - 26 - len(name)) + "\n" + "\n".join(lines).strip())
+    return "\n\n\n".join(parts) + "\n"
 
 
 def _block_slice(offset: int, size: int) -> str:
@@ -408,6 +430,10 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
                                                                         else None))
     matrices = ctx.matrices()
     matvecs = ctx.matvec_methods()
+    if program and system.n_states > JACOBIAN_STRUCTURE_MIN_STATES:
+        rows, cols, varying = jacobian_structure(system, ctx.jac, ctx.print)
+        ctx.sidecar["jacobian.rows"], ctx.sidecar["jacobian.cols"] = rows, cols
+        ctx.sidecar["jacobian.varying"] = varying
     lane_params = ctx.lane_parameters()
     x0_literal = ctx.initial_state()
     tables = ctx.tables()
@@ -460,6 +486,8 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
         elements=sorted(system.element_kinds.items()),
         tables=tables,
         has_sidecar=bool(ctx.sidecar),
+        has_structure="jacobian.rows" in ctx.sidecar,
+        runtime=runtime_source(),
         block_level=system.is_block_level,
     )
     return GeneratedModule(system.name, source, ctx.sidecar)

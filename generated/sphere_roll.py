@@ -306,6 +306,7 @@ class Model:
         self.state_names = _state_names()
         self._tables = {name: {col: _data[f"table.{name}.{col}"] for col in cols} for name, cols in TABLES.items()}
         self._jac_const = None
+        self._structure = (_data["jacobian.rows"], _data["jacobian.cols"], _data["jacobian.varying"])
         self._jac_fixed = None  # constant blocks are built on the first jac() call
         self._inverses = {}
 
@@ -3710,20 +3711,31 @@ class Model:
             'contact_forces': numpy.stack(numpy.broadcast_arrays(e_contact_point_contact_relative_0, e_contact_point_contact_relative_1, e_contact_point_contact_relative_2), axis=-1),
         }
 
+    def jacobian_approximation(self):
+        """The Jacobian the project's integrators use: where the compiler recorded the Jacobian's structure,
+        its constant entries once and its varying ones by coloured differences (ColoredJacobian: a few
+        rhs calls instead of the exact program's hundreds); otherwise the exact ``jac``."""
+        rows, cols, varying = self._structure
+        return ColoredJacobian(self.rhs, self.jac, rows, cols, varying, 0.0, self.x0)
+
     def simulate(self, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=None, max_step=numpy.inf,
                  first_step=None):
-        """Integrate from t = 0 to t_end with scipy's solve_ivp; Radau, BDF and LSODA get the exact Jacobian."""
+        """Integrate from t = 0 to t_end with scipy's solve_ivp: a scipy method, or one of METHODS (the
+        project's RosenbrockW, given jacobian_approximation()); Radau, BDF and LSODA get the exact Jacobian."""
         if not (t_end > 0):
             raise SimulationError(f"t_end must be positive, got {t_end!r}")
         state = self.x0 if x0 is None else numpy.array(x0, dtype=float)
         options = {}
-        if method in ("Radau", "BDF", "LSODA"):
+        solver = METHODS.get(method, method)
+        if method in METHODS:
+            options["jac"] = self.jacobian_approximation()
+        elif method in ("Radau", "BDF", "LSODA"):
             options["jac"] = self.jac
         if first_step is not None:
             options["first_step"] = first_step
         started = time.perf_counter()
         with numpy.errstate(over="ignore", invalid="ignore"):
-            sol = scipy.integrate.solve_ivp(self.rhs, (0.0, float(t_end)), state, method=method, rtol=rtol,
+            sol = scipy.integrate.solve_ivp(self.rhs, (0.0, float(t_end)), state, method=solver, rtol=rtol,
                                             atol=atol, t_eval=t_eval, max_step=max_step, **options)
         wall = time.perf_counter() - started
         if not sol.success:
@@ -3745,3 +3757,376 @@ class Model:
         stats = {"method": method, "rtol": rtol, "atol": atol, "nfev": int(sol.nfev), "njev": int(sol.njev),
                  "nlu": int(sol.nlu), "n_points": int(sol.t.size), "wall_time": wall}
         return SimulationResult(sol.t, sol.y, outputs, stats, self.state_names)
+
+
+# ---- codegen/runtime/linear.py ---------------------------------------------
+# Solving (I - c A) z = b for one sparse A, many shifts c and many right-hand sides (numpy and scipy only).
+#
+# Why: a Rosenbrock-W step is four such solves, and a change of step size beyond the reuse window is a new
+# factorization. Kinematic rows (q' = M^-1 p of a C field, x' = v of a body) have no entry among
+# themselves, so they are eliminated exactly before factorising: their unknowns follow from the others,
+# and what is left for the sparse LU is about half the system (the FEM block's momenta and the contact
+# states), which factorises several times faster than the whole.
+
+import numpy
+import scipy.sparse
+import scipy.sparse.linalg
+
+
+class ShiftedSystem:
+    """The structure of ``I - c A`` worked out once; :meth:`factor` gives a solver for one c."""
+
+    def __init__(self, A):
+        A = scipy.sparse.csr_matrix(A, dtype=float)
+        n = A.shape[0]
+        self.n = n
+        keep = numpy.zeros(n, dtype=bool)
+        keep[A.diagonal() == 0.0] = True
+        while True:  # drop rows until no eliminated row reads another eliminated row
+            inner = A[keep][:, keep].tocoo()
+            if inner.nnz == 0:
+                break
+            keep[numpy.flatnonzero(keep)[numpy.unique(inner.row)]] = False
+        self.q, self.r = numpy.flatnonzero(keep), numpy.flatnonzero(~keep)
+        A_r = A[self.r]
+        self.A_rr = A_r[:, self.r].tocsr()
+        self.A_rq = A_r[:, self.q].tocsr()
+        self.A_qr = A[self.q][:, self.r].tocsr()
+        self.P = (self.A_rq @ self.A_qr).tocsr()
+        self.identity = scipy.sparse.identity(self.r.size, format="csr")
+
+    def factor(self, c):
+        """A function b -> (I - c A)^-1 b.
+
+        With z_q = b_q + c A_qr z_r from the kinematic rows, the others read
+        (I - c A_rr - c^2 A_rq A_qr) z_r = b_r + c A_rq b_q."""
+        S = (self.identity - c * self.A_rr - (c * c) * self.P).tocsc()
+        lu = scipy.sparse.linalg.splu(S, permc_spec="MMD_AT_PLUS_A")
+        n, q, r, A_rq, A_qr = self.n, self.q, self.r, self.A_rq, self.A_qr
+
+        def solve(b):
+            b_q = b[q]
+            z_r = lu.solve(b[r] + c * (A_rq @ b_q))
+            z = numpy.empty(n)
+            z[r] = z_r
+            z[q] = b_q + c * (A_qr @ z_r)
+            return z
+        return solve
+
+
+# ---- codegen/runtime/colored.py --------------------------------------------
+# A cheap Jacobian for large models whose structure is known (numpy and scipy only).
+#
+# Why: the exact forward-mode Jacobian of a contact scene costs hundreds of rhs evaluations, while most of
+# its entries (the FEM block's) never change. The compiler records which entries can be non-zero and which
+# vary; here the constant ones are taken once from the exact Jacobian and the varying ones are forward
+# differences over groups of columns that share no row (Curtis, Powell and Reid), so a contact array of any
+# size costs as many rhs evaluations as a single contact node has states, plus one per shared state.
+#
+# Rows whose varying part is dense (a rigid body that every contact node pushes on) would join all their
+# columns into one group each; their varying entries are left out instead. That makes the result an
+# approximation, which is what a W-method integrator is built to accept: its order does not depend on
+# the matrix, and a heavy body's coupling to light nodes is not what limits the step.
+
+import numpy
+import scipy.sparse
+
+_SQRT_EPS = numpy.sqrt(numpy.finfo(float).eps)
+
+
+class ColoredJacobian:
+    """``jac(t, y, f=None)``: the constant entries of ``exact(t0, y0)`` plus coloured differences."""
+
+    wants_rhs = True  # the integrator passes f(t, y), which it has already
+
+    def __init__(self, fun, exact, rows, cols, varying, t0, y0, dense_row_limit=None):
+        y0 = numpy.asarray(y0, dtype=float)
+        n = y0.size
+        self.fun, self.n = fun, n
+        self.evaluations = 0
+        rows, cols, varying = numpy.asarray(rows), numpy.asarray(cols), numpy.asarray(varying, dtype=bool)
+        J0 = scipy.sparse.csr_matrix(exact(t0, y0))
+        c_rows, c_cols = rows[~varying], cols[~varying]
+        constant = numpy.asarray(J0[c_rows, c_cols]).ravel() if c_rows.size else numpy.zeros(0)
+        self.constant = scipy.sparse.csr_matrix((constant, (c_rows, c_cols)), shape=(n, n))
+        v_rows, v_cols = rows[varying], cols[varying]
+        limit = dense_row_limit or max(64, int(4 * numpy.sqrt(n)))
+        per_row = numpy.bincount(v_rows, minlength=n)
+        kept = per_row[v_rows] <= limit
+        self.dropped_rows = numpy.flatnonzero(per_row > limit)
+        self.rows, self.cols = v_rows[kept], v_cols[kept]
+        self.colors = _greedy_coloring(self.rows, self.cols, n)
+        order = numpy.argsort(self.colors[self.cols], kind="stable")
+        bounds = numpy.searchsorted(self.colors[self.cols][order], numpy.arange(self.colors.max(initial=-1) + 2))
+        self.groups = []
+        for c in range(bounds.size - 1):
+            entries = order[bounds[c]:bounds[c + 1]]
+            self.groups.append((numpy.unique(self.cols[entries]), entries))
+        self.scale = numpy.maximum(numpy.abs(y0), 1e-6)
+        # the result's structure, fixed: constant entries and varying ones placed by index
+        both = scipy.sparse.csr_matrix((numpy.ones(c_rows.size + self.rows.size),
+                                        (numpy.concatenate([c_rows, self.rows]),
+                                         numpy.concatenate([c_cols, self.cols]))), shape=(n, n))
+        both.sum_duplicates()
+        both.sort_indices()
+        self._indptr, self._indices = both.indptr, both.indices
+        self._constant_at = _positions(both, c_rows, c_cols)
+        self._varying_at = _positions(both, self.rows, self.cols)
+        self._constant_values = constant
+
+    @property
+    def n_groups(self) -> int:
+        return len(self.groups)
+
+    def __call__(self, t, y, f=None):
+        f = self.fun(t, y) if f is None else f
+        step_size = _SQRT_EPS * numpy.maximum(numpy.abs(y), self.scale)
+        values = numpy.empty(self.rows.size)
+        for columns, entries in self.groups:
+            shifted = y.copy()
+            shifted[columns] += step_size[columns]
+            step = numpy.zeros(self.n)
+            step[columns] = shifted[columns] - y[columns]  # the step actually taken, after rounding
+            change = self.fun(t, shifted) - f - self.constant @ step
+            self.evaluations += 1
+            values[entries] = change[self.rows[entries]] / step[self.cols[entries]]
+        data = numpy.zeros(self._indices.size)
+        data[self._constant_at] = self._constant_values
+        numpy.add.at(data, self._varying_at, values)
+        return scipy.sparse.csr_matrix((data, self._indices, self._indptr), shape=(self.n, self.n))
+
+
+def _greedy_coloring(rows, cols, n):
+    """Colour columns so that no two of one colour share a row (largest degree first)."""
+    if rows.size == 0:
+        return numpy.zeros(n, dtype=numpy.int64)
+    V = scipy.sparse.csc_matrix((numpy.ones(rows.size), (rows, cols)), shape=(n, n))
+    conflicts = (V.T @ V).tocsr()
+    degree = numpy.diff(conflicts.indptr)
+    colors = numpy.full(n, -1, dtype=numpy.int64)
+    used = numpy.zeros(n + 1, dtype=numpy.int64) - 1
+    for j in numpy.argsort(-degree, kind="stable"):
+        if degree[j] == 0:
+            colors[j] = 0
+            continue
+        neighbours = conflicts.indices[conflicts.indptr[j]:conflicts.indptr[j + 1]]
+        taken = colors[neighbours]
+        used[taken[taken >= 0]] = j
+        c = 0
+        while used[c] == j:
+            c += 1
+        colors[j] = c
+    return colors
+
+
+def _positions(matrix, rows, cols):
+    """Index into ``matrix.data`` of each (row, col) entry (all present, indices sorted)."""
+    starts = matrix.indptr[rows]
+    lengths = matrix.indptr[rows + 1] - starts
+    # binary search of each column within its row's sorted indices
+    lo, hi = starts.copy(), starts + lengths
+    while True:
+        active = lo < hi
+        if not active.any():
+            break
+        mid = (lo + hi) // 2
+        go_right = active & (matrix.indices[numpy.minimum(mid, matrix.indices.size - 1)] < cols)
+        lo = numpy.where(go_right, mid + 1, lo)
+        hi = numpy.where(active & ~go_right, mid, hi)
+    return lo
+
+
+# ---- codegen/runtime/rosenbrock.py -----------------------------------------
+# A linearly implicit Rosenbrock-W integrator for stiff bond-graph models (numpy and scipy only).
+#
+# Why a W-method: its order does not depend on the Jacobian it is given, so the matrix ``A`` in
+# ``W = I - h g A`` may be old. The contact scenes exploit that: their stiffness lives in the linear FEM
+# block and in per-node contact laws that change slowly, so one Jacobian and a handful of factorizations
+# serve hundreds of steps, where scipy's implicit methods re-evaluate and refactorise at every change.
+# The error estimate still controls the real error; a stale ``A`` only costs smaller steps, and a rejected
+# step with a stale ``A`` refreshes it.
+#
+# The formula is ROS34PW2 (Rang and Angermann 2005): third order with an embedded second-order
+# estimate, both W-methods, so the estimate stays valid for any A. It is used without the time-derivative
+# term (a W-method treats t as a state with a zero column in A). A factorization is kept while the step
+# size moves within a window around the step it was made for (see ``_solver``).
+#
+# This file is embedded verbatim in every generated module; it is also importable for tests.
+
+import numpy
+import scipy.linalg
+import scipy.sparse
+from scipy.integrate import DenseOutput, OdeSolver
+
+
+# ROS34PW2 (Rang and Angermann, 2005): four stages, order 3 with an embedded order-2 solution, both for
+# any matrix A (a W-method), stiffly accurate and L-stable. Standard form:
+#   (I - h g A) k_i = f(y + h sum_j ALPHA_ij k_j) + h A sum_j GAMMA_ij k_j,   y_new = y + h sum_i B_i k_i
+_G = 4.3586652150845900e-01
+_ALPHA = numpy.array([[0.0, 0.0, 0.0, 0.0],
+                      [8.7173304301691801e-01, 0.0, 0.0, 0.0],
+                      [8.4457060015369423e-01, -1.1299064236484185e-01, 0.0, 0.0],
+                      [0.0, 0.0, 1.0, 0.0]])
+_GAMMA = numpy.array([[_G, 0.0, 0.0, 0.0],
+                      [-8.7173304301691801e-01, _G, 0.0, 0.0],
+                      [-9.0338057013044082e-01, 5.4180672388095326e-02, _G, 0.0],
+                      [2.4212380706095346e-01, -1.2232505839045147e+00, 5.4526025533510214e-01, _G]])
+_B = numpy.array([2.4212380706095346e-01, -1.2232505839045147e+00, 1.5452602553351020e+00, _G])
+_B_EMBEDDED = numpy.array([3.7810903145819369e-01, -9.6042292212423178e-02, 0.5, 2.1793326075422950e-01])
+# In the variables u = GAMMA k no product with A is needed: (I - h g A) u_i = g f(Y_i) - g sum_j<i C_ij u_j
+# with Y_i = y + h sum_j<i A_ij u_j, y_new = y + h sum M_j u_j (Hairer and Wanner, IV.7).
+_GAMMA_INV = numpy.linalg.inv(_GAMMA)
+_STAGE_A = _ALPHA @ _GAMMA_INV
+_STAGE_C = numpy.tril(_GAMMA_INV, -1)
+_M = _B @ _GAMMA_INV
+_M_ERROR = (_B - _B_EMBEDDED) @ _GAMMA_INV
+_TIMES = _ALPHA.sum(axis=1)
+_KAPPA = (0.8, 2.5)  # a factorization for step h_lu serves steps h with h_lu / h in this range
+_HEADROOM = 1.3  # and is made for a step this much larger than the one that asks for it
+_WORTH_REFACTORING = 1.6  # a step may outgrow the factorization only by this much more than it serves
+_DENSE_LIMIT = 250  # below this many states, dense LU
+_SAFETY, _MIN_FACTOR, _MAX_FACTOR = 0.9, 0.2, 4.0
+
+
+class RosenbrockW(OdeSolver):
+    """Rosenbrock-W (3,2) with a reused Jacobian; an ``OdeSolver`` for ``scipy.integrate.solve_ivp``.
+
+    ``jac`` is a callable ``jac(t, y)`` returning a dense array or a scipy.sparse matrix (or a constant
+    matrix). Extra counters: ``n_accepted``, ``n_rejected``.
+    """
+
+    reuse = 8  # accepted steps after which one rejected step renews A (two in a row always do)
+
+    def __init__(self, fun, t0, y0, t_bound, max_step=numpy.inf, rtol=1e-3, atol=1e-6, jac=None,
+                 first_step=None, vectorized=False, **extraneous):
+        super().__init__(fun, t0, y0, t_bound, vectorized)
+        if jac is None:
+            raise ValueError("RosenbrockW needs the Jacobian (jac=...)")
+        self.max_step = float(max_step)
+        self.rtol, self.atol = float(rtol), numpy.asarray(atol, dtype=float)
+        self._jac = jac if callable(jac) else (lambda t, y, _m=jac: _m)
+        self.n_accepted = 0
+        self.n_rejected = 0
+        self.f = self.fun(self.t, self.y)
+        self._refresh(self.t, self.y)
+        if first_step is None:
+            scale = self.atol + self.rtol * numpy.abs(self.y)
+            d0 = numpy.sqrt(numpy.mean((self.y / scale) ** 2))
+            d1 = numpy.sqrt(numpy.mean((self.f / scale) ** 2))
+            h = 1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1
+            first_step = min(h, self.max_step, abs(t_bound - t0))
+        self.h = float(first_step)
+        self._ends = None
+        self._failures = 0
+
+    # ------------------------------------------------------------------ linear algebra
+    def _refresh(self, t, y):
+        """Evaluate A = J(t, y) and work out the structure of I - c A (see linear.py)."""
+        A = self._jac(t, y, self.f) if getattr(self._jac, "wants_rhs", False) else self._jac(t, y)
+        self.njev += 1
+        self._h_lu = self._solve = None
+        self._fresh = True
+        self._age = 0
+        if not scipy.sparse.issparse(A) and self.n <= _DENSE_LIMIT:
+            self._dense = numpy.asarray(A, dtype=float)
+            return
+        self._dense = None
+        self._system = ShiftedSystem(A)
+
+    def _solver(self, h):
+        """A function b -> W^-1 b, W = I - h_lu g A, with h_lu / h within _KAPPA.
+
+        Reusing W built for another step h_lu is the W-method with A scaled by h_lu / h: still third
+        order, with a valid error estimate, and stable: the formula's stability function stays in the unit
+        disc of the left half-plane for scales from 0.8 to 3 (checked in the tests)."""
+        if self._h_lu is not None and _KAPPA[0] * h <= self._h_lu <= _KAPPA[1] * h:
+            return self._solve
+        h_lu = h * _HEADROOM
+        c = h_lu * _G
+        self.nlu += 1
+        if self._dense is not None:
+            factor = scipy.linalg.lu_factor(numpy.eye(self.n) - c * self._dense)
+
+            def solve(b, _f=factor):
+                return scipy.linalg.lu_solve(_f, b)
+        else:
+            solve = self._system.factor(c)
+        self._h_lu, self._solve = h_lu, solve
+        return solve
+
+    # ------------------------------------------------------------------ stepping
+    def _error_norm(self, err, y_new):
+        scale = self.atol + self.rtol * numpy.maximum(numpy.abs(self.y), numpy.abs(y_new))
+        return float(numpy.sqrt(numpy.mean((err / scale) ** 2)))
+
+    def _step_impl(self):
+        t, y, f0 = self.t, self.y, self.f
+        span = self.t_bound - t
+        while True:
+            h = min(self.h, self.max_step, abs(span))
+            if h < 10 * numpy.abs(numpy.nextafter(t, self.direction * numpy.inf) - t):
+                return False, f"step size fell below the resolution of t at t = {t:.6g}"
+            hs = self.direction * h
+            solve = self._solver(h)
+            u = []
+            for i in range(4):
+                if i == 0:
+                    f_i = f0
+                else:
+                    Y = y + hs * sum(_STAGE_A[i, j] * u[j] for j in range(i) if _STAGE_A[i, j] != 0.0)
+                    f_i = self.fun(t + _TIMES[i] * hs, Y)
+                u.append(solve(_G * f_i - _G * sum(_STAGE_C[i, j] * u[j] for j in range(i))) if i else
+                         solve(_G * f_i))
+            y_new = y + hs * sum(_M[j] * u[j] for j in range(4))
+            error = self._error_norm(hs * sum(_M_ERROR[j] * u[j] for j in range(4)), y_new)
+            if error <= 1.0 and numpy.all(numpy.isfinite(y_new)):
+                break
+            self.n_rejected += 1
+            self._failures += 1
+            if not self._fresh and (self._failures >= 2 or self._age >= self.reuse):  # an old A may fail
+                self._refresh(t, y)
+                continue
+            self.h = h * (_MIN_FACTOR if not numpy.isfinite(error) else max(
+                _MIN_FACTOR, _SAFETY * error ** (-1.0 / 3.0)))
+        self.n_accepted += 1
+        self._fresh = False
+        self._failures = 0
+        self._age += 1
+        proposed = h * (_MAX_FACTOR if error == 0.0 else min(_MAX_FACTOR, _SAFETY * error ** (-1.0 / 3.0)))
+        top = self._h_lu / _KAPPA[0]  # the largest step the current factorization serves
+        if proposed > top and proposed < _WORTH_REFACTORING * top:
+            proposed = top  # a factorization costs several steps: grow only when it pays
+        self.h = proposed
+        self._ends = (y, f0)
+        self.t, self.y = t + hs, y_new
+        self.f = self.fun(self.t, self.y)  # the next step's first stage, and the interpolant's end slope
+        return True, None
+
+    def _dense_output_impl(self):
+        y_old, f_old = self._ends
+        return _Extension(self.t_old, self.t, y_old, f_old, self.y, self.f)
+
+
+class _Extension(DenseOutput):
+    """Cubic Hermite interpolation between the step's ends. The formula's own continuous extension is
+    second order only with the exact Jacobian; this one needs none (f at both ends is computed anyway)."""
+
+    def __init__(self, t_old, t, y_old, f_old, y_new, f_new):
+        super().__init__(t_old, t)
+        self.hs = t - t_old
+        self.y_old, self.y_new = y_old, y_new
+        self.slope_old, self.slope_new = self.hs * f_old, self.hs * f_new
+
+    def _call_impl(self, t):
+        s = (numpy.asarray(t) - self.t_old) / self.hs
+        s2, s3 = s * s, s * s * s
+        c_y0, c_f0 = 2 * s3 - 3 * s2 + 1, s3 - 2 * s2 + s
+        c_y1, c_f1 = 3 * s2 - 2 * s3, s3 - s2
+        if numpy.ndim(s) == 0:
+            return c_y0 * self.y_old + c_f0 * self.slope_old + c_y1 * self.y_new + c_f1 * self.slope_new
+        return (numpy.outer(self.y_old, c_y0) + numpy.outer(self.slope_old, c_f0)
+                + numpy.outer(self.y_new, c_y1) + numpy.outer(self.slope_new, c_f1))
+
+
+#: Integrators of this module beyond scipy's, by name (simulate(method=...)).
+METHODS = {"RosenbrockW": RosenbrockW}

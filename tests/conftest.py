@@ -78,3 +78,18 @@ def fd_jacobian(model, x, t=0.0, h=1e-6):
 
     return np.column_stack([(model.rhs(t, x + h * e) - model.rhs(t, x - h * e)) / (2 * h)
                             for e in np.eye(len(x))])
+
+
+# The paper's scene on a coarse 8 x 2 x 2 block, shared by the scene and the Jacobian-structure tests.
+COARSE = dict(divisions=(8, 2, 2), contact_stiffness=2.0e5, contact_exponent=1.5, contact_damping=2.0e5,
+              relaxation_stiffness=2.3e4, relaxation_time=0.01, alpha=100.0, friction=0.5, stick_stiffness=2e4,
+              slip_viscosity=1.0)
+
+
+@pytest.fixture(scope="session")
+def coarse(tmp_path_factory):
+    """Sphere 0.5 mm above the middle node (x = 0.1, y = 0.02) of an 8 x 2 x 2 block, with friction."""
+    from bondgraph.scenes import sphere_on_block
+
+    graph = sphere_on_block("coarse_drop", start=(0.1, 0.02, 0.0505), **COARSE)
+    return compile_graph(graph, tmp_path_factory.mktemp("scene"))

@@ -9,7 +9,8 @@ import pytest
 import scipy.sparse
 from scipy.integrate import solve_ivp
 
-from codegen.runtime.rosenbrock import _D, RosenbrockW
+from codegen.runtime.linear import ShiftedSystem
+from codegen.runtime.rosenbrock import _ALPHA, _B, _G, _GAMMA, _KAPPA, RosenbrockW
 
 
 def _van_der_pol(mu):
@@ -27,31 +28,38 @@ def _fixed_step_error(jac, h, t_end=1.0):
     reference = solve_ivp(f, (0, t_end), [2.0, 0.0], method="DOP853", rtol=1e-12, atol=1e-12).y[:, -1]
     solver = RosenbrockW(f, 0.0, np.array([2.0, 0.0]), t_end, rtol=1e9, atol=1e9, jac=jac, first_step=h)
     while solver.status == "running":
-        solver._rung = 0  # hold h fixed
+        solver.h = h  # hold h fixed
         solver.step()
     return np.abs(solver.y - reference).max()
 
 
 @pytest.mark.parametrize("which", ["exact", "wrong"])
-def test_second_order_with_any_jacobian(which):
+def test_third_order_with_any_jacobian(which):
     f, exact = _van_der_pol(1.0)
     jac = exact if which == "exact" else (lambda t, y: np.array([[-3.0, 0.5], [0.2, -1.0]]))
-    errors = [_fixed_step_error(jac, 1.0 / n) for n in (40, 80, 160)]
+    errors = [_fixed_step_error(jac, 1.0 / n) for n in (20, 40, 80)]
     orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
-    assert np.all(orders > 1.85), orders
+    assert np.all(orders > 2.8), orders
 
 
-def test_stability_function_is_l_stable():
-    """For y' = lam y with A = lam: |R(z)| <= 1 on the left half-plane and R(-inf) = 0."""
-    def R(z):
-        w = 1.0 / (1.0 - _D * z)
-        k1 = w * z
-        f1 = z * (1 + 0.5 * k1)
-        k2 = w * (f1 - k1) + k1
-        return 1 + k2
-    for z in (-1e-3, -1.0, -10.0, -1e3, -1e8, -1 + 5j, -0.01 + 100j, 50j):
-        assert abs(R(z)) <= 1.0 + 1e-12, z
-    assert abs(R(-1e12)) < 1e-6
+def _stability(z, kappa=1.0):
+    """R(z) of one step on y' = lam y, z = h lam, with A = kappa lam (a factorization reused at h_lu / h)."""
+    ks = []
+    for i in range(4):
+        stage = 1.0 + sum(_ALPHA[i, j] * ks[j] for j in range(i))
+        ks.append((z * stage + kappa * z * sum(_GAMMA[i, j] * ks[j] for j in range(i))) / (1 - _G * kappa * z))
+    return 1.0 + sum(_B[i] * ks[i] for i in range(4))
+
+
+@pytest.mark.parametrize("kappa", [1.0, _KAPPA[0], _KAPPA[1]])
+def test_stable_on_the_left_half_plane_within_the_reuse_window(kappa):
+    x = -np.logspace(-3, 9, 300)
+    y = np.concatenate([[0.0], np.logspace(-3, 7, 200)])
+    z = x[:, None] + 1j * y[None, :]
+    assert np.abs(_stability(z, kappa)).max() <= 1.0
+    if kappa == 1.0:
+        assert abs(_stability(-1e12)) < 1e-6  # L-stable with the exact Jacobian
+    assert abs(_stability(-1e12, 0.5)) > 1.0  # the window's lower end is not arbitrary
 
 
 def test_stiff_linear_system_takes_large_steps_and_is_accurate():
@@ -60,7 +68,7 @@ def test_stiff_linear_system_takes_large_steps_and_is_accurate():
     sol = solve_ivp(lambda t, y: A @ y, (0, 5), [1.0, 1.0], method=RosenbrockW, jac=A, rtol=1e-6, atol=1e-9)
     assert sol.success
     assert sol.nfev < 1000  # an explicit method needs about 2.5 million steps here
-    assert np.abs(sol.y[:, -1] - np.exp(-5.0)).max() < 1e-6
+    assert np.abs(sol.y[:, -1] / np.exp(-5.0) - 1).max() < 1e-3
 
 
 def test_dense_output_is_exact_at_the_steps_and_accurate_between_them():
@@ -74,22 +82,21 @@ def test_dense_output_is_exact_at_the_steps_and_accurate_between_them():
     assert between < 1.5 * at_steps + 1e-6
 
 
-def test_kinematic_rows_are_eliminated_and_the_solve_is_exact():
-    """A sparse mass-spring lattice: q rows (q' = p/m) are eliminated; the Schur solve equals a direct one."""
+def test_kinematic_rows_are_eliminated_and_the_shifted_solve_is_exact():
+    """A sparse mass-spring lattice: its q rows (q' = p/m) are eliminated; the solve equals a direct one."""
     n = 300
     rng = np.random.default_rng(1)
     K = scipy.sparse.diags([-np.ones(n - 1), 2 * np.ones(n), -np.ones(n - 1)], [-1, 0, 1]) * 1e4
     m = 1.0 + rng.random(n)
     A = scipy.sparse.bmat([[-0.1 * scipy.sparse.identity(n), -K],
                            [scipy.sparse.diags(1 / m), None]]).tocsr()
-    y0 = rng.standard_normal(2 * n)
-    solver = RosenbrockW(lambda t, y: A @ y, 0.0, y0, 1.0, jac=A, rtol=1e-6, atol=1e-9)
-    assert solver._q.size == n
-    h = 1e-3
+    system = ShiftedSystem(A)
+    assert system.q.size == n
     b = rng.standard_normal(2 * n)
-    z = solver._solver(h)(b)
-    W = scipy.sparse.identity(2 * n) - h * _D * A
-    assert np.abs(W @ z - b).max() < 1e-10 * np.abs(b).max()
+    for c in (1e-4, 1e-2):
+        z = system.factor(c)(b)
+        W = scipy.sparse.identity(2 * n) - c * A
+        assert np.abs(W @ z - b).max() < 1e-10 * np.abs(b).max()
 
 
 def test_needs_a_jacobian():

@@ -14,19 +14,9 @@ from bondgraph.equations import derive
 from bondgraph.scenes import Controllers, Push, sphere_on_block, tributary_areas
 from bondgraph.symbols import effort
 
-from .conftest import compile_graph, power_residual
+from .conftest import COARSE, compile_graph, power_residual
 
 MASS, RADIUS, G = 2.0, 0.02, 9.81
-COARSE = dict(divisions=(8, 2, 2), contact_stiffness=2.0e5, contact_exponent=1.5, contact_damping=2.0e5,
-              relaxation_stiffness=2.3e4, relaxation_time=0.01, alpha=100.0, friction=0.5, stick_stiffness=2e4,
-              slip_viscosity=1.0)
-
-
-@pytest.fixture(scope="module")
-def coarse(tmp_path_factory):
-    """Sphere 0.5 mm above the middle node (x = 0.1, y = 0.02) of an 8 x 2 x 2 block, with friction."""
-    graph = sphere_on_block("coarse_drop", start=(0.1, 0.02, 0.0505), **COARSE)
-    return compile_graph(graph, tmp_path_factory.mktemp("scene"))
 
 
 def pressed(model, depth, rng=None, stretch=0.0, velocity=1e-7):

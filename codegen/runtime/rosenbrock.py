@@ -1,20 +1,16 @@
 """A linearly implicit Rosenbrock-W integrator for stiff bond-graph models (numpy and scipy only).
 
 Why a W-method: its order does not depend on the Jacobian it is given, so the matrix ``A`` in
-``W = I - h d A`` may be old. The contact scenes exploit that: their stiffness lives in the linear FEM
+``W = I - h g A`` may be old. The contact scenes exploit that: their stiffness lives in the linear FEM
 block and in per-node contact laws that change slowly, so one Jacobian and a handful of factorizations
 serve hundreds of steps, where scipy's implicit methods re-evaluate and refactorise at every change.
 The error estimate still controls the real error; a stale ``A`` only costs smaller steps, and a rejected
 step with a stale ``A`` refreshes it.
 
-The formula is the L-stable second-order pair of Shampine and Reichelt (1997) with a third-order error
-estimate written for ``A`` in place of the exact Jacobian and without
-the time-derivative term (a W-method treats t as a state with a zero column in ``A``). Step sizes are
-snapped to a geometric ladder so that factorizations are reused when a step size recurs.
-
-Kinematic rows are eliminated before factorising: a row i whose A-row has no entry in the other
-eliminated rows (q' = M^-1 p of a C field, x' = v of a body) leaves a Schur complement about half the
-size, which factorises several times faster.
+The formula is ROS34PW2 (Rang and Angermann 2005): third order with an embedded second-order
+estimate, both W-methods, so the estimate stays valid for any A. It is used without the time-derivative
+term (a W-method treats t as a state with a zero column in A). A factorization is kept while the step
+size moves within a window around the step it was made for (see ``_solver``).
 
 This file is embedded verbatim in every generated module; it is also importable for tests.
 """
@@ -22,18 +18,41 @@ This file is embedded verbatim in every generated module; it is also importable 
 import numpy
 import scipy.linalg
 import scipy.sparse
-import scipy.sparse.linalg
 from scipy.integrate import DenseOutput, OdeSolver
 
-_D = 1.0 / (2.0 + numpy.sqrt(2.0))
-_E32 = 6.0 + numpy.sqrt(2.0)
-_LADDER = 2.0 ** 0.25  # step sizes are h_base * _LADDER**k
+from .linear import ShiftedSystem  # in a generated module, the same code sits above this one
+
+# ROS34PW2 (Rang and Angermann, 2005): four stages, order 3 with an embedded order-2 solution, both for
+# any matrix A (a W-method), stiffly accurate and L-stable. Standard form:
+#   (I - h g A) k_i = f(y + h sum_j ALPHA_ij k_j) + h A sum_j GAMMA_ij k_j,   y_new = y + h sum_i B_i k_i
+_G = 4.3586652150845900e-01
+_ALPHA = numpy.array([[0.0, 0.0, 0.0, 0.0],
+                      [8.7173304301691801e-01, 0.0, 0.0, 0.0],
+                      [8.4457060015369423e-01, -1.1299064236484185e-01, 0.0, 0.0],
+                      [0.0, 0.0, 1.0, 0.0]])
+_GAMMA = numpy.array([[_G, 0.0, 0.0, 0.0],
+                      [-8.7173304301691801e-01, _G, 0.0, 0.0],
+                      [-9.0338057013044082e-01, 5.4180672388095326e-02, _G, 0.0],
+                      [2.4212380706095346e-01, -1.2232505839045147e+00, 5.4526025533510214e-01, _G]])
+_B = numpy.array([2.4212380706095346e-01, -1.2232505839045147e+00, 1.5452602553351020e+00, _G])
+_B_EMBEDDED = numpy.array([3.7810903145819369e-01, -9.6042292212423178e-02, 0.5, 2.1793326075422950e-01])
+# In the variables u = GAMMA k no product with A is needed: (I - h g A) u_i = g f(Y_i) - g sum_j<i C_ij u_j
+# with Y_i = y + h sum_j<i A_ij u_j, y_new = y + h sum M_j u_j (Hairer and Wanner, IV.7).
+_GAMMA_INV = numpy.linalg.inv(_GAMMA)
+_STAGE_A = _ALPHA @ _GAMMA_INV
+_STAGE_C = numpy.tril(_GAMMA_INV, -1)
+_M = _B @ _GAMMA_INV
+_M_ERROR = (_B - _B_EMBEDDED) @ _GAMMA_INV
+_TIMES = _ALPHA.sum(axis=1)
+_KAPPA = (0.8, 2.5)  # a factorization for step h_lu serves steps h with h_lu / h in this range
+_HEADROOM = 1.3  # and is made for a step this much larger than the one that asks for it
+_WORTH_REFACTORING = 1.6  # a step may outgrow the factorization only by this much more than it serves
 _DENSE_LIMIT = 250  # below this many states, dense LU
 _SAFETY, _MIN_FACTOR, _MAX_FACTOR = 0.9, 0.2, 4.0
 
 
 class RosenbrockW(OdeSolver):
-    """Rosenbrock-W (2,3) with a reused Jacobian; an ``OdeSolver`` for ``scipy.integrate.solve_ivp``.
+    """Rosenbrock-W (3,2) with a reused Jacobian; an ``OdeSolver`` for ``scipy.integrate.solve_ivp``.
 
     ``jac`` is a callable ``jac(t, y)`` returning a dense array or a scipy.sparse matrix (or a constant
     matrix). Extra counters: ``n_accepted``, ``n_rejected``.
@@ -59,49 +78,34 @@ class RosenbrockW(OdeSolver):
             d1 = numpy.sqrt(numpy.mean((self.f / scale) ** 2))
             h = 1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1
             first_step = min(h, self.max_step, abs(t_bound - t0))
-        self._h_base = float(first_step)
-        self._rung = 0
+        self.h = float(first_step)
         self._ends = None
         self._failures = 0
 
     # ------------------------------------------------------------------ linear algebra
     def _refresh(self, t, y):
-        """Evaluate A = J(t, y) and split off the kinematic rows."""
-        A = self._jac(t, y)
+        """Evaluate A = J(t, y) and work out the structure of I - c A (see linear.py)."""
+        A = self._jac(t, y, self.f) if getattr(self._jac, "wants_rhs", False) else self._jac(t, y)
         self.njev += 1
-        self._lu = {}
+        self._h_lu = self._solve = None
         self._fresh = True
         self._age = 0
         if not scipy.sparse.issparse(A) and self.n <= _DENSE_LIMIT:
             self._dense = numpy.asarray(A, dtype=float)
             return
         self._dense = None
-        A = scipy.sparse.csr_matrix(A, dtype=float)
-        candidates = numpy.flatnonzero(A.diagonal() == 0.0)
-        keep = numpy.zeros(self.n, dtype=bool)
-        keep[candidates] = True
-        while True:  # drop rows until no eliminated row reads another eliminated row
-            inner = A[keep][:, keep].tocoo()
-            if inner.nnz == 0:
-                break
-            rows = numpy.flatnonzero(keep)
-            keep[rows[numpy.unique(inner.row)]] = False
-        self._q = numpy.flatnonzero(keep)
-        self._r = numpy.flatnonzero(~keep)
-        A_r = A[self._r]
-        self._A_rr = A_r[:, self._r].tocsc()
-        self._A_rq = A_r[:, self._q].tocsr()
-        self._A_qr = A[self._q][:, self._r].tocsr()
-        self._P = (self._A_rq @ self._A_qr).tocsc()
-        self._I = scipy.sparse.identity(self._r.size, format="csc")
+        self._system = ShiftedSystem(A)
 
     def _solver(self, h):
-        """A function b -> (I - h d A)^-1 b, cached per step size for the current A."""
-        key = round(h, 15)
-        solve = self._lu.get(key)
-        if solve is not None:
-            return solve
-        c = h * _D
+        """A function b -> W^-1 b, W = I - h_lu g A, with h_lu / h within _KAPPA.
+
+        Reusing W built for another step h_lu is the W-method with A scaled by h_lu / h: still third
+        order, with a valid error estimate, and stable: the formula's stability function stays in the unit
+        disc of the left half-plane for scales from 0.8 to 3 (checked in the tests)."""
+        if self._h_lu is not None and _KAPPA[0] * h <= self._h_lu <= _KAPPA[1] * h:
+            return self._solve
+        h_lu = h * _HEADROOM
+        c = h_lu * _G
         self.nlu += 1
         if self._dense is not None:
             factor = scipy.linalg.lu_factor(numpy.eye(self.n) - c * self._dense)
@@ -109,20 +113,8 @@ class RosenbrockW(OdeSolver):
             def solve(b, _f=factor):
                 return scipy.linalg.lu_solve(_f, b)
         else:
-            S = (self._I - c * self._A_rr - (c * c) * self._P).tocsc()
-            lu = scipy.sparse.linalg.splu(S, permc_spec="MMD_AT_PLUS_A")
-            r, q, A_rq, A_qr, n = self._r, self._q, self._A_rq, self._A_qr, self.n
-
-            def solve(b, _lu=lu):
-                z = numpy.empty(n)
-                b_q = b[q]
-                z_r = _lu.solve(b[r] + c * (A_rq @ b_q))
-                z[r] = z_r
-                z[q] = b_q + c * (A_qr @ z_r)
-                return z
-        if len(self._lu) >= 6:
-            self._lu.pop(next(iter(self._lu)))
-        self._lu[key] = solve
+            solve = self._system.factor(c)
+        self._h_lu, self._solve = h_lu, solve
         return solve
 
     # ------------------------------------------------------------------ stepping
@@ -134,18 +126,22 @@ class RosenbrockW(OdeSolver):
         t, y, f0 = self.t, self.y, self.f
         span = self.t_bound - t
         while True:
-            h = min(self._h_base * _LADDER ** self._rung, self.max_step, abs(span))
+            h = min(self.h, self.max_step, abs(span))
             if h < 10 * numpy.abs(numpy.nextafter(t, self.direction * numpy.inf) - t):
                 return False, f"step size fell below the resolution of t at t = {t:.6g}"
             hs = self.direction * h
             solve = self._solver(h)
-            k1 = solve(f0)
-            f1 = self.fun(t + 0.5 * hs, y + 0.5 * hs * k1)
-            k2 = solve(f1 - k1) + k1
-            y_new = y + hs * k2
-            f2 = self.fun(t + hs, y_new)
-            k3 = solve(f2 - _E32 * (k2 - f1) - 2.0 * (k1 - f0))
-            error = self._error_norm(hs / 6.0 * (k1 - 2.0 * k2 + k3), y_new)
+            u = []
+            for i in range(4):
+                if i == 0:
+                    f_i = f0
+                else:
+                    Y = y + hs * sum(_STAGE_A[i, j] * u[j] for j in range(i) if _STAGE_A[i, j] != 0.0)
+                    f_i = self.fun(t + _TIMES[i] * hs, Y)
+                u.append(solve(_G * f_i - _G * sum(_STAGE_C[i, j] * u[j] for j in range(i))) if i else
+                         solve(_G * f_i))
+            y_new = y + hs * sum(_M[j] * u[j] for j in range(4))
+            error = self._error_norm(hs * sum(_M_ERROR[j] * u[j] for j in range(4)), y_new)
             if error <= 1.0 and numpy.all(numpy.isfinite(y_new)):
                 break
             self.n_rejected += 1
@@ -153,19 +149,20 @@ class RosenbrockW(OdeSolver):
             if not self._fresh and (self._failures >= 2 or self._age >= self.reuse):  # an old A may fail
                 self._refresh(t, y)
                 continue
-            factor = _MIN_FACTOR if not numpy.isfinite(error) else max(
-                _MIN_FACTOR, _SAFETY * error ** (-1.0 / 3.0))
-            self._rung += int(numpy.floor(numpy.log(factor) / numpy.log(_LADDER)))
+            self.h = h * (_MIN_FACTOR if not numpy.isfinite(error) else max(
+                _MIN_FACTOR, _SAFETY * error ** (-1.0 / 3.0)))
         self.n_accepted += 1
         self._fresh = False
         self._failures = 0
         self._age += 1
-        factor = _MAX_FACTOR if error == 0.0 else min(_MAX_FACTOR, _SAFETY * error ** (-1.0 / 3.0))
-        step = int(numpy.floor(numpy.log(factor) / numpy.log(_LADDER)))
-        if step < 0 or step >= 2:  # hysteresis: a step size (and its factorization) is kept a while
-            self._rung += step
+        proposed = h * (_MAX_FACTOR if error == 0.0 else min(_MAX_FACTOR, _SAFETY * error ** (-1.0 / 3.0)))
+        top = self._h_lu / _KAPPA[0]  # the largest step the current factorization serves
+        if proposed > top and proposed < _WORTH_REFACTORING * top:
+            proposed = top  # a factorization costs several steps: grow only when it pays
+        self.h = proposed
         self._ends = (y, f0)
-        self.t, self.y, self.f = t + hs, y_new, f2
+        self.t, self.y = t + hs, y_new
+        self.f = self.fun(self.t, self.y)  # the next step's first stage, and the interpolant's end slope
         return True, None
 
     def _dense_output_impl(self):

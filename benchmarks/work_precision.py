@@ -1,0 +1,234 @@
+"""Work-precision: error against cost for every scene and integrator, the defaults chosen from it, and the
+Case 1 speed target against the best scipy method on the hand-written rhs.
+
+For each scene a reference solution comes from the tightest run, confirmed by a refinement; every other
+run is measured against it (errors named per scene: the sphere's CM for the paper's scenes) and costed
+(wall time, rhs and Jacobian evaluations, factorizations, steps). The fastest run within the scene's bound
+is its recommended default. Writes docs/benchmarks/work_precision.md, work_precision.json and one log-log
+plot per scene. Wall times are measured on this machine in one process, one run after another.
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from .common import ROOT, compile_model
+
+OUT = ROOT / "docs" / "benchmarks"
+
+
+class _OverBudget(Exception):
+    pass
+
+
+@dataclass
+class Run:
+    method: str
+    rtol: float
+    status: str  # "ok", "failed: ...", "over budget at t = ..."
+    wall: float = float("nan")
+    nfev: int = 0
+    njev: int = 0
+    nlu: int = 0
+    steps: int = 0
+    y: np.ndarray | None = None  # sampled states, (n_states, n_samples)
+    errors: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class Scene:
+    name: str
+    t_end: float
+    samples: int
+    methods: dict[str, list[float]]  # method -> rtols
+    reference: tuple[str, float]  # (method, rtol); refined at rtol / 10
+    errors: Callable[[object, np.ndarray, np.ndarray, np.ndarray], dict[str, float]]
+    headline: str  # the error that decides the default, and its bound
+    bound: float
+    unit: str
+    atol_ratio: float = 1e-3
+    options: dict = field(default_factory=dict)
+    budget: float = 600.0  # wall seconds per run
+
+
+def _cm_height_errors(model, t, y, ref):
+    z = model.state_names.index("ball.position.x[2]")
+    first = t <= min(0.2, t[-1])
+    return {"CM height, max over time (mm)": 1e3 * np.abs(y[z] - ref[z]).max(),
+            "first-impact lowest CM (mm)": 1e3 * abs(y[z][first].min() - ref[z][first].min()),
+            "final CM height (mm)": 1e3 * abs(y[z][-1] - ref[z][-1])}
+
+
+def _cm_position_errors(model, t, y, ref):
+    cm = [model.state_names.index(f"ball.position.x[{k}]") for k in range(3)]
+    gap = np.linalg.norm(y[cm] - ref[cm], axis=0)
+    at = np.searchsorted(t, 1.5)
+    return {"CM position, max over time (mm)": 1e3 * gap.max(),
+            "rolled distance at 1.5 s (mm)": 1e3 * abs(y[cm[0]][at] - ref[cm[0]][at]),
+            "final CM position (mm)": 1e3 * gap[-1]}
+
+
+def _state_errors(model, t, y, ref):
+    scale = np.abs(ref).max(axis=1, keepdims=True) + 1e-300
+    return {"states, max relative to their range": float((np.abs(y - ref) / scale).max())}
+
+
+SPHERE_METHODS = {"RosenbrockW": [1e-3, 3e-4, 1e-4, 3e-5], "RK45": [1e-4, 1e-5], "DOP853": [1e-5],
+                  "LSODA": [1e-4], "BDF": [1e-4], "Radau": [1e-4]}
+SCENES = {
+    "sphere_drop": Scene("sphere_drop", 3.0, 3001, SPHERE_METHODS, ("RosenbrockW", 3e-6), _cm_height_errors,
+                         "CM height, max over time (mm)", 0.1, "mm", budget=900.0),
+    "sphere_roll": Scene("sphere_roll", 4.0, 4001, SPHERE_METHODS, ("RosenbrockW", 3e-6), _cm_position_errors,
+                         "CM position, max over time (mm)", 0.1, "mm", budget=900.0),
+    "soft_block": Scene("soft_block", 0.1, 501,
+                        {m: [1e-3, 1e-4, 1e-5, 1e-6] for m in ("RosenbrockW", "RK45", "DOP853", "LSODA", "BDF",
+                                                              "Radau")},
+                        ("DOP853", 1e-11), _state_errors, "states, max relative to their range", 1e-4, "",
+                        atol_ratio=1e-4),
+    "chain": Scene("chain", 20.0, 2001,
+                   {m: [1e-3, 1e-4, 1e-5, 1e-6, 1e-7] for m in ("RosenbrockW", "RK45", "DOP853", "LSODA", "BDF",
+                                                              "Radau")},
+                   ("DOP853", 1e-12), _state_errors, "states, max relative to their range", 1e-4, "",
+                   atol_ratio=1e-4),
+}
+
+
+def simulate(model, method: str, rtol: float, t_end: float, t_eval: np.ndarray, atol_ratio: float,
+             budget: float, options: dict) -> Run:
+    """One run, stopped (and reported) when it exceeds its wall-time budget."""
+    started = time.perf_counter()
+    latest = [0.0]
+    rhs = type(model).rhs.__get__(model)
+
+    def watched(t, x):
+        latest[0] = t
+        if time.perf_counter() - started > budget:
+            raise _OverBudget
+        return rhs(t, x)
+    model.rhs = watched
+    try:
+        result = model.simulate(t_end, method=method, rtol=rtol, atol=rtol * atol_ratio, t_eval=t_eval,
+                                **options)
+    except _OverBudget:
+        return Run(method, rtol, f"over budget ({budget:.0f} s) at t = {latest[0]:.3g} s",
+                   wall=time.perf_counter() - started)
+    except Exception as exc:  # a failed run is a result too
+        return Run(method, rtol, f"failed: {exc}", wall=time.perf_counter() - started)
+    finally:
+        del model.rhs
+    s = result.stats
+    return Run(method, rtol, "ok", wall=s["wall_time"], nfev=s["nfev"], njev=s["njev"], nlu=s["nlu"],
+               steps=s.get("n_steps", 0), y=result.y)
+
+
+def measure(scene: Scene, quick: bool = False) -> dict:
+    """All runs of one scene, the reference and its refinement, and the default chosen."""
+    module, compile_seconds = compile_model(scene.name, _scratch())
+    model = module.Model()
+    t_end = scene.t_end * (0.1 if quick else 1.0)
+    t = np.linspace(0.0, t_end, scene.samples)
+    ref_method, ref_rtol = scene.reference
+    reference = simulate(model, ref_method, ref_rtol, t_end, t, scene.atol_ratio, 10 * scene.budget,
+                         scene.options)
+    refined = simulate(model, ref_method, ref_rtol / 10, t_end, t, scene.atol_ratio, 10 * scene.budget,
+                       scene.options)
+    if reference.status != "ok" or refined.status != "ok":
+        raise RuntimeError(f"{scene.name}: the reference failed: {reference.status} / {refined.status}")
+    refinement = scene.errors(model, t, reference.y, refined.y)
+    runs = []
+    for method, rtols in scene.methods.items():
+        for rtol in rtols:
+            run = simulate(model, method, rtol, t_end, t, scene.atol_ratio, scene.budget, scene.options)
+            if run.status == "ok":
+                run.errors = scene.errors(model, t, run.y, refined.y)
+            print(f"  {scene.name} {method} rtol={rtol:g}: {run.status}, {run.wall:.1f} s, "
+                  f"{run.errors.get(scene.headline, float('nan')):.3g} {scene.unit}", flush=True)
+            runs.append(run)
+    within = [r for r in runs if r.status == "ok" and r.errors[scene.headline] <= scene.bound]
+    default = min(within, key=lambda r: r.wall) if within else None
+    smallest = min((r.errors[scene.headline] for r in runs if r.status == "ok"), default=float("nan"))
+    return {"scene": scene.name, "t_end": t_end, "compile_seconds": compile_seconds,
+            "n_states": int(model.x0.size), "headline": scene.headline, "bound": scene.bound, "unit": scene.unit,
+            "reference": {"method": ref_method, "rtol": ref_rtol, "wall": reference.wall,
+                          "refinement_change": refinement[scene.headline],
+                          "smallest_reported_error": smallest},
+            "runs": [{k: v for k, v in vars(r).items() if k != "y"} for r in runs],
+            "default": None if default is None else {"method": default.method, "rtol": default.rtol,
+                                                     "wall": default.wall}}
+
+
+def _scratch():
+    from pathlib import Path
+
+    return Path(tempfile.mkdtemp(prefix="work_precision_"))
+
+
+def write_report(results: list[dict]) -> None:
+    OUT.mkdir(parents=True, exist_ok=True)
+    lines = ["# Work-precision: error against cost", "",
+             "Regenerate with `./run.sh bench work_precision` (about an hour on this 2-core machine; "
+             "`--quick` for a smoke run on a tenth of each horizon). Every run is measured against a reference "
+             "from the tightest run, refined at a tenth of its tolerance; atol = rtol x the scene's ratio. "
+             "Runs over their wall-time budget are stopped and reported. Wall times are of one process on "
+             "this machine.", ""]
+    for res in results:
+        ref = res["reference"]
+        lines += [f"## {res['scene']} ({res['n_states']} states, {res['t_end']:g} s)", "",
+                  f"Reference: {ref['method']} at rtol {ref['rtol']:g} ({ref['wall']:.1f} s); refining it to "
+                  f"rtol {ref['rtol'] / 10:g} changes the headline error by {ref['refinement_change']:.2g}"
+                  f"{' ' + res['unit'] if res['unit'] else ''} (the smallest error reported is "
+                  f"{ref['smallest_reported_error']:.2g}).", ""]
+        names = sorted({k for r in res["runs"] for k in r["errors"]}, key=lambda k: k != res["headline"])
+        lines.append("| method | rtol | status | wall (s) | rhs | Jacobians | LU | " + " | ".join(names) + " |")
+        lines.append("|---|---|---|---|---|---|---|" + "---|" * len(names))
+        for r in res["runs"]:
+            errs = " | ".join(f"{r['errors'][k]:.3g}" if k in r["errors"] else "-" for k in names)
+            lines.append(f"| {r['method']} | {r['rtol']:g} | {r['status']} | {r['wall']:.1f} | {r['nfev']} | "
+                         f"{r['njev']} | {r['nlu']} | {errs} |")
+        d = res["default"]
+        lines += ["", (f"Default: **{d['method']} at rtol {d['rtol']:g}** ({d['wall']:.1f} s), the fastest run "
+                       f"with {res['headline']} within {res['bound']:g}{' ' + res['unit'] if res['unit'] else ''}."
+                       if d else f"No run kept {res['headline']} within {res['bound']:g}."),
+                  f"![{res['scene']}](work_precision_{res['scene']}.png)", ""]
+        _plot(res)
+    (OUT / "work_precision.md").write_text("\n".join(lines) + "\n")
+    (OUT / "work_precision.json").write_text(json.dumps(results, indent=1, default=float) + "\n")
+
+
+def _plot(res: dict) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    for method in dict.fromkeys(r["method"] for r in res["runs"]):
+        pts = [(r["wall"], r["errors"][res["headline"]]) for r in res["runs"]
+               if r["method"] == method and r["status"] == "ok"]
+        if pts:
+            w, e = zip(*sorted(pts))
+            ax.loglog(w, np.maximum(e, 1e-16), "o-", label=method)
+    ax.axhline(res["bound"], color="grey", ls="--", lw=1, label="bound for the default")
+    ax.set_xlabel("wall time (s)")
+    ax.set_ylabel(res["headline"])
+    ax.set_title(f"{res['scene']}: error against wall time")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(OUT / f"work_precision_{res['scene']}.png", dpi=110)
+    plt.close(fig)
+
+
+def main(quick: bool = False, scenes: list[str] | None = None) -> None:
+    results = []
+    for name in scenes or list(SCENES):
+        print(f" scene {name}", flush=True)
+        results.append(measure(SCENES[name], quick=quick))
+        write_report(results)
+    print(f"wrote {OUT / 'work_precision.md'}")

@@ -1,0 +1,69 @@
+"""The Jacobian's structure recorded at compile time (codegen/structure.py) and the coloured-difference
+Jacobian built on it (codegen/runtime/colored.py), on the coarse sphere scene: the structure contains every
+entry the exact Jacobian ever has, its constant entries never change, and the cheap Jacobian equals the
+exact one except in the rows it leaves out on purpose."""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sps
+
+from .test_scenes import pressed
+
+
+def _states(model, count=4):
+    rng = np.random.default_rng(7)
+    return [pressed(model, 0.002 * (k + 1), rng, stretch=3e-5 * k, velocity=0.02) for k in range(count)]
+
+
+def test_structure_contains_every_entry_and_constant_entries_are_constant(coarse):
+    model = coarse.Model()
+    rows, cols, varying = model._structure
+    n = model.x0.size
+    pattern = sps.csr_matrix((np.ones(rows.size), (rows, cols)), shape=(n, n))
+    constant = sps.csr_matrix(((~varying).astype(float), (rows, cols)), shape=(n, n))
+    jacobians = [sps.csr_matrix(model.jac(0.0, x)) for x in [model.x0] + _states(model)]
+    for J in jacobians:
+        J.eliminate_zeros()
+        assert abs(J - J.multiply(pattern)).sum() == 0.0  # nothing outside the structure
+    for J in jacobians[1:]:
+        assert abs((J - jacobians[0]).multiply(constant)).max() == 0.0
+    assert 0 < varying.sum() < rows.size  # the FEM block is constant, the contact is not
+
+
+def test_coloured_jacobian_equals_the_exact_one_but_for_the_rows_it_drops(coarse):
+    model = coarse.Model()
+    approx = model.jacobian_approximation()
+    assert approx.n_groups <= 30  # a few per contact node's states, not one per column
+    dropped = {model.state_names[i].rsplit("[", 1)[0] for i in approx.dropped_rows}
+    assert dropped <= {"ball.linear.p", "ball.angular.p"}  # the sphere, which every node pushes on
+    keep = np.ones(model.x0.size, bool)
+    keep[approx.dropped_rows] = False
+    for x in _states(model):
+        exact = sps.csr_matrix(model.jac(0.0, x)).toarray()[keep]
+        cheap = approx(0.0, x).toarray()[keep]
+        assert np.abs(cheap - exact).max() < 1e-5 * np.abs(exact).max()
+
+
+def test_rosenbrock_w_follows_a_tight_reference_through_an_impact(coarse):
+    """The coarse drop's first 25 ms (contact from about 3 ms): the sphere's height against DOP853 at 1e-10."""
+    model = coarse.Model()
+    z = model.state_names.index("ball.position.x[2]")
+    t = np.linspace(0.0, 0.025, 51)
+    reference = model.simulate(0.025, method="DOP853", rtol=1e-10, atol=1e-13, t_eval=t)
+    ours = model.simulate(0.025, method="RosenbrockW", rtol=1e-5, atol=1e-8, t_eval=t)
+    assert np.abs(ours.y[z] - reference.y[z]).max() < 5e-6  # 5 um
+    assert ours.stats["nfev"] < reference.stats["nfev"]
+
+
+def test_models_without_a_recorded_structure_use_the_exact_jacobian(tmp_path):
+    from bondgraph.cli import import_generated
+    from bondgraph.loader import load_model
+    from codegen import compile_loaded
+
+    from .conftest import MODELS
+
+    compile_loaded(load_model(MODELS / "quarter_car.py")).write(tmp_path / "quarter_car.py")
+    model = import_generated(tmp_path / "quarter_car.py").Model()
+    assert model._structure is None
+    assert model.jacobian_approximation() == model.jac
