@@ -7,7 +7,7 @@ import argparse
 from . import calibration, chain, fem, sphere, work_precision
 
 SUITES = {"chain": chain.main, "fem": fem.main, "sphere": sphere.main, "calibration": calibration.main,
-          "work_precision": work_precision.main}
+          "work_precision": work_precision.main, "speed_target": work_precision.main_speed_target}
 
 
 def main() -> None:

@@ -53,8 +53,11 @@ class Scene:
     bound: float
     unit: str
     atol_ratio: float = 1e-3
-    options: dict = field(default_factory=dict)
+    explicit_options: dict = field(default_factory=dict)  # for RK45, RK23, DOP853 (and the reference)
     budget: float = 600.0  # wall seconds per run
+
+
+HEADLINE_STATES = "states, max error relative to their block's range"
 
 
 def _cm_height_errors(model, t, y, ref):
@@ -75,26 +78,35 @@ def _cm_position_errors(model, t, y, ref):
 
 
 def _state_errors(model, t, y, ref):
-    scale = np.abs(ref).max(axis=1, keepdims=True) + 1e-300
-    return {"states, max relative to their range": float((np.abs(y - ref) / scale).max())}
+    """The largest error of any state, relative to the range of its element's block of states (a momentum
+    that symmetry keeps at 1e-19 is measured against its block, not against itself)."""
+    worst = 0.0
+    for _, _, offset, size in model.state_layout:
+        block = slice(offset, offset + size)
+        scale = np.abs(ref[block]).max() + 1e-300
+        worst = max(worst, float(np.abs(y[block] - ref[block]).max() / scale))
+    return {HEADLINE_STATES: worst}
+
 
 
 SPHERE_METHODS = {"RosenbrockW": [1e-3, 3e-4, 1e-4, 3e-5], "RK45": [1e-4, 1e-5], "DOP853": [1e-5],
                   "LSODA": [1e-4], "BDF": [1e-4], "Radau": [1e-4]}
 SCENES = {
-    "sphere_drop": Scene("sphere_drop", 3.0, 3001, SPHERE_METHODS, ("RosenbrockW", 3e-6), _cm_height_errors,
-                         "CM height, max over time (mm)", 0.1, "mm", budget=900.0),
-    "sphere_roll": Scene("sphere_roll", 4.0, 4001, SPHERE_METHODS, ("RosenbrockW", 3e-6), _cm_position_errors,
-                         "CM position, max over time (mm)", 0.1, "mm", budget=900.0),
+    "sphere_drop": Scene("sphere_drop", 3.0, 3001, SPHERE_METHODS, ("DOP853", 1e-9), _cm_height_errors,
+                         "CM height, max over time (mm)", 0.1, "mm", budget=900.0,
+                         explicit_options={"max_step": 2e-4}),
+    "sphere_roll": Scene("sphere_roll", 4.0, 4001, SPHERE_METHODS, ("DOP853", 1e-9), _cm_position_errors,
+                         "CM position, max over time (mm)", 0.1, "mm", budget=900.0,
+                         explicit_options={"max_step": 2e-4}),
     "soft_block": Scene("soft_block", 0.1, 501,
                         {m: [1e-3, 1e-4, 1e-5, 1e-6] for m in ("RosenbrockW", "RK45", "DOP853", "LSODA", "BDF",
                                                               "Radau")},
-                        ("DOP853", 1e-11), _state_errors, "states, max relative to their range", 1e-4, "",
+                        ("DOP853", 1e-11), _state_errors, HEADLINE_STATES, 1e-4, "",
                         atol_ratio=1e-4),
     "chain": Scene("chain", 20.0, 2001,
                    {m: [1e-3, 1e-4, 1e-5, 1e-6, 1e-7] for m in ("RosenbrockW", "RK45", "DOP853", "LSODA", "BDF",
                                                               "Radau")},
-                   ("DOP853", 1e-12), _state_errors, "states, max relative to their range", 1e-4, "",
+                   ("DOP853", 1e-12), _state_errors, HEADLINE_STATES, 1e-4, "",
                    atol_ratio=1e-4),
 }
 
@@ -135,16 +147,16 @@ def measure(scene: Scene, quick: bool = False) -> dict:
     t = np.linspace(0.0, t_end, scene.samples)
     ref_method, ref_rtol = scene.reference
     reference = simulate(model, ref_method, ref_rtol, t_end, t, scene.atol_ratio, 10 * scene.budget,
-                         scene.options)
+                         _options(scene, ref_method))
     refined = simulate(model, ref_method, ref_rtol / 10, t_end, t, scene.atol_ratio, 10 * scene.budget,
-                       scene.options)
+                       _options(scene, ref_method))
     if reference.status != "ok" or refined.status != "ok":
         raise RuntimeError(f"{scene.name}: the reference failed: {reference.status} / {refined.status}")
     refinement = scene.errors(model, t, reference.y, refined.y)
     runs = []
     for method, rtols in scene.methods.items():
         for rtol in rtols:
-            run = simulate(model, method, rtol, t_end, t, scene.atol_ratio, scene.budget, scene.options)
+            run = simulate(model, method, rtol, t_end, t, scene.atol_ratio, scene.budget, _options(scene, method))
             if run.status == "ok":
                 run.errors = scene.errors(model, t, run.y, refined.y)
             print(f"  {scene.name} {method} rtol={rtol:g}: {run.status}, {run.wall:.1f} s, "
@@ -161,6 +173,11 @@ def measure(scene: Scene, quick: bool = False) -> dict:
             "runs": [{k: v for k, v in vars(r).items() if k != "y"} for r in runs],
             "default": None if default is None else {"method": default.method, "rtol": default.rtol,
                                                      "wall": default.wall}}
+
+
+def _options(scene: Scene, method: str) -> dict:
+    """Explicit methods keep the scene's step bound (it stops a free fall from stepping over a contact)."""
+    return dict(scene.explicit_options) if method in ("RK45", "RK23", "DOP853") else {}
 
 
 def _scratch():
@@ -225,6 +242,88 @@ def _plot(res: dict) -> None:
     plt.close(fig)
 
 
+BASELINE_METHODS = {"RK45": [1e-4, 1e-5], "RK23": [1e-4], "DOP853": [1e-5], "LSODA": [1e-4], "BDF": [1e-4],
+                    "Radau": [1e-4]}
+
+
+def speed_target(window: float = 0.5, budget: float = 600.0) -> dict:
+    """Case 1 over its first ``window`` seconds (the first impact and rebound): the best scipy method on the
+    hand-written rhs (implicit ones given the Jacobian's sparsity, so their differences are coloured too)
+    against the generated module's RosenbrockW, both measured against one reference."""
+    from scipy.integrate import solve_ivp
+
+    from .sphere_reference import HandWrittenScene
+
+    module, _ = compile_model("sphere_drop", _scratch())
+    model = module.Model()
+    hand = HandWrittenScene(module.STATE_LAYOUT)
+    rows, cols, _ = model._structure
+    n = model.x0.size
+    import scipy.sparse as sps
+
+    sparsity = sps.csr_matrix((np.ones(rows.size), (rows, cols)), shape=(n, n))
+    t = np.linspace(0.0, window, 501)
+    z = model.state_names.index("ball.position.x[2]")
+    reference = simulate(model, "DOP853", 1e-9, window, t, 1e-3, 10 * budget, {"max_step": 1e-4})
+    refined = simulate(model, "DOP853", 1e-10, window, t, 1e-3, 10 * budget, {"max_step": 1e-4})
+    refinement = 1e3 * np.abs(reference.y[z] - refined.y[z]).max()
+    runs = []
+    for method, rtols in BASELINE_METHODS.items():
+        for rtol in rtols:
+            started = time.perf_counter()
+
+            def watched(tt, x):
+                if time.perf_counter() - started > budget:
+                    raise _OverBudget
+                return hand.rhs(tt, x)
+            options = {"jac_sparsity": sparsity} if method in ("BDF", "Radau") else {}
+            try:
+                sol = solve_ivp(watched, (0.0, window), model.x0, method=method, rtol=rtol, atol=rtol * 1e-3,
+                                t_eval=t, max_step=2e-4 if method in ("RK45", "RK23", "DOP853") else np.inf,
+                                **options)
+                wall = time.perf_counter() - started
+                error = 1e3 * np.abs(sol.y[z] - refined.y[z]).max() if sol.success else float("nan")
+                status = "ok" if sol.success else f"failed: {sol.message}"
+                nfev = int(sol.nfev)
+            except _OverBudget:
+                wall, error, status, nfev = time.perf_counter() - started, float("nan"), \
+                    f"over budget ({budget:.0f} s)", 0
+            runs.append({"side": "hand-written rhs, scipy", "method": method, "rtol": rtol, "status": status,
+                         "wall": wall, "nfev": nfev, "error_mm": error})
+            print(f"  baseline {method} {rtol:g}: {status} {wall:.1f} s {error:.3g} mm", flush=True)
+    for rtol in (1e-3, 1e-4, 1e-5):
+        run = simulate(model, "RosenbrockW", rtol, window, t, 1e-3, budget, {})
+        error = 1e3 * np.abs(run.y[z] - refined.y[z]).max() if run.status == "ok" else float("nan")
+        runs.append({"side": "generated module", "method": "RosenbrockW", "rtol": rtol, "status": run.status,
+                     "wall": run.wall, "nfev": run.nfev, "njev": run.njev, "nlu": run.nlu, "error_mm": error})
+        print(f"  ours RosenbrockW {rtol:g}: {run.status} {run.wall:.1f} s {error:.3g} mm", flush=True)
+
+    def best(side):
+        good = [r for r in runs if r["side"] == side and r["status"] == "ok" and r["error_mm"] <= 0.1]
+        return min(good, key=lambda r: r["wall"]) if good else None
+    base, ours = best("hand-written rhs, scipy"), best("generated module")
+    return {"window": window, "reference_refinement_mm": refinement, "runs": runs, "baseline": base,
+            "ours": ours, "ratio": (base["wall"] / ours["wall"]) if base and ours else None}
+
+
+def write_speed_target(result: dict) -> None:
+    lines = ["# Case 1 speed target", "",
+             f"Case 1's first {result['window']:g} s (the first impact and rebound), CM height within 0.1 mm of a "
+             f"reference (DOP853 at rtol 1e-10; refining it from 1e-9 changed the CM by "
+             f"{result['reference_refinement_mm']:.2g} mm). Scipy methods run on the hand-written rhs "
+             "(`benchmarks/sphere_reference.py`), BDF and Radau given the Jacobian's sparsity; ours is the "
+             "generated module's RosenbrockW. Regenerate with `./run.sh bench speed_target`.", "",
+             "| side | method | rtol | status | wall (s) | rhs | CM error (mm) |", "|---|---|---|---|---|---|---|"]
+    for r in result["runs"]:
+        lines.append(f"| {r['side']} | {r['method']} | {r['rtol']:g} | {r['status']} | {r['wall']:.1f} | "
+                     f"{r['nfev']} | {r['error_mm']:.3g} |")
+    b, o = result["baseline"], result["ours"]
+    lines += ["", f"Fastest within 0.1 mm: scipy {b['method']} at {b['rtol']:g} ({b['wall']:.1f} s) against "
+                  f"RosenbrockW at {o['rtol']:g} ({o['wall']:.1f} s): **{result['ratio']:.1f}x**."
+              if b and o else "No pair of runs within 0.1 mm on both sides."]
+    (OUT / "speed_target.md").write_text("\n".join(lines) + "\n")
+
+
 def main(quick: bool = False, scenes: list[str] | None = None) -> None:
     results = []
     for name in scenes or list(SCENES):
@@ -232,3 +331,8 @@ def main(quick: bool = False, scenes: list[str] | None = None) -> None:
         results.append(measure(SCENES[name], quick=quick))
         write_report(results)
     print(f"wrote {OUT / 'work_precision.md'}")
+
+
+def main_speed_target(quick: bool = False) -> None:
+    write_speed_target(speed_target(window=0.1 if quick else 0.5))
+    print(f"wrote {OUT / 'speed_target.md'}")

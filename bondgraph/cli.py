@@ -184,6 +184,7 @@ def cmd_run(args) -> int:
     print(f"simulated {module.__name__.removeprefix('_bondgraph_generated_')} to t = {t_end:g} s with {method} "
           f"(rtol={rtol:g}, atol={atol:g}): {s['nfev']} rhs evaluations, {s['njev']} Jacobians, "
           f"{s['wall_time']:.3f} s wall")
+    print(accuracy_note(scene, method, rtol, atol))
     final = ", ".join(f"{n}={v:.6g}" for n, v in list(zip(result.state_names, result.y[:, -1]))[:8])
     print(f"final state: {final}{' ...' if len(result.state_names) > 8 else ''}")
     if args.out:
@@ -193,6 +194,17 @@ def cmd_run(args) -> int:
         plot_results(Path(args.plot), result, scene.get("plot"), title=scene.get("title", path.stem))
         print(f"wrote {args.plot}")
     return 0
+
+
+def accuracy_note(scene: dict, method: str, rtol: float, atol: float) -> str:
+    """Which error class a run was chosen for: the scene's defaults come from the work-precision table
+    (docs/benchmarks/work_precision.md), and say so in SCENE["accuracy"]; other settings are the user's."""
+    claim = scene.get("accuracy")
+    if not claim:
+        return "error class: not measured for this scene (no SCENE['accuracy'])"
+    if (method, rtol, atol) == (scene.get("method"), scene.get("rtol"), scene.get("atol")):
+        return f"error class: {claim}"
+    return (f"error class: not the scene's default method and tolerances; those were chosen for: {claim}")
 
 
 def write_results(path: Path, result) -> None:
