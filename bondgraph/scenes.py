@@ -12,6 +12,10 @@ Outputs (``result.outputs``): ``cm``, ``p``, ``L`` (world frame, about the CM), 
 ``indentation`` (how far the CM is below its height resting on the undeformed block: the paper's
 "deformation"), ``max_deformation`` (the largest downward top-face displacement), ``contact_count``,
 ``contact_area``, ``contact_forces`` (n_t x n_top x 3, force on each top-face node) and ``contact_nodes``.
+
+``contact_nodes="boundary"`` puts a contact lane on every boundary node of the block instead of the top face
+only: an untrimmed variant for measuring what trimming saves (benchmarks/trimming.py). The outputs then run over
+those lanes (``contact_area`` weights each node by its share of the block's surface).
 """
 
 from __future__ import annotations
@@ -63,13 +67,36 @@ def tributary_areas(points: np.ndarray) -> np.ndarray:
     return widths(points[:, 0]) * widths(points[:, 1])
 
 
+#: Each face of a box mesh with the two coordinates that span it.
+FACE_PLANES = {"xmin": (1, 2), "xmax": (1, 2), "ymin": (0, 2), "ymax": (0, 2), "zmin": (0, 1), "zmax": (0, 1)}
+
+
+def boundary_nodes(mesh) -> np.ndarray:
+    """Every node on the surface of a box mesh, sorted."""
+    return np.unique(np.concatenate([mesh.faces[face] for face in FACE_PLANES]))
+
+
+def surface_areas(mesh, nodes: np.ndarray) -> np.ndarray:
+    """Surface area carried by each of ``nodes`` (boundary nodes of a box mesh), summed over the faces it is on."""
+    area = np.zeros(mesh.n_nodes)
+    for face, plane in FACE_PLANES.items():
+        on = mesh.faces[face]
+        area[on] += tributary_areas(mesh.nodes[on][:, list(plane)])
+    return area[nodes]
+
+
 def sphere_on_block(name: str, *, divisions=(35, 4, 3), size=(0.2, 0.04, 0.03), E=1.75971e6, rho=1148.0,
                     nu=0.45, alpha=0.0, beta=0.0, lumped=True, radius=0.02, mass=2.0, start=(0.1, 0.02, 0.08),
                     velocity=(0.0, 0.0, 0.0), g_acc=9.81, contact_stiffness=2e4, contact_damping=5.0,
                     contact_exponent=1.0, relaxation_stiffness=None, relaxation_time=0.01, friction=None,
                     stick_stiffness=None, stick_damping=0.0, slip_viscosity=1.0, push: Push | None = None,
-                    controllers: Controllers | None = None, marker=(1.0, 0.0, 0.0)) -> BondGraph:
-    """The sphere-on-block graph; every number that a run may change is a run-time parameter."""
+                    controllers: Controllers | None = None, marker=(1.0, 0.0, 0.0),
+                    contact_nodes: str = "top") -> BondGraph:
+    """The sphere-on-block graph; every number that a run may change is a run-time parameter.
+    ``contact_nodes`` is "top" (the scenes: only the top face can be touched) or "boundary" (every surface node
+    a contact candidate, for comparison)."""
+    if contact_nodes not in ("top", "boundary"):
+        raise ModelError(f"contact_nodes must be 'top' or 'boundary', got {contact_nodes!r}")
     g = BondGraph(name)
     params = dict(E=E, rho=rho, alpha=alpha, beta=beta, g_acc=g_acc, radius=radius, mass=mass,
                   k_n=contact_stiffness, c_n=contact_damping)
@@ -88,8 +115,8 @@ def sphere_on_block(name: str, *, divisions=(35, 4, 3), size=(0.2, 0.04, 0.03), 
     mesh = box_mesh(size, divisions)
     block = add_soft_body(g, "block", mesh, E=E, rho=rho, nu=nu, alpha=alpha, beta=beta,
                           gravity=(0, 0, -g_acc), fixed_faces=("zmin",), lumped=lumped)
-    top_nodes = mesh.faces["zmax"]
-    top = block.attach(g, top_nodes, "top")
+    top_nodes = mesh.faces["zmax"] if contact_nodes == "top" else boundary_nodes(mesh)
+    top = block.attach(g, top_nodes, contact_nodes)
     sphere = add_rigid_body(g, "ball", m, sp.eye(3) * sp.Rational(2, 5) * m * R ** 2, gravity=(0, 0, -g_acc),
                             position=start, velocity=velocity)
     friction_args = {}
@@ -143,7 +170,9 @@ def sphere_on_block(name: str, *, divisions=(35, 4, 3), size=(0.2, 0.04, 0.03), 
     g.output("max_deformation", -LaneMin(uz))
     touching = sp.Heaviside(state("contact.gap"), 0)
     g.output("contact_count", LaneSum(touching))
-    area = g.parameter("contact_area_weights", tributary_areas(mesh.nodes[top_nodes][:, :2]))
+    weights = (tributary_areas(mesh.nodes[top_nodes][:, :2]) if contact_nodes == "top"
+               else surface_areas(mesh, top_nodes))
+    area = g.parameter("contact_area_weights", weights)
     g.output("contact_area", LaneSum(area * touching))
     g.output("contact_forces", list(effort(f"{contact.name}.point->{top}", 3)))
     g.static_output("contact_nodes", {"x": mesh.nodes[top_nodes, 0], "y": mesh.nodes[top_nodes, 1],

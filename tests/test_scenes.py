@@ -225,3 +225,63 @@ def test_generated_rhs_equals_a_hand_written_one(coarse, stretch):
     x = pressed(model, 0.0015, np.random.default_rng(8), stretch=stretch, velocity=1e-2)
     ours, theirs = model.rhs(0.0, x), reference.rhs(0.0, x)
     assert np.abs(ours - theirs).max() <= 1e-12 * np.abs(theirs).max()
+
+
+def test_boundary_candidates_cover_the_block_surface():
+    """contact_nodes="boundary": a lane on every surface node, each weighted by its share of the surface."""
+    from bondgraph.errors import ModelError
+    from bondgraph.fem import box_mesh
+    from bondgraph.scenes import boundary_nodes, surface_areas
+
+    mesh = box_mesh((0.2, 0.04, 0.03), (8, 2, 2))
+    nodes = boundary_nodes(mesh)
+    assert len(nodes) == 9 * 3 * 3 - 7 * 1 * 1  # all but the interior ones
+    assert surface_areas(mesh, nodes).sum() == pytest.approx(2 * (0.2 * 0.04 + 0.2 * 0.03 + 0.04 * 0.03))
+    graph = sphere_on_block("boundary", contact_nodes="boundary", **COARSE)
+    assert graph.parameters["contact_Xx"].lanes == len(nodes)
+    with pytest.raises(ModelError, match="contact_nodes"):
+        sphere_on_block("bad", contact_nodes="sides", **COARSE)
+
+
+@pytest.fixture(scope="module")
+def untrimmed(tmp_path_factory):
+    """The coarse scene with what Case 1 does not need: a zero push, zero-gain PD controllers engaged from
+    the start, and contact candidates on every boundary node (benchmarks/trimming.py)."""
+    from benchmarks.trimming import ZERO_GAINS, extras
+
+    graph = sphere_on_block("coarse_untrimmed", start=(0.1, 0.02, 0.0505), **COARSE,
+                            **extras(push=True, controllers=True, boundary=True))
+    return compile_graph(graph, tmp_path_factory.mktemp("untrimmed")).Model(**ZERO_GAINS)
+
+
+@pytest.mark.parametrize("stretch", [1e-7, 1e-3])
+def test_unneeded_parts_change_no_rate(coarse, untrimmed, stretch):
+    """At a pressed, moving state (sticking and slipping), the untrimmed rhs on the trimmed model's states
+    equals the trimmed rhs: zero push and gains act with nothing, and the boundary lanes never touch."""
+    from benchmarks.trimming import embedding, lift
+
+    model = coarse.Model()
+    x = pressed(model, 0.0015, np.random.default_rng(9), stretch=stretch, velocity=1e-2)
+    y = lift(x, model, untrimmed)
+    assert len(untrimmed.state_names) == len(model.state_names) + 5 + 5 * (74 - 27)
+    ours, theirs = model.rhs(0.0, x), untrimmed.rhs(0.0, y)[embedding(model, untrimmed)]
+    assert np.abs(ours - theirs).max() <= 1e-12 * np.abs(ours).max()
+
+
+def test_untrimmed_scene_gives_the_same_impact(coarse, untrimmed):
+    """Over the first 4 ms of an impact at Case 1's speed, both follow the same trajectory (to the solver's
+    tolerance: their error norms see different states)."""
+    from benchmarks.sphere_states import just_above_contact
+    from benchmarks.trimming import embedding, lift
+
+    model = coarse.Model()
+    x0 = just_above_contact(model)
+    when = np.linspace(0, 0.004, 9)
+    options = dict(rtol=1e-9, atol=1e-12, max_step=2e-4, t_eval=when)
+    a = model.simulate(0.004, x0=x0, **options)
+    b = untrimmed.simulate(0.004, x0=lift(x0, model, untrimmed), **options)
+    assert a.outputs["indentation"].max() > 0.001  # it did hit
+    assert np.abs(a.outputs["cm"] - b.outputs["cm"]).max() < 1e-9
+    block = [i for i, n in enumerate(model.state_names) if n.startswith("block.stiffness")]
+    index = embedding(model, untrimmed)
+    assert np.abs(a.y[block] - b.y[index[block]]).max() < 1e-9
