@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import argparse
 
-from . import calibration, chain, fem, sphere
+from . import calibration, chain, fem, scaling, sphere, trimming
 
-SUITES = {"chain": chain.main, "fem": fem.main, "sphere": sphere.main, "calibration": calibration.main}
+SUITES = {"chain": chain.main, "fem": fem.main, "sphere": sphere.main, "calibration": calibration.main,
+          "scaling": scaling.main, "trimming": trimming.main}
 
 
 def main() -> None:

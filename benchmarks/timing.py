@@ -30,10 +30,11 @@ def batch_size(fn: Callable[[], object], min_batch: float = 0.05) -> int:
         n *= 4
 
 
-def interleaved_cpu(fns: list[Callable[[], object]], rounds: int = 10, min_batch: float = 0.05
+def interleaved_cpu(fns: list[Callable[[], object]], rounds: int = 30, min_batch: float = 0.02
                     ) -> list[dict[str, float]]:
-    """Per-call cost of each of ``fns``, batches alternating between them: best and median CPU time and best
-    wall time (seconds)."""
+    """Per-call cost of each of ``fns``, batches alternating between them: best and median CPU time, best
+    wall time (seconds), and the median over rounds of the ratio to ``fns[0]``'s batch in the same round
+    (neighbours in time see the same load, so this ratio is the steadiest figure)."""
     sizes = [batch_size(fn, min_batch) for fn in fns]
     cpu: list[list[float]] = [[] for _ in fns]
     wall: list[list[float]] = [[] for _ in fns]
@@ -42,7 +43,8 @@ def interleaved_cpu(fns: list[Callable[[], object]], rounds: int = 10, min_batch
             c, w = _batch(fn, n)
             cpu[k].append(c)
             wall[k].append(w)
-    return [{"cpu": min(c), "cpu_median": statistics.median(c), "wall": min(w)} for c, w in zip(cpu, wall)]
+    return [{"cpu": min(c), "cpu_median": statistics.median(c), "wall": min(w),
+             "ratio": statistics.median(a / b for a, b in zip(c, cpu[0]))} for c, w in zip(cpu, wall)]
 
 
 def median_cpu(fn: Callable[[], object], min_total: float = 1.0, min_repeats: int = 5, max_repeats: int = 200
