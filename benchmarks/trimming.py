@@ -223,7 +223,7 @@ def run(quick: bool = False) -> str:
         every = base.simulate(WINDOW, x0=just_above_contact(base), **options)
         every_cpu = time.thread_time() - c0
         c0 = time.thread_time()
-        few = base.simulate(WINDOW, x0=just_above_contact(base), t_eval=np.linspace(0, WINDOW, 11), **options)
+        base.simulate(WINDOW, x0=just_above_contact(base), t_eval=np.linspace(0, WINDOW, 11), **options)
         few_cpu = time.thread_time() - c0
         names = {el.name for el in base_graph.elements}
         case2_parts = sorted(names & {"push", "pd.force", "pd.torque"})
@@ -285,7 +285,7 @@ def run(quick: bool = False) -> str:
         f"speed; RK45 with the scene's tolerances, rtol {options['rtol']}, atol {options['atol']}, max_step "
         f"{options['max_step']}; CPU time of `simulate`, outputs sampled at every step). CM difference: "
         "against the trimmed run at the end of the window (the error norm sees the extra states, so the "
-        "steps differ a little).",
+        "steps differ a little). One run each: noisier than the per-call ratios.",
         "",
         markdown_table(["variant", "steps", "rhs calls", "simulate CPU [s]", "ratio", "CM z difference [um]"],
                        sim_rows),
