@@ -4,18 +4,20 @@ from __future__ import annotations
 
 import argparse
 
-from . import calibration, chain, fem, sphere, work_precision
+from . import calibration, chain, fem, scaling, sphere, trimming, work_precision
 
 SUITES = {"chain": chain.main, "fem": fem.main, "sphere": sphere.main, "calibration": calibration.main,
-          "work_precision": work_precision.main, "speed_target": work_precision.main_speed_target}
+          "scaling": scaling.main, "trimming": trimming.main, "work_precision": work_precision.main,
+          "speed_target": work_precision.main_speed_target}
+DEFAULT = ("chain", "fem", "sphere")  # the others take from ten minutes to an hour: run them by name
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(prog="python -m benchmarks")
-    parser.add_argument("suites", nargs="*", choices=[[], *SUITES], default=[], help="default: all")
+    parser.add_argument("suites", nargs="*", choices=[[], *SUITES], default=[], help=f"default: {' '.join(DEFAULT)}")
     parser.add_argument("--quick", action="store_true", help="smaller sizes, for a smoke run")
     args = parser.parse_args()
-    for name in args.suites or list(SUITES):
+    for name in args.suites or DEFAULT:
         print(f"benchmark {name}:")
         SUITES[name](quick=args.quick)
 
