@@ -55,6 +55,7 @@ class Scene:
     atol_ratio: float = 1e-3
     explicit_options: dict = field(default_factory=dict)  # for RK45, RK23, DOP853 (and the reference)
     budget: float = 600.0  # wall seconds per run
+    budgets: dict = field(default_factory=dict)  # per method, where it differs
 
 
 HEADLINE_STATES = "states, max error relative to their block's range"
@@ -89,15 +90,18 @@ def _state_errors(model, t, y, ref):
 
 
 
-SPHERE_METHODS = {"RosenbrockW": [1e-3, 3e-4, 1e-4, 3e-5], "RK45": [1e-4, 1e-5], "DOP853": [1e-5],
-                  "LSODA": [1e-4], "BDF": [1e-4], "Radau": [1e-4]}
+SPHERE_METHODS = {"RosenbrockW": [1e-3, 1e-4], "RK45": [1e-5], "DOP853": [1e-6], "LSODA": [1e-4], "BDF": [1e-4],
+                  "Radau": [1e-4]}
+# scipy's implicit methods on the contact scenes are stopped early: each step refactorises the exact
+# Jacobian of a 4153-state system (BDF needed 159 s for the first 0.12 s when measured)
+SPHERE_BUDGETS = {"LSODA": 120.0, "BDF": 120.0, "Radau": 120.0}
 SCENES = {
     "sphere_drop": Scene("sphere_drop", 3.0, 3001, SPHERE_METHODS, ("DOP853", 1e-9), _cm_height_errors,
                          "CM height, max over time (mm)", 0.1, "mm", budget=900.0,
-                         explicit_options={"max_step": 2e-4}),
+                         budgets=SPHERE_BUDGETS, explicit_options={"max_step": 2e-4}),
     "sphere_roll": Scene("sphere_roll", 4.0, 4001, SPHERE_METHODS, ("DOP853", 1e-9), _cm_position_errors,
                          "CM position, max over time (mm)", 0.1, "mm", budget=900.0,
-                         explicit_options={"max_step": 2e-4}),
+                         budgets=SPHERE_BUDGETS, explicit_options={"max_step": 2e-4}),
     "soft_block": Scene("soft_block", 0.1, 501,
                         {m: [1e-3, 1e-4, 1e-5, 1e-6] for m in ("RosenbrockW", "RK45", "DOP853", "LSODA", "BDF",
                                                               "Radau")},
@@ -156,7 +160,8 @@ def measure(scene: Scene, quick: bool = False) -> dict:
     runs = []
     for method, rtols in scene.methods.items():
         for rtol in rtols:
-            run = simulate(model, method, rtol, t_end, t, scene.atol_ratio, scene.budget, _options(scene, method))
+            run = simulate(model, method, rtol, t_end, t, scene.atol_ratio, scene.budgets.get(method, scene.budget),
+                           _options(scene, method))
             if run.status == "ok":
                 run.errors = scene.errors(model, t, run.y, refined.y)
             print(f"  {scene.name} {method} rtol={rtol:g}: {run.status}, {run.wall:.1f} s, "
