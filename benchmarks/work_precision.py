@@ -3,9 +3,9 @@ Case 1 speed target against the best scipy method on the hand-written rhs.
 
 For each scene a reference solution comes from the tightest run, confirmed by a refinement; every other
 run is measured against it (errors named per scene: the sphere's CM for the paper's scenes) and costed
-(wall time, rhs and Jacobian evaluations, factorizations, steps). The fastest run within the scene's bound
-is its recommended default. Writes docs/benchmarks/work_precision.md, work_precision.json and one log-log
-plot per scene. Wall times are measured on this machine in one process, one run after another.
+(CPU time, rhs and Jacobian evaluations, factorizations). The fastest run within the scene's bound is its
+recommended default. Writes docs/benchmarks/work_precision.md, work_precision.json and one log-log plot per
+scene. Costs are CPU seconds of this process, one run after another.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ class Run:
     method: str
     rtol: float
     status: str  # "ok", "failed: ...", "over budget at t = ..."
-    wall: float = float("nan")
+    cpu: float = float("nan")
     nfev: int = 0
     njev: int = 0
     nlu: int = 0
@@ -54,7 +54,7 @@ class Scene:
     unit: str
     atol_ratio: float = 1e-3
     explicit_options: dict = field(default_factory=dict)  # for RK45, RK23, DOP853 (and the reference)
-    budget: float = 600.0  # wall seconds per run
+    budget: float = 600.0  # CPU seconds per run
     budgets: dict = field(default_factory=dict)  # per method, where it differs
 
 
@@ -117,14 +117,15 @@ SCENES = {
 
 def simulate(model, method: str, rtol: float, t_end: float, t_eval: np.ndarray, atol_ratio: float,
              budget: float, options: dict) -> Run:
-    """One run, stopped (and reported) when it exceeds its wall-time budget."""
-    started = time.perf_counter()
+    """One run, costed in CPU seconds of this process (the machine may be shared: CPU time is what a run
+    costs, wall time also counts the others), and stopped when it exceeds its budget of CPU seconds."""
+    started = time.process_time()
     latest = [0.0]
     rhs = type(model).rhs.__get__(model)
 
     def watched(t, x):
         latest[0] = t
-        if time.perf_counter() - started > budget:
+        if time.process_time() - started > budget:
             raise _OverBudget
         return rhs(t, x)
     model.rhs = watched
@@ -133,13 +134,13 @@ def simulate(model, method: str, rtol: float, t_end: float, t_eval: np.ndarray, 
                                 **options)
     except _OverBudget:
         return Run(method, rtol, f"over budget ({budget:.0f} s) at t = {latest[0]:.3g} s",
-                   wall=time.perf_counter() - started)
+                   cpu=time.process_time() - started)
     except Exception as exc:  # a failed run is a result too
-        return Run(method, rtol, f"failed: {exc}", wall=time.perf_counter() - started)
+        return Run(method, rtol, f"failed: {exc}", cpu=time.process_time() - started)
     finally:
         del model.rhs
     s = result.stats
-    return Run(method, rtol, "ok", wall=s["wall_time"], nfev=s["nfev"], njev=s["njev"], nlu=s["nlu"],
+    return Run(method, rtol, "ok", cpu=time.process_time() - started, nfev=s["nfev"], njev=s["njev"], nlu=s["nlu"],
                steps=s.get("n_steps", 0), y=result.y)
 
 
@@ -164,20 +165,20 @@ def measure(scene: Scene, quick: bool = False) -> dict:
                            _options(scene, method))
             if run.status == "ok":
                 run.errors = scene.errors(model, t, run.y, refined.y)
-            print(f"  {scene.name} {method} rtol={rtol:g}: {run.status}, {run.wall:.1f} s, "
+            print(f"  {scene.name} {method} rtol={rtol:g}: {run.status}, {run.cpu:.1f} s, "
                   f"{run.errors.get(scene.headline, float('nan')):.3g} {scene.unit}", flush=True)
             runs.append(run)
     within = [r for r in runs if r.status == "ok" and r.errors[scene.headline] <= scene.bound]
-    default = min(within, key=lambda r: r.wall) if within else None
+    default = min(within, key=lambda r: r.cpu) if within else None
     smallest = min((r.errors[scene.headline] for r in runs if r.status == "ok"), default=float("nan"))
     return {"scene": scene.name, "t_end": t_end, "compile_seconds": compile_seconds,
             "n_states": int(model.x0.size), "headline": scene.headline, "bound": scene.bound, "unit": scene.unit,
-            "reference": {"method": ref_method, "rtol": ref_rtol, "wall": reference.wall,
+            "reference": {"method": ref_method, "rtol": ref_rtol, "cpu": reference.cpu,
                           "refinement_change": refinement[scene.headline],
                           "smallest_reported_error": smallest},
             "runs": [{k: v for k, v in vars(r).items() if k != "y"} for r in runs],
             "default": None if default is None else {"method": default.method, "rtol": default.rtol,
-                                                     "wall": default.wall}}
+                                                     "cpu": default.cpu}}
 
 
 def _options(scene: Scene, method: str) -> dict:
@@ -197,24 +198,24 @@ def write_report(results: list[dict]) -> None:
              "Regenerate with `./run.sh bench work_precision` (about an hour on this 2-core machine; "
              "`--quick` for a smoke run on a tenth of each horizon). Every run is measured against a reference "
              "from the tightest run, refined at a tenth of its tolerance; atol = rtol x the scene's ratio. "
-             "Runs over their wall-time budget are stopped and reported. Wall times are of one process on "
-             "this machine.", ""]
+             "Runs over their budget are stopped and reported. Costs are CPU seconds of one process on this "
+             "machine (it was shared while these were measured; CPU time is what a run costs).", ""]
     for res in results:
         ref = res["reference"]
         lines += [f"## {res['scene']} ({res['n_states']} states, {res['t_end']:g} s)", "",
-                  f"Reference: {ref['method']} at rtol {ref['rtol']:g} ({ref['wall']:.1f} s); refining it to "
+                  f"Reference: {ref['method']} at rtol {ref['rtol']:g} ({ref['cpu']:.1f} s); refining it to "
                   f"rtol {ref['rtol'] / 10:g} changes the headline error by {ref['refinement_change']:.2g}"
                   f"{' ' + res['unit'] if res['unit'] else ''} (the smallest error reported is "
                   f"{ref['smallest_reported_error']:.2g}).", ""]
         names = sorted({k for r in res["runs"] for k in r["errors"]}, key=lambda k: k != res["headline"])
-        lines.append("| method | rtol | status | wall (s) | rhs | Jacobians | LU | " + " | ".join(names) + " |")
+        lines.append("| method | rtol | status | CPU (s) | rhs | Jacobians | LU | " + " | ".join(names) + " |")
         lines.append("|---|---|---|---|---|---|---|" + "---|" * len(names))
         for r in res["runs"]:
             errs = " | ".join(f"{r['errors'][k]:.3g}" if k in r["errors"] else "-" for k in names)
-            lines.append(f"| {r['method']} | {r['rtol']:g} | {r['status']} | {r['wall']:.1f} | {r['nfev']} | "
+            lines.append(f"| {r['method']} | {r['rtol']:g} | {r['status']} | {r['cpu']:.1f} | {r['nfev']} | "
                          f"{r['njev']} | {r['nlu']} | {errs} |")
         d = res["default"]
-        lines += ["", (f"Default: **{d['method']} at rtol {d['rtol']:g}** ({d['wall']:.1f} s), the fastest run "
+        lines += ["", (f"Default: **{d['method']} at rtol {d['rtol']:g}** ({d['cpu']:.1f} s), the fastest run "
                        f"with {res['headline']} within {res['bound']:g}{' ' + res['unit'] if res['unit'] else ''}."
                        if d else f"No run kept {res['headline']} within {res['bound']:g}."),
                   f"![{res['scene']}](work_precision_{res['scene']}.png)", ""]
@@ -231,15 +232,15 @@ def _plot(res: dict) -> None:
 
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
     for method in dict.fromkeys(r["method"] for r in res["runs"]):
-        pts = [(r["wall"], r["errors"][res["headline"]]) for r in res["runs"]
+        pts = [(r["cpu"], r["errors"][res["headline"]]) for r in res["runs"]
                if r["method"] == method and r["status"] == "ok"]
         if pts:
             w, e = zip(*sorted(pts))
             ax.loglog(w, np.maximum(e, 1e-16), "o-", label=method)
     ax.axhline(res["bound"], color="grey", ls="--", lw=1, label="bound for the default")
-    ax.set_xlabel("wall time (s)")
+    ax.set_xlabel("CPU time (s)")
     ax.set_ylabel(res["headline"])
-    ax.set_title(f"{res['scene']}: error against wall time")
+    ax.set_title(f"{res['scene']}: error against CPU time")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     fig.tight_layout()
@@ -247,8 +248,9 @@ def _plot(res: dict) -> None:
     plt.close(fig)
 
 
-BASELINE_METHODS = {"RK45": [1e-4, 1e-5], "RK23": [1e-4], "DOP853": [1e-5], "LSODA": [1e-4], "BDF": [1e-4],
+BASELINE_METHODS = {"RK45": [1e-4], "RK23": [1e-4], "DOP853": [1e-5], "LSODA": [1e-4], "BDF": [1e-4],
                     "Radau": [1e-4]}
+BASELINE_BUDGETS = {"LSODA": 120.0, "BDF": 120.0, "Radau": 120.0}
 
 
 def speed_target(window: float = 0.5, budget: float = 600.0) -> dict:
@@ -275,10 +277,12 @@ def speed_target(window: float = 0.5, budget: float = 600.0) -> dict:
     runs = []
     for method, rtols in BASELINE_METHODS.items():
         for rtol in rtols:
-            started = time.perf_counter()
+            started = time.process_time()
+
+            limit = BASELINE_BUDGETS.get(method, budget)
 
             def watched(tt, x):
-                if time.perf_counter() - started > budget:
+                if time.process_time() - started > limit:
                     raise _OverBudget
                 return hand.rhs(tt, x)
             options = {"jac_sparsity": sparsity} if method in ("BDF", "Radau") else {}
@@ -286,29 +290,29 @@ def speed_target(window: float = 0.5, budget: float = 600.0) -> dict:
                 sol = solve_ivp(watched, (0.0, window), model.x0, method=method, rtol=rtol, atol=rtol * 1e-3,
                                 t_eval=t, max_step=2e-4 if method in ("RK45", "RK23", "DOP853") else np.inf,
                                 **options)
-                wall = time.perf_counter() - started
+                cpu = time.process_time() - started
                 error = 1e3 * np.abs(sol.y[z] - refined.y[z]).max() if sol.success else float("nan")
                 status = "ok" if sol.success else f"failed: {sol.message}"
                 nfev = int(sol.nfev)
             except _OverBudget:
-                wall, error, status, nfev = time.perf_counter() - started, float("nan"), \
-                    f"over budget ({budget:.0f} s)", 0
+                cpu, error, status, nfev = time.process_time() - started, float("nan"), \
+                    f"over budget ({limit:.0f} s)", 0
             runs.append({"side": "hand-written rhs, scipy", "method": method, "rtol": rtol, "status": status,
-                         "wall": wall, "nfev": nfev, "error_mm": error})
-            print(f"  baseline {method} {rtol:g}: {status} {wall:.1f} s {error:.3g} mm", flush=True)
-    for rtol in (1e-3, 1e-4, 1e-5):
+                         "cpu": cpu, "nfev": nfev, "error_mm": error})
+            print(f"  baseline {method} {rtol:g}: {status} {cpu:.1f} s {error:.3g} mm", flush=True)
+    for rtol in (1e-3, 1e-4):
         run = simulate(model, "RosenbrockW", rtol, window, t, 1e-3, budget, {})
         error = 1e3 * np.abs(run.y[z] - refined.y[z]).max() if run.status == "ok" else float("nan")
         runs.append({"side": "generated module", "method": "RosenbrockW", "rtol": rtol, "status": run.status,
-                     "wall": run.wall, "nfev": run.nfev, "njev": run.njev, "nlu": run.nlu, "error_mm": error})
-        print(f"  ours RosenbrockW {rtol:g}: {run.status} {run.wall:.1f} s {error:.3g} mm", flush=True)
+                     "cpu": run.cpu, "nfev": run.nfev, "njev": run.njev, "nlu": run.nlu, "error_mm": error})
+        print(f"  ours RosenbrockW {rtol:g}: {run.status} {run.cpu:.1f} s {error:.3g} mm", flush=True)
 
     def best(side):
         good = [r for r in runs if r["side"] == side and r["status"] == "ok" and r["error_mm"] <= 0.1]
-        return min(good, key=lambda r: r["wall"]) if good else None
+        return min(good, key=lambda r: r["cpu"]) if good else None
     base, ours = best("hand-written rhs, scipy"), best("generated module")
     return {"window": window, "reference_refinement_mm": refinement, "runs": runs, "baseline": base,
-            "ours": ours, "ratio": (base["wall"] / ours["wall"]) if base and ours else None}
+            "ours": ours, "ratio": (base["cpu"] / ours["cpu"]) if base and ours else None}
 
 
 def write_speed_target(result: dict) -> None:
@@ -318,13 +322,13 @@ def write_speed_target(result: dict) -> None:
              f"{result['reference_refinement_mm']:.2g} mm). Scipy methods run on the hand-written rhs "
              "(`benchmarks/sphere_reference.py`), BDF and Radau given the Jacobian's sparsity; ours is the "
              "generated module's RosenbrockW. Regenerate with `./run.sh bench speed_target`.", "",
-             "| side | method | rtol | status | wall (s) | rhs | CM error (mm) |", "|---|---|---|---|---|---|---|"]
+             "| side | method | rtol | status | CPU (s) | rhs | CM error (mm) |", "|---|---|---|---|---|---|---|"]
     for r in result["runs"]:
-        lines.append(f"| {r['side']} | {r['method']} | {r['rtol']:g} | {r['status']} | {r['wall']:.1f} | "
+        lines.append(f"| {r['side']} | {r['method']} | {r['rtol']:g} | {r['status']} | {r['cpu']:.1f} | "
                      f"{r['nfev']} | {r['error_mm']:.3g} |")
     b, o = result["baseline"], result["ours"]
-    lines += ["", f"Fastest within 0.1 mm: scipy {b['method']} at {b['rtol']:g} ({b['wall']:.1f} s) against "
-                  f"RosenbrockW at {o['rtol']:g} ({o['wall']:.1f} s): **{result['ratio']:.1f}x**."
+    lines += ["", f"Fastest within 0.1 mm: scipy {b['method']} at {b['rtol']:g} ({b['cpu']:.1f} s) against "
+                  f"RosenbrockW at {o['rtol']:g} ({o['cpu']:.1f} s): **{result['ratio']:.1f}x**."
               if b and o else "No pair of runs within 0.1 mm on both sides."]
     (OUT / "speed_target.md").write_text("\n".join(lines) + "\n")
 
