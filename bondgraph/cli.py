@@ -38,10 +38,27 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--force", action="store_true", help="overwrite OUT.py even if this compiler did not write it")
 
     e = sub.add_parser("equations", help="print the derived state equations and causality summary",
-                       description="Print the causal assignments and state equations of MODEL.py.")
+                       description="Print the causal assignments and state equations of MODEL.py. "
+                       "--format latex gives a standalone LaTeX document (amsmath) that compiles as it is.")
     e.add_argument("model", metavar="MODEL.py")
-    e.add_argument("--format", choices=["text", "latex", "json"], default="text")
-    e.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
+    e.add_argument("--format", choices=["text", "latex", "json"], default="text",
+                   help="text (default), latex (a standalone document) or json")
+    e.add_argument("-o", "--output", metavar="FILE", help="write to FILE (atomically) instead of stdout")
+    e.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a parameter of build()")
+
+    w = sub.add_parser("draw", help="draw the bond graph as an SVG, PNG or PDF picture",
+                       description="Draw the bond graph of MODEL.py: elements labelled type:name, a half-arrow "
+                       "on each bond in the direction of positive power, causal strokes at the end that "
+                       "receives effort (from the causality assignment; left out, with a warning, on a causal "
+                       "conflict), vector bonds thicker than scalar ones and annotated with their size (n, or "
+                       "n×lanes). An array of components is drawn as one node labelled with its lane count; "
+                       "a field (such as an FEM block's stiffness) as one node labelled with its number of "
+                       "ports. The format follows the suffix of FILE.")
+    w.add_argument("model", metavar="MODEL.py", help="a model file (defines build(**params))")
+    w.add_argument("-o", "--output", metavar="FILE.svg|png|pdf", required=True, help="the picture to write")
+    w.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a parameter of build()")
+    w.add_argument("--expand", action="store_true",
+                   help="draw the elements of each array of components instead of one node per array")
 
     r = sub.add_parser("run", help="simulate a model file or a generated module",
                        description="Compile (if given a model file) and simulate; defaults come from SCENE.")
@@ -65,8 +82,8 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        return {"compile": cmd_compile, "equations": cmd_equations, "run": cmd_run, "check": cmd_check}[
-            args.command](args)
+        return {"compile": cmd_compile, "equations": cmd_equations, "run": cmd_run, "check": cmd_check,
+                "draw": cmd_draw}[args.command](args)
     except BondGraphError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -99,7 +116,28 @@ def cmd_equations(args) -> int:
     from .report import FORMATS
 
     model = _load(args)
-    sys.stdout.write(FORMATS[args.format](derive(model.graph)))
+    text = FORMATS[args.format](derive(model.graph))
+    if args.output:
+        from codegen import atomic_write
+
+        atomic_write(Path(args.output), text.encode())
+        print(f"wrote {args.output}")
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+def cmd_draw(args) -> int:
+    from .draw import FORMATS, draw
+
+    target = Path(args.output)
+    if target.suffix.lower() not in FORMATS:
+        raise UserError(f"output '{target}' must end in {', '.join(FORMATS)}")
+    model = _load(args)
+    diagram = draw(model.graph, target, collapse=not args.expand)
+    if diagram.causality_error:
+        print(f"warning: drawn without causal strokes: {diagram.causality_error}", file=sys.stderr)
+    print(f"wrote {target}")
     return 0
 
 
