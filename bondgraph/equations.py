@@ -101,6 +101,8 @@ class EquationSystem:
     components: dict[sp.Symbol, tuple[str, int, int]] = field(default_factory=dict)
     tables: dict[str, dict[str, Any]] = field(default_factory=dict)
     static_outputs: list[str] = field(default_factory=list)
+    #: symbol name -> (letter, the element or bond it belongs to, component or None): for printing
+    signal_labels: dict[str, tuple[str, str, int | None]] = field(default_factory=dict)
 
     @property
     def n_states(self) -> int:
@@ -113,6 +115,12 @@ class EquationSystem:
     @property
     def is_block_level(self) -> bool:
         return any(b.lanes > 1 for b in self.states)
+
+    def _repr_latex_(self) -> str:
+        """Jupyter shows the state equations (in the states when short, else with the causal assignments)."""
+        from .latex import equations_latex
+
+        return equations_latex(self)
 
 
 class _Deriver:
@@ -130,6 +138,7 @@ class _Deriver:
         self.constraints: list[Constraint] = []
         self.components: dict[sp.Symbol, tuple[str, int, int]] = {}  # component -> (vector, index, size)
         self.kinematic_rates: list[tuple[sp.Symbol, sp.Expr]] = []
+        self.labels: dict[str, tuple[str, str, int | None]] = {}
         for p in graph.parameters.values():
             if p.lanes > 1:
                 self.lanes[p.symbol] = p.lanes
@@ -147,11 +156,16 @@ class _Deriver:
         self.used_names.add(name)
         return name
 
-    def column(self, base: str, size: int, lanes: int) -> sp.Matrix:
+    def column(self, base: str, size: int, lanes: int, label: str | None = None) -> sp.Matrix:
+        """Symbols ``base`` (or ``base_k``, k < size); ``label`` says whose they are, for printing."""
         names = [base] if size == 1 else [f"{base}_{k}" for k in range(size)]
         syms = [sp.Symbol(self.fresh(n), real=True) for n in names]
+        letter, owner = base[0], label if label is not None else base[2:]
+        for k, s in enumerate(syms):
+            self.labels[s.name] = (letter, owner, k if size > 1 else None)
         if size > 1:
             vector = _identifier(base)
+            self.labels.setdefault(vector, (letter, owner, None))
             for k, s in enumerate(syms):
                 self.components[s] = (vector, k, size)
         if lanes > 1:
@@ -164,8 +178,9 @@ class _Deriver:
         for bond in self.g.bonds.values():
             ends = [n for n in (bond.dst, bond.src) if n in one_ports]
             base = ends[0] if ends else f"{bond.src}_{bond.dst}"
-            self.e[bond.name] = self.column("e_" + base, bond.size, bond.lanes)
-            self.f[bond.name] = self.column("f_" + base, bond.size, bond.lanes)
+            label = ends[0] if ends else bond.name
+            self.e[bond.name] = self.column("e_" + base, bond.size, bond.lanes, label)
+            self.f[bond.name] = self.column("f_" + base, bond.size, bond.lanes, label)
 
     def define(self, var: sp.Symbol, expr: sp.Expr, el, role: str) -> None:
         if var in self.defs:  # causality guarantees one definition per variable
@@ -569,7 +584,7 @@ def derive(graph: BondGraph, causality: CausalityResult | None = None) -> Equati
         constraints=d.constraints, causality=causality, eliminated=eliminated,
         loops=[sorted({d.owner[v][0] for v in loop}) for loop in loops],
         element_kinds={el.name: el.kind for el in graph.elements}, components=d.components,
-        tables=graph.tables, static_outputs=list(graph.static_outputs))
+        tables=graph.tables, static_outputs=list(graph.static_outputs), signal_labels=d.labels)
 
 
 def _eliminate_dependent(d, assignments, derivatives, full_derivatives, full, state_syms):

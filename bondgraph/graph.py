@@ -383,6 +383,12 @@ class BondGraph:
     def __repr__(self) -> str:
         return f"<{self.summary()}>"
 
+    def _repr_latex_(self) -> str:
+        """Jupyter shows a graph as a table of its elements, their sizes and bonds, and its parameters."""
+        from .latex import graph_latex
+
+        return graph_latex(self)
+
 
 def _identifier(name: str) -> str:
     """A Python identifier for a user-chosen name (a name is never code)."""

@@ -1,4 +1,4 @@
-"""Human-readable forms of an EquationSystem: text, LaTeX and JSON.
+"""Human-readable forms of an EquationSystem: text, LaTeX (see ``bondgraph.latex``) and JSON.
 
 Components of a small vector bond are printed together as one vector equation when they share a form
 (``e_spring = k q_spring``), never as n scalar copies; lanes (block-level vectors) are already vectors.
@@ -105,41 +105,11 @@ def _groups(assignments: list[Assignment]):
     return out
 
 
-def _latex_symbol(sym) -> str:
-    return sp.latex(sym)
-
-
 def to_latex(system: EquationSystem, standalone: bool = True) -> str:
-    """The state equations as a LaTeX document (or just the align environments)."""
-    body = [r"\section*{Causal assignments}", r"\begin{align*}"]
-    rows = []
-    for element, kind, items in _groups(system.assignments):
-        for target, expr, form in _vectorize(system, [a.target for a in items], [a.expr for a in items]):
-            lhs = r"\mathbf{%s}" % sp.latex(target) if form else sp.latex(target)
-            rows.append(f"{lhs} &= {sp.latex(expr)} && \\text{{{_tex_text(element)} ({kind})}}")
-    body.append(" \\\\\n".join(rows) if rows else r"&\text{(none)}")
-    body.append(r"\end{align*}")
-    body += [r"\section*{State equations}", r"\begin{align*}"]
-    rows = []
-    syms = [s for s, _, _ in system.derivatives]
-    for target, expr, form in _vectorize(system, syms, [e for _, e, _ in system.derivatives]):
-        lhs = r"\mathbf{%s}" % sp.latex(target) if form else sp.latex(target)
-        rows.append(f"\\dot{{{lhs}}} &= {sp.latex(expr)}")
-    body.append(" \\\\\n".join(rows) if rows else r"&\text{(no states)}")
-    body.append(r"\end{align*}")
-    text = "\n".join(body)
-    if not standalone:
-        return text
-    title = _tex_text(system.name)
-    return ("\\documentclass{article}\n\\usepackage{amsmath,amssymb}\n\\usepackage[margin=2cm]{geometry}\n"
-            f"\\begin{{document}}\n\\section*{{Bond graph \\texttt{{{title}}}}}\n{text}\n\\end{{document}}\n")
+    """The equations as a standalone LaTeX document, or (``standalone=False``) as one math-mode block."""
+    from .latex import document, equations_latex
 
-
-def _tex_text(s: str) -> str:
-    for a, b in (("\\", r"\textbackslash{}"), ("_", r"\_"), ("&", r"\&"), ("%", r"\%"), ("#", r"\#"),
-                 ("$", r"\$"), ("{", r"\{"), ("}", r"\}"), ("^", r"\^{}"), ("~", r"\~{}")):
-        s = s.replace(a, b)
-    return s
+    return document(system) if standalone else equations_latex(system)
 
 
 def to_json(system: EquationSystem) -> str:
