@@ -325,6 +325,7 @@ def _overlap(a, b) -> float:
 
 def render(d: Diagram):
     """Draw a laid-out diagram on a new matplotlib Figure (no pyplot: no global state, no display)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     from matplotlib.font_manager import FontProperties
     from matplotlib.patches import FancyBboxPatch
@@ -344,6 +345,7 @@ def render(d: Diagram):
     bottom = 0.25 + 0.15 * len(legend)
     height = float(extent[1]) + top + bottom
     fig = Figure(figsize=(width, height))
+    FigureCanvasAgg(fig)  # a canvas of its own, so text extents can be measured (tests check overlaps)
     ax = fig.add_axes((0, 0, 1, 1))
     ax.set_xlim(-margin, width - margin)
     ax.set_ylim(-bottom, height - bottom)
@@ -398,14 +400,21 @@ def figure_bytes(fig, fmt: str) -> bytes:
     return buffer.getvalue()
 
 
-def draw(graph: BondGraph, path: str | Path, *, collapse: bool = True) -> Diagram:
-    """Render ``graph`` to ``path`` (.svg, .png or .pdf), written atomically; return the laid-out diagram."""
+def write_figure(fig, path: str | Path) -> None:
+    """Write a figure to ``path`` (.svg, .png or .pdf), atomically."""
     from codegen import atomic_write
 
     path = Path(path)
     fmt = FORMATS.get(path.suffix.lower())
     if fmt is None:
         raise BondGraphError(f"cannot draw to '{path}': the suffix must be one of {', '.join(FORMATS)}")
+    atomic_write(path, figure_bytes(fig, fmt))
+
+
+def draw(graph: BondGraph, path: str | Path, *, collapse: bool = True) -> Diagram:
+    """Render ``graph`` to ``path`` (.svg, .png or .pdf), written atomically; return the laid-out diagram."""
+    if Path(path).suffix.lower() not in FORMATS:
+        raise BondGraphError(f"cannot draw to '{path}': the suffix must be one of {', '.join(FORMATS)}")
     d = layout(diagram(graph, collapse=collapse))
-    atomic_write(path, figure_bytes(render(d), fmt))
+    write_figure(render(d), path)
     return d

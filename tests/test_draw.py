@@ -1,0 +1,239 @@
+"""Bond-graph diagrams: every shipped model draws to SVG and PNG, legibly (no label overlaps another label or
+a node box), with half-arrows at the power-receiving end, causal strokes where causality puts them, thicker
+vector bonds with their size, and arrays of components collapsed into one node."""
+
+from __future__ import annotations
+
+import functools
+import itertools
+import struct
+import textwrap
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+
+from bondgraph.causality import assign_causality
+from bondgraph.draw import (bond_width, box_exit, causal_stroke, diagram, draw, half_arrow, layout,
+                            render, write_figure)
+from bondgraph.loader import load_model
+
+from .conftest import MODEL_NAMES, MODELS
+
+SVG = "{http://www.w3.org/2000/svg}"
+
+
+@functools.lru_cache(maxsize=None)
+def graph_of(name: str, **overrides):
+    return load_model(MODELS / f"{name}.py", overrides).graph
+
+
+@functools.lru_cache(maxsize=None)
+def drawn(name: str, collapse: bool = True):
+    """(diagram, figure) of a shipped model, laid out and rendered once per test session."""
+    d = layout(diagram(graph_of(name), collapse=collapse))
+    return d, render(d)
+
+
+def _boxes(fig):
+    """Window extents (pixels) of every text and every node box of a rendered diagram."""
+    renderer = fig.canvas.get_renderer()
+    ax = fig.axes[0]
+    texts = [(t.get_text(), t.get_window_extent(renderer)) for t in ax.texts]
+    patches = [p.get_window_extent(renderer) for p in ax.patches]
+    return texts, patches
+
+
+def _area(a, b) -> float:
+    w = min(a.x1, b.x1) - max(a.x0, b.x0)
+    h = min(a.y1, b.y1) - max(a.y0, b.y0)
+    return w * h if w > 0 and h > 0 else 0.0
+
+
+# ------------------------------------------------------------------------------------------ every model
+@pytest.mark.parametrize("name", MODEL_NAMES)
+def test_every_model_draws_to_svg_and_png(name, tmp_path):
+    d, fig = drawn(name)
+    svg, png = tmp_path / f"{name}.svg", tmp_path / f"{name}.png"
+    write_figure(fig, svg)
+    write_figure(fig, png)
+
+    root = ET.parse(svg).getroot()
+    texts = {"".join(t.itertext()).strip() for t in root.iter(f"{SVG}text")}
+    for node in d.nodes.values():
+        for line in node.label.split("\n"):
+            assert line in texts, f"label {line!r} missing from the SVG of {name}"
+    ids = [el.get("id", "") for el in root.iter()]
+    for prefix in ("bond:", "arrow:", "stroke:"):
+        assert sum(i.startswith(prefix) for i in ids) == len(d.edges), prefix
+    assert len(d.edges) >= 1 and len(d.nodes) >= 2
+
+    data = png.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    w, h = struct.unpack(">II", data[16:24])
+    assert w >= 400 and h >= 200
+
+
+@pytest.mark.parametrize("name", MODEL_NAMES)
+def test_labels_do_not_overlap(name):
+    _, fig = drawn(name)
+    texts, patches = _boxes(fig)
+    width, height = fig.canvas.get_width_height()
+    for (a, box_a), (b, box_b) in itertools.combinations(texts, 2):
+        assert _area(box_a, box_b) < 1.0, f"{name}: '{a}' overlaps '{b}'"
+    for a, b in itertools.combinations(patches, 2):
+        assert _area(a, b) < 1.0, f"{name}: two node boxes overlap"
+    for text, box in texts:
+        assert box.x0 >= -1 and box.y0 >= -1 and box.x1 <= width + 1 and box.y1 <= height + 1, text
+        if not any(_area(box, p) > 0.9 * box.width * box.height for p in patches):  # not a node label
+            assert all(_area(box, p) < 1.0 for p in patches), f"{name}: '{text}' overlaps a node"
+
+
+# ------------------------------------------------------------------------------------------ geometry
+@pytest.mark.parametrize("angle", np.linspace(0, 2 * np.pi, 7)[:-1])
+def test_half_arrow_is_one_barb_behind_the_tip_on_the_left(angle):
+    tail = np.array([0.3, -0.2])
+    u = np.array([np.cos(angle), np.sin(angle)])
+    tip = tail + 2.0 * u
+    barb, end = half_arrow(tail, tip, 0.1)
+    np.testing.assert_allclose(end, tip)
+    back = barb - tip
+    assert np.dot(back, u) == pytest.approx(-0.1)  # behind the tip, along the bond
+    assert u[0] * back[1] - u[1] * back[0] > 0.05  # on the left of the direction of power
+
+
+@pytest.mark.parametrize("at_tip", [True, False])
+def test_causal_stroke_is_perpendicular_at_its_end(at_tip):
+    tail, tip = np.array([1.0, 1.0]), np.array([4.0, 5.0])
+    p, q = causal_stroke(tail, tip, at_tip, 0.2)
+    np.testing.assert_allclose((p + q) / 2, tip if at_tip else tail)
+    assert np.dot(q - p, tip - tail) == pytest.approx(0.0, abs=1e-12)
+    assert np.hypot(*(q - p)) == pytest.approx(0.4)
+
+
+def test_box_exit_lands_on_the_box_edge():
+    centre, half = np.array([1.0, 2.0]), np.array([0.5, 0.25])
+    for far in ([10.0, 2.0], [1.0, -8.0], [4.0, 4.0], [-3.0, 1.0]):
+        p = box_exit(centre, np.array(far), centre, half)
+        assert np.max(np.abs(p - centre) / half) == pytest.approx(1.0)
+
+
+def _line(fig, gid):
+    (line,) = [ln for ln in fig.axes[0].lines if ln.get_gid() == gid]
+    return np.column_stack(line.get_data())
+
+
+def test_strokes_and_arrows_sit_where_causality_and_power_say():
+    d, fig = drawn("mass_spring_damper")
+    # Se imposes effort (stroke away from it); I and C integral; R in resistance causality (sets effort)
+    expected = {"force->velocity": "velocity", "velocity->mass": "mass", "velocity->spring": "velocity",
+                "velocity->damper": "velocity"}
+    assert {e.bond: e.stroke_at for e in d.edges} == expected
+    for e in d.edges:
+        stroke = _line(fig, f"stroke:{e.bond}").mean(axis=0)
+        tip = _line(fig, f"arrow:{e.bond}")[1]
+        dist = {k: float(np.hypot(*(stroke - d.positions[k]))) for k in (e.src, e.dst)}
+        assert min(dist, key=dist.get) == e.stroke_at
+        to_dst = np.hypot(*(tip - d.positions[e.dst]))
+        assert to_dst < np.hypot(*(tip - d.positions[e.src]))
+
+
+@pytest.mark.parametrize("name", ["mass_spring_damper", "point_mass_3d", "sphere_drop", "chain_scalar"])
+def test_strokes_agree_with_the_causality_pass(name):
+    graph = graph_of(name)
+    d = diagram(graph, collapse=False)
+    causality = assign_causality(graph)
+    for e in d.edges:
+        bond = graph.bonds[e.bond]
+        setter = causality.effort_by[bond.name]
+        assert e.stroke_at == (bond.dst if setter == bond.src else bond.src)
+
+
+def test_vector_bonds_are_thicker_and_sized():
+    assert bond_width(1) < bond_width(3) < bond_width(540) <= bond_width(1620)
+    _, scalar = drawn("mass_spring_damper")
+    d, vector = drawn("point_mass_3d")
+    widths = {ln.get_gid(): ln.get_linewidth() for ln in vector.axes[0].lines if (ln.get_gid() or "").startswith("bond:")}
+    thin = {ln.get_linewidth() for ln in scalar.axes[0].lines if (ln.get_gid() or "").startswith("bond:")}
+    assert min(widths.values()) > max(thin)
+    sizes = [t.get_text() for t in vector.axes[0].texts if (t.get_gid() or "").startswith("size:")]
+    assert sizes == ["3"] * len(d.edges)
+    assert not [t for t in scalar.axes[0].texts if (t.get_gid() or "").startswith("size:")]
+
+
+# ------------------------------------------------------------------------------------------ collapsing
+def test_arrays_collapse_to_one_node_and_fields_show_their_ports():
+    d, _ = drawn("sphere_drop")
+    assert d.nodes["contact"].kind == "array"
+    assert "contact ×180" in d.nodes["contact"].label
+    assert not [k for k in d.nodes if k.startswith("contact.")]
+    assert "1620 ports" in d.nodes["block.stiffness"].label
+    notes = {e.bond: e.note for e in d.edges}
+    assert notes["contact.point->top"] == "3×180" and notes["block.v->block.stiffness"] == "1620"
+    assert notes["ball.gravity->ball.v"] == "3"
+    full, _ = drawn("sphere_drop", collapse=False)
+    assert "C:contact.gap ×180" in full.nodes["contact.gap"].label
+    assert len(full.nodes) == len(graph_of("sphere_drop").elements)
+    chain, _ = drawn("chain")
+    assert chain.nodes["cell"].label.startswith("cell ×10")
+
+
+def test_a_causal_conflict_is_drawn_without_strokes(tmp_path):
+    from bondgraph import BondGraph, I, One, Sf
+
+    g = BondGraph("conflict")
+    g.add(Sf("a", flow=1.0))
+    g.add(Sf("b", flow=2.0))
+    g.add(One("j"))
+    g.add(I("m", mass=1.0))
+    g.connect("a", "j")
+    g.connect("b", "j")
+    g.connect("j", "m")
+    d = draw(g, tmp_path / "conflict.svg")
+    assert d.causality_error and "'j'" in d.causality_error and "Sf 'b'" in d.causality_error
+    assert all(e.stroke_at is None for e in d.edges)
+    assert "no causal strokes" in (tmp_path / "conflict.svg").read_text()
+
+
+def test_same_model_same_svg_bytes(tmp_path):
+    graph = graph_of("rlc")
+    draw(graph, tmp_path / "a.svg")
+    draw(graph, tmp_path / "b.svg")
+    assert (tmp_path / "a.svg").read_bytes() == (tmp_path / "b.svg").read_bytes()
+
+
+# ------------------------------------------------------------------------------------------ command line
+def test_cli_draw(tmp_path, capsys):
+    from bondgraph.cli import main
+
+    out = tmp_path / "chain.png"
+    assert main(["draw", str(MODELS / "chain.py"), "-o", str(out), "--set", "N=3", "--expand"]) == 0
+    assert capsys.readouterr().out.strip() == f"wrote {out}" and out.read_bytes()[:4] == b"\x89PNG"
+
+    assert main(["draw", str(MODELS / "rlc.py"), "-o", str(tmp_path / "rlc.jpg")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("error: ") and ".svg" in err
+    assert not (tmp_path / "rlc.jpg").exists()
+
+    model = tmp_path / "conflict.py"
+    model.write_text(textwrap.dedent("""
+        from bondgraph import BondGraph, I, One, Sf
+        def build():
+            g = BondGraph("conflict")
+            g.add(Sf("a", flow=1.0)); g.add(Sf("b", flow=2.0)); g.add(One("j")); g.add(I("m", mass=1.0))
+            g.connect("a", "j"); g.connect("b", "j"); g.connect("j", "m")
+            return g
+        """))
+    assert main(["draw", str(model), "-o", str(tmp_path / "conflict.svg")]) == 0
+    assert capsys.readouterr().err.startswith("warning: drawn without causal strokes")
+
+
+def test_cli_draw_has_complete_help(capsys):
+    from bondgraph.cli import main
+
+    with pytest.raises(SystemExit) as done:
+        main(["draw", "--help"])
+    text = capsys.readouterr().out
+    assert done.value.code == 0
+    for word in ("half-arrow", "causal strokes", "thicker", "array of components", "--expand", "--set", "-o"):
+        assert word in text
