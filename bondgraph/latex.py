@@ -28,10 +28,34 @@ SHORT = 25  # an auxiliary narrower than this is put back where it is used: it w
 
 
 def width(tex: str) -> int:
-    """About how many glyphs ``tex`` prints as: commands that only style count nothing, a Greek letter one."""
-    s = re.sub(r"\\(mathrm|mathbf|mathsf|mathit|boldsymbol|left|right|displaystyle|frac)(?![a-zA-Z])", "", tex)
+    """About how many glyphs wide ``tex`` prints: styling commands count nothing, a Greek letter one, a
+    fraction its wider part, a matrix its widest entry."""
+    tex = _stack(tex)
+    s = re.sub(r"\\(mathrm|mathbf|mathsf|mathit|boldsymbol|left|right|displaystyle)(?![a-zA-Z])", "", tex)
     s = re.sub(r"\\[a-zA-Z]+", "x", s)
-    return len(re.sub(r"[{}^_\\ ,]", "", s))
+    return len(re.sub(r"[{}^_\\ ,&]", "", s))
+
+
+def _group(tex: str, start: int) -> tuple[str, int]:
+    """The brace group opening at ``tex[start]`` and the index after it."""
+    depth = 0
+    for i in range(start, len(tex)):
+        depth += {"{": 1, "}": -1}.get(tex[i], 0)
+        if depth == 0:
+            return tex[start + 1:i], i + 1
+    return tex[start + 1:], len(tex)
+
+
+def _stack(tex: str) -> str:
+    """Replace what prints stacked (fractions, matrices) by its widest part, for :func:`width`."""
+    while (i := tex.find(r"\frac{")) >= 0:
+        top, j = _group(tex, i + 5)
+        bottom, k = _group(tex, j) if j < len(tex) and tex[j] == "{" else ("", j)
+        tex = tex[:i] + "{" + max((top, bottom), key=width) + "}" + tex[k:]
+    for m in re.finditer(r"\\begin\{matrix\}(.*?)\\end\{matrix\}", tex):
+        widest = max(m.group(1).split(r"\\"), key=width)
+        tex = tex.replace(m.group(0), widest, 1)
+    return tex
 
 
 def number(value: float) -> str:
@@ -429,4 +453,4 @@ def _size(bonds) -> str:
         text = (rf"{b.size}\times{b.lanes}" if b.size > 1 else str(b.lanes)) if b.lanes > 1 else str(b.size)
         if text not in sizes:
             sizes.append(text)
-    return ",\ ".join(sizes) or "-"
+    return r",\ ".join(sizes) or "-"
