@@ -130,7 +130,9 @@ def diagram(graph: BondGraph, *, collapse: bool = True) -> Diagram:
     except CausalityError as exc:
         effort_by, error = {}, str(exc)
     groups = array_groups(graph) if collapse else {}
-    node_of = {m: prefix for prefix, members in groups.items() for m in members}
+    # an array's node is keyed by its prefix, unless an element is named so too
+    groups = {(p if p not in graph.nx else f"{p} (array)"): members for p, members in groups.items()}
+    node_of = {m: key for key, members in groups.items() for m in members}
     nodes: dict[str, Node] = {}
     for el in graph.elements:
         key = node_of.get(el.name, el.name)
@@ -140,7 +142,8 @@ def diagram(graph: BondGraph, *, collapse: bool = True) -> Diagram:
         if key in groups:
             lanes = max(graph.element(m).lanes for m in groups[key])
             count = len(groups[key])
-            nodes[key] = Node(key, f"{key} ×{lanes}\narray of {count} elements", "array", [el.name])
+            prefix = groups[key][0].split(".", 1)[0]
+            nodes[key] = Node(key, f"{prefix} ×{lanes}\narray of {count} elements", "array", [el.name])
         else:
             lanes = el.lanes
             if el.kind in ("0", "1"):

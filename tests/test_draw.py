@@ -237,3 +237,22 @@ def test_cli_draw_has_complete_help(capsys):
     assert done.value.code == 0
     for word in ("half-arrow", "causal strokes", "thicker", "array of components", "--expand", "--set", "-o"):
         assert word in text
+
+
+def test_an_array_named_like_an_element_gets_its_own_node():
+    from bondgraph import TF, BondGraph, I, One, Se
+    from bondgraph.elements import Modulus
+
+    g = BondGraph("clash")
+    g.add(Se("cell", effort=1.0))
+    g.add(TF("spread", Modulus.spread(3)))
+    with g.array("cell", 3):
+        g.add(One("v"))
+        g.add(I("mass", mass=1.0))
+        g.connect("v", "mass")
+    g.connect("cell", "spread")
+    g.connect("spread", "cell.v")
+    d = diagram(g)
+    assert set(d.nodes) == {"cell", "spread", "cell (array)"}
+    assert d.nodes["cell"].label == "Se:cell" and d.nodes["cell (array)"].label.startswith("cell ×3")
+    assert {(e.src, e.dst) for e in d.edges} == {("cell", "spread"), ("spread", "cell (array)")}
