@@ -20,8 +20,8 @@ from bondgraph.symbols import Broadcast, LaneSum, MatVec, Solve, step, t
 from .conftest import MODEL_NAMES, MODELS
 
 ENGINES = [e for e in ("pdflatex", "lualatex", "xelatex", "tectonic") if shutil.which(e)]
-#: sphere_roll is sphere_drop plus a push and controllers: 10 s more to derive for nothing new here
-DOCUMENT_MODELS = [n for n in MODEL_NAMES if n != "sphere_roll"]
+#: sphere_roll is sphere_drop plus a push and controllers: 10 s more to derive, so among the slow tests only
+DOCUMENT_MODELS = [pytest.param(n, marks=pytest.mark.slow) if n == "sphere_roll" else n for n in MODEL_NAMES]
 
 
 @functools.lru_cache(maxsize=None)
