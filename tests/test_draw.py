@@ -153,9 +153,10 @@ def test_vector_bonds_are_thicker_and_sized():
     assert bond_width(1) < bond_width(3) < bond_width(540) <= bond_width(1620)
     _, scalar = drawn("mass_spring_damper")
     d, vector = drawn("point_mass_3d")
-    widths = {ln.get_gid(): ln.get_linewidth() for ln in vector.axes[0].lines if (ln.get_gid() or "").startswith("bond:")}
-    thin = {ln.get_linewidth() for ln in scalar.axes[0].lines if (ln.get_gid() or "").startswith("bond:")}
-    assert min(widths.values()) > max(thin)
+    def bond_widths(fig):
+        return [ln.get_linewidth() for ln in fig.axes[0].lines if (ln.get_gid() or "").startswith("bond:")]
+
+    assert min(bond_widths(vector)) > max(bond_widths(scalar))
     sizes = [t.get_text() for t in vector.axes[0].texts if (t.get_gid() or "").startswith("size:")]
     assert sizes == ["3"] * len(d.edges)
     assert not [t for t in scalar.axes[0].texts if (t.get_gid() or "").startswith("size:")]
