@@ -1,4 +1,4 @@
-"""The ``bondgraph`` command: compile, equations, run, check.
+"""The ``bondgraph`` command: compile, equations, run, check, sweep.
 
 Bad input ends with exit status 2 and a single ``error: ...`` line on stderr, never a traceback.
 """
@@ -59,13 +59,62 @@ def _parser() -> argparse.ArgumentParser:
                        description="Validate MODEL.py and print the per-bond causality.")
     k.add_argument("model", metavar="MODEL.py")
     k.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
+    _sweep_parser(sub)
     return p
+
+
+def _sweep_parser(sub) -> None:
+    w = sub.add_parser(
+        "sweep", help="run a model over a parameter grid on Dask and collect one table",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Run the generated simulator at every point of the Cartesian grid (on a local Dask cluster, "
+                    "or on an existing scheduler),\ncollect chosen values into one table (one row per point) and "
+                    "plot them against the grid.\nA model file is compiled once (once per value of a grid name "
+                    "that is a build() argument changing the graph).",
+        epilog="collect specs: NAME[INDEX][:REDUCER]\n"
+               "  NAME     an output of the model, or a state name (e.g. spring.q, ball.position.x[2])\n"
+               "  INDEX    a component of a vector or per-lane output, e.g. cm[2], contact_forces[12,2];\n"
+               "           a vector output without an index gives one column per component\n"
+               "  REDUCER  final (default), initial, min, max, mean (time average), argmin, argmax (time of\n"
+               "           the extremum), at=T (value at time T)\n"
+               "  default: the final values of the scalar outputs, or of the first four states\n\n"
+               "table columns: the grid parameters, the collected values, status (ok/failed), error, wall_time\n"
+               "(seconds per point, on its worker) and nfev (rhs evaluations).\n\n"
+               "exit status: 0 every point ran; 1 the table was written but some points failed (each is\n"
+               "reported on stderr and in the table); 2 bad input (an unknown grid name, a bad value or\n"
+               "collect spec, an unwritable output), with one line 'error: ...' on stderr.\n\n"
+               "example:\n"
+               "  bondgraph sweep models/sphere_drop.py --grid height=0.06,0.08,0.1 --grid mu=0.2,0.8 \\\n"
+               "      --t-end 0.25 --collect indentation:max --out docs/sweeps/drop.csv --plot drop.png")
+    w.add_argument("model", metavar="MODEL.py|GENERATED.py")
+    w.add_argument("--grid", action="append", default=[], metavar="NAME=v1,v2,...",
+                   help="values of one parameter (repeat for more; the grid is their Cartesian product); "
+                        "NAME=START:STOP:N gives N evenly spaced values")
+    w.add_argument("--collect", action="append", default=[], metavar="SPEC",
+                   help="a value to tabulate per point, NAME[INDEX][:REDUCER] (repeatable; see below)")
+    w.add_argument("--t-end", type=float, help="horizon in seconds (default: the model's SCENE)")
+    w.add_argument("--method", choices=["RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA"],
+                   help="integrator (default: the model's SCENE)")
+    w.add_argument("--rtol", type=float, help="relative tolerance (default: the model's SCENE)")
+    w.add_argument("--atol", type=float, help="absolute tolerance (default: the model's SCENE)")
+    w.add_argument("--samples", type=int, metavar="N",
+                   help="output samples per run over [0, t_end] that the reducers see (default 1001)")
+    w.add_argument("--scheduler", metavar="ADDRESS",
+                   help="use a running dask.distributed scheduler (e.g. tcp://host:8786) instead of a local "
+                        "cluster; the module's text and sidecar are shipped to its workers")
+    w.add_argument("--workers", type=int, metavar="N",
+                   help="worker processes of the local cluster (default: the CPU count); 0 runs the points "
+                        "one by one in this process, without Dask")
+    w.add_argument("--out", metavar="TABLE.csv|TABLE.parquet",
+                   help="write the table atomically (Parquet needs pyarrow); without it the CSV goes to stdout")
+    w.add_argument("--plot", metavar="FILE.png", help="plot each collected value against the grid")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        return {"compile": cmd_compile, "equations": cmd_equations, "run": cmd_run, "check": cmd_check}[
+        return {"compile": cmd_compile, "equations": cmd_equations, "run": cmd_run, "check": cmd_check,
+                "sweep": cmd_sweep}[
             args.command](args)
     except BondGraphError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -193,6 +242,41 @@ def cmd_run(args) -> int:
         plot_results(Path(args.plot), result, scene.get("plot"), title=scene.get("title", path.stem))
         print(f"wrote {args.plot}")
     return 0
+
+
+def cmd_sweep(args) -> int:
+    from . import sweep
+
+    if args.workers is not None and args.workers < 0:
+        raise UserError(f"--workers {args.workers}: must be 0 (in this process) or more")
+    if args.workers and args.scheduler:
+        raise UserError("--workers sizes the local cluster; it cannot be used with --scheduler")
+    if args.out:
+        sweep.check_output(Path(args.out))
+    if args.plot and not Path(args.plot).suffix:
+        raise UserError(f"--plot {args.plot}: give a file name with a suffix, e.g. .png")
+    specs = [sweep.parse_collect(text) for text in args.collect]
+    grid = sweep.parse_grid(args.grid)
+    plan = sweep.plan(Path(args.model), grid, progress=sys.stderr)
+    at_times = [s.at for s in specs if s.reducer == "at"]
+
+    def options(module):
+        return sweep.simulation_options(module, args.t_end, args.method, args.rtol, args.atol, args.samples,
+                                        at_times)
+
+    result = sweep.run_sweep(plan, specs, options, scheduler=args.scheduler, workers=args.workers)
+    where = f"on {result.workers} workers" if result.workers else "in this process"
+    print(f"swept {len(result.rows)} points of {Path(args.model).name} {where} in {result.wall_time:.1f} s: "
+          f"{len(result.rows) - result.failed} ok, {result.failed} failed")
+    if args.out:
+        sweep.write_table(Path(args.out), result)
+        print(f"wrote {args.out}")
+    else:
+        sys.stdout.write(sweep.table_csv(result))
+    if args.plot:
+        sweep.plot_sweep(Path(args.plot), result, title=Path(args.model).stem)
+        print(f"wrote {args.plot}")
+    return sweep.EXIT_POINTS_FAILED if result.failed else 0
 
 
 def write_results(path: Path, result) -> None:

@@ -1,0 +1,545 @@
+"""Parameter sweeps: run a generated simulator over a Cartesian grid on Dask and collect one table.
+
+Grid names are run-time parameters of the generated module (each point is ``Model(**params)`` on a
+worker). Given a model file, a grid name may also be an argument of ``build()`` that changes the graph
+(such as the sphere scene's ``height``): the model is then compiled once per distinct value, on the client.
+
+What goes in the table is chosen by collect specs, ``NAME[INDEX][:REDUCER]``:
+
+* ``NAME`` is an output of the model (``result.outputs``) or a state name (``spring.q``,
+  ``ball.position.x[2]``: a state name is matched whole, brackets included).
+* ``[INDEX]`` picks a component of a vector or per-lane output: ``cm[2]``, ``contact_forces[12,2]``.
+  A vector output given without an index is expanded into one column per component (up to 16).
+* ``REDUCER`` turns the time series into one number: ``final`` (the default), ``initial``, ``min``,
+  ``max``, ``mean`` (time average), ``argmin`` / ``argmax`` (the time of the extremum), ``at=T`` (the
+  value at time T, sampled exactly there).
+
+The default, without specs: the final values of the scalar outputs, or of the first four states when the
+model has no outputs. The generated module is used through its public API only (``Model``, ``simulate``,
+``ParameterError``, ``SimulationError``, ``SCENE``, ``PARAMETERS``, ``state_names``, ``outputs``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import itertools
+import math
+import os
+import re
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, TextIO
+
+import numpy as np
+
+from . import _sweep_worker as worker
+from .errors import BondGraphError
+
+REDUCERS = ("final", "initial", "min", "max", "mean", "argmin", "argmax", "at")
+MAX_EXPANDED = 16
+DEFAULT_STATES = 4
+#: Exit status of ``bondgraph sweep`` when the table was written but some points failed.
+EXIT_POINTS_FAILED = 1
+
+
+class SweepError(BondGraphError):
+    """Bad sweep input: a grid name, a value, a collect spec, an output path or a scheduler."""
+
+
+# ----------------------------------------------------------------------------------------------- specs
+@dataclass(frozen=True)
+class Collect:
+    """One collect spec: ``name``, an optional component ``index``, a ``reducer`` (and its time ``at``)."""
+
+    name: str
+    index: tuple[int, ...] | None = None
+    reducer: str = "final"
+    at: float | None = None
+
+    @property
+    def column(self) -> str:
+        index = "" if self.index is None else "[" + ",".join(map(str, self.index)) + "]"
+        reducer = f"at={self.at:g}" if self.reducer == "at" else self.reducer
+        return f"{self.name}{index}:{reducer}"
+
+
+_SPEC = re.compile(r"^(?P<name>[^:\[\]]+?)(?:\[(?P<index>[^\]]*)\])?(?::(?P<reducer>.+))?$")
+
+
+def parse_collect(text: str) -> Collect:
+    """``"cm[2]:min"`` -> Collect("cm", (2,), "min"); a malformed spec is a SweepError naming it."""
+    match = _SPEC.match(text.strip())
+    if not match:
+        raise SweepError(f"--collect '{text}': expected NAME[INDEX][:REDUCER], e.g. cm[2]:max")
+    name, index_text, reducer = match["name"].strip(), match["index"], (match["reducer"] or "final").strip()
+    index = None
+    if index_text is not None:
+        try:
+            index = tuple(int(part) for part in index_text.split(","))
+        except ValueError:
+            raise SweepError(f"--collect '{text}': index '[{index_text}]' must be integers, e.g. [2] or [12,2]"
+                             ) from None
+    at = None
+    if reducer.startswith("at="):
+        try:
+            at = float(reducer[3:])
+        except ValueError:
+            raise SweepError(f"--collect '{text}': 'at=' needs a time in seconds, e.g. at=0.5") from None
+        if not math.isfinite(at) or at < 0:
+            raise SweepError(f"--collect '{text}': time {reducer[3:]} must be finite and >= 0")
+        reducer = "at"
+    elif reducer not in REDUCERS:
+        raise SweepError(f"--collect '{text}': unknown reducer '{reducer}' (known: "
+                         f"{', '.join(r for r in REDUCERS if r != 'at')}, at=T)")
+    return Collect(name, index, reducer, at)
+
+
+def parse_grid(items: list[str]) -> dict[str, list[str]]:
+    """``["h=0.06,0.08", "mu=0:1:3"]`` -> {"h": ["0.06", "0.08"], "mu": ["0", "0.5", "1"]} (values as text;
+    ``START:STOP:N`` is N evenly spaced values, both ends included)."""
+    grid: dict[str, list[str]] = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        name = name.strip()
+        if not sep or not name or not text.strip():
+            raise SweepError(f"--grid '{item}': expected NAME=v1,v2,... or NAME=START:STOP:N")
+        if name in grid:
+            raise SweepError(f"--grid '{name}' given twice")
+        if text.count(":") == 2 and "," not in text:
+            start, stop, count = text.split(":")
+            try:
+                values = [repr(float(v)) for v in np.linspace(float(start), float(stop), int(count))]
+            except ValueError:
+                raise SweepError(f"--grid '{item}': START:STOP:N needs two numbers and a count") from None
+            if not values:
+                raise SweepError(f"--grid '{item}': N must be at least 1")
+        else:
+            values = [v.strip() for v in text.split(",")]
+            if any(not v for v in values):
+                raise SweepError(f"--grid '{item}': empty value")
+        grid[name] = values
+    return grid
+
+
+# ----------------------------------------------------------------------------------------- the target
+@dataclass
+class Compiled:
+    """One generated module: what is shipped to the workers, and its import on the client."""
+
+    payload: dict[str, Any]
+    module: Any
+    specs: list[tuple] = field(default_factory=list)
+    error: str = ""  # a structural combination that did not compile: its points fail with this
+
+
+def _payload(stem: str, source: str, sidecar: bytes | None) -> dict[str, Any]:
+    digest = hashlib.sha256(source.encode() + (sidecar or b"")).hexdigest()[:16]
+    return {"stem": stem, "source": source, "sidecar": sidecar, "key": digest}
+
+
+def _from_files(path: Path) -> Compiled:
+    from .cli import import_generated
+
+    npz = path.with_suffix(".npz")
+    payload = _payload(path.stem, path.read_text(), npz.read_bytes() if npz.exists() else None)
+    return Compiled(payload, import_generated(path))
+
+
+def _compile(loaded) -> Compiled:
+    from codegen import compile_loaded
+
+    with tempfile.TemporaryDirectory() as tmp:
+        target = Path(tmp) / f"{loaded.stem}.py"
+        compile_loaded(loaded).write(target)
+        npz = target.with_suffix(".npz")
+        payload = _payload(target.stem, target.read_text(), npz.read_bytes() if npz.exists() else None)
+    return Compiled(payload, worker.load_payload(payload))  # imported here the way a worker imports it
+
+
+def is_model_file(path: Path) -> bool:
+    """A model file defines build(); anything else is taken for a generated module."""
+    try:
+        return "def build(" in path.read_text(errors="replace")
+    except OSError:
+        raise SweepError(f"'{path}' not found") from None
+
+
+@dataclass
+class Plan:
+    """The grid split into run-time and structural names, and one compiled module per structural value."""
+
+    names: list[str]
+    runtime: dict[str, list[float]]
+    structural: dict[str, list[Any]]
+    modules: dict[tuple, Compiled]
+
+    def points(self) -> list[dict[str, Any]]:
+        values = [self.runtime[n] if n in self.runtime else self.structural[n] for n in self.names]
+        return [dict(zip(self.names, combo)) for combo in itertools.product(*values)]
+
+    def module_for(self, point: dict[str, Any]) -> Compiled:
+        return self.modules[tuple(point[n] for n in self.structural)]
+
+
+def _numbers(name: str, values: list[str]) -> list[float]:
+    out = []
+    for text in values:
+        try:
+            out.append(float(text))
+        except ValueError:
+            raise SweepError(f"--grid {name}: '{text}' is not a number") from None
+    return out
+
+
+def _check_runtime(name: str, module, where: str) -> None:
+    if name in getattr(module, "LANE_PARAMETERS", []):
+        raise SweepError(f"--grid {name}: a per-instance (array) parameter of {where} cannot be swept")
+    if name in getattr(module, "STRUCTURAL_PARAMETERS", {}):
+        raise SweepError(f"--grid {name}: changes the graph of {where}; sweep the model file instead, "
+                         f"which is compiled once per value")
+    if name not in module.PARAMETERS:
+        known = ", ".join(module.PARAMETERS) or "none"
+        raise SweepError(f"--grid {name}: not a run-time parameter of {where} (known: {known})")
+
+
+def plan(path: Path, grid: dict[str, list[str]], progress: TextIO | None = None) -> Plan:
+    """Check the grid names against the model and compile what is needed (once per structural value),
+    saying so on ``progress``: a scene's compile takes seconds."""
+    if not grid:
+        raise SweepError("no --grid given: name at least one parameter, e.g. --grid k=50,100")
+    if not is_model_file(path):
+        compiled = _from_files(path)
+        for name in grid:
+            _check_runtime(name, compiled.module, f"'{path.name}'")
+        return Plan(list(grid), {n: _numbers(n, v) for n, v in grid.items()}, {}, {(): compiled})
+
+    from .loader import convert, load_model
+
+    base = load_model(path)
+    runtime_names = {p for p, spec in base.graph.parameters.items() if spec.lanes == 1}
+    runtime, structural = {}, {}
+    for name, values in grid.items():
+        if name in runtime_names:
+            runtime[name] = _numbers(name, values)
+        elif name in base.defaults:
+            structural[name] = [convert(name, v, base.defaults[name]) for v in values]
+        elif name in base.graph.parameters:
+            raise SweepError(f"--grid {name}: a per-instance (array) parameter of '{path.name}' cannot be swept")
+        else:
+            known = ", ".join(sorted(runtime_names | set(base.defaults))) or "none"
+            raise SweepError(f"--grid {name}: not a parameter of '{path.name}' (known: {known})")
+    modules: dict[tuple, Compiled] = {}
+    for combo in itertools.product(*structural.values()):
+        overrides = dict(zip(structural, combo))
+        started = time.perf_counter()
+        try:
+            loaded = base if not overrides else load_model(path, {k: str(v) for k, v in overrides.items()})
+            modules[combo] = _compile(loaded)
+        except BondGraphError as exc:
+            modules[combo] = Compiled({}, None, error=f"{type(exc).__name__}: {exc}")
+        if progress is not None:
+            what = f" ({_describe(overrides)})" if overrides else ""
+            outcome = "failed" if modules[combo].module is None else "compiled"
+            print(f"sweep: {outcome} {path.name}{what} in {time.perf_counter() - started:.1f} s", file=progress,
+                  flush=True)
+    if all(c.module is None for c in modules.values()):
+        raise SweepError(next(iter(modules.values())).error)
+    return Plan(list(grid), runtime, structural, modules)
+
+
+# ------------------------------------------------------------------------------------------- resolving
+def _sample_shapes(module) -> tuple[dict[str, tuple], list[str]]:
+    try:
+        model = module.Model()
+        sample = model.outputs(0.0, model.x0)
+    except Exception as exc:
+        raise SweepError(f"cannot evaluate the outputs of Model() at its defaults: {type(exc).__name__}: {exc}"
+                         ) from None
+    return {k: np.shape(v) for k, v in sample.items()}, list(model.state_names)
+
+
+def default_collect(module) -> list[Collect]:
+    """Final values of the scalar outputs, or of the first few states when there are none."""
+    shapes, states = _sample_shapes(module)
+    scalars = [Collect(k) for k, shape in shapes.items() if shape == ()]
+    return scalars or [Collect(s) for s in states[:DEFAULT_STATES]]
+
+
+def resolve(specs: list[Collect], module, where: str) -> list[tuple]:
+    """Check specs against a module's outputs and states; expand unindexed vector outputs."""
+    shapes, states = _sample_shapes(module)
+    resolved = []
+    for spec in specs:
+        whole = spec.name + ("" if spec.index is None else "[" + ",".join(map(str, spec.index)) + "]")
+        if whole in states and whole not in shapes:
+            resolved.append((spec.column, "state", whole, (), spec.reducer, spec.at, ()))
+            continue
+        if spec.name not in shapes:
+            raise SweepError(f"--collect {spec.column}: '{spec.name}' is neither an output nor a state of "
+                             f"{where} (outputs: {', '.join(shapes) or 'none'}; states: "
+                             f"{', '.join(states[:6])}{' ...' if len(states) > 6 else ''})")
+        shape = shapes[spec.name]
+        if spec.index is None:
+            indices = list(np.ndindex(*shape)) if shape else [()]
+            if len(indices) > MAX_EXPANDED:
+                raise SweepError(f"--collect {spec.column}: output '{spec.name}' has {len(indices)} components "
+                                 f"{shape}; pick one with an index, e.g. {spec.name}[{','.join('0' * len(shape))}]")
+        else:
+            if len(spec.index) != len(shape) or any(not 0 <= i < n for i, n in zip(spec.index, shape)):
+                raise SweepError(f"--collect {spec.column}: index {list(spec.index)} does not fit output "
+                                 f"'{spec.name}' of shape {shape}")
+            indices = [spec.index]
+        for index in indices:
+            column = Collect(spec.name, index if shape else None, spec.reducer, spec.at).column
+            resolved.append((column, "output", spec.name, tuple(index), spec.reducer, spec.at, shape))
+    return resolved
+
+
+# ---------------------------------------------------------------------------------------------- running
+@dataclass
+class SweepResult:
+    """One row per grid point (in grid order) and the table's column order."""
+
+    rows: list[dict[str, Any]]
+    columns: list[str]
+    grid: list[str]
+    collected: list[str]
+    wall_time: float
+    workers: int
+
+    @property
+    def failed(self) -> int:
+        return sum(row["status"] != "ok" for row in self.rows)
+
+
+def simulation_options(module, t_end=None, method=None, rtol=None, atol=None, samples=None,
+                       at_times=()) -> dict[str, Any]:
+    """simulate() keywords: the command line over the module's SCENE, like ``bondgraph run``."""
+    scene = dict(getattr(module, "SCENE", {}) or {})
+    t_end = float(t_end if t_end is not None else scene.get("t_end", 1.0))
+    if not t_end > 0:
+        raise SweepError(f"--t-end {t_end:g}: must be positive")
+    late = [t for t in at_times if t > t_end]
+    if late:
+        raise SweepError(f"--collect ...:at={late[0]:g} is after --t-end {t_end:g}")
+    n = int(samples if samples is not None else scene.get("n_eval", 1001))
+    if n < 2:
+        raise SweepError(f"--samples {n}: need at least 2")
+    t_eval = np.union1d(np.linspace(0.0, t_end, n), np.asarray(at_times, dtype=float))
+    options = {"t_end": t_end, "method": method or scene.get("method", "RK45"),
+               "rtol": rtol if rtol is not None else scene.get("rtol", 1e-6),
+               "atol": atol if atol is not None else scene.get("atol", 1e-9), "t_eval": t_eval}
+    if "max_step" in scene:
+        options["max_step"] = scene["max_step"]
+    return options
+
+
+def _describe(point: dict[str, Any]) -> str:
+    return ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in point.items())
+
+
+def _client(scheduler: str | None, workers: int):
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise SweepError("the sweep needs dask.distributed: pip install 'dask[distributed]'") from None
+    import logging
+
+    import cloudpickle
+
+    cloudpickle.register_pickle_by_value(worker)  # workers need not have this project installed
+    if scheduler:
+        try:
+            return Client(scheduler, timeout="10s"), None
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise SweepError(f"--scheduler {scheduler}: cannot connect ({type(exc).__name__}: {exc})") from None
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                           silence_logs=logging.ERROR)
+    return Client(cluster), cluster
+
+
+def run_sweep(plan_: Plan, specs: list[Collect] | None, options_fn: Callable[[Any], dict[str, Any]], *,
+              scheduler: str | None = None, workers: int | None = None, client=None,
+              progress: TextIO | bool = True) -> SweepResult:
+    """Run every grid point; ``workers=0`` runs them one by one in this process (no Dask), ``client`` uses
+    an existing dask.distributed Client. A failed point is a row with status 'failed', never an exception.
+    Progress goes to ``progress`` (True: stderr; False: nowhere)."""
+    stream = sys.stderr if progress is True else (progress or None)
+    started = time.perf_counter()
+    points = plan_.points()
+    columns: list[str] = []
+    for key, compiled in plan_.modules.items():
+        if compiled.module is None:
+            continue
+        where = f"'{compiled.payload['stem']}'" + (f" ({_describe(dict(zip(plan_.structural, key)))})"
+                                                   if key else "")
+        compiled.specs = resolve(specs if specs else default_collect(compiled.module), compiled.module, where)
+        columns += [s[0] for s in compiled.specs if s[0] not in columns]
+    first = next(c for c in plan_.modules.values() if c.module is not None)
+    options = options_fn(first.module)
+    tasks = [(i, p, plan_.module_for(p)) for i, p in enumerate(points)]
+    rows: list[dict[str, Any] | None] = [None] * len(points)
+
+    def done(i: int, row: dict[str, Any]) -> None:
+        rows[i] = {**points[i], **row}
+        n_done = sum(r is not None for r in rows)
+        n_failed = sum(r is not None and r["status"] != "ok" for r in rows)
+        if stream is not None:
+            if row["status"] != "ok":
+                print(f"sweep: point {i + 1} ({_describe(points[i])}) failed: {row['error']}", file=stream)
+            print(f"sweep: {n_done}/{len(points)} points done, {n_failed} failed "
+                  f"({time.perf_counter() - started:.1f} s)", file=stream, flush=True)
+
+    pending = []
+    for i, point, compiled in tasks:
+        if compiled.module is None:
+            done(i, {"status": "failed", "error": compiled.error, "nfev": None, "wall_time": 0.0})
+        else:
+            pending.append((i, point, compiled))
+    n_workers = 0
+    if workers == 0 and client is None and not scheduler:
+        for i, point, compiled in pending:
+            runtime = {k: v for k, v in point.items() if k in plan_.runtime}
+            done(i, worker.run_point(compiled.payload, runtime, options, compiled.specs))
+    elif pending:
+        cluster = None
+        if client is None:
+            count = workers or os.cpu_count() or 2
+            client, cluster = _client(scheduler, min(count, len(pending)))
+            owned = True
+        else:
+            import cloudpickle
+
+            cloudpickle.register_pickle_by_value(worker)
+            owned = False
+        try:
+            from distributed import as_completed
+
+            n_workers = len(client.scheduler_info().get("workers", {}))
+            shipped = {id(c): client.scatter([c.payload], broadcast=True)[0] for _, _, c in pending}
+            futures = {}
+            for i, point, compiled in pending:
+                runtime = {k: v for k, v in point.items() if k in plan_.runtime}
+                future = client.submit(worker.run_point, shipped[id(compiled)], runtime, options, compiled.specs,
+                                       pure=False)
+                futures[future] = i
+            for future in as_completed(futures):
+                try:
+                    row = future.result()
+                except Exception as exc:  # the worker died or the task could not run
+                    row = {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "nfev": None,
+                           "wall_time": float("nan")}
+                done(futures[future], row)
+        finally:
+            if owned:
+                client.close()
+                if cluster is not None:
+                    cluster.close()
+    table_columns = list(plan_.names) + columns + ["status", "error", "wall_time", "nfev"]
+    full = [{c: r.get(c) for c in table_columns} for r in rows]  # failed points have no collected values
+    return SweepResult(full, table_columns, list(plan_.names), columns, time.perf_counter() - started, n_workers)
+
+
+# ----------------------------------------------------------------------------------------------- output
+def _cell(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return "" if math.isnan(value) else repr(value)
+    return str(value)
+
+
+def table_csv(result: SweepResult) -> str:
+    """The table as CSV text (floats in full precision, so it loads back exactly; empty cells for none)."""
+    import csv
+
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(result.columns)
+    for row in result.rows:
+        writer.writerow([_cell(row[c]) for c in result.columns])
+    return buffer.getvalue()
+
+
+def check_output(path: Path) -> None:
+    """Refuse an output the sweep could not write, before running it."""
+    if path.suffix == ".csv":
+        return
+    if path.suffix == ".parquet":
+        try:
+            import pyarrow  # noqa: F401
+            import pyarrow.parquet  # noqa: F401
+        except ImportError:
+            raise SweepError(f"--out {path}: writing Parquet needs pyarrow (pip install pyarrow); "
+                             f"or write .csv") from None
+        return
+    raise SweepError(f"--out {path}: the table must be .csv or .parquet")
+
+
+def write_table(path: Path, result: SweepResult) -> None:
+    """CSV or Parquet by the suffix, written atomically."""
+    from codegen import atomic_write
+
+    check_output(path)
+    if path.suffix == ".csv":
+        atomic_write(path, table_csv(result).encode())
+        return
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    columns = {c: [row[c] for row in result.rows] for c in result.columns}
+    for c in result.collected + ["wall_time"]:
+        columns[c] = pa.array([math.nan if v is None else float(v) for v in columns[c]], type=pa.float64())
+    sink = pa.BufferOutputStream()
+    pq.write_table(pa.table(columns), sink)
+    atomic_write(path, sink.getvalue().to_pybytes())
+
+
+def _as_float(value: Any) -> float:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def plot_sweep(path: Path, result: SweepResult, title: str = "") -> None:
+    """One panel per collected value against the first grid parameter; one line per value of the others."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from codegen import atomic_write
+
+    x_name, others = result.grid[0], result.grid[1:]
+    series: dict[tuple, list[dict[str, Any]]] = {}
+    for row in result.rows:
+        series.setdefault(tuple(row[n] for n in others), []).append(row)
+    n = max(len(result.collected), 1)
+    cols = 1 if n == 1 else 2
+    nrows = math.ceil(n / cols)
+    fig, axes = plt.subplots(nrows, cols, figsize=(5.2 * cols, 2.0 + 2.4 * nrows), squeeze=False)
+    for ax, column in zip(axes.flat, result.collected):
+        for key, rows in series.items():
+            xs = [_as_float(r[x_name]) for r in rows]
+            ys = [_as_float(r[column]) if r["status"] == "ok" else math.nan for r in rows]
+            label = ", ".join(f"{k}={_cell(v)}" for k, v in zip(others, key)) or None
+            ax.plot(xs, ys, "o-", lw=1.2, ms=4, label=label)
+        ax.set_xlabel(x_name)
+        ax.set_ylabel(column)
+        ax.grid(alpha=0.3)
+        if others:
+            ax.legend(fontsize=7)
+    for ax in list(axes.flat)[len(result.collected):]:
+        ax.axis("off")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format=path.suffix.lstrip(".") or "png", dpi=110)
+    plt.close(fig)
+    atomic_write(path, buffer.getvalue())
