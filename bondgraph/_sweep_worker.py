@@ -18,7 +18,8 @@ from typing import Any
 
 import numpy as np
 
-#: One collected column, resolved on the client: (column, kind "output"|"state", name, index, reducer, at).
+#: One collected column, resolved on the client:
+#: (column, kind "output" or "state", name, index, reducer, at, shape of one output sample).
 Resolved = tuple
 
 
