@@ -93,7 +93,7 @@ def _sweep_parser(sub) -> None:
     w.add_argument("--collect", action="append", default=[], metavar="SPEC",
                    help="a value to tabulate per point, NAME[INDEX][:REDUCER] (repeatable; see below)")
     w.add_argument("--t-end", type=float, help="horizon in seconds (default: the model's SCENE)")
-    w.add_argument("--method", choices=["RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA"],
+    w.add_argument("--method", choices=["RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA", "RosenbrockW"],
                    help="integrator (default: the model's SCENE)")
     w.add_argument("--rtol", type=float, help="relative tolerance (default: the model's SCENE)")
     w.add_argument("--atol", type=float, help="absolute tolerance (default: the model's SCENE)")
