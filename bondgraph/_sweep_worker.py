@@ -23,13 +23,24 @@ import numpy as np
 Resolved = tuple
 
 
+def _scratch() -> str | None:
+    """A Dask worker's own local directory (removed with the worker, which ends without running atexit);
+    the system's temporary folder elsewhere."""
+    try:
+        from distributed import get_worker
+
+        return get_worker().local_directory
+    except (ImportError, ValueError, AttributeError):
+        return None
+
+
 def load_payload(payload: dict[str, Any]):
     """Import a shipped generated module once per process (cached in sys.modules by its content key)."""
     key = f"_bondgraph_sweep_{payload['key']}"
     module = sys.modules.get(key)
     if module is not None:
         return module
-    folder = tempfile.mkdtemp(prefix="bondgraph-sweep-")
+    folder = tempfile.mkdtemp(prefix="bondgraph-sweep-", dir=_scratch())
     atexit.register(shutil.rmtree, folder, True)
     path = os.path.join(folder, f"{payload['stem']}.py")
     with open(path, "w", encoding="utf-8") as handle:
