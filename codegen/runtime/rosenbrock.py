@@ -58,7 +58,10 @@ class RosenbrockW(OdeSolver):
     matrix). Extra counters: ``n_accepted``, ``n_rejected``.
     """
 
-    reuse = 8  # accepted steps after which one rejected step renews A (two in a row always do)
+    # Accepted steps after which one rejected step renews A (two rejections in a row always do). On Case 1's
+    # first 0.3 s, 8 cost 1801 rhs + 41 Jacobians + 114 LU, 40 cost 2149 rhs + 24 Jacobians + 88 LU, and never
+    # (two in a row only) cost 7637 rhs: a stale A then limits the step.
+    reuse = 30
 
     def __init__(self, fun, t0, y0, t_bound, max_step=numpy.inf, rtol=1e-3, atol=1e-6, jac=None,
                  first_step=None, vectorized=False, **extraneous):
