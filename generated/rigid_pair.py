@@ -5,8 +5,10 @@ Do not edit: regenerate with `bondgraph compile`. Needs only numpy and scipy.
 Derivative causality eliminated for: second.
 """
 
+import inspect
 import math
 import os
+import sys
 import time
 
 import numpy
@@ -49,6 +51,9 @@ LANE_OUTPUTS = []
 STATIC_OUTPUTS = []
 #: Default scene for `bondgraph run` (horizon, solver, outputs).
 SCENE = {'atol': 1e-10, 'method': 'RK45', 'plot': ['first.p'], 'rtol': 1e-08, 't_end': 20.0}
+#: Time-varying outputs, in the order Model.outputs computes them.
+OUTPUT_NAMES = []
+_SCIPY_METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 
 
 class ParameterError(ValueError):
@@ -207,8 +212,8 @@ class Model:
         _dissipated += e_drag*f_first  # drag
         return {"in": float(_power_in), "dissipated": float(_dissipated)}
 
-    def outputs(self, t, x):
-        """Named outputs of the model at (t, x)."""
+    def outputs(self, t, x, names=None):
+        """Named outputs of the model at (t, x): all of them, or only those in ``names``."""
         return {}
 
     def jacobian_approximation(self):
@@ -218,44 +223,168 @@ class Model:
         return self.jac
 
     def simulate(self, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=None, max_step=numpy.inf,
-                 first_step=None):
-        """Integrate from t = 0 to t_end with scipy's solve_ivp: a scipy method, or one of METHODS (the
-        project's RosenbrockW, given jacobian_approximation()); Radau, BDF and LSODA get the exact Jacobian."""
+                 first_step=None, progress=None, outputs=None):
+        """Integrate from t = 0 to t_end one step at a time: the steps and samples of scipy's solve_ivp, but a
+        run can report its progress and a Ctrl-C ends it with what it has computed (stats["complete"] False).
+
+        method: a scipy.integrate solver name, a name in METHODS (the project's RosenbrockW), or an OdeSolver
+        subclass; a solver whose constructor takes `jac` gets the exact Jacobian, or jacobian_approximation()
+        for those in METHODS. progress: None or False (silent), True (a bar on stderr), or a callable
+        progress(t, t_end) called after each step. outputs: None (all), or a list of output names (only those
+        are computed; [] computes none)."""
         if not (t_end > 0):
             raise SimulationError(f"t_end must be positive, got {t_end!r}")
+        t_end = float(t_end)
+        solver_class, name = _solver_class(method)
+        wanted = _wanted_outputs(outputs)
         state = self.x0 if x0 is None else numpy.array(x0, dtype=float)
-        options = {}
-        solver = METHODS.get(method, method)
-        if method in METHODS:
-            options["jac"] = self.jacobian_approximation()
-        elif method in ("Radau", "BDF", "LSODA"):
-            options["jac"] = self.jac
+        options = {"rtol": rtol, "atol": atol, "max_step": max_step}
         if first_step is not None:
             options["first_step"] = first_step
+        if "jac" in inspect.signature(solver_class).parameters:
+            # the project's integrators (METHODS) take the structured approximation, scipy's the exact one
+            options["jac"] = self.jacobian_approximation() if name in METHODS else self.jac
+        if t_eval is not None:
+            t_eval = _checked_t_eval(t_eval, t_end)
+        report = _ProgressBar() if progress is True else (progress or None)
+        if report is not None and not callable(report):
+            raise SimulationError(f"progress must be None, True, False or a callable, got {progress!r}")
+        # each step appends one (times, states) pair in a single operation, so an interrupt never splits one
+        chunks = [] if t_eval is not None else [(numpy.zeros(1), state.copy()[:, None])]
+        index = 0  # next sample of t_eval
+        reached = 0.0
+        steps = 0
+        interrupted = False
+        solver = None
         started = time.perf_counter()
-        with numpy.errstate(over="ignore", invalid="ignore"):
-            sol = scipy.integrate.solve_ivp(self.rhs, (0.0, float(t_end)), state, method=solver, rtol=rtol,
-                                            atol=atol, t_eval=t_eval, max_step=max_step, **options)
+        try:
+            with numpy.errstate(over="ignore", invalid="ignore"):
+                solver = solver_class(self.rhs, 0.0, state, t_end, **options)
+                while solver.status == "running":
+                    message = solver.step()
+                    if solver.status == "failed":
+                        raise SimulationError(f"{name} failed at t = {solver.t:.6g}: {message}")
+                    if t_eval is None:
+                        chunks.append((numpy.array([solver.t]), solver.y.copy()[:, None]))
+                    else:
+                        stop = int(numpy.searchsorted(t_eval, solver.t, side="right"))
+                        if stop > index:
+                            chunks.append((t_eval[index:stop], solver.dense_output()(t_eval[index:stop])))
+                            index = stop
+                            self._check_finite(*chunks[-1])
+                    self._check_finite(numpy.array([solver.t]), solver.y[:, None])
+                    reached = solver.t
+                    steps += 1
+                    if report is not None:
+                        report(solver.t, t_end)
+        except KeyboardInterrupt:
+            interrupted = True
+        finally:
+            if isinstance(report, _ProgressBar):
+                report.close()
         wall = time.perf_counter() - started
-        if not sol.success:
-            raise SimulationError(f"{method} failed at t = {sol.t[-1]:.6g}: {sol.message}")
-        bad = ~numpy.isfinite(sol.y)
+        t = numpy.concatenate([c[0] for c in chunks]) if chunks else numpy.zeros(0)
+        y = numpy.hstack([c[1] for c in chunks]) if chunks else numpy.zeros((state.size, 0))
+        stats = {"method": name, "rtol": rtol, "atol": atol}
+        stats.update(_solver_counts(solver))
+        stats.update({"n_steps": steps, "n_points": int(t.size), "wall_time": wall, "complete": not interrupted})
+        if interrupted:
+            stats["interrupted_at"] = float(reached)
+        return SimulationResult(t, y, self._sampled_outputs(t, y, wanted), stats, self.state_names)
+
+    def _check_finite(self, times, values):
+        """Stop at the first non-finite sample or step instead of integrating garbage to the end."""
+        bad = ~numpy.isfinite(values)
         if bad.any():
             row, col = numpy.argwhere(bad)[0]
-            raise SimulationError(f"state '{self.state_names[row]}' became non-finite at t = {sol.t[col]:.6g} "
+            raise SimulationError(f"state '{self.state_names[row]}' became non-finite at t = {times[col]:.6g} "
                                   f"(the simulation blew up; try a smaller rtol or an implicit method)")
+
+    def _sampled_outputs(self, t, y, wanted):
+        """The wanted outputs at every sample; lane fields time-first, scalars and vectors time-last like y."""
         outputs = {}
-        if sol.t.size:
-            samples = [self.outputs(tk, sol.y[:, k]) for k, tk in enumerate(sol.t)]
-            for _key in samples[0]:
+        names = [_key for _key in OUTPUT_NAMES if wanted is None or _key in wanted]
+        if names and t.size:
+            samples = [self.outputs(tk, y[:, k], names) for k, tk in enumerate(t)]
+            for _key in names:
                 stacked = numpy.array([sample[_key] for sample in samples])
-                # fields over lanes (e.g. per-node forces) are time-first; scalars and vectors time-last, like y
                 outputs[_key] = stacked if _key in LANE_OUTPUTS else stacked.T
         for _key in STATIC_OUTPUTS:
-            outputs[_key] = numpy.column_stack(list(self._tables[_key].values()))
-        stats = {"method": method, "rtol": rtol, "atol": atol, "nfev": int(sol.nfev), "njev": int(sol.njev),
-                 "nlu": int(sol.nlu), "n_points": int(sol.t.size), "wall_time": wall}
-        return SimulationResult(sol.t, sol.y, outputs, stats, self.state_names)
+            if wanted is None or _key in wanted:
+                outputs[_key] = numpy.column_stack(list(self._tables[_key].values()))
+        return outputs
+
+
+def _solver_class(method):
+    """(OdeSolver class, its name) for a scipy.integrate solver name, a name in METHODS or an OdeSolver subclass."""
+    if isinstance(method, type) and issubclass(method, scipy.integrate.OdeSolver):
+        return method, method.__name__
+    if isinstance(method, str) and method in METHODS:
+        return METHODS[method], method
+    if isinstance(method, str) and method in _SCIPY_METHODS:
+        return getattr(scipy.integrate, method), method
+    known = ", ".join(list(_SCIPY_METHODS) + sorted(METHODS))
+    raise SimulationError(f"unknown method {method!r} (known: {known}, or an OdeSolver subclass)")
+
+
+def _solver_counts(solver):
+    """Work counters of a solver (zero if it was never built)."""
+    return {key: int(getattr(solver, key, 0)) for key in ("nfev", "njev", "nlu")}
+
+
+def _wanted_outputs(outputs):
+    """None (every output) or the set of requested names, each checked."""
+    if outputs is None:
+        return None
+    known = list(OUTPUT_NAMES) + list(STATIC_OUTPUTS)
+    for _key in outputs:
+        if _key not in known:
+            raise SimulationError(f"unknown output '{_key}' (known: {', '.join(known) or 'none'})")
+    return set(outputs)
+
+
+def _checked_t_eval(t_eval, t_end):
+    """t_eval as a sorted 1-D float array inside [0, t_end]."""
+    t_eval = numpy.asarray(t_eval, dtype=float)
+    if t_eval.ndim != 1:
+        raise SimulationError(f"t_eval must be 1-D, got shape {t_eval.shape}")
+    if t_eval.size and (t_eval.min() < 0.0 or t_eval.max() > t_end):
+        raise SimulationError(f"t_eval must lie in [0, t_end = {t_end:g}]")
+    if numpy.any(numpy.diff(t_eval) <= 0):
+        raise SimulationError("t_eval must be strictly increasing")
+    return t_eval
+
+
+class _ProgressBar:
+    """A one-line progress bar on stderr: simulated time, wall time and the time left at the current rate of
+    simulated time; redrawn at most four times a second."""
+
+    width = 24
+
+    def __init__(self, stream=None):
+        self.stream = stream or sys.stderr
+        self.started = time.perf_counter()
+        self.drawn = None
+        self.shown = False
+
+    def __call__(self, t, t_end):
+        now = time.perf_counter()
+        if self.drawn is not None and now - self.drawn < 0.25 and t < t_end:
+            return
+        self.drawn = now
+        wall = now - self.started
+        done = min(max(t / t_end, 0.0), 1.0)
+        left = f"{wall * (1.0 - done) / done:.1f} s" if done > 0 else "?"
+        filled = int(round(done * self.width))
+        self.shown = True  # before writing: an interrupt mid-line still gets its newline from close()
+        self.stream.write(f"\r[{'#' * filled}{'.' * (self.width - filled)}] {100 * done:5.1f}%  "
+                          f"t = {t:.4g} / {t_end:.4g} s  wall {wall:.1f} s  left {left}   ")
+        self.stream.flush()
+
+    def close(self):
+        if self.shown:
+            self.stream.write("\n")
+            self.stream.flush()
 
 
 # ---- codegen/runtime/linear.py ---------------------------------------------
@@ -627,5 +756,7 @@ class _Extension(DenseOutput):
                 + numpy.outer(self.y_new, c_y1) + numpy.outer(self.slope_new, c_f1))
 
 
-#: Integrators of this module beyond scipy's, by name (simulate(method=...)).
+#: Integrators of this module beyond scipy's, for simulate(method=name): name -> scipy.integrate.OdeSolver
+#: subclass, built as cls(rhs, t0, x0, t_end, rtol=, atol=, max_step=[, first_step=]) plus
+#: jac=jacobian_approximation() if its constructor takes jac.
 METHODS = {"RosenbrockW": RosenbrockW}
