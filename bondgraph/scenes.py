@@ -12,6 +12,7 @@ Outputs (``result.outputs``): ``cm``, ``p``, ``L`` (world frame, about the CM), 
 ``indentation`` (how far the CM is below its height resting on the undeformed block: the paper's
 "deformation"), ``max_deformation`` (the largest downward top-face displacement), ``contact_count``,
 ``contact_area``, ``contact_forces`` (n_t x n_top x 3, force on each top-face node) and ``contact_nodes``.
+The table ``contact_forces.nodes`` names the mesh node of each of its lanes (for ParaView export).
 
 ``contact_nodes="boundary"`` puts a contact lane on every boundary node of the block instead of the top face
 only: an untrimmed variant for measuring what trimming saves (benchmarks/trimming.py). The outputs then run over
@@ -175,6 +176,7 @@ def sphere_on_block(name: str, *, divisions=(35, 4, 3), size=(0.2, 0.04, 0.03), 
     area = g.parameter("contact_area_weights", weights)
     g.output("contact_area", LaneSum(area * touching))
     g.output("contact_forces", list(effort(f"{contact.name}.point->{top}", 3)))
+    g.tables["contact_forces.nodes"] = block.node_table(top_nodes)  # the mesh node of each lane
     g.static_output("contact_nodes", {"x": mesh.nodes[top_nodes, 0], "y": mesh.nodes[top_nodes, 1],
                                       "z": mesh.nodes[top_nodes, 2]})
     return g

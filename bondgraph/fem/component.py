@@ -61,6 +61,10 @@ class SoftBody:
         graph.connect(f"{name}.select", name)
         return name
 
+    def node_table(self, nodes: np.ndarray) -> dict[str, np.ndarray]:
+        """A table naming the mesh node of each lane of an output over ``nodes`` (column: this body's name)."""
+        return {self.name: np.asarray(nodes, dtype=np.int64)}
+
     def dof_table(self) -> dict[str, np.ndarray]:
         """Node index, reference coordinates and direction (0=x, 1=y, 2=z) of each field state entry."""
         node = self.dofmap.free // 3
@@ -122,4 +126,7 @@ def add_soft_body(graph: BondGraph, name: str, mesh: HexMesh, *, E, rho, nu: flo
         graph.connect(f"{name}.gravity", v)
     body = SoftBody(name, mesh, dofmap, v, K1, M1)
     graph.tables[f"{name}.dofs"] = body.dof_table()
+    # the whole mesh, fixed nodes included, so a generated module alone can draw or export it
+    graph.tables[f"{name}.nodes"] = {"x": mesh.nodes[:, 0], "y": mesh.nodes[:, 1], "z": mesh.nodes[:, 2]}
+    graph.tables[f"{name}.cells"] = {f"n{i}": mesh.elements[:, i] for i in range(mesh.elements.shape[1])}
     return body
