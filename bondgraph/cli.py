@@ -54,6 +54,10 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
     r.add_argument("--out", metavar="results.npz", help="write t, y, state names, outputs and stats")
     r.add_argument("--plot", metavar="FILE.png", help="plot the scene's states against time")
+    r.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                   help="a progress bar on stderr (default: shown when stderr is a terminal)")
+    r.add_argument("--vtk", metavar="DIR", help="write the FEM mesh over time for ParaView (DIR/<name>.pvd)")
+    r.add_argument("--animate", metavar="FILE.gif|mp4", help="animate the sphere on the deformed block")
 
     k = sub.add_parser("check", help="validate the graph and print the causality report",
                        description="Validate MODEL.py and print the per-bond causality.")
@@ -175,13 +179,18 @@ def cmd_run(args) -> int:
         if "max_step" in scene:
             options["max_step"] = scene["max_step"]
         n_eval = int(scene.get("n_eval", 1001))
+        exporters = _exporters(args, module, sim)
+        progress = sys.stderr.isatty() if args.progress is None else args.progress
         try:
             result = sim.simulate(t_end, method=method, rtol=rtol, atol=atol,
-                                  t_eval=np.linspace(0.0, t_end, n_eval), **options)
+                                  t_eval=np.linspace(0.0, t_end, n_eval), progress=progress, **options)
         except module.SimulationError as exc:
             raise UserError(f"simulation failed: {exc}") from None
     s = result.stats
-    print(f"simulated {module.__name__.removeprefix('_bondgraph_generated_')} to t = {t_end:g} s with {method} "
+    name = module.__name__.removeprefix('_bondgraph_generated_')
+    if not s.get("complete", True):
+        return _interrupted(args, result)
+    print(f"simulated {name} to t = {t_end:g} s with {method} "
           f"(rtol={rtol:g}, atol={atol:g}): {s['nfev']} rhs evaluations, {s['njev']} Jacobians, "
           f"{s['wall_time']:.3f} s wall")
     print(accuracy_note(scene, method, rtol, atol))
@@ -190,6 +199,13 @@ def cmd_run(args) -> int:
     if args.out:
         write_results(Path(args.out), result)
         print(f"wrote {args.out}")
+    for flag, export in exporters:
+        try:
+            written = export(result)
+        except OSError as exc:
+            raise UserError(f"{flag}: cannot write '{exc.filename or ''}': {exc.strerror or exc}") from None
+        for path_written in written:
+            print(f"wrote {path_written}")
     if args.plot:
         plot_results(Path(args.plot), result, scene.get("plot"), title=scene.get("title", path.stem))
         print(f"wrote {args.plot}")
@@ -205,6 +221,48 @@ def accuracy_note(scene: dict, method: str, rtol: float, atol: float) -> str:
     if (method, rtol, atol) == (scene.get("method"), scene.get("rtol"), scene.get("atol")):
         return f"error class: {claim}"
     return (f"error class: not the scene's default method and tolerances; those were chosen for: {claim}")
+
+
+def _exporters(args, module, sim) -> list:
+    """(flag, writer) for --vtk and --animate, each checked against the module and its target now, before a
+    long run rather than after it."""
+    exporters = []
+    if args.vtk or args.animate:
+        from .meshdata import FieldError, field_of
+
+        try:
+            field = field_of(module, sim)
+        except FieldError as exc:
+            raise UserError(f"{'--vtk' if args.vtk else '--animate'}: {exc}") from None
+        if args.vtk:
+            from .vtk import write_series
+
+            directory = Path(args.vtk)
+            if directory.exists() and not directory.is_dir():
+                raise UserError(f"--vtk: '{directory}' exists and is not a directory")
+            stem = module.__name__.removeprefix("_bondgraph_generated_")
+            exporters.append(("--vtk", lambda result: write_series(directory, field, result, stem)))
+        if args.animate:
+            from .animate import AnimationError, animate, check_target
+
+            target = Path(args.animate)
+            try:
+                check_target(target)
+            except AnimationError as exc:
+                raise UserError(f"--animate: {exc}") from None
+            exporters.append(("--animate", lambda result: [animate(target, field, result)]))
+    return exporters
+
+
+def _interrupted(args, result) -> int:
+    """Ctrl-C during the integration: write what was computed (marked incomplete) and exit 130."""
+    at = result.stats["interrupted_at"]
+    if args.out:
+        write_results(Path(args.out), result)
+        print(f"error: interrupted at t = {at:.6g} s; partial results written to {args.out}", file=sys.stderr)
+    else:
+        print(f"error: interrupted at t = {at:.6g} s; nothing written (no --out)", file=sys.stderr)
+    return 130
 
 
 def write_results(path: Path, result) -> None:
