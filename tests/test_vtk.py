@@ -1,0 +1,119 @@
+"""ParaView export and animation of the coarse sphere scene: the tables a generated module carries, the .pvd
+series read back with meshio (fields, shapes and values against the states and outputs), the GIF, and the
+CLI's checks."""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+
+from bondgraph.animate import animate, boundary_faces
+from bondgraph.meshdata import field_of
+from bondgraph.vtk import sphere_surface, write_series
+
+from ._coarse import coarse_module, coarse_module_path
+from .conftest import GENERATED, run_cli
+
+meshio = pytest.importorskip("meshio")
+
+
+@pytest.fixture(scope="module")
+def run():
+    """(module, model, field, result): 20 ms of the drop, the sphere touching the middle node at the end."""
+    mod = coarse_module()
+    model = mod.Model()
+    result = model.simulate(0.02, max_step=2e-4, t_eval=np.linspace(0.0, 0.02, 6))
+    return mod, model, field_of(mod, model), result
+
+
+def test_the_module_carries_the_mesh(run):
+    mod, model, field, _ = run
+    assert {"block.nodes", "block.cells", "block.dofs", "contact_forces.nodes"} <= set(mod.TABLES)
+    assert field.points.shape == (9 * 3 * 3, 3) and field.cells.shape == (8 * 2 * 2, 8)
+    assert len(field.q_rows) == len(field.p_rows) == 3 * 9 * 3 * 2  # the bottom layer is fixed
+    names = [model.state_names[i] for i in field.q_rows]
+    assert names[0] == "block.stiffness.q[0]" and names[-1] == f"block.stiffness.q[{len(names) - 1}]"
+    top = field.nodal_outputs["contact_forces"]
+    np.testing.assert_array_equal(field.points[top], np.column_stack(list(model.table("contact_nodes").values())))
+
+
+def test_vtk_series_loads_back_with_the_right_fields(run, tmp_path):
+    mod, model, field, result = run
+    (pvd,) = write_series(tmp_path, field, result, "drop")
+    entries = ET.parse(pvd).getroot().find("Collection").findall("DataSet")
+    assert len(entries) == 2 * len(result.t)
+    blocks = [e for e in entries if e.get("part") == "0"]
+    spheres = [e for e in entries if e.get("part") == "1"]
+    np.testing.assert_array_equal([float(e.get("timestep")) for e in blocks], result.t)
+    touched = False
+    for k, (entry, sphere_entry) in enumerate(zip(blocks, spheres)):
+        mesh = meshio.read(tmp_path / entry.get("file"))
+        assert set(mesh.point_data) == {"displacement", "velocity", "contact_force"}
+        assert mesh.cells_dict["hexahedron"].shape == (32, 8)
+        u = mesh.point_data["displacement"]
+        # displacement is the field's q states; the points are the deformed mesh
+        np.testing.assert_array_equal(u[field.dof_node, field.dof_direction], result.y[field.q_rows, k])
+        np.testing.assert_allclose(mesh.points, field.points + u, rtol=0, atol=1e-15)
+        assert np.all(u[field.points[:, 2] == 0.0] == 0.0)  # the fixed bottom face
+        v = mesh.point_data["velocity"]
+        np.testing.assert_allclose(v[field.dof_node, field.dof_direction],
+                                   model.rhs(result.t[k], result.y[:, k])[field.q_rows], rtol=1e-14)
+        f = mesh.point_data["contact_force"]
+        top = field.nodal_outputs["contact_forces"]
+        np.testing.assert_array_equal(f[top], result.outputs["contact_forces"][k])
+        off = np.setdiff1d(np.arange(field.n_nodes), top)
+        assert np.all(f[off] == 0.0)
+        loaded = np.flatnonzero(np.abs(f).sum(axis=1))
+        assert set(loaded) <= set(top)
+        touched |= loaded.size > 0
+        ball = meshio.read(tmp_path / sphere_entry.get("file"))
+        centre = result.outputs["cm"][:, k]
+        np.testing.assert_allclose(np.linalg.norm(ball.points - centre, axis=1), model.parameters["radius"],
+                                   rtol=1e-12)
+        np.testing.assert_allclose(ball.points.mean(axis=0), centre, atol=1e-12)
+    assert touched  # the sphere reached the block within the run
+
+
+def test_sphere_surface_is_closed():
+    points, triangles = sphere_surface(8, 4)
+    edges = np.sort(np.vstack([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]]), axis=1)
+    _, counts = np.unique(edges, axis=0, return_counts=True)
+    assert np.all(counts == 2) and np.allclose(np.linalg.norm(points, axis=1), 1.0)
+
+
+def test_boundary_faces_of_the_block(run):
+    _, _, field, _ = run
+    assert len(boundary_faces(field.cells)) == 2 * (8 * 2 + 8 * 2 + 2 * 2)
+
+
+def test_animation_gif(run, tmp_path):
+    from PIL import Image
+
+    _, _, field, result = run
+    target = animate(tmp_path / "drop.gif", field, result, max_frames=3, fps=5)
+    with Image.open(target) as image:
+        assert image.format == "GIF" and image.n_frames == 3
+
+
+def test_cli_vtk_and_its_errors(tmp_path):
+    out = tmp_path / "vtk"
+    proc = run_cli("run", str(coarse_module_path()), "--t-end", "0.004", "--vtk", str(out), "--no-progress")
+    assert proc.returncode == 0, proc.stderr
+    assert (out / "coarse_drop.pvd").exists() and len(list(out.glob("*.vtu"))) == 2 * 21
+    plain = run_cli("run", str(GENERATED / "mass_spring_damper.py"), "--vtk", str(tmp_path / "x"))
+    assert plain.returncode == 2 and plain.stderr.count("\n") == 1
+    assert plain.stderr.startswith("error: --vtk: model 'mass_spring_damper' has no FEM field")
+    wrong = run_cli("run", str(coarse_module_path()), "--animate", str(tmp_path / "drop.avi"))
+    assert wrong.returncode == 2 and "must end in .gif or .mp4" in wrong.stderr and "Traceback" not in wrong.stderr
+
+
+def test_cli_mp4_without_ffmpeg_is_one_line(tmp_path):
+    from matplotlib import animation
+
+    if animation.writers.is_available("ffmpeg"):
+        pytest.skip("ffmpeg is installed here")
+    proc = run_cli("run", str(coarse_module_path()), "--animate", str(tmp_path / "drop.mp4"))
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "needs ffmpeg" in proc.stderr
+    assert not (tmp_path / "drop.mp4").exists()
