@@ -6,9 +6,9 @@ ordered node by node (x, y, z).
 """
 
 from .assembly import element_strains, mass, stiffness
-from .component import SoftBody, add_soft_body
+from .component import LockingWarning, SoftBody, add_soft_body
 from .constraints import DofMap, constrain
 from .mesh import HexMesh, box_mesh
 
 __all__ = ["HexMesh", "box_mesh", "stiffness", "mass", "element_strains", "DofMap", "constrain", "SoftBody",
-           "add_soft_body"]
+           "add_soft_body", "LockingWarning"]

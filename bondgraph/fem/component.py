@@ -11,6 +11,7 @@ through a selection transformer that picks their x, y, z velocities out of the f
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,6 +24,13 @@ from ..graph import BondGraph
 from .assembly import mass, stiffness
 from .constraints import DofMap, constrain
 from .mesh import HexMesh
+
+#: From this Poisson's ratio on, fully integrated hex8 bricks lock volumetrically enough to matter.
+LOCKING_NU = 0.48
+
+
+class LockingWarning(UserWarning):
+    """A nearly incompressible material on hex8 bricks: the answer is too stiff unless the mesh is fine."""
 
 
 @dataclass
@@ -77,6 +85,12 @@ def add_soft_body(graph: BondGraph, name: str, mesh: HexMesh, *, E, rho, nu: flo
                   ) -> SoftBody:
     """Add an FEM soft body. ``E``, ``rho``, ``alpha``, ``beta``, ``node_damping`` may be parameter symbols;
     ``gravity`` is an acceleration 3-vector (entries may be symbols); ``nu`` and the mesh are structural."""
+    if nu >= LOCKING_NU:
+        # measured on the paper's block (0.2 x 0.04 x 0.03 m, bottom fixed) under its own weight, against a
+        # 4x finer mesh: the 8 x 2 x 2 sag is 61 % of it at nu = 0.49, 90 % at 0.45 (tests/test_hard_cases.py)
+        warnings.warn(f"soft body '{name}': nu = {nu} is nearly incompressible and fully integrated hex8 "
+                      f"bricks lock volumetrically (too stiff on coarse meshes); refine the mesh until the "
+                      f"answer stops changing, or use nu < {LOCKING_NU}", LockingWarning, stacklevel=2)
     dofmap = constrain(mesh, fixed_faces)
     if dofmap.n_free == 0:
         raise ModelError(f"soft body '{name}': every DOF is fixed")
