@@ -142,7 +142,7 @@ def test_hex8_locks_at_nu_049_and_the_soft_body_says_so():
 def test_nu_049_scene_integrates_accurately(tmp_path):
     """The coarse drop at nu = 0.49 compiles (with the locking warning) and RosenbrockW at rtol 1e-5 follows
     DOP853 at 1e-10 through the first impact within 1 um; the stiffer volumetric modes make RK45 pay
-    (measured: RK45 2798 rhs calls, RosenbrockW 1521 with its Jacobian differences, DOP853 reference
+    (measured: RK45 2798 rhs calls, RosenbrockW 1457 with its Jacobian differences, DOP853 reference
     7487; at nu = 0.45, RK45 1106)."""
     with pytest.warns(LockingWarning):
         graph = sphere_on_block("nu49", start=(0.1, 0.02, 0.0505), **dict(COARSE, nu=0.49))
@@ -184,7 +184,7 @@ def stiff_contact_table(coarse, factor: int, methods) -> list[list]:
 
 def test_contact_stiffness_x10_rosenbrock_agrees_with_reference(coarse):
     """k_n x10 (2e6 N/m^1.5): RosenbrockW at rtol 1e-5 within 1 um of DOP853 at 1e-10 through the impact,
-    within a budget (measured: 1433 rhs calls with its Jacobian differences; RK45 1058; reference 4283)."""
+    within a budget (measured: 1288 rhs calls with its Jacobian differences; RK45 1058; reference 4283)."""
     rows = stiff_contact_table(coarse, 10, [("RosenbrockW", 10000), ("RK45", 10000)])
     for method, _, _, error in rows[1:]:
         assert error != "over budget", method
@@ -195,7 +195,7 @@ def test_contact_stiffness_x10_rosenbrock_agrees_with_reference(coarse):
 def test_contact_stiffness_x100_every_method_is_bounded(coarse):
     """k_n x100 (2e7 N/m^1.5): RosenbrockW within 1 um of the reference; every other method either agrees
     within 10 um or is reported over its budget (none hangs). On this coarse drop the contact is not the
-    stiffest part (the block is), so RK45 is not hopeless: measured RK45 1214 rhs calls, RosenbrockW 2153,
+    stiffest part (the block is), so RK45 is not hopeless: measured RK45 1214 rhs calls, RosenbrockW 1995,
     Radau 1719, BDF 1142, DOP853 reference 5207."""
     rows = stiff_contact_table(coarse, 100, [("RosenbrockW", 10000), ("RK45", 10000), ("Radau", 5000),
                                              ("BDF", 5000)])
@@ -226,7 +226,7 @@ def test_undamped_bounces_conserve_energy(free, method, rtol, drift_bound):
     """A 5 g sphere bouncing 50 times on the undamped, frictionless coarse block: power() says nothing is
     dissipated and H + V is conserved by the model, so the drift of H + V is the integrator's. Measured
     (0.57 s; drift against the bounce energy m g h = 4.9e-7 J): RK45 1e-6: 38966 rhs calls, 0.8 %; DOP853
-    1e-6: 26126, 4.3 %; RosenbrockW 1e-5: 8424, 247 %; RosenbrockW 1e-6: 31967, 167 % (its L-stable damping
+    1e-6: 26126, 4.3 %; RosenbrockW 1e-5: 7450, 263 %; RosenbrockW 1e-6: 31667, 166 % (its L-stable damping
     of the undamped block's fast modes drains the bounce); RosenbrockW 1e-7 (123622 calls, 400 s, not run
     here): 4.6 %. Recommended for an undamped scene: RK45 at 1e-6, bounded by 5 % of m g h (the apex then
     stays within 5 % of the drop height after 50 bounces); the others are measured, not bounded."""
@@ -276,9 +276,9 @@ def test_resting_with_friction_for_10_s_neither_creeps_nor_chatters(coarse):
     more from there with RosenbrockW at rtol 1e-6. Criteria: the contact count stays 4, the steps do not
     collapse (none below 10 us, fewer than 20000), the weight is carried (sum of normal forces = m g within
     1 %), the CM moves by less than 1e-5 m over the 10 s and by less than 1e-7 m over the last 5 s, and
-    slip flows stay below 1e-5 m/s. Measured: 7048 steps (0.37 to 5 ms), 43904 rhs calls, CM drift
-    9.7e-7 m over 0-5 s and 1.3e-8 m over 5-10 s (a decaying tail of the settling towards the nearer long
-    edge, where the nodes are softer; not a steady creep), slip flows up to 4.9e-7 m/s. The settling itself
+    slip flows stay below 1e-5 m/s. Measured: 7123 steps (0.36 to 5.5 ms), 37268 rhs calls, CM drift
+    9.7e-7 m over 0-5 s and 1.1e-8 m over 5-10 s (a decaying tail of the settling towards the nearer long
+    edge, where the nodes are softer; not a steady creep), slip flows up to 5.0e-7 m/s. The settling itself
     passes through slip (8.7e-3 m/s) and back to stick."""
     model = coarse.Model(c_n=2e6)
     x0 = place(model, (*CELL, 0.0400))  # 2 mm into the undeformed block: near its rest, at rest
