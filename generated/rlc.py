@@ -240,6 +240,8 @@ class Model:
         if "jac" in inspect.signature(solver_class).parameters:
             # the project's integrators (METHODS) take the structured approximation, scipy's the exact one
             options["jac"] = self.jacobian_approximation() if name in METHODS else self.jac
+            if name == "LSODA":  # LSODA takes a dense Jacobian only
+                options["jac"] = lambda t, x: _dense(self.jac(t, x))
         if t_eval is not None:
             t_eval = _checked_t_eval(t_eval, t_end)
         report = _ProgressBar() if progress is True else (progress or None)
@@ -282,7 +284,7 @@ class Model:
         t = numpy.concatenate([c[0] for c in chunks]) if chunks else numpy.zeros(0)
         y = numpy.hstack([c[1] for c in chunks]) if chunks else numpy.zeros((state.size, 0))
         stats = {"method": name, "rtol": rtol, "atol": atol}
-        stats.update(_solver_counts(solver))
+        stats.update(_solver_counts(solver, options.get("jac")))
         stats.update({"n_steps": steps, "n_points": int(t.size), "wall_time": wall, "complete": not interrupted})
         if interrupted:
             stats["interrupted_at"] = float(reached)
@@ -323,9 +325,19 @@ def _solver_class(method):
     raise SimulationError(f"unknown method {method!r} (known: {known}, or an OdeSolver subclass)")
 
 
-def _solver_counts(solver):
-    """Work counters of a solver (zero if it was never built)."""
-    return {key: int(getattr(solver, key, 0)) for key in ("nfev", "njev", "nlu")}
+def _dense(matrix):
+    return matrix.toarray() if scipy.sparse.issparse(matrix) else matrix
+
+
+def _solver_counts(solver, jac=None):
+    """Work counters of a solver (zero if it was never built), with the rejected steps of the project's
+    integrators and the rhs calls a coloured-difference Jacobian made (not in nfev)."""
+    counts = {key: int(getattr(solver, key, 0)) for key in ("nfev", "njev", "nlu")}
+    if hasattr(solver, "n_rejected"):
+        counts["n_rejected"] = int(solver.n_rejected)
+    if hasattr(jac, "evaluations"):
+        counts["nfev_jacobian"] = int(jac.evaluations)
+    return counts
 
 
 def _wanted_outputs(outputs):
@@ -619,7 +631,10 @@ class RosenbrockW(OdeSolver):
     matrix). Extra counters: ``n_accepted``, ``n_rejected``.
     """
 
-    reuse = 8  # accepted steps after which one rejected step renews A (two in a row always do)
+    # Accepted steps after which one rejected step renews A (two rejections in a row always do). On Case 1's
+    # first 0.3 s, 8 cost 1801 rhs + 41 Jacobians + 114 LU, 40 cost 2149 rhs + 24 Jacobians + 88 LU, and never
+    # (two in a row only) cost 7637 rhs: a stale A then limits the step.
+    reuse = 30
 
     def __init__(self, fun, t0, y0, t_bound, max_step=numpy.inf, rtol=1e-3, atol=1e-6, jac=None,
                  first_step=None, vectorized=False, **extraneous):

@@ -43,5 +43,8 @@ def build(N=10, m=1.0, k=100.0, c=0.4, F=1.0):
     return g
 
 
-SCENE = {"t_end": 20.0, "method": "RK45", "rtol": 1e-8, "atol": 1e-10,
+# Defaults from docs/benchmarks/work_precision.md: the fastest run there within 1e-4 (DOP853 at 1e-5).
+SCENE = {"t_end": 20.0, "method": "DOP853", "rtol": 1e-5, "atol": 1e-9,
+         "accuracy": "every state within 1e-4 of its block's range of the reference "
+                     "(docs/benchmarks/work_precision.md)",
          "plot": ["cell.mass.p[0]", "cell.spring.q[0]"]}
