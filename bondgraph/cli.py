@@ -32,7 +32,7 @@ def _parser() -> argparse.ArgumentParser:
 
     c = sub.add_parser("compile", help="write generated/<name>.py (and .npz) from a model file",
                        description="Derive the state equations of MODEL.py and write the simulator module.")
-    c.add_argument("model", metavar="MODEL.py")
+    c.add_argument("model", metavar="MODEL.py", help="a model file (defines build(**params))")
     c.add_argument("-o", "--output", metavar="OUT.py", help="output module (default generated/<name>.py)")
     c.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a parameter of build()")
     c.add_argument("--force", action="store_true", help="overwrite OUT.py even if this compiler did not write it")
@@ -40,7 +40,7 @@ def _parser() -> argparse.ArgumentParser:
     e = sub.add_parser("equations", help="print the derived state equations and causality summary",
                        description="Print the causal assignments and state equations of MODEL.py. "
                        "--format latex gives a standalone LaTeX document (amsmath) that compiles as it is.")
-    e.add_argument("model", metavar="MODEL.py")
+    e.add_argument("model", metavar="MODEL.py", help="a model file (defines build(**params))")
     e.add_argument("--format", choices=["text", "latex", "json"], default="text",
                    help="text (default), latex (a standalone document) or json")
     e.add_argument("-o", "--output", metavar="FILE", help="write to FILE (atomically) instead of stdout")
@@ -62,13 +62,15 @@ def _parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("run", help="simulate a model file or a generated module",
                        description="Compile (if given a model file) and simulate; defaults come from SCENE.")
-    r.add_argument("model", metavar="MODEL.py|GENERATED.py")
+    r.add_argument("model", metavar="MODEL.py|GENERATED.py",
+                   help="a model file (compiled to a temporary module first) or a generated module")
     r.add_argument("--t-end", type=float, help="horizon in seconds")
     r.add_argument("--method", choices=["RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA", "RosenbrockW"],
                    help="integrator (default: the scene's); RosenbrockW is the project's own, for stiff contact scenes")
-    r.add_argument("--rtol", type=float)
-    r.add_argument("--atol", type=float)
-    r.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
+    r.add_argument("--rtol", type=float, help="relative tolerance (default: the scene's)")
+    r.add_argument("--atol", type=float, help="absolute tolerance (default: the scene's)")
+    r.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="override a parameter (of build() for a model file, a run-time one for a module)")
     r.add_argument("--out", metavar="results.npz", help="write t, y, state names, outputs and stats")
     r.add_argument("--plot", metavar="FILE.png", help="plot the scene's states against time")
     r.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
@@ -78,8 +80,8 @@ def _parser() -> argparse.ArgumentParser:
 
     k = sub.add_parser("check", help="validate the graph and print the causality report",
                        description="Validate MODEL.py and print the per-bond causality.")
-    k.add_argument("model", metavar="MODEL.py")
-    k.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
+    k.add_argument("model", metavar="MODEL.py", help="a model file (defines build(**params))")
+    k.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a parameter of build()")
     _sweep_parser(sub)
     return p
 
