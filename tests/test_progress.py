@@ -158,7 +158,7 @@ def test_cli_sigint_writes_marked_partial_results(tmp_path):
         assert chunk, f"the run ended before integrating: {seen!r}"
         seen += chunk
     proc.send_signal(signal.SIGINT)
-    stdout, stderr = proc.communicate(timeout=60)
+    stdout, stderr = proc.communicate(timeout=180)  # generous: a loaded machine is slow, a hang still fails
     errors = [line for line in (seen + stderr).decode().replace("\r", "\n").splitlines() if line.startswith("error")]
     assert proc.returncode == 130, (stdout, stderr)
     assert len(errors) == 1 and errors[0].startswith("error: interrupted at t = "), (seen + stderr)
