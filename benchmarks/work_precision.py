@@ -92,7 +92,8 @@ def _state_errors(model, t, y, ref):
 
 SPHERE_METHODS = {"RosenbrockW": [1e-3, 1e-4], "RK45": [1e-5], "DOP853": [1e-6], "LSODA": [1e-4], "BDF": [1e-4],
                   "Radau": [1e-4]}
-# scipy's implicit methods on the contact scenes are stopped early: each step refactorises the exact
+# scipy's implicit methods on the contact scenes (and on the consistent-mass block, whose exact Jacobian holds
+# the dense inverse of its mass matrix) are stopped early: each step refactorises the exact
 # Jacobian of a 4153-state system (BDF needed 159 s for the first 0.12 s when measured)
 SPHERE_BUDGETS = {"LSODA": 120.0, "BDF": 120.0, "Radau": 120.0}
 SCENES = {
@@ -103,10 +104,10 @@ SCENES = {
                          "CM position, max over time (mm)", 0.1, "mm", budget=900.0,
                          budgets=SPHERE_BUDGETS, explicit_options={"max_step": 2e-4}),
     "soft_block": Scene("soft_block", 0.1, 501,
-                        {m: [1e-3, 1e-4, 1e-5, 1e-6] for m in ("RosenbrockW", "RK45", "DOP853", "LSODA", "BDF",
-                                                              "Radau")},
+                        {**{m: [1e-3, 1e-4, 1e-5, 1e-6] for m in ("RosenbrockW", "RK45", "DOP853")},
+                         **{m: [1e-4] for m in ("LSODA", "BDF", "Radau")}},
                         ("DOP853", 1e-11), _state_errors, HEADLINE_STATES, 1e-4, "",
-                        atol_ratio=1e-4),
+                        atol_ratio=1e-4, budgets={"LSODA": 60.0, "BDF": 60.0, "Radau": 60.0}),
     "chain": Scene("chain", 20.0, 2001,
                    {m: [1e-3, 1e-4, 1e-5, 1e-6, 1e-7] for m in ("RosenbrockW", "RK45", "DOP853", "LSODA", "BDF",
                                                               "Radau")},

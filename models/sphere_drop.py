@@ -59,5 +59,10 @@ def build(nx=35, ny=4, nz=3, E=1.75971e6, rho=1148.0, nu=0.45, alpha=100.0, beta
                            friction=friction, stick_stiffness=stick_stiffness, slip_viscosity=slip_viscosity)
 
 
-SCENE = {"t_end": 3.0, "method": "RK45", "rtol": 1e-5, "atol": 1e-8, "max_step": 2e-4,
+# Defaults from docs/benchmarks/work_precision.md: the fastest run there with the CM height within 0.1 mm of
+# the reference over 3 s (DOP853 at 1e-6: 0.001 mm, 226 CPU s; RK45 at 1e-5: 0.02 mm, 233 CPU s). The step
+# bound keeps the free fall from stepping over the contact.
+SCENE = {"t_end": 3.0, "method": "DOP853", "rtol": 1e-6, "atol": 1e-9, "max_step": 2e-4,
+         "accuracy": "CM height within 0.1 mm of the reference over 3 s (measured: 0.001 mm; "
+                     "docs/benchmarks/work_precision.md)",
          "plot": ["ball.position.x[2]"]}
