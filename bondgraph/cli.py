@@ -64,11 +64,7 @@ def _parser() -> argparse.ArgumentParser:
                        description="Compile (if given a model file) and simulate; defaults come from SCENE.")
     r.add_argument("model", metavar="MODEL.py|GENERATED.py",
                    help="a model file (compiled to a temporary module first) or a generated module")
-    r.add_argument("--t-end", type=float, help="horizon in seconds")
-    r.add_argument("--method", choices=["RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA", "RosenbrockW"],
-                   help="integrator (default: the scene's); RosenbrockW is the project's own, for stiff contact scenes")
-    r.add_argument("--rtol", type=float, help="relative tolerance (default: the scene's)")
-    r.add_argument("--atol", type=float, help="absolute tolerance (default: the scene's)")
+    _integration_arguments(r)
     r.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="override a parameter (of build() for a model file, a run-time one for a module)")
     r.add_argument("--out", metavar="results.npz", help="write t, y, state names, outputs and stats")
@@ -115,11 +111,7 @@ def _sweep_parser(sub) -> None:
                         "NAME=START:STOP:N gives N evenly spaced values")
     w.add_argument("--collect", action="append", default=[], metavar="SPEC",
                    help="a value to tabulate per point, NAME[INDEX][:REDUCER] (repeatable; see below)")
-    w.add_argument("--t-end", type=float, help="horizon in seconds (default: the model's SCENE)")
-    w.add_argument("--method", choices=["RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA", "RosenbrockW"],
-                   help="integrator (default: the model's SCENE)")
-    w.add_argument("--rtol", type=float, help="relative tolerance (default: the model's SCENE)")
-    w.add_argument("--atol", type=float, help="absolute tolerance (default: the model's SCENE)")
+    _integration_arguments(w)
     w.add_argument("--samples", type=int, metavar="N",
                    help="output samples per run over [0, t_end] that the reducers see (default 1001)")
     w.add_argument("--scheduler", metavar="ADDRESS",
@@ -131,6 +123,18 @@ def _sweep_parser(sub) -> None:
     w.add_argument("--out", metavar="TABLE.csv|TABLE.parquet",
                    help="write the table atomically (Parquet needs pyarrow); without it the CSV goes to stdout")
     w.add_argument("--plot", metavar="FILE.png", help="plot each collected value against the grid")
+
+
+METHODS = ["RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA", "RosenbrockW"]
+
+
+def _integration_arguments(p: argparse.ArgumentParser) -> None:
+    """Horizon, method and tolerances, shared by run and sweep; each defaults to the model's SCENE."""
+    p.add_argument("--t-end", type=float, help="horizon in seconds (default: the model's SCENE)")
+    p.add_argument("--method", choices=METHODS, help="integrator (default: the model's SCENE); RosenbrockW is "
+                   "the project's own, for stiff contact scenes")
+    p.add_argument("--rtol", type=float, help="relative tolerance (default: the model's SCENE)")
+    p.add_argument("--atol", type=float, help="absolute tolerance (default: the model's SCENE)")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

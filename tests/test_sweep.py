@@ -127,7 +127,8 @@ def test_structural_grid_compiles_once_per_value(client):
     """A build() argument of a model file (chain's N) is compiled per value; the states differ per N."""
     plan = sweep.plan(MODELS / "chain.py", sweep.parse_grid(["N=2,3", "k=100"]))
     assert list(plan.modules) == [(2,), (3,)] and plan.runtime == {"k": [100.0]}
-    result = sweep.run_sweep(plan, [sweep.parse_collect("cell.spring.q[1]:max")], _options(t_end=1.0),
+    result = sweep.run_sweep(plan, [sweep.parse_collect("cell.spring.q[1]:max")],
+                             _options(t_end=1.0, method="RK45", rtol=1e-8, atol=1e-10),
                              client=client, progress=False)
     assert result.failed == 0
     for row in result.rows:
