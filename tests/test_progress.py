@@ -151,7 +151,10 @@ def test_cli_sigint_writes_marked_partial_results(tmp_path):
     out = tmp_path / "partial.npz"
     proc = subprocess.Popen([sys.executable, "-m", "bondgraph.cli", "run", str(coarse_module_path()), "--t-end", "50",
                              "--out", str(out), "--progress"], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, env=dict(os.environ, PYTHONUNBUFFERED="1"))
+                            stderr=subprocess.PIPE, env=dict(os.environ, PYTHONUNBUFFERED="1"),
+                            # a test runner started in the background (`cmd &` in a script) ignores SIGINT, and
+                            # the child would inherit that: give it the default, as a terminal's Ctrl-C has
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     seen = b""
     while b"\r[" not in seen:  # the first bar: the integration is running
         chunk = proc.stderr.read(1)
