@@ -99,7 +99,6 @@ def jacobian_structure(system: EquationSystem, program: DerivativeProgram, print
     syms = system.state_symbols
     lanes = {s: b.lanes for b in system.states for s in b.symbols}
     offsets = state_offsets(system)
-    n = system.n_states
     all_rows, all_cols, all_vary = [], [], []
     for (i, j), name in sorted(program.blocks.items()):
         block, vary = every[name].tocoo(), moving[name].tocsr()
@@ -111,11 +110,5 @@ def jacobian_structure(system: EquationSystem, program: DerivativeProgram, print
     if not all_rows:
         return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, bool)
     rows, cols, vary = (np.concatenate(all_rows), np.concatenate(all_cols), np.concatenate(all_vary))
-    pattern = sps.csr_matrix((np.where(vary, 2.0, 1.0), (rows, cols)), shape=(n, n))  # duplicates add up
-    pattern.sum_duplicates()
-    pattern.sort_indices()
-    coo = pattern.tocoo()
-    flags = sps.csr_matrix((vary.astype(float), (rows, cols)), shape=(n, n)).tocsr()
-    flags.sum_duplicates()
-    varying = np.asarray(flags[coo.row, coo.col]).ravel() > 0
-    return coo.row.astype(np.int64), coo.col.astype(np.int64), varying
+    order = np.lexsort((cols, rows))  # the blocks are disjoint: sorting is all that is left
+    return rows[order].astype(np.int64), cols[order].astype(np.int64), vary[order]

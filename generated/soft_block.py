@@ -783,8 +783,7 @@ class RosenbrockW(OdeSolver):
                 else:
                     Y = y + hs * sum(_STAGE_A[i, j] * u[j] for j in range(i) if _STAGE_A[i, j] != 0.0)
                     f_i = self.fun(t + _TIMES[i] * hs, Y)
-                u.append(solve(_G * f_i - _G * sum(_STAGE_C[i, j] * u[j] for j in range(i))) if i else
-                         solve(_G * f_i))
+                u.append(solve(_G * (f_i - sum(_STAGE_C[i, j] * u[j] for j in range(i)))))
             y_new = y + hs * sum(_M[j] * u[j] for j in range(4))
             error = self._error_norm(hs * sum(_M_ERROR[j] * u[j] for j in range(4)), y_new)
             if error <= 1.0 and numpy.all(numpy.isfinite(y_new)):
