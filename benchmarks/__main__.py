@@ -16,10 +16,17 @@ def main() -> None:
     parser = argparse.ArgumentParser(prog="python -m benchmarks")
     parser.add_argument("suites", nargs="*", choices=[[], *SUITES], default=[], help=f"default: {' '.join(DEFAULT)}")
     parser.add_argument("--quick", action="store_true", help="smaller sizes, for a smoke run")
+    parser.add_argument("--scene", action="append", metavar="NAME",
+                        help="work_precision only: measure this scene (repeatable); the report keeps the others")
     args = parser.parse_args()
+    if args.scene and (args.suites or DEFAULT) != ["work_precision"]:
+        parser.error("--scene goes with the work_precision suite alone")
     for name in args.suites or DEFAULT:
         print(f"benchmark {name}:")
-        SUITES[name](quick=args.quick)
+        if args.scene:
+            SUITES[name](quick=args.quick, scenes=args.scene)
+        else:
+            SUITES[name](quick=args.quick)
 
 
 if __name__ == "__main__":

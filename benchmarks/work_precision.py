@@ -11,6 +11,7 @@ scene. Costs are CPU seconds of this process, one run after another.
 from __future__ import annotations
 
 import json
+import os
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -90,7 +91,7 @@ def _state_errors(model, t, y, ref):
 
 
 
-SPHERE_METHODS = {"RosenbrockW": [1e-3, 1e-4], "RK45": [1e-5], "DOP853": [1e-6], "LSODA": [1e-4], "BDF": [1e-4],
+SPHERE_METHODS = {"RosenbrockW": [1e-3, 3e-4, 1e-4], "RK45": [1e-5], "DOP853": [1e-6], "LSODA": [1e-4], "BDF": [1e-4],
                   "Radau": [1e-4]}
 # scipy's implicit methods on the contact scenes (and on the consistent-mass block, whose exact Jacobian holds
 # the dense inverse of its mass matrix) are stopped early: each step refactorises the exact
@@ -221,8 +222,14 @@ def write_report(results: list[dict]) -> None:
                        if d else f"No run kept {res['headline']} within {res['bound']:g}."),
                   f"![{res['scene']}](work_precision_{res['scene']}.png)", ""]
         _plot(res)
-    (OUT / "work_precision.md").write_text("\n".join(lines) + "\n")
-    (OUT / "work_precision.json").write_text(json.dumps(results, indent=1, default=float) + "\n")
+    _write_atomically(OUT / "work_precision.md", "\n".join(lines) + "\n")
+    _write_atomically(OUT / "work_precision.json", json.dumps(results, indent=1, default=float) + "\n")
+
+
+def _write_atomically(path, text: str) -> None:
+    scratch = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    scratch.write_text(text)
+    os.replace(scratch, path)
 
 
 def _plot(res: dict) -> None:
@@ -249,7 +256,7 @@ def _plot(res: dict) -> None:
     plt.close(fig)
 
 
-BASELINE_METHODS = {"RK45": [1e-4], "RK23": [1e-4], "DOP853": [1e-5], "LSODA": [1e-4], "BDF": [1e-4],
+BASELINE_METHODS = {"RK45": [1e-4], "RK23": [1e-3, 1e-4], "DOP853": [1e-5], "LSODA": [1e-4], "BDF": [1e-4],
                     "Radau": [1e-4]}
 BASELINE_BUDGETS = {"LSODA": 120.0, "BDF": 120.0, "Radau": 120.0}
 
@@ -301,7 +308,7 @@ def speed_target(window: float = 0.5, budget: float = 600.0) -> dict:
             runs.append({"side": "hand-written rhs, scipy", "method": method, "rtol": rtol, "status": status,
                          "cpu": cpu, "nfev": nfev, "error_mm": error})
             print(f"  baseline {method} {rtol:g}: {status} {cpu:.1f} s {error:.3g} mm", flush=True)
-    for rtol in (1e-3, 1e-4):
+    for rtol in (1e-3, 3e-4, 1e-4):
         run = simulate(model, "RosenbrockW", rtol, window, t, 1e-3, budget, {})
         error = 1e3 * np.abs(run.y[z] - refined.y[z]).max() if run.status == "ok" else float("nan")
         runs.append({"side": "generated module", "method": "RosenbrockW", "rtol": rtol, "status": run.status,
@@ -335,12 +342,25 @@ def write_speed_target(result: dict) -> None:
 
 
 def main(quick: bool = False, scenes: list[str] | None = None) -> None:
-    results = []
+    """Measure the named scenes (all by default). The report keeps the last measurement of the scenes not
+    named, so one scene can be re-measured without the hour the others take; a quick run keeps nothing."""
+    unknown = [name for name in scenes or [] if name not in SCENES]
+    if unknown:
+        raise SystemExit(f"error: unknown scene {unknown[0]!r}; the scenes are {', '.join(SCENES)}")
+    measured = {}
     for name in scenes or list(SCENES):
         print(f" scene {name}", flush=True)
-        results.append(measure(SCENES[name], quick=quick))
-        write_report(results)
+        measured[name] = measure(SCENES[name], quick=quick)
+        # read the last report again now: another process may have re-measured other scenes meanwhile
+        kept = {} if quick else {r["scene"]: r for r in _previous_results()}
+        kept.update(measured)
+        write_report([kept[n] for n in SCENES if n in kept])
     print(f"wrote {OUT / 'work_precision.md'}")
+
+
+def _previous_results() -> list[dict]:
+    path = OUT / "work_precision.json"
+    return json.loads(path.read_text()) if path.exists() else []
 
 
 def main_speed_target(quick: bool = False) -> None:

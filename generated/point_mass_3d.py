@@ -676,8 +676,10 @@ _M = _B @ _GAMMA_INV
 _M_ERROR = (_B - _B_EMBEDDED) @ _GAMMA_INV
 _TIMES = _ALPHA.sum(axis=1)
 _KAPPA = (0.8, 2.5)  # a factorization for step h_lu serves steps h with h_lu / h in this range
-_HEADROOM = 1.3  # and is made for a step this much larger than the one that asks for it
-_WORTH_REFACTORING = 1.6  # a step may outgrow the factorization only by this much more than it serves
+_LADDER = 2.0  # factorizations are made for steps on the ladder h_lu = 2^k: one serves h_lu/2.5 .. h_lu/0.8
+_HEADROOM = 1.25  # a new factorization is made for the first rung at or above this many times the step
+_KEPT = 4  # factorizations kept per Jacobian (a step cut at a kink and regrown reuses the ones it left)
+_WORTH_REFACTORING = 1.6  # a step may outgrow the factorizations only by this much more than they serve
 _DENSE_LIMIT = 250  # below this many states, dense LU
 _SAFETY, _MIN_FACTOR, _MAX_FACTOR = 0.9, 0.2, 4.0
 
@@ -695,11 +697,14 @@ class RosenbrockW(OdeSolver):
     reuse = 30
 
     def __init__(self, fun, t0, y0, t_bound, max_step=numpy.inf, rtol=1e-3, atol=1e-6, jac=None,
-                 first_step=None, vectorized=False, **extraneous):
+                 first_step=None, vectorized=False, norm="max", **extraneous):
         super().__init__(fun, t0, y0, t_bound, vectorized)
         if jac is None:
             raise ValueError("RosenbrockW needs the Jacobian (jac=...)")
         self.max_step = float(max_step)
+        if norm not in ("max", "rms"):
+            raise ValueError(f"norm must be 'max' or 'rms', got {norm!r}")
+        self._norm = norm
         self.rtol, self.atol = float(rtol), numpy.asarray(atol, dtype=float)
         self._jac = jac if callable(jac) else (lambda t, y, _m=jac: _m)
         self.n_accepted = 0
@@ -721,7 +726,7 @@ class RosenbrockW(OdeSolver):
         """Evaluate A = J(t, y) and work out the structure of I - c A (see linear.py)."""
         A = self._jac(t, y, self.f) if getattr(self._jac, "wants_rhs", False) else self._jac(t, y)
         self.njev += 1
-        self._h_lu = self._solve = None
+        self._factors = {}  # ladder level k -> solver for W = I - 2^k g A; insertion order is recency
         self._fresh = True
         self._age = 0
         if not scipy.sparse.issparse(A) and self.n <= _DENSE_LIMIT:
@@ -735,11 +740,18 @@ class RosenbrockW(OdeSolver):
 
         Reusing W built for another step h_lu is the W-method with A scaled by h_lu / h: still third
         order, with a valid error estimate, and stable: the formula's stability function stays in the unit
-        disc of the left half-plane for scales from 0.8 to 3 (checked in the tests)."""
-        if self._h_lu is not None and _KAPPA[0] * h <= self._h_lu <= _KAPPA[1] * h:
-            return self._solve
-        h_lu = h * _HEADROOM
-        c = h_lu * _G
+        disc of the left half-plane for scales from 0.8 to 3 (checked in the tests). Factorizations are made
+        for h_lu on a ladder of powers of two and a few are kept, so a step cut short at a contact kink and
+        grown again finds the factorizations it used before."""
+        for level in reversed(self._factors):
+            if _KAPPA[0] * h <= _LADDER ** level <= _KAPPA[1] * h:
+                solve = self._factors.pop(level)
+                self._factors[level] = solve  # most recently used last
+                return solve
+        # the rung at or above 1.25 h (below 2.5 h): it serves this step, smaller ones down to h / 2 and
+        # larger ones, as the step grows back after a cut, up to 1.56 h at least
+        level = int(numpy.ceil(numpy.log(_HEADROOM * h) / numpy.log(_LADDER)))
+        c = _LADDER ** level * _G
         self.nlu += 1
         if self._dense is not None:
             factor = scipy.linalg.lu_factor(numpy.eye(self.n) - c * self._dense)
@@ -748,13 +760,25 @@ class RosenbrockW(OdeSolver):
                 return scipy.linalg.lu_solve(_f, b)
         else:
             solve = self._system.factor(c)
-        self._h_lu, self._solve = h_lu, solve
+        if len(self._factors) >= _KEPT:
+            del self._factors[next(iter(self._factors))]
+        self._factors[level] = solve
         return solve
+
+    def _largest_served(self):
+        """The largest step a kept factorization serves."""
+        return max(_LADDER ** level for level in self._factors) / _KAPPA[0] if self._factors else 0.0
 
     # ------------------------------------------------------------------ stepping
     def _error_norm(self, err, y_new):
-        scale = self.atol + self.rtol * numpy.maximum(numpy.abs(self.y), numpy.abs(y_new))
-        return float(numpy.sqrt(numpy.mean((err / scale) ** 2)))
+        """The max norm by default. Why: an RMS over thousands of FEM states lets the few states of a rigid
+        body, which a contact scene is judged by, carry errors sqrt(n) times their tolerance. Measured on
+        Case 1's first 0.5 s at rtol 1e-3: RMS 0.92 mm off the reference's CM, max 0.054 mm (and an RMS
+        within each state block, 1.15 mm: one contact node's error is what matters)."""
+        scaled = err / (self.atol + self.rtol * numpy.maximum(numpy.abs(self.y), numpy.abs(y_new)))
+        if self._norm == "max":
+            return float(numpy.max(numpy.abs(scaled)))
+        return float(numpy.sqrt(numpy.mean(scaled ** 2)))
 
     def _step_impl(self):
         t, y, f0 = self.t, self.y, self.f
@@ -786,10 +810,13 @@ class RosenbrockW(OdeSolver):
                 _MIN_FACTOR, _SAFETY * error ** (-1.0 / 3.0)))
         self.n_accepted += 1
         self._fresh = False
+        rejected = self._failures > 0
         self._failures = 0
         self._age += 1
         proposed = h * (_MAX_FACTOR if error == 0.0 else min(_MAX_FACTOR, _SAFETY * error ** (-1.0 / 3.0)))
-        top = self._h_lu / _KAPPA[0]  # the largest step the current factorization serves
+        if rejected:
+            proposed = min(proposed, h)  # just past a rejection (a kink, usually): do not grow into the next
+        top = self._largest_served()
         if proposed > top and proposed < _WORTH_REFACTORING * top:
             proposed = top  # a factorization costs several steps: grow only when it pays
         self.h = proposed

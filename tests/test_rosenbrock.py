@@ -102,3 +102,70 @@ def test_kinematic_rows_are_eliminated_and_the_shifted_solve_is_exact():
 def test_needs_a_jacobian():
     with pytest.raises(ValueError, match="needs the Jacobian"):
         RosenbrockW(lambda t, y: -y, 0.0, np.ones(2), 1.0)
+
+
+def _kinked(t, y):
+    """A damped oscillator that hits a stiff one-sided spring at y[0] < 0: a kink at every contact."""
+    contact = -1e4 * np.minimum(y[0], 0.0)
+    return np.array([y[1], -y[0] - 0.1 * y[1] + contact - 0.5])
+
+
+def _kinked_jac(t, y):
+    return np.array([[0.0, 1.0], [-1.0 - (1e4 if y[0] < 0 else 0.0), -0.1]])
+
+
+def _run_recording(monkeypatch, kept=None):
+    """Integrate the kinked oscillator, recording every (step, factorization rung) pair a stage solve used."""
+    import codegen.runtime.rosenbrock as rosenbrock
+
+    if kept is not None:
+        monkeypatch.setattr(rosenbrock, "_KEPT", kept)
+    used, original = [], RosenbrockW._solver
+
+    def solver(self, h):
+        solve = original(self, h)
+        used.append((h, next(k for k, v in self._factors.items() if v is solve)))
+        return solve
+    monkeypatch.setattr(RosenbrockW, "_solver", solver)
+    sol = solve_ivp(_kinked, (0, 20), [1.0, 0.0], method=RosenbrockW, jac=_kinked_jac, rtol=1e-6, atol=1e-9)
+    monkeypatch.undo()
+    return sol, used
+
+
+def test_factorizations_serve_only_steps_within_the_window_and_are_reused_across_cuts(monkeypatch):
+    sol, used = _run_recording(monkeypatch)
+    assert sol.success
+    for h, level in used:
+        assert _KAPPA[0] * h * (1 - 1e-12) <= 2.0 ** level <= _KAPPA[1] * h * (1 + 1e-12)
+    rungs = [level for _, level in used]
+    returns = sum(1 for i in range(2, len(rungs)) if rungs[i] != rungs[i - 1] and rungs[i] in rungs[:i - 1])
+    assert returns > 10  # steps cut at a kink and grown back come back to rungs they used before
+    one_kept, _ = _run_recording(monkeypatch, kept=1)
+    assert sol.nlu < 0.8 * one_kept.nlu  # and keeping a few factorizations saves refactorising
+
+
+def test_a_step_after_a_rejection_does_not_grow(monkeypatch):
+    solver = RosenbrockW(_kinked, 0.0, np.array([1.0, 0.0]), 20.0, rtol=1e-6, atol=1e-9, jac=_kinked_jac)
+    checked = 0
+    while solver.status == "running":
+        rejected, h_before = solver.n_rejected, solver.h
+        solver.step()
+        if solver.n_rejected > rejected:
+            taken = abs(solver.t - solver.t_old)  # t - t_old is the step to round-off
+            assert solver.h <= taken * (1 + 1e-9) and taken <= h_before * (1 + 1e-9)
+            checked += 1
+    assert checked > 5
+
+
+def test_the_max_norm_holds_every_state_to_its_tolerance():
+    """One state of a thousand carries the error: the max norm sees it at full size, the RMS diluted by
+    sqrt(n) (why max is the default: the few states of a rigid body are what a contact scene is judged by)."""
+    n = 1000
+    error = np.zeros(n)
+    error[7] = 2e-6
+    for norm, expected in (("max", 2.0), ("rms", 2.0 / np.sqrt(n))):
+        solver = RosenbrockW(lambda t, y: -y, 0.0, np.zeros(n), 1.0, rtol=1e-3, atol=1e-6, jac=-np.eye(n),
+                             norm=norm)
+        assert solver._error_norm(error, np.zeros(n)) == pytest.approx(expected)
+    with pytest.raises(ValueError, match="norm must be"):
+        RosenbrockW(lambda t, y: -y, 0.0, np.zeros(2), 1.0, jac=-np.eye(2), norm="l1")
