@@ -28,7 +28,7 @@ from bondgraph.jacobian import (Col, Compose, DerivativeProgram, Diag, JacobianS
                                 is_large, jacobian, state_offsets)
 from bondgraph.symbols import Broadcast, LaneMax, LaneMin, LaneSum, MatVec, Solve
 
-from .optimize import ConstantHoister, band_arrays, matvec_code
+from .optimize import ConstantHoister, band_arrays, gather_arrays, matvec_code
 from .printer import CodePrinter
 from .structure import jacobian_structure
 
@@ -185,12 +185,12 @@ class _Context:
     def constant_names(self) -> list[str]:
         return [sym.name for sym, _ in self.hoist.order]
 
-    def matvec_methods(self) -> list[tuple[str, list[str], list[int]]]:
+    def matvec_methods(self) -> list[tuple[str, list[str], list[int], list[str]]]:
         out = []
         for m in self.s.matrices.values():
             name = m.symbol.name
             lines = matvec_code(name, m.value.tocsr(), self.sidecar)
-            out.append((name, lines, band_arrays(name, self.sidecar)))
+            out.append((name, lines, band_arrays(name, self.sidecar), gather_arrays(name, self.sidecar)))
         return out
 
     # ---------------------------------------------------------------- bindings

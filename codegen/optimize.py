@@ -3,7 +3,9 @@
 * :func:`hoist_constants` lifts subexpressions that depend on parameters only (``c/m``, ``F*pattern``) out
   of ``rhs``: they are computed once in ``Model.__init__``.
 * :func:`matvec_code` emits a product ``A @ x`` specialised to the matrix: a few diagonals become slice
-  arithmetic (no sparse-library call overhead); anything else stays a CSR product.
+  arithmetic and a matrix with at most one entry per row (a selection of nodes, or its transpose) becomes
+  an indexed gather, neither with the sparse library's per-call overhead (about 8 us a product, a tenth
+  of Case 1's rhs for its six surface selections); anything else stays a CSR product.
 """
 
 from __future__ import annotations
@@ -90,7 +92,7 @@ def matvec_code(name: str, matrix: sps.csr_matrix, sidecar: dict[str, np.ndarray
     if coo.nnz == 0:
         return [f"return numpy.zeros({n_rows})"]
     if len(offsets) > MAX_BANDS:
-        return [f"return self._mat_{name} @ x"]
+        return _gather_code(name, matrix, sidecar) or [f"return self._mat_{name} @ x"]
     bands = []
     for o in offsets:
         o = int(o)
@@ -138,6 +140,31 @@ def matvec_code(name: str, matrix: sps.csr_matrix, sidecar: dict[str, np.ndarray
             lines.append(f"{target} += {_fmt(v)} * {xs}")
     lines.append("return y")
     return lines
+
+
+def _gather_code(name: str, matrix: sps.csr_matrix, sidecar: dict[str, np.ndarray]) -> list[str] | None:
+    """``y[rows] = values * x[cols]`` for a matrix with at most one entry per row, else None."""
+    matrix = matrix.copy()
+    matrix.sum_duplicates()
+    matrix.eliminate_zeros()
+    per_row = np.diff(matrix.indptr)
+    if per_row.max(initial=0) > 1:
+        return None
+    sidecar[f"{name}.gather.cols"] = matrix.indices.astype(np.int64)
+    x = f"x[self._{name}_cols]"
+    if not np.all(matrix.data == 1.0):
+        sidecar[f"{name}.gather.values"] = matrix.data.astype(float)
+        x = f"self._{name}_values * {x}"
+    if per_row.min() == 1:
+        return [f"return {x}"]
+    sidecar[f"{name}.gather.rows"] = np.flatnonzero(per_row).astype(np.int64)
+    return [f"y = numpy.zeros({matrix.shape[0]})", f"y[self._{name}_rows] = {x}", "return y"]
+
+
+def gather_arrays(name: str, sidecar: dict[str, np.ndarray]) -> list[str]:
+    """Which of ``rows``, ``cols``, ``values`` the gather form of ``name`` keeps in the sidecar."""
+    prefix = f"{name}.gather."
+    return sorted(k[len(prefix):] for k in sidecar if k.startswith(prefix))
 
 
 def band_arrays(name: str, sidecar: dict[str, np.ndarray]) -> list[int]:

@@ -284,11 +284,20 @@ class Model:
         self._mat_block_M1 = block_M1
         self._band_block_M1 = { 0: _data['block_M1.band0'], }
         self._mat_top_select_x = top_select_x
+        self._top_select_x_cols = _data['top_select_x.gather.cols']
         self._mat_top_select_x_T = top_select_x_T
+        self._top_select_x_T_cols = _data['top_select_x_T.gather.cols']
+        self._top_select_x_T_rows = _data['top_select_x_T.gather.rows']
         self._mat_top_select_y = top_select_y
+        self._top_select_y_cols = _data['top_select_y.gather.cols']
         self._mat_top_select_y_T = top_select_y_T
+        self._top_select_y_T_cols = _data['top_select_y_T.gather.cols']
+        self._top_select_y_T_rows = _data['top_select_y_T.gather.rows']
         self._mat_top_select_z = top_select_z
+        self._top_select_z_cols = _data['top_select_z.gather.cols']
         self._mat_top_select_z_T = top_select_z_T
+        self._top_select_z_T_cols = _data['top_select_z_T.gather.cols']
+        self._top_select_z_T_rows = _data['top_select_z_T.gather.rows']
         # parameter-only subexpressions, computed once
         _k0 = 1/(block_m1*rho)
         _k1 = E*beta
@@ -337,27 +346,33 @@ class Model:
 
     def _mv_top_select_x(self, x):
         """top_select_x @ x, specialised to the matrix's structure at compile time."""
-        return self._mat_top_select_x @ x
+        return x[self._top_select_x_cols]
 
     def _mv_top_select_x_T(self, x):
         """top_select_x_T @ x, specialised to the matrix's structure at compile time."""
-        return self._mat_top_select_x_T @ x
+        y = numpy.zeros(1620)
+        y[self._top_select_x_T_rows] = x[self._top_select_x_T_cols]
+        return y
 
     def _mv_top_select_y(self, x):
         """top_select_y @ x, specialised to the matrix's structure at compile time."""
-        return self._mat_top_select_y @ x
+        return x[self._top_select_y_cols]
 
     def _mv_top_select_y_T(self, x):
         """top_select_y_T @ x, specialised to the matrix's structure at compile time."""
-        return self._mat_top_select_y_T @ x
+        y = numpy.zeros(1620)
+        y[self._top_select_y_T_rows] = x[self._top_select_y_T_cols]
+        return y
 
     def _mv_top_select_z(self, x):
         """top_select_z @ x, specialised to the matrix's structure at compile time."""
-        return self._mat_top_select_z @ x
+        return x[self._top_select_z_cols]
 
     def _mv_top_select_z_T(self, x):
         """top_select_z_T @ x, specialised to the matrix's structure at compile time."""
-        return self._mat_top_select_z_T @ x
+        y = numpy.zeros(1620)
+        y[self._top_select_z_T_rows] = x[self._top_select_z_T_cols]
+        return y
 
     def rhs(self, t, x):
         """dx/dt at time t and state x."""
