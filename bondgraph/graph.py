@@ -377,7 +377,8 @@ class BondGraph:
         kinds: dict[str, int] = {}
         for el in self.elements:
             kinds[el.kind] = kinds.get(el.kind, 0) + 1
-        parts = ", ".join(f"{n} {k}" for k, n in sorted(kinds.items()))
+        # junction kinds are the digits 0 and 1: "2 1" would read as a number
+        parts = ", ".join(f"{n} {k + '-junction' if k in ('0', '1') else k}" for k, n in sorted(kinds.items()))
         return f"BondGraph '{self.name}': {len(self.elements)} elements ({parts}), {len(self.bonds)} bonds"
 
     def __repr__(self) -> str:

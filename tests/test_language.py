@@ -220,3 +220,12 @@ def test_scalar_body_on_an_array_of_springs(tmp_path):
     assert np.allclose(J, fd, rtol=1e-6, atol=1e-7)
     residual, allowed = power_residual(model, x)
     assert abs(residual) <= allowed
+
+
+def test_summary_names_junctions_so_their_counts_do_not_read_as_numbers():
+    from bondgraph.loader import load_model
+
+    from .conftest import MODELS
+
+    text = load_model(MODELS / "mass_spring_damper.py").graph.summary()
+    assert "1 1-junction" in text and "5 elements" in text and "4 bonds" in text
