@@ -115,7 +115,7 @@ def matvec_code(name: str, matrix: sps.csr_matrix, sidecar: dict[str, np.ndarray
         return f"self._band_{name}[{o}] * {xs}", None
 
     if start is None:
-        lines.append(f"y = numpy.zeros({n_rows})")
+        lines.append(f"y = numpy.zeros({n_rows}, dtype=x.dtype)")
     else:
         xs, v = term(*start)
         if v == 1.0:
@@ -158,7 +158,7 @@ def _gather_code(name: str, matrix: sps.csr_matrix, sidecar: dict[str, np.ndarra
     if per_row.min() == 1:
         return [f"return {x}"]
     sidecar[f"{name}.gather.rows"] = np.flatnonzero(per_row).astype(np.int64)
-    return [f"y = numpy.zeros({matrix.shape[0]})", f"y[self._{name}_rows] = {x}", "return y"]
+    return [f"y = numpy.zeros({matrix.shape[0]}, dtype=x.dtype)", f"y[self._{name}_rows] = {x}", "return y"]
 
 
 def gather_arrays(name: str, sidecar: dict[str, np.ndarray]) -> list[str]:

@@ -59,7 +59,9 @@ class _Common:
         arg = self._print(expr.args[0])
         at_zero = expr.args[1] if len(expr.args) > 1 else sp.Rational(1, 2)
         if self._is_lane(expr.args[0]):
-            return f"numpy.heaviside({arg}, {self._print(at_zero)})"
+            # the real part: numpy.heaviside takes no complex input, and a lane may carry a complex step
+            # (the Jacobian's complex-step differences, codegen/runtime/colored.py)
+            return f"numpy.heaviside(({arg}).real, {self._print(at_zero)})"
         if at_zero == 1:
             return f"(1.0 if {arg} >= 0 else 0.0)"
         if at_zero == 0:
@@ -105,6 +107,10 @@ class LanePrinter(_Common, NumPyPrinter):
         for a in reversed(args[:-1]):
             out = f"numpy.{name}({self._print(a)}, {out})"
         return out
+
+    def _print_Abs(self, expr):
+        arg = self._print(expr.args[0])
+        return f"(({arg}) * numpy.sign(({arg}).real))"  # |x| for real x; keeps a complex step's derivative
 
     def _print_Max(self, expr):
         return self._fold("maximum", expr.args)

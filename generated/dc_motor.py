@@ -211,7 +211,7 @@ class Model:
         # rotor_speed (1, derivative causality eliminated)
         _w3 = _k9*_w1
         e_rotor = _w3
-        _dx = numpy.empty(2)
+        _dx = numpy.empty(2, dtype=complex if numpy.iscomplexobj(x) else float)
         _dx[0] = _k10*p_rotor + _k11*p_armature_L + _w0  # dp_armature_L/dt (armature_L)
         _dx[1] = _w3  # dp_rotor/dt (rotor)
         return _dx
@@ -544,10 +544,14 @@ class ShiftedSystem:
 # approximation, which is what a W-method integrator is built to accept: its order does not depend on
 # the matrix, and a heavy body's coupling to light nodes is not what limits the step.
 
+import warnings
+
 import numpy
 import scipy.sparse
 
 _SQRT_EPS = numpy.sqrt(numpy.finfo(float).eps)
+_ComplexWarning = getattr(getattr(numpy, "exceptions", numpy), "ComplexWarning", Warning)
+_COMPLEX_STEP = 1e-20  # relative; no cancellation, so any step far below the state's precision will do
 
 
 class ColoredJacobian:
@@ -567,18 +571,31 @@ class ColoredJacobian:
         self.constant = scipy.sparse.csr_matrix((constant, (c_rows, c_cols)), shape=(n, n))
         v_rows, v_cols = rows[varying], cols[varying]
         limit = dense_row_limit or max(64, int(4 * numpy.sqrt(n)))
-        per_row = numpy.bincount(v_rows, minlength=n)
-        kept = per_row[v_rows] <= limit
-        self.dropped_rows = numpy.flatnonzero(per_row > limit)
-        self.rows, self.cols = v_rows[kept], v_cols[kept]
-        self.colors = _greedy_coloring(self.rows, self.cols, n)
-        order = numpy.argsort(self.colors[self.cols], kind="stable")
-        bounds = numpy.searchsorted(self.colors[self.cols][order], numpy.arange(self.colors.max(initial=-1) + 2))
+        dense_row = numpy.bincount(v_rows, minlength=n) > limit
+        dense_col = numpy.bincount(v_cols, minlength=n) > limit
+        self.dropped_rows = numpy.flatnonzero(dense_row)
+        self.dense_columns = numpy.flatnonzero(dense_col)
+        # coloured: entries outside dense rows and dense columns; a dense column (a body every lane reads) is a
+        # group of its own, which gives its entries in every row, dense ones included: the body's own
+        # stiffness against the lanes stays in A. Left out: dense rows' entries in the other columns.
+        colored = ~dense_row[v_rows] & ~dense_col[v_cols]
+        alone = dense_col[v_cols]
+        self.rows = numpy.concatenate([v_rows[colored], v_rows[alone]])
+        self.cols = numpy.concatenate([v_cols[colored], v_cols[alone]])
+        n_colored = int(colored.sum())
+        self.colors = _greedy_coloring(self.rows[:n_colored], self.cols[:n_colored], n)
+        order = numpy.argsort(self.colors[self.cols[:n_colored]], kind="stable")
+        bounds = numpy.searchsorted(self.colors[self.cols[:n_colored]][order],
+                                    numpy.arange(self.colors.max(initial=-1) + 2))
         self.groups = []
         for c in range(bounds.size - 1):
             entries = order[bounds[c]:bounds[c + 1]]
             self.groups.append((numpy.unique(self.cols[entries]), entries))
+        for column in self.dense_columns:
+            entries = n_colored + numpy.flatnonzero(self.cols[n_colored:] == column)
+            self.groups.append((numpy.array([column]), entries))
         self.scale = numpy.maximum(numpy.abs(y0), 1e-6)
+        self.complex_step = self._complex_step_works(t0, y0)
         # the result's structure, fixed: constant entries and varying ones placed by index
         both = scipy.sparse.csr_matrix((numpy.ones(c_rows.size + self.rows.size),
                                         (numpy.concatenate([c_rows, self.rows]),
@@ -595,21 +612,60 @@ class ColoredJacobian:
         return len(self.groups)
 
     def __call__(self, t, y, f=None):
-        f = self.fun(t, y) if f is None else f
-        step_size = _SQRT_EPS * numpy.maximum(numpy.abs(y), self.scale)
         values = numpy.empty(self.rows.size)
-        for columns, entries in self.groups:
-            shifted = y.copy()
-            shifted[columns] += step_size[columns]
-            step = numpy.zeros(self.n)
-            step[columns] = shifted[columns] - y[columns]  # the step actually taken, after rounding
-            change = self.fun(t, shifted) - f - self.constant @ step
-            self.evaluations += 1
-            values[entries] = change[self.rows[entries]] / step[self.cols[entries]]
+        if self.complex_step:
+            for columns, entries in self.groups:
+                values[entries] = self._complex_differences(t, y, columns, entries)
+        else:
+            f = self.fun(t, y) if f is None else f
+            for columns, entries in self.groups:
+                values[entries] = self._forward_differences(t, y, f, columns, entries)
+        self.evaluations += len(self.groups)
         data = numpy.zeros(self._indices.size)
         data[self._constant_at] = self._constant_values
-        numpy.add.at(data, self._varying_at, values)
+        data[self._varying_at] = values  # the structure's entries are distinct
         return scipy.sparse.csr_matrix((data, self._indices, self._indptr), shape=(self.n, self.n))
+
+    def _forward_differences(self, t, y, f, columns, entries):
+        step_size = _SQRT_EPS * numpy.maximum(numpy.abs(y[columns]), self.scale[columns])
+        shifted = y.copy()
+        shifted[columns] += step_size
+        step = numpy.zeros(self.n)
+        step[columns] = shifted[columns] - y[columns]  # the step actually taken, after rounding
+        change = self.fun(t, shifted) - f - self.constant @ step
+        return change[self.rows[entries]] / step[self.cols[entries]]
+
+    def _complex_differences(self, t, y, columns, entries):
+        """Im f(y + i h e) / h: the derivative without the cancellation of a difference, so to round-off.
+        Why it matters: a forward difference turns the rhs's round-off into errors of 1e-8 in A, and in a
+        mirror-symmetric scene that breaks the symmetry the exact solution keeps (Case 1's resting sphere
+        then rolls off sideways: the rest state is unstable to it)."""
+        step = numpy.zeros(self.n)
+        step[columns] = _COMPLEX_STEP * numpy.maximum(numpy.abs(y[columns]), self.scale[columns])
+        change = self.fun(t, y + 1j * step).imag - self.constant @ step
+        return change[self.rows[entries]] / step[self.cols[entries]]
+
+    def _complex_step_works(self, t0, y0):
+        """Whether the rhs carries a complex step through (numpy kinks take the real part; math does
+        not): every group's complex differences must match its forward differences."""
+        if not self.groups:
+            return False
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("error", _ComplexWarning)  # a complex value cast to real fails it
+                return self._complex_matches_forward(t0, y0)
+        except (TypeError, ValueError, _ComplexWarning):  # math, or a comparison, met a complex number
+            return False
+
+    def _complex_matches_forward(self, t0, y0):
+        f0 = self.fun(t0, y0)
+        for columns, entries in self.groups:
+            exact = self._complex_differences(t0, y0, columns, entries)
+            rough = self._forward_differences(t0, y0, f0, columns, entries)
+            if not numpy.all(numpy.isfinite(exact)) or not numpy.allclose(
+                    exact, rough, rtol=1e-4, atol=1e-6 * (1 + numpy.abs(rough).max(initial=0.0))):
+                return False
+        return True
 
 
 def _greedy_coloring(rows, cols, n):

@@ -350,7 +350,7 @@ class Model:
 
     def _mv_top_select_x_T(self, x):
         """top_select_x_T @ x, specialised to the matrix's structure at compile time."""
-        y = numpy.zeros(1620)
+        y = numpy.zeros(1620, dtype=x.dtype)
         y[self._top_select_x_T_rows] = x[self._top_select_x_T_cols]
         return y
 
@@ -360,7 +360,7 @@ class Model:
 
     def _mv_top_select_y_T(self, x):
         """top_select_y_T @ x, specialised to the matrix's structure at compile time."""
-        y = numpy.zeros(1620)
+        y = numpy.zeros(1620, dtype=x.dtype)
         y[self._top_select_y_T_rows] = x[self._top_select_y_T_cols]
         return y
 
@@ -370,7 +370,7 @@ class Model:
 
     def _mv_top_select_z_T(self, x):
         """top_select_z_T @ x, specialised to the matrix's structure at compile time."""
-        y = numpy.zeros(1620)
+        y = numpy.zeros(1620, dtype=x.dtype)
         y[self._top_select_z_T_rows] = x[self._top_select_z_T_cols]
         return y
 
@@ -512,14 +512,14 @@ class Model:
         f_contact_normal_contact_gap_rate = _w22*f_contact_point_contact_relative_2 + _w45*f_contact_point_contact_relative_0 + _w53*f_contact_point_contact_relative_1
         # contact.gap (C)
         _w58 = numpy.maximum(0, q_contact_gap)**1.5
-        e_contact_gap = _k7*_w58*numpy.heaviside(q_contact_gap, 1/2)
+        e_contact_gap = _k7*_w58*numpy.heaviside((q_contact_gap).real, 1/2)
         # contact.damping (R)
-        _w59 = numpy.heaviside(q_contact_gap, 0)
+        _w59 = numpy.heaviside((q_contact_gap).real, 0)
         e_contact_damping = _w59*numpy.maximum(-_w58*k_n, _w58*c_n*f_contact_normal_contact_gap_rate)
         # contact.relaxation_gate (MTF)
         f_contact_relaxation_gate_contact_relaxation = _w59*f_contact_normal_contact_gap_rate
         # contact.relaxation_spring (C)
-        e_contact_relaxation_spring = k_m*numpy.heaviside(q_contact_relaxation_spring, 1/2)*numpy.maximum(0, q_contact_relaxation_spring)
+        e_contact_relaxation_spring = k_m*numpy.heaviside((q_contact_relaxation_spring).real, 1/2)*numpy.maximum(0, q_contact_relaxation_spring)
         # contact.relaxation_gate (MTF)
         e_contact_gap_rate_contact_relaxation_gate = _w59*e_contact_relaxation_spring
         # contact.gap_rate (1)
@@ -625,7 +625,7 @@ class Model:
         e_ball_angular_0 = e_ball_gyro_ball_omega_0 - e_ball_omega_ball_gyro_0 - e_ball_omega_contact_spread_w_0 + e_pd_torque_0
         e_ball_angular_1 = e_ball_gyro_ball_omega_1 - e_ball_omega_ball_gyro_1 - e_ball_omega_contact_spread_w_1 + e_pd_torque_1
         e_ball_angular_2 = e_ball_gyro_ball_omega_2 - e_ball_omega_ball_gyro_2 - e_ball_omega_contact_spread_w_2 + e_pd_torque_2
-        _dx = numpy.empty(4158)
+        _dx = numpy.empty(4158, dtype=complex if numpy.iscomplexobj(x) else float)
         _dx[0:1620] = e_block_inertia  # dp_block_inertia/dt (block.inertia)
         _dx[1620:3240] = f_block_inertia  # dq_block_stiffness/dt (block.stiffness)
         _dx[3240] = e_ball_linear_0  # dp_ball_linear_0/dt (ball.linear)
@@ -785,11 +785,11 @@ class Model:
         f_contact_point_contact_relative_2 = f_contact_arm_contact_point_2 + f_contact_spread_v_contact_point_2 - f_top_select_top_2
         f_contact_normal_contact_gap_rate = _w22*f_contact_point_contact_relative_2 + _w45*f_contact_point_contact_relative_0 + _w53*f_contact_point_contact_relative_1
         _w58 = numpy.maximum(0, q_contact_gap)**1.5
-        e_contact_gap = _k7*_w58*numpy.heaviside(q_contact_gap, 1/2)
-        _w59 = numpy.heaviside(q_contact_gap, 0)
+        e_contact_gap = _k7*_w58*numpy.heaviside((q_contact_gap).real, 1/2)
+        _w59 = numpy.heaviside((q_contact_gap).real, 0)
         e_contact_damping = _w59*numpy.maximum(-_w58*k_n, _w58*c_n*f_contact_normal_contact_gap_rate)
         f_contact_relaxation_gate_contact_relaxation = _w59*f_contact_normal_contact_gap_rate
-        e_contact_relaxation_spring = k_m*numpy.heaviside(q_contact_relaxation_spring, 1/2)*numpy.maximum(0, q_contact_relaxation_spring)
+        e_contact_relaxation_spring = k_m*numpy.heaviside((q_contact_relaxation_spring).real, 1/2)*numpy.maximum(0, q_contact_relaxation_spring)
         e_contact_gap_rate_contact_relaxation_gate = _w59*e_contact_relaxation_spring
         e_contact_normal_contact_gap_rate = e_contact_damping + e_contact_gap + e_contact_gap_rate_contact_relaxation_gate
         e_contact_relative_contact_normal_0 = _w45*e_contact_normal_contact_gap_rate
@@ -1136,15 +1136,15 @@ class Model:
         _v262 = _v261*_v30
         _v263 = -_v61*f_contact_point_contact_relative_1
         _v264 = -_v61*f_contact_point_contact_relative_2
-        _v265 = numpy.heaviside(q_contact_gap, 1/2)
+        _v265 = numpy.heaviside((q_contact_gap).real, 1/2)
         _v266 = numpy.maximum(0, q_contact_gap)
         _v267 = 1.5*_v266**0.5
         _v268 = _v267*k_n
-        _v269 = numpy.heaviside(q_contact_gap, 0)
+        _v269 = numpy.heaviside((q_contact_gap).real, 0)
         _v270 = _v266**1.5
         _v271 = _v270*c_n
         _v272 = _v270*k_n + _v271*f_contact_normal_contact_gap_rate
-        _v273 = numpy.heaviside(_v272, 1/2)
+        _v273 = numpy.heaviside((_v272).real, 1/2)
         _v274 = _v269*_v271*_v273
         _v275 = -_v61*e_contact_normal_contact_gap_rate
         _v276 = _v91*e_contact_normal_contact_gap_rate
@@ -1233,8 +1233,8 @@ class Model:
         _v359 = 1/_v358
         _v360 = 1/eta
         _v361 = _v358 - mu*numpy.maximum(0, e_contact_normal_contact_gap_rate)
-        _v362 = _v360*numpy.heaviside(_v361, 1/2)
-        _v363 = _v359*_v362*mu*numpy.heaviside(e_contact_normal_contact_gap_rate, 1/2)
+        _v362 = _v360*numpy.heaviside((_v361).real, 1/2)
+        _v363 = _v359*_v362*mu*numpy.heaviside((e_contact_normal_contact_gap_rate).real, 1/2)
         _v364 = -_v352*_v363
         _v365 = _v350*_v61
         _v366 = _v360*_v365
@@ -1555,7 +1555,7 @@ class Model:
         _d123 = (scipy.sparse.diags(_v274) @ _d107)
         _d124 = (scipy.sparse.diags(_v274) @ _d108)
         _d125 = (scipy.sparse.diags(_v274) @ _d109)
-        _d126 = scipy.sparse.diags(_v269*(_v265*_v267*_v273*c_n*f_contact_normal_contact_gap_rate - _v265*_v268*numpy.heaviside(-_v272, 1/2)))
+        _d126 = scipy.sparse.diags(_v269*(_v265*_v267*_v273*c_n*f_contact_normal_contact_gap_rate - _v265*_v268*numpy.heaviside((-_v272).real, 1/2)))
         _d127 = (scipy.sparse.diags(_v274) @ _d110)
         _d128 = (scipy.sparse.diags(_v274) @ _d111)
         _d129 = (scipy.sparse.diags(_v274) @ _d112)
@@ -1578,7 +1578,7 @@ class Model:
         _d146 = (scipy.sparse.diags(_v269) @ _d114)
         _d147 = (scipy.sparse.diags(_v269) @ _d115)
         _d148 = (scipy.sparse.diags(_v269) @ _d116)
-        _d149 = scipy.sparse.diags(k_m*numpy.heaviside(q_contact_relaxation_spring, 1/2)**2)
+        _d149 = scipy.sparse.diags(k_m*numpy.heaviside((q_contact_relaxation_spring).real, 1/2)**2)
         _d150 = (scipy.sparse.diags(_v269) @ _d149)
         _d151 = (((1)*scipy.sparse.identity(180, format='csr')) @ _d118)
         _d152 = (((1)*scipy.sparse.identity(180, format='csr')) @ _d119)
@@ -3197,11 +3197,11 @@ class Model:
         f_contact_point_contact_relative_2 = f_contact_arm_contact_point_2 + f_contact_spread_v_contact_point_2 - f_top_select_top_2
         f_contact_normal_contact_gap_rate = _w22*f_contact_point_contact_relative_2 + _w45*f_contact_point_contact_relative_0 + _w53*f_contact_point_contact_relative_1
         _w58 = numpy.maximum(0, q_contact_gap)**1.5
-        e_contact_gap = _k7*_w58*numpy.heaviside(q_contact_gap, 1/2)
-        _w59 = numpy.heaviside(q_contact_gap, 0)
+        e_contact_gap = _k7*_w58*numpy.heaviside((q_contact_gap).real, 1/2)
+        _w59 = numpy.heaviside((q_contact_gap).real, 0)
         e_contact_damping = _w59*numpy.maximum(-_w58*k_n, _w58*c_n*f_contact_normal_contact_gap_rate)
         f_contact_relaxation_gate_contact_relaxation = _w59*f_contact_normal_contact_gap_rate
-        e_contact_relaxation_spring = k_m*numpy.heaviside(q_contact_relaxation_spring, 1/2)*numpy.maximum(0, q_contact_relaxation_spring)
+        e_contact_relaxation_spring = k_m*numpy.heaviside((q_contact_relaxation_spring).real, 1/2)*numpy.maximum(0, q_contact_relaxation_spring)
         e_contact_gap_rate_contact_relaxation_gate = _w59*e_contact_relaxation_spring
         e_contact_normal_contact_gap_rate = e_contact_damping + e_contact_gap + e_contact_gap_rate_contact_relaxation_gate
         e_contact_relative_contact_normal_0 = _w45*e_contact_normal_contact_gap_rate
@@ -3409,11 +3409,11 @@ class Model:
         f_contact_point_contact_relative_2 = f_contact_arm_contact_point_2 + f_contact_spread_v_contact_point_2 - f_top_select_top_2
         f_contact_normal_contact_gap_rate = _w22*f_contact_point_contact_relative_2 + _w45*f_contact_point_contact_relative_0 + _w53*f_contact_point_contact_relative_1
         _w58 = numpy.maximum(0, q_contact_gap)**1.5
-        e_contact_gap = _k7*_w58*numpy.heaviside(q_contact_gap, 1/2)
-        _w59 = numpy.heaviside(q_contact_gap, 0)
+        e_contact_gap = _k7*_w58*numpy.heaviside((q_contact_gap).real, 1/2)
+        _w59 = numpy.heaviside((q_contact_gap).real, 0)
         e_contact_damping = _w59*numpy.maximum(-_w58*k_n, _w58*c_n*f_contact_normal_contact_gap_rate)
         f_contact_relaxation_gate_contact_relaxation = _w59*f_contact_normal_contact_gap_rate
-        e_contact_relaxation_spring = k_m*numpy.heaviside(q_contact_relaxation_spring, 1/2)*numpy.maximum(0, q_contact_relaxation_spring)
+        e_contact_relaxation_spring = k_m*numpy.heaviside((q_contact_relaxation_spring).real, 1/2)*numpy.maximum(0, q_contact_relaxation_spring)
         e_contact_gap_rate_contact_relaxation_gate = _w59*e_contact_relaxation_spring
         e_contact_normal_contact_gap_rate = e_contact_damping + e_contact_gap + e_contact_gap_rate_contact_relaxation_gate
         e_contact_relative_contact_normal_0 = _w45*e_contact_normal_contact_gap_rate
@@ -3632,11 +3632,11 @@ class Model:
         f_contact_point_contact_relative_2 = f_contact_arm_contact_point_2 + f_contact_spread_v_contact_point_2 - f_top_select_top_2
         f_contact_normal_contact_gap_rate = _w22*f_contact_point_contact_relative_2 + _w45*f_contact_point_contact_relative_0 + _w53*f_contact_point_contact_relative_1
         _w58 = numpy.maximum(0, q_contact_gap)**1.5
-        e_contact_gap = _k7*_w58*numpy.heaviside(q_contact_gap, 1/2)
-        _w59 = numpy.heaviside(q_contact_gap, 0)
+        e_contact_gap = _k7*_w58*numpy.heaviside((q_contact_gap).real, 1/2)
+        _w59 = numpy.heaviside((q_contact_gap).real, 0)
         e_contact_damping = _w59*numpy.maximum(-_w58*k_n, _w58*c_n*f_contact_normal_contact_gap_rate)
         f_contact_relaxation_gate_contact_relaxation = _w59*f_contact_normal_contact_gap_rate
-        e_contact_relaxation_spring = k_m*numpy.heaviside(q_contact_relaxation_spring, 1/2)*numpy.maximum(0, q_contact_relaxation_spring)
+        e_contact_relaxation_spring = k_m*numpy.heaviside((q_contact_relaxation_spring).real, 1/2)*numpy.maximum(0, q_contact_relaxation_spring)
         e_contact_gap_rate_contact_relaxation_gate = _w59*e_contact_relaxation_spring
         e_contact_normal_contact_gap_rate = e_contact_damping + e_contact_gap + e_contact_gap_rate_contact_relaxation_gate
         e_contact_relative_contact_normal_0 = _w45*e_contact_normal_contact_gap_rate
@@ -3734,9 +3734,9 @@ class Model:
         if names is None or 'max_deformation' in names:
             _out['max_deformation'] = -numpy.min(self._mv_top_select_z(q_block_stiffness))
         if names is None or 'contact_count' in names:
-            _out['contact_count'] = numpy.sum(numpy.heaviside(q_contact_gap, 0))
+            _out['contact_count'] = numpy.sum(numpy.heaviside((q_contact_gap).real, 0))
         if names is None or 'contact_area' in names:
-            _out['contact_area'] = ((contact_area_weights) @ (numpy.heaviside(q_contact_gap, 0)))
+            _out['contact_area'] = ((contact_area_weights) @ (numpy.heaviside((q_contact_gap).real, 0)))
         if names is None or 'contact_forces' in names:
             _out['contact_forces'] = numpy.stack(numpy.broadcast_arrays(e_contact_point_contact_relative_0, e_contact_point_contact_relative_1, e_contact_point_contact_relative_2), axis=-1)
         return _out
@@ -3994,10 +3994,14 @@ class ShiftedSystem:
 # approximation, which is what a W-method integrator is built to accept: its order does not depend on
 # the matrix, and a heavy body's coupling to light nodes is not what limits the step.
 
+import warnings
+
 import numpy
 import scipy.sparse
 
 _SQRT_EPS = numpy.sqrt(numpy.finfo(float).eps)
+_ComplexWarning = getattr(getattr(numpy, "exceptions", numpy), "ComplexWarning", Warning)
+_COMPLEX_STEP = 1e-20  # relative; no cancellation, so any step far below the state's precision will do
 
 
 class ColoredJacobian:
@@ -4017,18 +4021,31 @@ class ColoredJacobian:
         self.constant = scipy.sparse.csr_matrix((constant, (c_rows, c_cols)), shape=(n, n))
         v_rows, v_cols = rows[varying], cols[varying]
         limit = dense_row_limit or max(64, int(4 * numpy.sqrt(n)))
-        per_row = numpy.bincount(v_rows, minlength=n)
-        kept = per_row[v_rows] <= limit
-        self.dropped_rows = numpy.flatnonzero(per_row > limit)
-        self.rows, self.cols = v_rows[kept], v_cols[kept]
-        self.colors = _greedy_coloring(self.rows, self.cols, n)
-        order = numpy.argsort(self.colors[self.cols], kind="stable")
-        bounds = numpy.searchsorted(self.colors[self.cols][order], numpy.arange(self.colors.max(initial=-1) + 2))
+        dense_row = numpy.bincount(v_rows, minlength=n) > limit
+        dense_col = numpy.bincount(v_cols, minlength=n) > limit
+        self.dropped_rows = numpy.flatnonzero(dense_row)
+        self.dense_columns = numpy.flatnonzero(dense_col)
+        # coloured: entries outside dense rows and dense columns; a dense column (a body every lane reads) is a
+        # group of its own, which gives its entries in every row, dense ones included: the body's own
+        # stiffness against the lanes stays in A. Left out: dense rows' entries in the other columns.
+        colored = ~dense_row[v_rows] & ~dense_col[v_cols]
+        alone = dense_col[v_cols]
+        self.rows = numpy.concatenate([v_rows[colored], v_rows[alone]])
+        self.cols = numpy.concatenate([v_cols[colored], v_cols[alone]])
+        n_colored = int(colored.sum())
+        self.colors = _greedy_coloring(self.rows[:n_colored], self.cols[:n_colored], n)
+        order = numpy.argsort(self.colors[self.cols[:n_colored]], kind="stable")
+        bounds = numpy.searchsorted(self.colors[self.cols[:n_colored]][order],
+                                    numpy.arange(self.colors.max(initial=-1) + 2))
         self.groups = []
         for c in range(bounds.size - 1):
             entries = order[bounds[c]:bounds[c + 1]]
             self.groups.append((numpy.unique(self.cols[entries]), entries))
+        for column in self.dense_columns:
+            entries = n_colored + numpy.flatnonzero(self.cols[n_colored:] == column)
+            self.groups.append((numpy.array([column]), entries))
         self.scale = numpy.maximum(numpy.abs(y0), 1e-6)
+        self.complex_step = self._complex_step_works(t0, y0)
         # the result's structure, fixed: constant entries and varying ones placed by index
         both = scipy.sparse.csr_matrix((numpy.ones(c_rows.size + self.rows.size),
                                         (numpy.concatenate([c_rows, self.rows]),
@@ -4045,21 +4062,60 @@ class ColoredJacobian:
         return len(self.groups)
 
     def __call__(self, t, y, f=None):
-        f = self.fun(t, y) if f is None else f
-        step_size = _SQRT_EPS * numpy.maximum(numpy.abs(y), self.scale)
         values = numpy.empty(self.rows.size)
-        for columns, entries in self.groups:
-            shifted = y.copy()
-            shifted[columns] += step_size[columns]
-            step = numpy.zeros(self.n)
-            step[columns] = shifted[columns] - y[columns]  # the step actually taken, after rounding
-            change = self.fun(t, shifted) - f - self.constant @ step
-            self.evaluations += 1
-            values[entries] = change[self.rows[entries]] / step[self.cols[entries]]
+        if self.complex_step:
+            for columns, entries in self.groups:
+                values[entries] = self._complex_differences(t, y, columns, entries)
+        else:
+            f = self.fun(t, y) if f is None else f
+            for columns, entries in self.groups:
+                values[entries] = self._forward_differences(t, y, f, columns, entries)
+        self.evaluations += len(self.groups)
         data = numpy.zeros(self._indices.size)
         data[self._constant_at] = self._constant_values
-        numpy.add.at(data, self._varying_at, values)
+        data[self._varying_at] = values  # the structure's entries are distinct
         return scipy.sparse.csr_matrix((data, self._indices, self._indptr), shape=(self.n, self.n))
+
+    def _forward_differences(self, t, y, f, columns, entries):
+        step_size = _SQRT_EPS * numpy.maximum(numpy.abs(y[columns]), self.scale[columns])
+        shifted = y.copy()
+        shifted[columns] += step_size
+        step = numpy.zeros(self.n)
+        step[columns] = shifted[columns] - y[columns]  # the step actually taken, after rounding
+        change = self.fun(t, shifted) - f - self.constant @ step
+        return change[self.rows[entries]] / step[self.cols[entries]]
+
+    def _complex_differences(self, t, y, columns, entries):
+        """Im f(y + i h e) / h: the derivative without the cancellation of a difference, so to round-off.
+        Why it matters: a forward difference turns the rhs's round-off into errors of 1e-8 in A, and in a
+        mirror-symmetric scene that breaks the symmetry the exact solution keeps (Case 1's resting sphere
+        then rolls off sideways: the rest state is unstable to it)."""
+        step = numpy.zeros(self.n)
+        step[columns] = _COMPLEX_STEP * numpy.maximum(numpy.abs(y[columns]), self.scale[columns])
+        change = self.fun(t, y + 1j * step).imag - self.constant @ step
+        return change[self.rows[entries]] / step[self.cols[entries]]
+
+    def _complex_step_works(self, t0, y0):
+        """Whether the rhs carries a complex step through (numpy kinks take the real part; math does
+        not): every group's complex differences must match its forward differences."""
+        if not self.groups:
+            return False
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("error", _ComplexWarning)  # a complex value cast to real fails it
+                return self._complex_matches_forward(t0, y0)
+        except (TypeError, ValueError, _ComplexWarning):  # math, or a comparison, met a complex number
+            return False
+
+    def _complex_matches_forward(self, t0, y0):
+        f0 = self.fun(t0, y0)
+        for columns, entries in self.groups:
+            exact = self._complex_differences(t0, y0, columns, entries)
+            rough = self._forward_differences(t0, y0, f0, columns, entries)
+            if not numpy.all(numpy.isfinite(exact)) or not numpy.allclose(
+                    exact, rough, rtol=1e-4, atol=1e-6 * (1 + numpy.abs(rough).max(initial=0.0))):
+                return False
+        return True
 
 
 def _greedy_coloring(rows, cols, n):

@@ -5,6 +5,8 @@ exact one except in the rows it leaves out on purpose."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import scipy.sparse as sps
 
@@ -32,8 +34,11 @@ def test_structure_contains_every_entry_and_constant_entries_are_constant(coarse
 
 
 def test_coloured_jacobian_equals_the_exact_one_but_for_the_rows_it_drops(coarse):
+    """By complex steps: to round-off, where forward differences were 1e-5 off (and in a mirror-symmetric
+    scene that error is what breaks the symmetry)."""
     model = coarse.Model()
     approx = model.jacobian_approximation()
+    assert approx.complex_step  # the generated rhs carries a complex step through
     assert approx.n_groups <= 30  # a few per contact node's states, not one per column
     dropped = {model.state_names[i].rsplit("[", 1)[0] for i in approx.dropped_rows}
     assert dropped <= {"ball.linear.p", "ball.angular.p"}  # the sphere, which every node pushes on
@@ -42,7 +47,38 @@ def test_coloured_jacobian_equals_the_exact_one_but_for_the_rows_it_drops(coarse
     for x in _states(model):
         exact = sps.csr_matrix(model.jac(0.0, x)).toarray()[keep]
         cheap = approx(0.0, x).toarray()[keep]
-        assert np.abs(cheap - exact).max() < 1e-5 * np.abs(exact).max()
+        assert np.abs(cheap - exact).max() < 1e-12 * np.abs(exact).max()
+
+
+def _coloured(fun, n=6):
+    """A ColoredJacobian of a tridiagonal fun, every entry varying."""
+    from codegen.runtime.colored import ColoredJacobian
+
+    rows = np.concatenate([np.arange(n), np.arange(1, n), np.arange(n - 1)])
+    cols = np.concatenate([np.arange(n), np.arange(n - 1), np.arange(1, n)])
+    exact = lambda t, y: sps.csr_matrix((n, n))  # noqa: E731 (no constant entries)
+    return ColoredJacobian(fun, exact, rows, cols, np.ones(rows.size, bool), 0.0, np.linspace(0.5, 1.5, n))
+
+
+def _tridiagonal(y, exp):
+    out = np.empty(y.size, dtype=y.dtype)
+    out[:] = exp(y)
+    out[1:] += y[:-1] ** 2
+    out[:-1] -= 3.0 * y[1:]
+    return out
+
+
+def test_an_rhs_that_cannot_carry_a_complex_step_falls_back_to_forward_differences():
+    y = np.linspace(0.2, 1.0, 6)
+    expected = np.diag(np.exp(y)) + np.diag(2 * y[:-1], -1) + np.diag(-3.0 * np.ones(5), 1)
+    safe = _coloured(lambda t, y: _tridiagonal(y, np.exp))
+    assert safe.complex_step
+    assert np.abs(safe(0.0, y).toarray() - expected).max() < 1e-14
+    with_math = _coloured(lambda t, y: _tridiagonal(y, lambda v: np.array([math.exp(a) for a in v])))
+    casting = _coloured(lambda t, y: _tridiagonal(y.real.copy(), np.exp))  # drops the imaginary part
+    for approx in (with_math, casting):
+        assert not approx.complex_step
+        assert np.abs(approx(0.0, y).toarray() - expected).max() < 1e-6
 
 
 def test_rosenbrock_w_follows_a_tight_reference_through_an_impact(coarse):
