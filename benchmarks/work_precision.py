@@ -63,11 +63,39 @@ HEADLINE_STATES = "states, max error relative to their block's range"
 
 
 def _cm_height_errors(model, t, y, ref):
-    z = model.state_names.index("ball.position.x[2]")
+    x, lateral, z = (model.state_names.index(f"ball.position.x[{k}]") for k in range(3))
     first = t <= min(0.2, t[-1])
+    early = t <= STABLE_WINDOW
     return {"CM height, max over time (mm)": 1e3 * np.abs(y[z] - ref[z]).max(),
             "first-impact lowest CM (mm)": 1e3 * abs(y[z][first].min() - ref[z][first].min()),
-            "final CM height (mm)": 1e3 * abs(y[z][-1] - ref[z][-1])}
+            "final CM height (mm)": 1e3 * abs(y[z][-1] - ref[z][-1]),
+            f"CM height, first {STABLE_WINDOW:g} s (mm)": 1e3 * np.abs(y[z][early] - ref[z][early]).max(),
+            "CM sideways, max (mm)": 1e3 * max(np.abs(y[x] - ref[x]).max(), np.abs(y[lateral] - ref[lateral]).max())}
+
+
+# Case 1's resting sphere is unstable to rolling sideways (rest_stability measures it): a method that does not
+# keep the scene's mirror symmetry to the last bit leaves the reference's symmetric rest once round-off has
+# grown, about 1.5 s after the sphere settles. The CM height over this first window is free of that.
+STABLE_WINDOW = 2.0
+
+
+def rest_stability(model, t: np.ndarray, ref: np.ndarray, at: float = 1.0, push: float = 1e-6,
+                   span: float = 0.5) -> dict:
+    """Growth of a sideways push on Case 1's sphere at rest (from the reference state at ``at``): DOP853 at
+    1e-8, the sphere's sideways momentum against time and its exponential rate fitted over the last half."""
+    names = model.state_names
+    p_y, y = names.index("ball.linear.p[1]"), names.index("ball.position.x[1]")
+    k = int(np.searchsorted(t, at))
+    start = ref[:, k].copy()
+    start[p_y] += push
+    times = np.linspace(t[k], t[k] + span, 51)
+    run = model.simulate(times[-1] - times[0] + 1e-12, method="DOP853", rtol=1e-8, atol=1e-11, max_step=2e-4,
+                         x0=start, t_eval=times - times[0])
+    momentum = np.abs(run.y[p_y])
+    late = slice(25, None)
+    rate = float(np.polyfit(times[late], np.log(momentum[late]), 1)[0])
+    return {"at": float(t[k]), "push": push, "span": span, "rate": rate, "growth": float(momentum[-1] / push),
+            "sideways_mm": float(1e3 * abs(run.y[y][-1] - start[y]))}
 
 
 def _cm_position_errors(model, t, y, ref):
@@ -178,6 +206,8 @@ def measure(scene: Scene, quick: bool = False) -> dict:
             "reference": {"method": ref_method, "rtol": ref_rtol, "cpu": reference.cpu,
                           "refinement_change": refinement[scene.headline],
                           "smallest_reported_error": smallest},
+            "rest_stability": (rest_stability(model, t, refined.y)
+                               if scene.name == "sphere_drop" and t_end > 1.5 else None),
             "runs": [{k: v for k, v in vars(r).items() if k != "y"} for r in runs],
             "default": None if default is None else {"method": default.method, "rtol": default.rtol,
                                                      "cpu": default.cpu}}
@@ -216,6 +246,17 @@ def write_report(results: list[dict]) -> None:
             errs = " | ".join(f"{r['errors'][k]:.3g}" if k in r["errors"] else "-" for k in names)
             lines.append(f"| {r['method']} | {r['rtol']:g} | {r['status']} | {r['cpu']:.1f} | {r['nfev']} | "
                          f"{r['njev']} | {r['nlu']} | {errs} |")
+        stability = res.get("rest_stability")
+        if stability:
+            lines += ["", f"The sphere's rest is unstable to rolling sideways: a sideways push of "
+                          f"{stability['push']:g} kg m/s on the reference state at t = {stability['at']:g} s grows "
+                          f"{stability['growth']:.3g}-fold in {stability['span']:g} s (DOP853 at 1e-8; rate "
+                          f"{stability['rate']:.3g} per s, the sphere {stability['sideways_mm']:.2g} mm sideways). "
+                          "The reference stays on the symmetric rest: with explicit steps the sideways round-off "
+                          "(about 1e-15 kg m/s) moves the sphere by less than its position resolves, so it never "
+                          "grows. A method with a sparse LU spreads round-off over the block's sideways modes too, "
+                          "and there it grows at that rate: hence the CM height over the first "
+                          f"{STABLE_WINDOW:g} s, before that growth shows, beside the headline."]
         d = res["default"]
         lines += ["", (f"Default: **{d['method']} at rtol {d['rtol']:g}** ({d['cpu']:.1f} s), the fastest run "
                        f"with {res['headline']} within {res['bound']:g}{' ' + res['unit'] if res['unit'] else ''}."
