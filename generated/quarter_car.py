@@ -532,14 +532,19 @@ class ShiftedSystem:
 #
 # Why: the exact forward-mode Jacobian of a contact scene costs hundreds of rhs evaluations, while most of
 # its entries (the FEM block's) never change. The compiler records which entries can be non-zero and which
-# vary; here the constant ones are taken once from the exact Jacobian and the varying ones are forward
-# differences over groups of columns that share no row (Curtis, Powell and Reid), so a contact array of any
-# size costs as many rhs evaluations as a single contact node has states, plus one per shared state.
+# vary; here the constant ones are taken once from the exact Jacobian and the varying ones are differences
+# over groups of columns that share no row (Curtis, Powell and Reid), so a contact array of any size costs as
+# many rhs evaluations as a single contact node has states, plus one per shared state.
 #
-# Rows whose varying part is dense (a rigid body that every contact node pushes on) would join all their
-# columns into one group each; their varying entries are left out instead. That makes the result an
-# approximation, which is what a W-method integrator is built to accept: its order does not depend on
-# the matrix, and a heavy body's coupling to light nodes is not what limits the step.
+# The differences are complex steps, Im f(y + i h e) / h, where the generated rhs carries a complex state
+# through (a probe checks; otherwise forward differences): exact to round-off, where forward differences are
+# off by 1e-6 of the largest entry, and in a mirror-symmetric scene that error is what breaks the symmetry.
+#
+# Columns whose varying part is dense (a rigid body's states, which every lane reads) are groups of their
+# own. Rows whose varying part is dense (the body's momenta, which every lane pushes on) would join all their
+# columns into one group each; their entries outside the dense columns are left out instead. That makes the
+# result an approximation, which is what a W-method integrator is built to accept: its order does not depend
+# on the matrix, and a heavy body's coupling to light nodes is not what limits the step.
 
 import warnings
 

@@ -44,10 +44,16 @@ def test_coloured_jacobian_equals_the_exact_one_but_for_the_rows_it_drops(coarse
     assert dropped <= {"ball.linear.p", "ball.angular.p"}  # the sphere, which every node pushes on
     keep = np.ones(model.x0.size, bool)
     keep[approx.dropped_rows] = False
+    body = approx.dense_columns  # the sphere's states, read by every lane: their columns are exact, in full
+    assert {model.state_names[i].rsplit("[", 1)[0] for i in body} <= {
+        "ball.linear.p", "ball.angular.p", "ball.position.x", "ball.orientation.x"}
     for x in _states(model):
-        exact = sps.csr_matrix(model.jac(0.0, x)).toarray()[keep]
-        cheap = approx(0.0, x).toarray()[keep]
-        assert np.abs(cheap - exact).max() < 1e-12 * np.abs(exact).max()
+        full = sps.csr_matrix(model.jac(0.0, x)).toarray()
+        cheap = approx(0.0, x).toarray()
+        scale = np.abs(full).max()
+        assert np.abs(cheap[keep] - full[keep]).max() < 1e-12 * scale
+        assert np.abs(cheap[:, body] - full[:, body]).max() < 1e-12 * scale
+        assert np.abs(full[np.ix_(approx.dropped_rows, body)]).max() > 0  # the sphere's own contact stiffness
 
 
 def _coloured(fun, n=6):
