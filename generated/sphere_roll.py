@@ -4175,8 +4175,10 @@ def _positions(matrix, rows, cols):
 #
 # The formula is ROS34PW2 (Rang and Angermann 2005): third order with an embedded second-order
 # estimate, both W-methods, so the estimate stays valid for any A. It is used without the time-derivative
-# term (a W-method treats t as a state with a zero column in A). A factorization is kept while the step
-# size moves within a window around the step it was made for (see ``_solver``).
+# term (a W-method treats t as a state with a zero column in A). Factorizations are made for steps on a
+# ladder of powers of two and a few are kept per Jacobian; each serves steps within a window around its own
+# (see ``_solver``). Errors are measured in the max norm (see ``_error_norm``), and a step right after a
+# rejection does not grow.
 #
 # This file is embedded verbatim in every generated module; it is also importable for tests.
 
