@@ -129,7 +129,9 @@ SCENES = {
     "sphere_drop": Scene("sphere_drop", 3.0, 3001, SPHERE_METHODS, ("DOP853", 1e-9), _cm_height_errors,
                          "CM height, max over time (mm)", 0.1, "mm", budget=900.0,
                          budgets=SPHERE_BUDGETS, explicit_options={"max_step": 2e-4}),
-    "sphere_roll": Scene("sphere_roll", 4.0, 4001, SPHERE_METHODS, ("DOP853", 1e-9), _cm_position_errors,
+    # Case 2's RosenbrockW converges with its tolerance (2.5, 0.46, 0.10 mm at 1e-3, 3e-4, 1e-4): one more
+    "sphere_roll": Scene("sphere_roll", 4.0, 4001, {**SPHERE_METHODS, "RosenbrockW": [1e-3, 3e-4, 1e-4, 3e-5]},
+                         ("DOP853", 1e-9), _cm_position_errors,
                          "CM position, max over time (mm)", 0.1, "mm", budget=900.0,
                          budgets=SPHERE_BUDGETS, explicit_options={"max_step": 2e-4}),
     "soft_block": Scene("soft_block", 0.1, 501,
