@@ -50,7 +50,7 @@ def test_generated_module_is_standalone(name):
             imported |= {alias.name.split(".")[0] for alias in node.names}
         elif isinstance(node, ast.ImportFrom):
             imported.add((node.module or "").split(".")[0])
-    assert imported <= {"inspect", "math", "os", "sys", "time", "numpy", "scipy"}, imported
+    assert imported <= {"inspect", "math", "os", "sys", "time", "warnings", "numpy", "scipy"}, imported
 
 
 def test_generated_module_runs_without_the_compiler(tmp_path):
