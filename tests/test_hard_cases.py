@@ -273,19 +273,21 @@ def slip_rate(model, t: float, x: np.ndarray) -> float:
 def test_resting_with_friction_for_10_s_neither_creeps_nor_chatters(coarse):
     """The sphere settles (2 s, contact damping raised to 2e6) in the middle of a top-face cell, on four
     nodes; the block is not symmetric about that spot, so the stick springs carry a lateral load. Then 10 s
-    more from there with RosenbrockW at rtol 1e-6. Criteria: the contact count stays 4, the steps do not
-    collapse (none below 10 us, fewer than 20000), the weight is carried (sum of normal forces = m g within
-    1 %), the CM moves by less than 1e-5 m over the 10 s and by less than 1e-7 m over the last 5 s, and
-    slip flows stay below 1e-5 m/s. Measured: 7123 steps (0.36 to 5.5 ms), 37268 rhs calls, CM drift
-    9.7e-7 m over 0-5 s and 1.1e-8 m over 5-10 s (a decaying tail of the settling towards the nearer long
-    edge, where the nodes are softer; not a steady creep), slip flows up to 5.0e-7 m/s. The settling itself
-    passes through slip (8.7e-3 m/s) and back to stick."""
+    more from there, both with RosenbrockW at rtol 3e-5 (its max error norm holds every state to its
+    tolerance, where the RMS norm this test first ran with let the coarse scene's 200 states share it: at
+    rtol 1e-6 the max norm took 21321 steps and 126617 rhs calls). Criteria: the contact count stays 4, the
+    steps do not collapse (none below 10 us, fewer than 20000), the weight is carried (sum of normal forces =
+    m g within 1 %), the CM moves by less than 1e-5 m over the 10 s and by less than 1e-7 m over the last 5 s,
+    and slip flows stay below 1e-5 m/s. Measured: 7349 steps (from 0.39 ms), 52204 rhs calls, CM drift
+    9.7e-7 m over 0-5 s and 1.2e-8 m over 5-10 s (a decaying tail of the settling towards the nearer long
+    edge, where the nodes are softer; not a steady creep), slip flows up to 4.5e-7 m/s. The settling itself
+    passes through slip (9.8e-3 m/s) and back to stick."""
     model = coarse.Model(c_n=2e6)
     x0 = place(model, (*CELL, 0.0400))  # 2 mm into the undeformed block: near its rest, at rest
-    settle, settle_calls, settle_wall = run(model, 2.0, "RosenbrockW", 40000, rtol=1e-5, atol=1e-8, x0=x0)
+    settle, settle_calls, settle_wall = run(model, 2.0, "RosenbrockW", 40000, rtol=3e-5, atol=3e-8, x0=x0)
     assert settle is not None, "settling: over its budget"
     slipped = max(slip_rate(model, tk, settle.y[:, k]) for k, tk in enumerate(settle.t))
-    rest, calls, wall = run(model, 10.0, "RosenbrockW", 70000, rtol=1e-6, atol=1e-9, x0=settle.y[:, -1])
+    rest, calls, wall = run(model, 10.0, "RosenbrockW", 70000, rtol=3e-5, atol=3e-8, x0=settle.y[:, -1])
     assert rest is not None, "rest: over its budget"
     o = rest.outputs
     steps = np.diff(rest.t)
