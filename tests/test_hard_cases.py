@@ -226,10 +226,12 @@ def test_undamped_bounces_conserve_energy(free, method, rtol, drift_bound):
     """A 5 g sphere bouncing 50 times on the undamped, frictionless coarse block: power() says nothing is
     dissipated and H + V is conserved by the model, so the drift of H + V is the integrator's. Measured
     (0.57 s; drift against the bounce energy m g h = 4.9e-7 J): RK45 1e-6: 38966 rhs calls, 0.8 %; DOP853
-    1e-6: 26126, 4.3 %; RosenbrockW 1e-5: 7450, 263 %; RosenbrockW 1e-6: 31667, 166 % (its L-stable damping
-    of the undamped block's fast modes drains the bounce); RosenbrockW 1e-7 (123622 calls, 400 s, not run
-    here): 4.6 %. Recommended for an undamped scene: RK45 at 1e-6, bounded by 5 % of m g h (the apex then
-    stays within 5 % of the drop height after 50 bounces); the others are measured, not bounded."""
+    1e-6: 26126, 4.3 %; RosenbrockW 1e-5: 31618, 198 %; RosenbrockW 1e-6: over its 60000-call budget (its
+    L-stable damping of the undamped block's fast modes drains the bounce; with the RMS error norm it first
+    had, 1e-5 took 7450 calls for 263 %, 1e-6 31667 for 166 %, and 1e-7 123622 for 4.6 %; the max norm holds
+    every node to its tolerance). Recommended for an undamped scene: RK45 at 1e-6, bounded by 5 % of m g h
+    (the apex then stays within 5 % of the drop height after 50 bounces); the others are measured, not
+    bounded."""
     model = free.Model(mass=LIGHT)
     x0 = place(model, (*MIDDLE, TOP + RADIUS + DROP))
     rng = np.random.default_rng(2)
