@@ -161,14 +161,17 @@ def _gather_code(name: str, matrix: sps.csr_matrix, sidecar: dict[str, np.ndarra
     return [f"y = numpy.zeros({matrix.shape[0]}, dtype=x.dtype)", f"y[self._{name}_rows] = {x}", "return y"]
 
 
+def _stored(prefix: str, sidecar: dict[str, np.ndarray]) -> list[str]:
+    """What follows ``prefix`` in the sidecar's keys: the arrays a specialised product keeps there."""
+    return [k[len(prefix):] for k in sidecar if k.startswith(prefix)]
+
+
 def gather_arrays(name: str, sidecar: dict[str, np.ndarray]) -> list[str]:
     """Which of ``rows``, ``cols``, ``values`` the gather form of ``name`` keeps in the sidecar."""
-    prefix = f"{name}.gather."
-    return sorted(k[len(prefix):] for k in sidecar if k.startswith(prefix))
+    return sorted(_stored(f"{name}.gather.", sidecar))
 
 
 def band_arrays(name: str, sidecar: dict[str, np.ndarray]) -> list[int]:
     """Offsets of the diagonals of ``name`` that are stored as arrays in the sidecar."""
-    prefix = f"{name}.band"
-    return sorted(int(k[len(prefix):]) for k in sidecar if k.startswith(prefix))
+    return sorted(int(k) for k in _stored(f"{name}.band", sidecar))
 
