@@ -117,6 +117,10 @@ def run_point(payload: dict[str, Any], params: dict[str, Any], options: dict[str
             options = dict(options)
             t_end = options.pop("t_end")
             result = model.simulate(t_end, **options)
+            if not result.stats.get("complete", True):  # its time limit: a partial run is not a result
+                why = (f"time limit of {options['time_limit']:g} s" if result.stats.get("stopped_by") == "time_limit"
+                       else "interrupt")
+                raise module.SimulationError(f"{why} reached at t = {result.stats['stopped_at']:.6g} of {t_end:g} s")
             row.update(collect(result, specs))
             row["nfev"] = int(result.stats.get("nfev", 0))
         except errors as exc:

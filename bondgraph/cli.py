@@ -19,6 +19,7 @@ import numpy as np
 from .errors import BondGraphError
 
 EXIT_BAD_INPUT = 2
+EXIT_TIME_LIMIT = 3  # `run --time-limit` reached: partial results only
 
 
 class UserError(BondGraphError):
@@ -135,6 +136,9 @@ def _integration_arguments(p: argparse.ArgumentParser) -> None:
                    "the project's own, for stiff contact scenes")
     p.add_argument("--rtol", type=float, help="relative tolerance (default: the model's SCENE)")
     p.add_argument("--atol", type=float, help="absolute tolerance (default: the model's SCENE)")
+    p.add_argument("--time-limit", type=float, metavar="SECONDS",
+                   help="stop a run after this much wall time (run: exit 3, partial results in --out; "
+                        "sweep: the point fails)")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -268,6 +272,10 @@ def cmd_run(args) -> int:
         rtol = args.rtol if args.rtol is not None else scene.get("rtol", 1e-6)
         atol = args.atol if args.atol is not None else scene.get("atol", 1e-9)
         options: dict[str, Any] = {}
+        if args.time_limit is not None:
+            if not args.time_limit > 0:
+                raise UserError(f"--time-limit {args.time_limit:g}: must be positive seconds")
+            options["time_limit"] = args.time_limit
         if "max_step" in scene:
             options["max_step"] = scene["max_step"]
         n_eval = int(scene.get("n_eval", 1001))
@@ -281,7 +289,7 @@ def cmd_run(args) -> int:
     s = result.stats
     name = module.__name__.removeprefix('_bondgraph_generated_')
     if not s.get("complete", True):
-        return _interrupted(args, result)
+        return _stopped(args, result)
     print(f"simulated {name} to t = {t_end:g} s with {method} "
           f"(rtol={rtol:g}, atol={atol:g}): {s['nfev']} rhs evaluations, {s['njev']} Jacobians, "
           f"{s['wall_time']:.3f} s wall")
@@ -333,7 +341,7 @@ def cmd_sweep(args) -> int:
 
     def options(module):
         return sweep.simulation_options(module, args.t_end, args.method, args.rtol, args.atol, args.samples,
-                                        at_times)
+                                        at_times, time_limit=args.time_limit)
 
     result = sweep.run_sweep(plan, specs, options, scheduler=args.scheduler, workers=args.workers)
     where = f"on {result.workers} workers" if result.workers else "in this process"
@@ -381,15 +389,20 @@ def _exporters(args, module, sim) -> list:
     return exporters
 
 
-def _interrupted(args, result) -> int:
-    """Ctrl-C during the integration: write what was computed (marked incomplete) and exit 130."""
-    at = result.stats["interrupted_at"]
+def _stopped(args, result) -> int:
+    """Ctrl-C or --time-limit during the integration: write what was computed (marked incomplete) and exit
+    130 (interrupted) or 3 (time limit)."""
+    at = result.stats["stopped_at"]
+    if result.stats["stopped_by"] == "time_limit":
+        why, code = f"time limit of {args.time_limit:g} s reached", EXIT_TIME_LIMIT
+    else:
+        why, code = "interrupted", 130
     if args.out:
         write_results(Path(args.out), result)
-        print(f"error: interrupted at t = {at:.6g} s; partial results written to {args.out}", file=sys.stderr)
+        print(f"error: {why} at t = {at:.6g} s; partial results written to {args.out}", file=sys.stderr)
     else:
-        print(f"error: interrupted at t = {at:.6g} s; nothing written (no --out)", file=sys.stderr)
-    return 130
+        print(f"error: {why} at t = {at:.6g} s; nothing written (no --out)", file=sys.stderr)
+    return code
 
 
 def write_results(path: Path, result) -> None:

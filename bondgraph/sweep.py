@@ -317,8 +317,10 @@ class SweepResult:
 
 
 def simulation_options(module, t_end=None, method=None, rtol=None, atol=None, samples=None,
-                       at_times=()) -> dict[str, Any]:
+                       at_times=(), time_limit=None) -> dict[str, Any]:
     """simulate() keywords: the command line over the module's SCENE, like ``bondgraph run``."""
+    if time_limit is not None and not time_limit > 0:
+        raise SweepError(f"--time-limit {time_limit:g}: must be positive seconds")
     scene = dict(getattr(module, "SCENE", {}) or {})
     t_end = float(t_end if t_end is not None else scene.get("t_end", 1.0))
     if not t_end > 0:
@@ -335,6 +337,8 @@ def simulation_options(module, t_end=None, method=None, rtol=None, atol=None, sa
                "atol": atol if atol is not None else scene.get("atol", 1e-9), "t_eval": t_eval}
     if "max_step" in scene:
         options["max_step"] = scene["max_step"]
+    if time_limit is not None:
+        options["time_limit"] = float(time_limit)
     return options
 
 

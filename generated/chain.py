@@ -294,17 +294,21 @@ class Model:
         return self.jac
 
     def simulate(self, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=None, max_step=numpy.inf,
-                 first_step=None, progress=None, outputs=None):
+                 first_step=None, progress=None, outputs=None, time_limit=None):
         """Integrate from t = 0 to t_end one step at a time: the steps and samples of scipy's solve_ivp, but a
-        run can report its progress and a Ctrl-C ends it with what it has computed (stats["complete"] False).
+        run can report its progress, and a Ctrl-C or the time limit ends it with what it has computed
+        (stats["complete"] False, stats["stopped_at"] the time reached).
 
         method: a scipy.integrate solver name, a name in METHODS (the project's RosenbrockW), or an OdeSolver
         subclass; a solver whose constructor takes `jac` gets the exact Jacobian, or jacobian_approximation()
         for those in METHODS. progress: None or False (silent), True (a bar on stderr), or a callable
         progress(t, t_end) called after each step. outputs: None (all), or a list of output names (only those
-        are computed; [] computes none)."""
+        are computed; [] computes none). time_limit: None, or wall seconds after which the run stops at the
+        end of its current step (stats["stopped_by"] "time_limit"; a Ctrl-C gives "interrupt")."""
         if not (t_end > 0):
             raise SimulationError(f"t_end must be positive, got {t_end!r}")
+        if time_limit is not None and not (time_limit > 0):
+            raise SimulationError(f"time_limit must be positive seconds or None, got {time_limit!r}")
         t_end = float(t_end)
         solver_class, name = _solver_class(method)
         wanted = _wanted_outputs(outputs)
@@ -327,7 +331,7 @@ class Model:
         index = 0  # next sample of t_eval
         reached = 0.0
         steps = 0
-        interrupted = False
+        stopped_by = None
         solver = None
         started = time.perf_counter()
         try:
@@ -350,8 +354,12 @@ class Model:
                     steps += 1
                     if report is not None:
                         report(solver.t, t_end)
+                    if time_limit is not None and solver.status == "running" \
+                            and time.perf_counter() - started > time_limit:
+                        stopped_by = "time_limit"
+                        break
         except KeyboardInterrupt:
-            interrupted = True
+            stopped_by = "interrupt"
         finally:
             if isinstance(report, _ProgressBar):
                 report.close()
@@ -360,8 +368,10 @@ class Model:
         y = numpy.hstack([c[1] for c in chunks]) if chunks else numpy.zeros((state.size, 0))
         stats = {"method": name, "rtol": rtol, "atol": atol}
         stats.update(_solver_counts(solver, options.get("jac")))
-        stats.update({"n_steps": steps, "n_points": int(t.size), "wall_time": wall, "complete": not interrupted})
-        if interrupted:
+        stats.update({"n_steps": steps, "n_points": int(t.size), "wall_time": wall, "complete": stopped_by is None})
+        if stopped_by is not None:
+            stats.update({"stopped_at": float(reached), "stopped_by": stopped_by})
+        if stopped_by == "interrupt":
             stats["interrupted_at"] = float(reached)
         return SimulationResult(t, y, self._sampled_outputs(t, y, wanted), stats, self.state_names)
 

@@ -125,6 +125,43 @@ def test_interrupt_keeps_what_was_computed(msd):
     np.testing.assert_array_equal(res.y, full.y[:, :n])  # the samples it has are those of the full run
 
 
+def test_time_limit_keeps_what_was_computed(msd):
+    """A run past its wall-time limit stops at the end of a step with what it has, marked incomplete; the
+    samples it has are those of the full run."""
+    model = msd.Model()
+    t_eval = np.linspace(0.0, 1e6, 1001)
+    res = model.simulate(1e6, t_eval=t_eval, time_limit=0.2)  # a million seconds: hours of steps
+    assert res.stats["complete"] is False and res.stats["stopped_by"] == "time_limit"
+    assert "interrupted_at" not in res.stats
+    assert 0.0 < res.stats["stopped_at"] < 1e6 and 0.2 < res.stats["wall_time"] < 5.0
+    n = res.t.size
+    assert res.y.shape == (2, n) and res.t[-1] <= res.stats["stopped_at"]
+    full = model.simulate(float(t_eval[n]), t_eval=t_eval[:n + 1])
+    np.testing.assert_array_equal(res.y, full.y[:, :n])
+    done = model.simulate(1.0, time_limit=60.0)  # a limit it does not reach changes nothing
+    assert done.stats["complete"] is True and "stopped_by" not in done.stats
+    np.testing.assert_array_equal(done.y, model.simulate(1.0).y)
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(msd.SimulationError, match="time_limit must be positive"):
+            model.simulate(1.0, time_limit=bad)
+
+
+def test_cli_time_limit_exits_3_with_partial_results(tmp_path):
+    out = tmp_path / "partial.npz"
+    proc = run_cli("run", str(GENERATED / "mass_spring_damper.py"), "--t-end", "1e6", "--time-limit", "0.5",
+                   "--out", str(out))
+    assert proc.returncode == 3, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: time limit of 0.5 s reached at t = "), proc.stderr
+    assert lines[0].endswith(f"partial results written to {out}")
+    with np.load(out) as data:
+        stats = json.loads(str(data["stats"]))
+        assert stats["complete"] is False and stats["stopped_by"] == "time_limit"
+        assert 0 < data["t"].size and data["t"][-1] <= stats["stopped_at"] < 1e6
+    bad = run_cli("run", str(GENERATED / "mass_spring_damper.py"), "--time-limit", "0")
+    assert bad.returncode == 2 and bad.stderr.strip() == "error: --time-limit 0: must be positive seconds"
+
+
 def test_output_selection():
     mod = coarse_module()
     model = mod.Model()

@@ -157,6 +157,18 @@ def test_failed_points_are_reported_and_the_rest_complete(client, tmp_path, caps
     assert float(rows[2]["spring.q:max"]) > 0
 
 
+def test_a_point_past_its_time_limit_fails_alone(tmp_path, capsys):
+    """--time-limit bounds each point: one that would run for hours fails with the time it reached."""
+    out = tmp_path / "table.csv"
+    code = main(["sweep", str(GENERATED / "mass_spring_damper.py"), "--grid", "k=100", "--collect",
+                 "spring.q:max", "--t-end", "1e6", "--time-limit", "0.3", "--workers", "0", "--out", str(out)])
+    assert code == sweep.EXIT_POINTS_FAILED
+    (row,) = list(csv.DictReader(out.open()))
+    assert row["status"] == "failed" and row["spring.q:max"] == ""
+    assert row["error"].startswith("SimulationError: time limit of 0.3 s reached at t = ") and "of 1e+06 s" in row["error"]
+    assert "1/1 points done, 1 failed" in capsys.readouterr().err
+
+
 def test_csv_loads_back_and_plot_is_written(client, output_model, tmp_path):
     out, png = tmp_path / "sub" / "table.csv", tmp_path / "table.png"
     code = main(["sweep", str(output_model), "--grid", "k=50,100", "--grid", "c=0.2,0.4", "--collect", "both:max",
