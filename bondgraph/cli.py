@@ -73,6 +73,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="a progress bar on stderr (default: shown when stderr is a terminal)")
     r.add_argument("--vtk", metavar="DIR", help="write the FEM mesh over time for ParaView (DIR/<name>.pvd)")
+    r.add_argument("--vtk-every", type=int, default=1, metavar="N",
+                   help="with --vtk: write every N-th sample only (and the last)")
     r.add_argument("--animate", metavar="FILE.gif|mp4", help="animate the sphere on the deformed block")
 
     k = sub.add_parser("check", help="validate the graph and print the causality report",
@@ -362,6 +364,10 @@ def _exporters(args, module, sim) -> list:
     """(flag, writer) for --vtk and --animate, each checked against the module and its target now, before a
     long run rather than after it."""
     exporters = []
+    if args.vtk_every != 1 and not args.vtk:
+        raise UserError("--vtk-every goes with --vtk")
+    if args.vtk_every < 1:
+        raise UserError(f"--vtk-every {args.vtk_every}: must be a positive integer")
     if args.vtk or args.animate:
         from .meshdata import FieldError, field_of
 
@@ -376,7 +382,8 @@ def _exporters(args, module, sim) -> list:
             if directory.exists() and not directory.is_dir():
                 raise UserError(f"--vtk: '{directory}' exists and is not a directory")
             stem = module.__name__.removeprefix("_bondgraph_generated_")
-            exporters.append(("--vtk", lambda result: write_series(directory, field, result, stem)))
+            every = args.vtk_every
+            exporters.append(("--vtk", lambda result: write_series(directory, field, result, stem, every)))
         if args.animate:
             from .animate import AnimationError, animate, check_target
 

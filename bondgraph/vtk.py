@@ -57,9 +57,10 @@ def _write_vtu(path: Path, mesh) -> None:
     write_atomically(path, lambda name: meshio.write(name, mesh, file_format="vtu"))
 
 
-def write_series(directory: Path, field: FemField, result, stem: str) -> list[Path]:
-    """Write the block (and the sphere, when the model has one) at every sample of ``result``; return the
-    ``.pvd`` path."""
+def write_series(directory: Path, field: FemField, result, stem: str, every: int = 1) -> list[Path]:
+    """Write the block (and the sphere, when the model has one) at every ``every``-th sample of ``result``
+    and at its last; return the ``.pvd`` path. Files are numbered by sample, so a thinned series keeps its
+    times."""
     import meshio
 
     from codegen import atomic_write
@@ -70,7 +71,11 @@ def write_series(directory: Path, field: FemField, result, stem: str) -> list[Pa
     unit, triangles = sphere_surface()
     digits = max(5, len(str(len(result.t))))
     entries = []
-    for k, t in enumerate(result.t):
+    if every < 1:
+        raise ValueError(f"every must be a positive integer, got {every!r}")
+    kept = sorted(set(range(0, len(result.t), every)) | ({len(result.t) - 1} if len(result.t) else set()))
+    for k in kept:
+        t = result.t[k]
         name = f"{stem}_block_{k:0{digits}d}.vtu"
         block = meshio.Mesh(field.points + data["displacement"][k], [("hexahedron", field.cells)],
                             point_data={key: values[k] for key, values in data.items()})

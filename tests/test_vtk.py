@@ -105,6 +105,18 @@ def test_cli_vtk_and_its_errors(tmp_path):
     plain = run_cli("run", str(GENERATED / "mass_spring_damper.py"), "--vtk", str(tmp_path / "x"))
     assert plain.returncode == 2 and plain.stderr.count("\n") == 1
     assert plain.stderr.startswith("error: --vtk: model 'mass_spring_damper' has no FEM field")
+    thin = tmp_path / "thin"
+    proc = run_cli("run", str(coarse_module_path()), "--t-end", "0.004", "--vtk", str(thin), "--vtk-every", "5",
+                   "--no-progress")
+    assert proc.returncode == 0, proc.stderr
+    assert len(list(thin.glob("*.vtu"))) == 2 * 5  # samples 0, 5, 10, 15 and the last (20) of 21
+    steps = [float(d.get("timestep")) for d in ET.parse(thin / "coarse_drop.pvd").getroot().iter("DataSet")]
+    full = [float(d.get("timestep")) for d in ET.parse(out / "coarse_drop.pvd").getroot().iter("DataSet")]
+    assert steps == [t for t in full if t in steps] and len(steps) == 10 and steps[-1] == full[-1]
+    for bad, words in ((["--vtk", str(thin), "--vtk-every", "0"], "--vtk-every 0: must be a positive integer"),
+                       (["--vtk-every", "2"], "--vtk-every goes with --vtk")):
+        proc = run_cli("run", str(coarse_module_path()), "--t-end", "0.004", *bad)
+        assert proc.returncode == 2 and proc.stderr.strip() == f"error: {words}", proc.stderr
     wrong = run_cli("run", str(coarse_module_path()), "--animate", str(tmp_path / "drop.avi"))
     assert wrong.returncode == 2 and "must end in .gif or .mp4" in wrong.stderr and "Traceback" not in wrong.stderr
 
