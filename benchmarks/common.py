@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -11,6 +12,7 @@ from typing import Callable
 from sympy.core.cache import clear_cache
 
 ROOT = Path(__file__).resolve().parents[1]
+OUT = ROOT / "docs" / "benchmarks"
 
 
 def best_time(fn: Callable[[], object], min_total: float = 0.2, repeats: int = 5) -> float:
@@ -64,11 +66,23 @@ def workdir() -> tempfile.TemporaryDirectory:
     return tempfile.TemporaryDirectory(prefix="bondgraph-bench-")
 
 
+def scratch_dir() -> Path:
+    """A directory for generated modules that outlives the run (the modules stay importable)."""
+    return Path(tempfile.mkdtemp(prefix="bondgraph-bench-"))
+
+
+def write_atomically(path: Path, text: str) -> None:
+    """Write through a scratch file and a rename, so a reader never sees half a report."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    scratch = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    scratch.write_text(text)
+    os.replace(scratch, path)
+
+
 def write_report(name: str, text: str) -> None:
     """Write docs/benchmarks/<name>.md."""
-    out = ROOT / "docs" / "benchmarks" / f"{name}.md"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(text)
+    out = OUT / f"{name}.md"
+    write_atomically(out, text)
     print(f"wrote {out.relative_to(ROOT)}")
 
 

@@ -11,17 +11,14 @@ scene. Costs are CPU seconds of this process, one run after another.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import time
 from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
 
-from .common import ROOT, compile_model
-
-OUT = ROOT / "docs" / "benchmarks"
+from .common import OUT, compile_model, scratch_dir, write_atomically
+from .rest_stability import push_growth
 
 
 class _OverBudget(Exception):
@@ -73,29 +70,10 @@ def _cm_height_errors(model, t, y, ref):
             "CM sideways, max (mm)": 1e3 * max(np.abs(y[x] - ref[x]).max(), np.abs(y[lateral] - ref[lateral]).max())}
 
 
-# Case 1's resting sphere is unstable to rolling sideways (rest_stability measures it): a method that does not
-# keep the scene's mirror symmetry to the last bit leaves the reference's symmetric rest once round-off has
-# grown, about 1.5 s after the sphere settles. The CM height over this first window is free of that.
+# Case 1's resting sphere is unstable to rolling sideways (rest_stability.py measures it): a method that does
+# not keep the scene's mirror symmetry to the last bit leaves the reference's symmetric rest once round-off has
+# grown, as a drop 1 nm off the middle line does. The CM height over this first window is reported beside.
 STABLE_WINDOW = 2.0
-
-
-def rest_stability(model, t: np.ndarray, ref: np.ndarray, at: float = 1.0, push: float = 1e-6,
-                   span: float = 0.5) -> dict:
-    """Growth of a sideways push on Case 1's sphere at rest (from the reference state at ``at``): DOP853 at
-    1e-8, the sphere's sideways momentum against time and its exponential rate fitted over the last half."""
-    names = model.state_names
-    p_y, y = names.index("ball.linear.p[1]"), names.index("ball.position.x[1]")
-    k = int(np.searchsorted(t, at))
-    start = ref[:, k].copy()
-    start[p_y] += push
-    times = np.linspace(t[k], t[k] + span, 51)
-    run = model.simulate(times[-1] - times[0] + 1e-12, method="DOP853", rtol=1e-8, atol=1e-11, max_step=2e-4,
-                         x0=start, t_eval=times - times[0])
-    momentum = np.abs(run.y[p_y])
-    late = slice(25, None)
-    rate = float(np.polyfit(times[late], np.log(momentum[late]), 1)[0])
-    return {"at": float(t[k]), "push": push, "span": span, "rate": rate, "growth": float(momentum[-1] / push),
-            "sideways_mm": float(1e3 * abs(run.y[y][-1] - start[y]))}
 
 
 def _cm_position_errors(model, t, y, ref):
@@ -178,7 +156,7 @@ def simulate(model, method: str, rtol: float, t_end: float, t_eval: np.ndarray, 
 
 def measure(scene: Scene, quick: bool = False) -> dict:
     """All runs of one scene, the reference and its refinement, and the default chosen."""
-    module, compile_seconds = compile_model(scene.name, _scratch())
+    module, compile_seconds = compile_model(scene.name, scratch_dir())
     model = module.Model()
     t_end = scene.t_end * (0.1 if quick else 1.0)
     t = np.linspace(0.0, t_end, scene.samples)
@@ -208,7 +186,7 @@ def measure(scene: Scene, quick: bool = False) -> dict:
             "reference": {"method": ref_method, "rtol": ref_rtol, "cpu": reference.cpu,
                           "refinement_change": refinement[scene.headline],
                           "smallest_reported_error": smallest},
-            "rest_stability": (rest_stability(model, t, refined.y)
+            "rest_stability": (push_growth(model, t, refined.y)
                                if scene.name == "sphere_drop" and t_end > 1.5 else None),
             "runs": [{k: v for k, v in vars(r).items() if k != "y"} for r in runs],
             "default": None if default is None else {"method": default.method, "rtol": default.rtol,
@@ -218,12 +196,6 @@ def measure(scene: Scene, quick: bool = False) -> dict:
 def _options(scene: Scene, method: str) -> dict:
     """Explicit methods keep the scene's step bound (it stops a free fall from stepping over a contact)."""
     return dict(scene.explicit_options) if method in ("RK45", "RK23", "DOP853") else {}
-
-
-def _scratch():
-    from pathlib import Path
-
-    return Path(tempfile.mkdtemp(prefix="work_precision_"))
 
 
 def write_report(results: list[dict]) -> None:
@@ -241,7 +213,8 @@ def write_report(results: list[dict]) -> None:
                   f"rtol {ref['rtol'] / 10:g} changes the headline error by {ref['refinement_change']:.2g}"
                   f"{' ' + res['unit'] if res['unit'] else ''} (the smallest error reported is "
                   f"{ref['smallest_reported_error']:.2g}).", ""]
-        names = sorted({k for r in res["runs"] for k in r["errors"]}, key=lambda k: k != res["headline"])
+        # the headline first, then the order the scene's error function gives (a set's order changes per process)
+        names = sorted(dict.fromkeys(k for r in res["runs"] for k in r["errors"]), key=lambda k: k != res["headline"])
         lines.append("| method | rtol | status | CPU (s) | rhs | Jacobians | LU | " + " | ".join(names) + " |")
         lines.append("|---|---|---|---|---|---|---|" + "---|" * len(names))
         for r in res["runs"]:
@@ -254,25 +227,18 @@ def write_report(results: list[dict]) -> None:
                           f"{stability['push']:g} kg m/s on the reference state at t = {stability['at']:g} s grows "
                           f"{stability['growth']:.3g}-fold in {stability['span']:g} s (DOP853 at 1e-8; rate "
                           f"{stability['rate']:.3g} per s, the sphere {stability['sideways_mm']:.2g} mm sideways). "
-                          "The reference stays on the symmetric rest: with explicit steps the sideways round-off "
-                          "(about 1e-15 kg m/s) moves the sphere by less than its position resolves, so it never "
-                          "grows. A method with a sparse LU spreads round-off over the block's sideways modes too, "
-                          "and there it grows at that rate: hence the CM height over the first "
-                          f"{STABLE_WINDOW:g} s, before that growth shows, beside the headline."]
+                          "The reference stays on the symmetric rest because its explicit steps keep the mirror "
+                          "symmetry to the last bit; a drop 1 nm off the middle line leaves it, as RosenbrockW's "
+                          "round-off does (rest_stability.md). Hence the CM height over the first "
+                          f"{STABLE_WINDOW:g} s beside the headline."]
         d = res["default"]
         lines += ["", (f"Default: **{d['method']} at rtol {d['rtol']:g}** ({d['cpu']:.1f} s), the fastest run "
                        f"with {res['headline']} within {res['bound']:g}{' ' + res['unit'] if res['unit'] else ''}."
                        if d else f"No run kept {res['headline']} within {res['bound']:g}."),
                   f"![{res['scene']}](work_precision_{res['scene']}.png)", ""]
         _plot(res)
-    _write_atomically(OUT / "work_precision.md", "\n".join(lines) + "\n")
-    _write_atomically(OUT / "work_precision.json", json.dumps(results, indent=1, default=float) + "\n")
-
-
-def _write_atomically(path, text: str) -> None:
-    scratch = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    scratch.write_text(text)
-    os.replace(scratch, path)
+    write_atomically(OUT / "work_precision.md", "\n".join(lines) + "\n")
+    write_atomically(OUT / "work_precision.json", json.dumps(results, indent=1, default=float) + "\n")
 
 
 def _plot(res: dict) -> None:
@@ -312,7 +278,7 @@ def speed_target(window: float = 0.5, budget: float = 600.0) -> dict:
 
     from .sphere_reference import HandWrittenScene
 
-    module, _ = compile_model("sphere_drop", _scratch())
+    module, _ = compile_model("sphere_drop", scratch_dir())
     model = module.Model()
     hand = HandWrittenScene(module.STATE_LAYOUT)
     rows, cols, _ = model._structure
