@@ -54,13 +54,14 @@ def compile_graph(graph, out_dir: Path, name: str | None = None, exact_jacobian:
     return import_generated(target)
 
 
-def power_residual(model, x, t=0.1) -> tuple[float, float]:
+def power_residual(model, x, t=0.1, scale=1.0) -> tuple[float, float]:
     """(dH/dt - (P_in - P_dissipated), allowed error) at state x; dH/dt by Richardson-extrapolated central
-    differences along rhs. The allowance is 1e-7 of the powers plus the round-off of differencing H."""
+    differences along rhs. The allowance is 1e-7 of the powers plus the round-off of differencing H.
+    ``scale`` shrinks the difference step (for a state whose path crosses a kink, e.g. stick to slip)."""
     import numpy as np
 
     dx = model.rhs(t, x)
-    h = 1e-3 * (np.linalg.norm(x) + 1e-3) / (np.linalg.norm(dx) + 1e-30)
+    h = scale * 1e-3 * (np.linalg.norm(x) + 1e-3) / (np.linalg.norm(dx) + 1e-30)
 
     def central(step):
         return (model.energy(x + step * dx, t) - model.energy(x - step * dx, t)) / (2 * step)

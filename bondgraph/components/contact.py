@@ -57,7 +57,8 @@ def _add_relaxation(graph: BondGraph, name: str, n: int, gap_state, k_m, tau) ->
 
 def add_sphere_contact(graph: BondGraph, name: str, body: RigidBody, radius, soft: SoftBody, junction: str,
                        *, stiffness, damping, exponent=1, relaxation_stiffness=None, relaxation_time=0.01,
-                       friction=None, stick_stiffness=None, stick_damping=0, slip_viscosity=1e-3) -> SphereContact:
+                       friction=None, stick_stiffness=None, stick_damping=0, slip_viscosity=1e-3,
+                       share=None) -> SphereContact:
     """Contact between ``body`` (a sphere of ``radius``) and the soft-body nodes attached at ``junction``.
 
     The normal law per node is a spring k g^e (``exponent`` e; 1 is the paper's linear penalty, 1.5 a
@@ -84,10 +85,23 @@ def add_sphere_contact(graph: BondGraph, name: str, body: RigidBody, radius, sof
     therefore defined through every switch: held while sticking, limited while slipping, relaxed to zero
     when contact is lost (the limit is then zero), and zero again when contact is made. P = t t^T + b b^T
     for the paper's moving frame (eqs. 7-9), so the projection gives the same force for isotropic friction
-    and has no division by zero when the sliding velocity vanishes."""
+    and has no division by zero when the sliding velocity vanishes.
+
+    ``share`` (one number per node in (0, 1], default all 1) is the part of each node's contact this model
+    carries: 1/2 on a plane of mirror symmetry, whose other half is the mirror image. Every coefficient of
+    the lane (k, c, k_m, k_t, the tangential damping and the slip viscosity) is scaled by it, so the lane's
+    states follow the whole node's (the slip rate is a ratio of two scaled forces) while its forces and
+    energies are the share."""
     nodes, _ = soft.selections[junction]
     n = len(nodes)
     radius, k, c, power = (sp.sympify(v) for v in (radius, stiffness, damping, exponent))
+    weight = sp.Integer(1)
+    if share is not None:
+        share = np.asarray(share, dtype=float)
+        if share.shape != (n,) or not np.all((share > 0) & (share <= 1)):
+            raise ModelError(f"contact '{name}': share must be {n} numbers in (0, 1], one per node")
+        weight = graph.parameter(f"{name}_share", share)
+        k, c = weight * k, weight * c
     if not (power.is_number and power >= 1):
         raise ModelError(f"contact '{name}': exponent must be a number >= 1 (a force with a finite slope at "
                          f"touch), got {exponent!r}")
@@ -131,11 +145,14 @@ def add_sphere_contact(graph: BondGraph, name: str, body: RigidBody, radius, sof
     graph.connect(f"{name}.gap_rate", f"{name}.gap")
     graph.connect(f"{name}.gap_rate", f"{name}.damping")
     if relaxation_stiffness is not None:
-        _add_relaxation(graph, name, n, gap_state, sp.sympify(relaxation_stiffness), sp.sympify(relaxation_time))
+        _add_relaxation(graph, name, n, gap_state, weight * sp.sympify(relaxation_stiffness),
+                        sp.sympify(relaxation_time))
     if friction is not None:
         if stick_stiffness is None:
             raise ModelError(f"contact '{name}': friction needs stick_stiffness (the stick spring's k_t)")
         mu, k_t, c_t, eta = (sp.sympify(v) for v in (friction, stick_stiffness, stick_damping, slip_viscosity))
+        k_t, eta = weight * k_t, weight * eta
+        c_t = weight * c_t if c_t != 0 else c_t
         nn = sp.Matrix(normal)
         # gated by contact: out of contact the friction branch sees no sliding and exerts no force
         graph.add(MTF(f"{name}.tangent", sp.Heaviside(gap_state, 0) * (sp.eye(3) - nn * nn.T), lanes=n))

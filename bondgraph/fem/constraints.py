@@ -54,13 +54,18 @@ class DofMap:
 
 
 def constrain(mesh: HexMesh, fixed_faces=("zmin",)) -> DofMap:
-    """Fix all three DOFs of the nodes on the named faces."""
-    fixed_nodes = []
-    for face in fixed_faces:
+    """Fix the DOFs of the nodes on the named faces: "zmin" fixes all three, "ymax:y" only the y DOF (a
+    plane of mirror symmetry: the nodes on it slide in it)."""
+    fixed = []
+    for spec in fixed_faces:
+        face, _, directions = spec.partition(":")
         if face not in mesh.faces:
-            raise ModelError(f"unknown face '{face}' (known: {', '.join(sorted(mesh.faces))})")
-        fixed_nodes.append(mesh.faces[face])
-    nodes = np.unique(np.concatenate(fixed_nodes)) if fixed_nodes else np.zeros(0, dtype=np.int64)
-    fixed = np.sort(mesh.dofs_of(nodes).ravel()) if len(nodes) else np.zeros(0, dtype=np.int64)
+            raise ModelError(f"unknown face '{face}' in '{spec}' (known: {', '.join(sorted(mesh.faces))})")
+        directions = directions or "xyz"
+        if not directions or set(directions) - set("xyz") or len(set(directions)) != len(directions):
+            raise ModelError(f"fixed face '{spec}': the directions after ':' must be distinct letters of 'xyz'")
+        dofs = mesh.dofs_of(mesh.faces[face])
+        fixed.append(dofs[:, ["xyz".index(d) for d in directions]].ravel())
+    fixed = np.unique(np.concatenate(fixed)) if fixed else np.zeros(0, dtype=np.int64)
     free = np.setdiff1d(np.arange(mesh.n_dofs), fixed)
-    return DofMap(mesh.n_dofs, free, fixed)
+    return DofMap(mesh.n_dofs, free, fixed.astype(np.int64))
