@@ -131,6 +131,7 @@ class _Context:
         self.hoist = ConstantHoister({p.symbol for p in system.parameters.values()})
         self.assignments = [(a, self._broadcast(a.target, a.expr, self.hoist(a.expr))) for a in system.assignments]
         self.derivative_exprs = [(sym, self.hoist(expr), el) for sym, expr, el in system.derivatives]
+        self._fold_zeros()
         self._mark_hoisted_lanes()
         self.temporaries = self._common_subexpressions()
 
@@ -160,6 +161,29 @@ class _Context:
                 self._mark_lane(sym)
             placed.setdefault(first_use.get(sym, n), []).append((sym, e))
         return placed
+
+    def _fold_zeros(self) -> None:
+        """Put every assigned variable that is identically zero (a held axis's flow, a zero component of a
+        source) into the expressions that read it, so that sympy drops the terms it zeroes. Its own line stays
+        (outputs and power may read it), an array of zeros if it is a lane variable. Only zeros: a sum over
+        lanes of a folded nonzero constant would lose its lane count."""
+        zeros: dict[sp.Symbol, sp.Expr] = {}
+        folded = []
+        for a, expr in self.assignments:
+            lanes = self.s.lanes.get(a.target)
+            if zeros and expr.free_symbols & set(zeros):
+                expr = expr.xreplace(zeros)
+                if expr == 0:
+                    zeros[a.target] = sp.Integer(0)
+                    expr = self.hoist.full(lanes, expr) if lanes else expr
+                elif lanes and not self.print.is_lane(expr):
+                    expr = self.hoist.full(lanes, expr)
+            elif _is_zero(expr):
+                zeros[a.target] = sp.Integer(0)
+            folded.append((a, expr))
+        if zeros:
+            self.assignments = folded
+            self.derivative_exprs = [(sym, expr.xreplace(zeros), el) for sym, expr, el in self.derivative_exprs]
 
     def _broadcast(self, target: sp.Symbol, original: sp.Expr, expr: sp.Expr) -> sp.Expr:
         """A lane variable whose expression has no lane in it (a constant or time-only source component)
@@ -491,6 +515,17 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
         block_level=system.is_block_level,
     )
     return GeneratedModule(system.name, source, ctx.sidecar)
+
+
+def _is_zero(expr: sp.Expr) -> bool:
+    """Zero, or zero spread over lanes."""
+    from .optimize import Full
+
+    if isinstance(expr, Broadcast):
+        return expr.args[0] == 0
+    if isinstance(expr, Full):
+        return expr.args[1] == 0
+    return expr == 0
 
 
 def _op_exprs(op) -> list[sp.Expr]:

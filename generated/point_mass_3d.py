@@ -176,8 +176,8 @@ class Model:
         e_damper_1 = c*f_mass_1
         e_damper_2 = c*f_mass_2
         # velocity (1)
-        e_mass_0 = -e_damper_0 + e_gravity_0 - e_spring_0
-        e_mass_1 = -e_damper_1 + e_gravity_1 - e_spring_1
+        e_mass_0 = -e_damper_0 - e_spring_0
+        e_mass_1 = -e_damper_1 - e_spring_1
         e_mass_2 = -e_damper_2 + e_gravity_2 - e_spring_2
         _dx = numpy.empty(6, dtype=complex if numpy.iscomplexobj(x) else float)
         _dx[0] = e_mass_0  # dp_mass_0/dt (mass)
@@ -229,8 +229,8 @@ class Model:
         e_damper_0 = c*f_mass_0
         e_damper_1 = c*f_mass_1
         e_damper_2 = c*f_mass_2
-        e_mass_0 = -e_damper_0 + e_gravity_0 - e_spring_0
-        e_mass_1 = -e_damper_1 + e_gravity_1 - e_spring_1
+        e_mass_0 = -e_damper_0 - e_spring_0
+        e_mass_1 = -e_damper_1 - e_spring_1
         e_mass_2 = -e_damper_2 + e_gravity_2 - e_spring_2
         return {_key: _value for _key, _value in locals().items() if _key not in ("self", "t", "x")
                 and not _key.startswith("_")}
@@ -257,8 +257,8 @@ class Model:
         e_damper_0 = c*f_mass_0
         e_damper_1 = c*f_mass_1
         e_damper_2 = c*f_mass_2
-        e_mass_0 = -e_damper_0 + e_gravity_0 - e_spring_0
-        e_mass_1 = -e_damper_1 + e_gravity_1 - e_spring_1
+        e_mass_0 = -e_damper_0 - e_spring_0
+        e_mass_1 = -e_damper_1 - e_spring_1
         e_mass_2 = -e_damper_2 + e_gravity_2 - e_spring_2
         _power_in = 0.0
         _power_in += e_gravity_0*f_mass_0 + e_gravity_1*f_mass_1 + e_gravity_2*f_mass_2  # gravity

@@ -395,13 +395,13 @@ class Model:
         e_ball_gravity_1 = 0
         e_ball_gravity_2 = _k6
         # contact.spread_v (TF)
-        f_contact_spread_v_contact_point_0 = numpy.broadcast_to(f_ball_linear_0, (180,))
-        f_contact_spread_v_contact_point_1 = numpy.broadcast_to(f_ball_linear_1, (180,))
-        f_contact_spread_v_contact_point_2 = numpy.broadcast_to(f_ball_linear_2, (180,))
+        f_contact_spread_v_contact_point_0 = numpy.full(180, f_ball_linear_0)
+        f_contact_spread_v_contact_point_1 = numpy.full(180, f_ball_linear_1)
+        f_contact_spread_v_contact_point_2 = numpy.full(180, f_ball_linear_2)
         # contact.spread_w (TF)
-        f_contact_spread_w_contact_arm_0 = numpy.broadcast_to(f_ball_angular_0, (180,))
-        f_contact_spread_w_contact_arm_1 = numpy.broadcast_to(f_ball_angular_1, (180,))
-        f_contact_spread_w_contact_arm_2 = numpy.broadcast_to(f_ball_angular_2, (180,))
+        f_contact_spread_w_contact_arm_0 = numpy.full(180, f_ball_angular_0)
+        f_contact_spread_w_contact_arm_1 = numpy.full(180, f_ball_angular_1)
+        f_contact_spread_w_contact_arm_2 = numpy.full(180, f_ball_angular_2)
         # contact.arm (MTF)
         _w7 = 2*x_ball_orientation_0
         _w8 = _w7*x_ball_orientation_3
@@ -546,8 +546,8 @@ class Model:
         e_ball_v_contact_spread_v_1 = numpy.sum(e_contact_point_contact_relative_1)
         e_ball_v_contact_spread_v_2 = numpy.sum(e_contact_point_contact_relative_2)
         # ball.v (1)
-        e_ball_linear_0 = e_ball_gravity_0 - e_ball_v_contact_spread_v_0
-        e_ball_linear_1 = e_ball_gravity_1 - e_ball_v_contact_spread_v_1
+        e_ball_linear_0 = -e_ball_v_contact_spread_v_0
+        e_ball_linear_1 = -e_ball_v_contact_spread_v_1
         e_ball_linear_2 = e_ball_gravity_2 - e_ball_v_contact_spread_v_2
         # contact.arm (MTF)
         e_contact_spread_w_contact_arm_0 = _w31*e_contact_point_contact_relative_0 + _w45*e_contact_point_contact_relative_1 + _w52*e_contact_point_contact_relative_2
@@ -646,12 +646,12 @@ class Model:
         e_ball_gravity_0 = 0
         e_ball_gravity_1 = 0
         e_ball_gravity_2 = _k6
-        f_contact_spread_v_contact_point_0 = numpy.broadcast_to(f_ball_linear_0, (180,))
-        f_contact_spread_v_contact_point_1 = numpy.broadcast_to(f_ball_linear_1, (180,))
-        f_contact_spread_v_contact_point_2 = numpy.broadcast_to(f_ball_linear_2, (180,))
-        f_contact_spread_w_contact_arm_0 = numpy.broadcast_to(f_ball_angular_0, (180,))
-        f_contact_spread_w_contact_arm_1 = numpy.broadcast_to(f_ball_angular_1, (180,))
-        f_contact_spread_w_contact_arm_2 = numpy.broadcast_to(f_ball_angular_2, (180,))
+        f_contact_spread_v_contact_point_0 = numpy.full(180, f_ball_linear_0)
+        f_contact_spread_v_contact_point_1 = numpy.full(180, f_ball_linear_1)
+        f_contact_spread_v_contact_point_2 = numpy.full(180, f_ball_linear_2)
+        f_contact_spread_w_contact_arm_0 = numpy.full(180, f_ball_angular_0)
+        f_contact_spread_w_contact_arm_1 = numpy.full(180, f_ball_angular_1)
+        f_contact_spread_w_contact_arm_2 = numpy.full(180, f_ball_angular_2)
         _w7 = 2*x_ball_orientation_0
         _w8 = _w7*x_ball_orientation_3
         _w9 = 2*x_ball_orientation_1
@@ -771,8 +771,8 @@ class Model:
         e_ball_v_contact_spread_v_0 = numpy.sum(e_contact_point_contact_relative_0)
         e_ball_v_contact_spread_v_1 = numpy.sum(e_contact_point_contact_relative_1)
         e_ball_v_contact_spread_v_2 = numpy.sum(e_contact_point_contact_relative_2)
-        e_ball_linear_0 = e_ball_gravity_0 - e_ball_v_contact_spread_v_0
-        e_ball_linear_1 = e_ball_gravity_1 - e_ball_v_contact_spread_v_1
+        e_ball_linear_0 = -e_ball_v_contact_spread_v_0
+        e_ball_linear_1 = -e_ball_v_contact_spread_v_1
         e_ball_linear_2 = e_ball_gravity_2 - e_ball_v_contact_spread_v_2
         e_contact_spread_w_contact_arm_0 = _w31*e_contact_point_contact_relative_0 + _w45*e_contact_point_contact_relative_1 + _w52*e_contact_point_contact_relative_2
         e_contact_spread_w_contact_arm_1 = _w37*e_contact_point_contact_relative_0 + _w47*e_contact_point_contact_relative_1 + _w53*e_contact_point_contact_relative_2
@@ -798,7 +798,7 @@ class Model:
         _v12 = (1/2)*f_ball_angular_0
         _v13 = -_v6
         _v14 = -_v12
-        _v15 = numpy.broadcast_to(1, (180,))
+        _v15 = numpy.full(180, 1)
         _v16 = 2*x_ball_orientation_0
         _v17 = _v16*x_ball_orientation_2
         _v18 = -_v17 + 2*x_ball_orientation_1*x_ball_orientation_3
@@ -2991,12 +2991,12 @@ class Model:
         e_ball_gravity_0 = 0
         e_ball_gravity_1 = 0
         e_ball_gravity_2 = _k6
-        f_contact_spread_v_contact_point_0 = numpy.broadcast_to(f_ball_linear_0, (180,))
-        f_contact_spread_v_contact_point_1 = numpy.broadcast_to(f_ball_linear_1, (180,))
-        f_contact_spread_v_contact_point_2 = numpy.broadcast_to(f_ball_linear_2, (180,))
-        f_contact_spread_w_contact_arm_0 = numpy.broadcast_to(f_ball_angular_0, (180,))
-        f_contact_spread_w_contact_arm_1 = numpy.broadcast_to(f_ball_angular_1, (180,))
-        f_contact_spread_w_contact_arm_2 = numpy.broadcast_to(f_ball_angular_2, (180,))
+        f_contact_spread_v_contact_point_0 = numpy.full(180, f_ball_linear_0)
+        f_contact_spread_v_contact_point_1 = numpy.full(180, f_ball_linear_1)
+        f_contact_spread_v_contact_point_2 = numpy.full(180, f_ball_linear_2)
+        f_contact_spread_w_contact_arm_0 = numpy.full(180, f_ball_angular_0)
+        f_contact_spread_w_contact_arm_1 = numpy.full(180, f_ball_angular_1)
+        f_contact_spread_w_contact_arm_2 = numpy.full(180, f_ball_angular_2)
         _w7 = 2*x_ball_orientation_0
         _w8 = _w7*x_ball_orientation_3
         _w9 = 2*x_ball_orientation_1
@@ -3116,8 +3116,8 @@ class Model:
         e_ball_v_contact_spread_v_0 = numpy.sum(e_contact_point_contact_relative_0)
         e_ball_v_contact_spread_v_1 = numpy.sum(e_contact_point_contact_relative_1)
         e_ball_v_contact_spread_v_2 = numpy.sum(e_contact_point_contact_relative_2)
-        e_ball_linear_0 = e_ball_gravity_0 - e_ball_v_contact_spread_v_0
-        e_ball_linear_1 = e_ball_gravity_1 - e_ball_v_contact_spread_v_1
+        e_ball_linear_0 = -e_ball_v_contact_spread_v_0
+        e_ball_linear_1 = -e_ball_v_contact_spread_v_1
         e_ball_linear_2 = e_ball_gravity_2 - e_ball_v_contact_spread_v_2
         e_contact_spread_w_contact_arm_0 = _w31*e_contact_point_contact_relative_0 + _w45*e_contact_point_contact_relative_1 + _w52*e_contact_point_contact_relative_2
         e_contact_spread_w_contact_arm_1 = _w37*e_contact_point_contact_relative_0 + _w47*e_contact_point_contact_relative_1 + _w53*e_contact_point_contact_relative_2
@@ -3184,12 +3184,12 @@ class Model:
         e_ball_gravity_0 = 0
         e_ball_gravity_1 = 0
         e_ball_gravity_2 = _k6
-        f_contact_spread_v_contact_point_0 = numpy.broadcast_to(f_ball_linear_0, (180,))
-        f_contact_spread_v_contact_point_1 = numpy.broadcast_to(f_ball_linear_1, (180,))
-        f_contact_spread_v_contact_point_2 = numpy.broadcast_to(f_ball_linear_2, (180,))
-        f_contact_spread_w_contact_arm_0 = numpy.broadcast_to(f_ball_angular_0, (180,))
-        f_contact_spread_w_contact_arm_1 = numpy.broadcast_to(f_ball_angular_1, (180,))
-        f_contact_spread_w_contact_arm_2 = numpy.broadcast_to(f_ball_angular_2, (180,))
+        f_contact_spread_v_contact_point_0 = numpy.full(180, f_ball_linear_0)
+        f_contact_spread_v_contact_point_1 = numpy.full(180, f_ball_linear_1)
+        f_contact_spread_v_contact_point_2 = numpy.full(180, f_ball_linear_2)
+        f_contact_spread_w_contact_arm_0 = numpy.full(180, f_ball_angular_0)
+        f_contact_spread_w_contact_arm_1 = numpy.full(180, f_ball_angular_1)
+        f_contact_spread_w_contact_arm_2 = numpy.full(180, f_ball_angular_2)
         _w7 = 2*x_ball_orientation_0
         _w8 = _w7*x_ball_orientation_3
         _w9 = 2*x_ball_orientation_1
@@ -3309,8 +3309,8 @@ class Model:
         e_ball_v_contact_spread_v_0 = numpy.sum(e_contact_point_contact_relative_0)
         e_ball_v_contact_spread_v_1 = numpy.sum(e_contact_point_contact_relative_1)
         e_ball_v_contact_spread_v_2 = numpy.sum(e_contact_point_contact_relative_2)
-        e_ball_linear_0 = e_ball_gravity_0 - e_ball_v_contact_spread_v_0
-        e_ball_linear_1 = e_ball_gravity_1 - e_ball_v_contact_spread_v_1
+        e_ball_linear_0 = -e_ball_v_contact_spread_v_0
+        e_ball_linear_1 = -e_ball_v_contact_spread_v_1
         e_ball_linear_2 = e_ball_gravity_2 - e_ball_v_contact_spread_v_2
         e_contact_spread_w_contact_arm_0 = _w31*e_contact_point_contact_relative_0 + _w45*e_contact_point_contact_relative_1 + _w52*e_contact_point_contact_relative_2
         e_contact_spread_w_contact_arm_1 = _w37*e_contact_point_contact_relative_0 + _w47*e_contact_point_contact_relative_1 + _w53*e_contact_point_contact_relative_2
@@ -3385,12 +3385,12 @@ class Model:
         e_ball_gravity_0 = 0
         e_ball_gravity_1 = 0
         e_ball_gravity_2 = _k6
-        f_contact_spread_v_contact_point_0 = numpy.broadcast_to(f_ball_linear_0, (180,))
-        f_contact_spread_v_contact_point_1 = numpy.broadcast_to(f_ball_linear_1, (180,))
-        f_contact_spread_v_contact_point_2 = numpy.broadcast_to(f_ball_linear_2, (180,))
-        f_contact_spread_w_contact_arm_0 = numpy.broadcast_to(f_ball_angular_0, (180,))
-        f_contact_spread_w_contact_arm_1 = numpy.broadcast_to(f_ball_angular_1, (180,))
-        f_contact_spread_w_contact_arm_2 = numpy.broadcast_to(f_ball_angular_2, (180,))
+        f_contact_spread_v_contact_point_0 = numpy.full(180, f_ball_linear_0)
+        f_contact_spread_v_contact_point_1 = numpy.full(180, f_ball_linear_1)
+        f_contact_spread_v_contact_point_2 = numpy.full(180, f_ball_linear_2)
+        f_contact_spread_w_contact_arm_0 = numpy.full(180, f_ball_angular_0)
+        f_contact_spread_w_contact_arm_1 = numpy.full(180, f_ball_angular_1)
+        f_contact_spread_w_contact_arm_2 = numpy.full(180, f_ball_angular_2)
         _w7 = 2*x_ball_orientation_0
         _w8 = _w7*x_ball_orientation_3
         _w9 = 2*x_ball_orientation_1
@@ -3510,8 +3510,8 @@ class Model:
         e_ball_v_contact_spread_v_0 = numpy.sum(e_contact_point_contact_relative_0)
         e_ball_v_contact_spread_v_1 = numpy.sum(e_contact_point_contact_relative_1)
         e_ball_v_contact_spread_v_2 = numpy.sum(e_contact_point_contact_relative_2)
-        e_ball_linear_0 = e_ball_gravity_0 - e_ball_v_contact_spread_v_0
-        e_ball_linear_1 = e_ball_gravity_1 - e_ball_v_contact_spread_v_1
+        e_ball_linear_0 = -e_ball_v_contact_spread_v_0
+        e_ball_linear_1 = -e_ball_v_contact_spread_v_1
         e_ball_linear_2 = e_ball_gravity_2 - e_ball_v_contact_spread_v_2
         e_contact_spread_w_contact_arm_0 = _w31*e_contact_point_contact_relative_0 + _w45*e_contact_point_contact_relative_1 + _w52*e_contact_point_contact_relative_2
         e_contact_spread_w_contact_arm_1 = _w37*e_contact_point_contact_relative_0 + _w47*e_contact_point_contact_relative_1 + _w53*e_contact_point_contact_relative_2
