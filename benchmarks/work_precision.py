@@ -1,5 +1,4 @@
-"""Work-precision: error against cost for every scene and integrator, the defaults chosen from it, and the
-Case 1 speed target against the best scipy method on the hand-written rhs.
+"""Work-precision: error against cost for every scene and integrator, and the defaults chosen from it.
 
 For each scene a reference solution comes from the tightest run, confirmed by a refinement; every other
 run is measured against it (errors named per scene: the sphere's CM for the paper's scenes) and costed
@@ -107,6 +106,10 @@ SCENES = {
     "sphere_drop": Scene("sphere_drop", 3.0, 3001, SPHERE_METHODS, ("DOP853", 1e-9), _cm_height_errors,
                          "CM height, max over time (mm)", 0.1, "mm", budget=900.0,
                          budgets=SPHERE_BUDGETS, explicit_options={"max_step": 2e-4}),
+    # Case 1 as half a scene (models/sphere_drop_mirror.py): the symmetric trajectory, held exactly
+    "sphere_drop_mirror": Scene("sphere_drop_mirror", 3.0, 3001, SPHERE_METHODS, ("DOP853", 1e-9), _cm_height_errors,
+                                "CM height, max over time (mm)", 0.1, "mm", budget=900.0,
+                                budgets=SPHERE_BUDGETS, explicit_options={"max_step": 2e-4}),
     # Case 2's RosenbrockW converges with its tolerance (2.5, 0.46, 0.10 mm at 1e-3, 3e-4, 1e-4): one more
     "sphere_roll": Scene("sphere_roll", 4.0, 4001, {**SPHERE_METHODS, "RosenbrockW": [1e-3, 3e-4, 1e-4, 3e-5]},
                          ("DOP853", 1e-9), _cm_position_errors,
@@ -265,91 +268,6 @@ def _plot(res: dict) -> None:
     plt.close(fig)
 
 
-BASELINE_METHODS = {"RK45": [1e-4], "RK23": [1e-3, 1e-4], "DOP853": [1e-5], "LSODA": [1e-4], "BDF": [1e-4],
-                    "Radau": [1e-4]}
-BASELINE_BUDGETS = {"LSODA": 120.0, "BDF": 120.0, "Radau": 120.0}
-
-
-def speed_target(window: float = 0.5, budget: float = 600.0) -> dict:
-    """Case 1 over its first ``window`` seconds (the first impact and rebound): the best scipy method on the
-    hand-written rhs (implicit ones given the Jacobian's sparsity, so their differences are coloured too)
-    against the generated module's RosenbrockW, both measured against one reference."""
-    from scipy.integrate import solve_ivp
-
-    from .sphere_reference import HandWrittenScene
-
-    module, _ = compile_model("sphere_drop", scratch_dir())
-    model = module.Model()
-    hand = HandWrittenScene(module.STATE_LAYOUT)
-    rows, cols, _ = model._structure
-    n = model.x0.size
-    import scipy.sparse as sps
-
-    sparsity = sps.csr_matrix((np.ones(rows.size), (rows, cols)), shape=(n, n))
-    t = np.linspace(0.0, window, 501)
-    z = model.state_names.index("ball.position.x[2]")
-    reference = simulate(model, "DOP853", 1e-9, window, t, 1e-3, 10 * budget, {"max_step": 1e-4})
-    refined = simulate(model, "DOP853", 1e-10, window, t, 1e-3, 10 * budget, {"max_step": 1e-4})
-    refinement = 1e3 * np.abs(reference.y[z] - refined.y[z]).max()
-    runs = []
-    for method, rtols in BASELINE_METHODS.items():
-        for rtol in rtols:
-            started = time.process_time()
-
-            limit = BASELINE_BUDGETS.get(method, budget)
-
-            def watched(tt, x):
-                if time.process_time() - started > limit:
-                    raise _OverBudget
-                return hand.rhs(tt, x)
-            options = {"jac_sparsity": sparsity} if method in ("BDF", "Radau") else {}
-            try:
-                sol = solve_ivp(watched, (0.0, window), model.x0, method=method, rtol=rtol, atol=rtol * 1e-3,
-                                t_eval=t, max_step=2e-4 if method in ("RK45", "RK23", "DOP853") else np.inf,
-                                **options)
-                cpu = time.process_time() - started
-                error = 1e3 * np.abs(sol.y[z] - refined.y[z]).max() if sol.success else float("nan")
-                status = "ok" if sol.success else f"failed: {sol.message}"
-                nfev = int(sol.nfev)
-            except _OverBudget:
-                cpu, error, status, nfev = time.process_time() - started, float("nan"), \
-                    f"over budget ({limit:.0f} s)", 0
-            runs.append({"side": "hand-written rhs, scipy", "method": method, "rtol": rtol, "status": status,
-                         "cpu": cpu, "nfev": nfev, "error_mm": error})
-            print(f"  baseline {method} {rtol:g}: {status} {cpu:.1f} s {error:.3g} mm", flush=True)
-    for rtol in (1e-3, 3e-4, 1e-4):
-        run = simulate(model, "RosenbrockW", rtol, window, t, 1e-3, budget, {})
-        error = 1e3 * np.abs(run.y[z] - refined.y[z]).max() if run.status == "ok" else float("nan")
-        runs.append({"side": "generated module", "method": "RosenbrockW", "rtol": rtol, "status": run.status,
-                     "cpu": run.cpu, "nfev": run.nfev, "njev": run.njev, "nlu": run.nlu, "error_mm": error})
-        print(f"  ours RosenbrockW {rtol:g}: {run.status} {run.cpu:.1f} s {error:.3g} mm", flush=True)
-
-    def best(side):
-        good = [r for r in runs if r["side"] == side and r["status"] == "ok" and r["error_mm"] <= 0.1]
-        return min(good, key=lambda r: r["cpu"]) if good else None
-    base, ours = best("hand-written rhs, scipy"), best("generated module")
-    return {"window": window, "reference_refinement_mm": refinement, "runs": runs, "baseline": base,
-            "ours": ours, "ratio": (base["cpu"] / ours["cpu"]) if base and ours else None}
-
-
-def write_speed_target(result: dict) -> None:
-    lines = ["# Case 1 speed target", "",
-             f"Case 1's first {result['window']:g} s (the first impact and rebound), CM height within 0.1 mm of a "
-             f"reference (DOP853 at rtol 1e-10; refining it from 1e-9 changed the CM by "
-             f"{result['reference_refinement_mm']:.2g} mm). Scipy methods run on the hand-written rhs "
-             "(`benchmarks/sphere_reference.py`), BDF and Radau given the Jacobian's sparsity; ours is the "
-             "generated module's RosenbrockW. Regenerate with `./run.sh bench speed_target`.", "",
-             "| side | method | rtol | status | CPU (s) | rhs | CM error (mm) |", "|---|---|---|---|---|---|---|"]
-    for r in result["runs"]:
-        lines.append(f"| {r['side']} | {r['method']} | {r['rtol']:g} | {r['status']} | {r['cpu']:.1f} | "
-                     f"{r['nfev']} | {r['error_mm']:.3g} |")
-    b, o = result["baseline"], result["ours"]
-    lines += ["", f"Fastest within 0.1 mm: scipy {b['method']} at {b['rtol']:g} ({b['cpu']:.1f} s) against "
-                  f"RosenbrockW at {o['rtol']:g} ({o['cpu']:.1f} s): **{result['ratio']:.1f}x**."
-              if b and o else "No pair of runs within 0.1 mm on both sides."]
-    (OUT / "speed_target.md").write_text("\n".join(lines) + "\n")
-
-
 def main(quick: bool = False, scenes: list[str] | None = None) -> None:
     """Measure the named scenes (all by default). The report keeps the last measurement of the scenes not
     named, so one scene can be re-measured without the hour the others take; a quick run keeps nothing."""
@@ -370,8 +288,3 @@ def main(quick: bool = False, scenes: list[str] | None = None) -> None:
 def _previous_results() -> list[dict]:
     path = OUT / "work_precision.json"
     return json.loads(path.read_text()) if path.exists() else []
-
-
-def main_speed_target(quick: bool = False) -> None:
-    write_speed_target(speed_target(window=0.1 if quick else 0.5))
-    print(f"wrote {OUT / 'speed_target.md'}")

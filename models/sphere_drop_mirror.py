@@ -27,5 +27,9 @@ def build(nx=35, ny=4, nz=3, E=1.75971e6, rho=1148.0, nu=0.45, alpha=100.0, beta
                            mirror=True)
 
 
-SCENE = {"t_end": 3.0, "method": "RK45", "rtol": 1e-5, "atol": 1e-8, "max_step": 2e-4,
+# Defaults from docs/benchmarks/work_precision.md: the fastest run there with the CM height within 0.1 mm of
+# the reference over 3 s (RosenbrockW at 1e-3: 0.082 mm, 15.9 CPU s; RK45 at 1e-5 takes 111 s).
+SCENE = {"t_end": 3.0, "method": "RosenbrockW", "rtol": 1e-3, "atol": 1e-6,
+         "accuracy": "CM height within 0.1 mm of the reference over 3 s (measured: 0.082 mm; "
+                     "docs/benchmarks/work_precision.md)",
          "plot": ["ball.position.x[2]"]}
