@@ -721,10 +721,16 @@ class RosenbrockW(OdeSolver):
     matrix). Extra counters: ``n_accepted``, ``n_rejected``.
     """
 
-    # Accepted steps after which one rejected step renews A (two rejections in a row always do). On Case 1's
+    # When a rejected step renews A (``_stale``). After ``reuse`` accepted steps one rejection does. On Case 1's
     # first 0.3 s, 8 cost 1801 rhs + 41 Jacobians + 114 LU, 40 cost 2149 rhs + 24 Jacobians + 88 LU, and never
-    # (two in a row only) cost 7637 rhs: a stale A then limits the step.
+    # cost 7637 rhs: a stale A then limits the step. Two rejections in a row renew an A that has served
+    # ``settled`` accepted steps, and ``repeats`` in a row any A: two in a row mostly mark a contact kink inside
+    # the step (the error falls like h^0.4 as it is cut), which a new A does not help. Measured with 0, 2
+    # (two in a row always renewing) against 10, 3: Case 1 mirrored, 3 s at 1e-3, 16.0 against 13.2 CPU s
+    # (214 against 144 Jacobians, the same accuracy); Case 2, 4 s at 3e-5, 97.8 against 90.5 s.
     reuse = 30
+    settled = 10
+    repeats = 3
 
     def __init__(self, fun, t0, y0, t_bound, max_step=numpy.inf, rtol=1e-3, atol=1e-6, jac=None,
                  first_step=None, vectorized=False, norm="max", **extraneous):
@@ -833,7 +839,7 @@ class RosenbrockW(OdeSolver):
                 break
             self.n_rejected += 1
             self._failures += 1
-            if not self._fresh and (self._failures >= 2 or self._age >= self.reuse):  # an old A may fail
+            if self._stale():
                 self._refresh(t, y)
                 continue
             self.h = h * (_MIN_FACTOR if not numpy.isfinite(error) else max(
@@ -854,6 +860,13 @@ class RosenbrockW(OdeSolver):
         self.t, self.y = t + hs, y_new
         self.f = self.fun(self.t, self.y)  # the next step's first stage, and the interpolant's end slope
         return True, None
+
+    def _stale(self) -> bool:
+        """Whether the rejections so far of this step call for a new A (see ``reuse``)."""
+        if self._fresh:
+            return False
+        return (self._failures >= self.repeats or (self._failures >= 2 and self._age >= self.settled)
+                or self._age >= self.reuse)
 
     def _dense_output_impl(self):
         y_old, f_old = self._ends

@@ -157,6 +157,24 @@ def test_a_step_after_a_rejection_does_not_grow(monkeypatch):
     assert checked > 5
 
 
+def test_a_is_renewed_only_as_the_policy_says(monkeypatch):
+    """Every renewal of A follows a rejection that the policy names: `repeats` in a row, two in a row with an A
+    that served `settled` steps, or one after `reuse`; and the kinked oscillator meets each kind."""
+    kinds = []
+    original = RosenbrockW._refresh
+
+    def refresh(self, t, y):
+        if self.n_accepted or self.n_rejected:  # not the first evaluation
+            failures, age = self._failures, self._age
+            assert (failures >= self.repeats or (failures >= 2 and age >= self.settled) or age >= self.reuse)
+            kinds.append("repeats" if failures >= self.repeats else "settled" if failures >= 2 else "reuse")
+        original(self, t, y)
+    monkeypatch.setattr(RosenbrockW, "_refresh", refresh)
+    sol = solve_ivp(_kinked, (0, 20), [1.0, 0.0], method=RosenbrockW, jac=_kinked_jac, rtol=1e-6, atol=1e-9)
+    assert sol.success
+    assert {"settled", "reuse", "repeats"} <= set(kinds), kinds
+
+
 def test_the_max_norm_holds_every_state_to_its_tolerance():
     """One state of a thousand carries the error: the max norm sees it at full size, the RMS diluted by
     sqrt(n) (why max is the default: the few states of a rigid body are what a contact scene is judged by)."""
