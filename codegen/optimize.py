@@ -85,14 +85,14 @@ def _fmt(value: float) -> str:
 def matvec_code(name: str, matrix: sps.csr_matrix, sidecar: dict[str, np.ndarray]) -> list[str]:
     """Body lines of ``_mv_<name>(self, x)`` returning ``matrix @ x``."""
     n_rows, n_cols = matrix.shape
-    if matrix.nnz > MAX_BANDS * max(n_rows, n_cols):
-        return [f"return self._mat_{name} @ x"]  # too many entries to be banded (checked in O(1))
+    if matrix.nnz > MAX_BANDS * max(n_rows, n_cols):  # too many entries to be banded (checked in O(1))
+        return _csr_code(name)
     coo = matrix.tocoo()
     offsets = np.unique(coo.col - coo.row) if coo.nnz else np.zeros(0, dtype=int)
     if coo.nnz == 0:
         return [f"return numpy.zeros({n_rows})"]
     if len(offsets) > MAX_BANDS:
-        return _gather_code(name, matrix, sidecar) or [f"return self._mat_{name} @ x"]
+        return _gather_code(name, matrix, sidecar) or _csr_code(name)
     bands = []
     for o in offsets:
         o = int(o)
@@ -140,6 +140,14 @@ def matvec_code(name: str, matrix: sps.csr_matrix, sidecar: dict[str, np.ndarray
             lines.append(f"{target} += {_fmt(v)} * {xs}")
     lines.append("return y")
     return lines
+
+
+def _csr_code(name: str) -> list[str]:
+    """A CSR product; for a complex x (the complex-step Jacobian) two real ones, since scipy would copy the
+    matrix to complex at every call (twice the time of the pair on Case 1's stiffness)."""
+    return ['if x.dtype.kind == "c":',
+            f"    return self._mat_{name} @ x.real + 1j * (self._mat_{name} @ x.imag)",
+            f"return self._mat_{name} @ x"]
 
 
 def _gather_code(name: str, matrix: sps.csr_matrix, sidecar: dict[str, np.ndarray]) -> list[str] | None:

@@ -162,10 +162,14 @@ class Model:
 
     def _mv_block_K1(self, x):
         """block_K1 @ x, specialised to the matrix's structure at compile time."""
+        if x.dtype.kind == "c":
+            return self._mat_block_K1 @ x.real + 1j * (self._mat_block_K1 @ x.imag)
         return self._mat_block_K1 @ x
 
     def _mv_block_M1(self, x):
         """block_M1 @ x, specialised to the matrix's structure at compile time."""
+        if x.dtype.kind == "c":
+            return self._mat_block_M1 @ x.real + 1j * (self._mat_block_M1 @ x.imag)
         return self._mat_block_M1 @ x
 
     def _solve_block_M1(self, x):

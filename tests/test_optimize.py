@@ -50,6 +50,8 @@ def test_every_specialised_product_equals_the_sparse_one(case):
     assert form in source
     x = rng.standard_normal(matrix.shape[1])
     assert np.array_equal(product(x), matrix @ x)
+    z = x + 1e-20j * rng.standard_normal(matrix.shape[1])  # a complex step carries through every form
+    assert np.array_equal(product(z).real, matrix @ z.real) and np.array_equal(product(z).imag, matrix @ z.imag)
 
 
 def test_two_entries_in_a_row_is_not_a_gather():
