@@ -212,7 +212,7 @@ def sphere_on_block(name: str, *, divisions=(35, 4, 3), size=(0.2, 0.04, 0.03), 
         images = g.parameter("contact_images", 2 * share)
         g.output("contact_count", LaneSum(images * touching))
         weights = 2 * weights
-        forces = forces / g.parameters["contact_share"].symbol
+        forces = forces / contact.share
     else:
         g.output("contact_count", LaneSum(touching))
     area = g.parameter("contact_area_weights", weights)

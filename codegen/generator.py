@@ -171,7 +171,7 @@ class _Context:
         folded = []
         for a, expr in self.assignments:
             lanes = self.s.lanes.get(a.target)
-            if zeros and expr.free_symbols & set(zeros):
+            if expr.free_symbols & zeros.keys():
                 expr = expr.xreplace(zeros)
                 if expr == 0:
                     zeros[a.target] = sp.Integer(0)

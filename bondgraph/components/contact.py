@@ -38,6 +38,7 @@ class SphereContact:
     nodes: np.ndarray
     gap: sp.Expr  # lane expression of the geometric gap (placeholders of the body and field states)
     normal: list  # lane expressions of n_i
+    share: sp.Expr = sp.Integer(1)  # the part of each node's contact the lane carries (a lane parameter)
 
 
 def _add_relaxation(graph: BondGraph, name: str, n: int, gap_state, k_m, tau) -> None:
@@ -186,4 +187,4 @@ def add_sphere_contact(graph: BondGraph, name: str, body: RigidBody, radius, sof
     r0 = float(sp.sympify(radius).evalf(subs={p.symbol: p.value for p in graph.parameters.values()
                                               if p.lanes == 1}))
     graph.set_initial(f"{name}.gap", r0 - np.linalg.norm(X - c0[None, :], axis=1))
-    return SphereContact(name, np.asarray(nodes), gap_geometric, normal)
+    return SphereContact(name, np.asarray(nodes), gap_geometric, normal, weight)
