@@ -173,12 +173,12 @@ class _Context:
             lanes = self.s.lanes.get(a.target)
             if expr.free_symbols & zeros.keys():
                 expr = expr.xreplace(zeros)
-                if expr == 0:
-                    zeros[a.target] = sp.Integer(0)
-                    expr = self.hoist.full(lanes, expr) if lanes else expr
-                elif lanes and not self.print.is_lane(expr):
+                zero = _is_zero(expr)  # before hoisting: a hoisted zero array is a named constant
+                if lanes and not self.print.is_lane(expr):
                     expr = self.hoist.full(lanes, expr)
-            elif _is_zero(expr):
+            else:
+                zero = _is_zero(expr) or _is_zero(a.expr)  # a.expr: a lane zero that was hoisted already
+            if zero:
                 zeros[a.target] = sp.Integer(0)
             folded.append((a, expr))
         if zeros:

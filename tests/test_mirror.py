@@ -91,6 +91,17 @@ def test_half_scene_power_balances(pair):
             assert half.power(0.0, x)["dissipated"] >= 0.0
 
 
+def test_the_held_axes_cost_nothing_in_the_rhs(pair):
+    """The held axes' zero flows are folded through the spreads to the lanes: no lane multiplies by them."""
+    import inspect
+
+    _, half, _, _ = pair
+    source = inspect.getsource(type(half).rhs)
+    arm = [line for line in source.splitlines() if "f_contact_arm_contact_point_0 =" in line]
+    assert arm and all("spread_w_contact_arm_0" not in line and "spread_w_contact_arm_2" not in line
+                       for line in arm), arm
+
+
 @pytest.mark.parametrize("change, words", [
     (dict(divisions=(8, 3, 2)), "y divisions must be even"),
     (dict(start=(0.1, 0.021, 0.0505)), "must start on the middle plane y = 0.02"),
