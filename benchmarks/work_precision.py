@@ -136,11 +136,11 @@ def simulate(model, method: str, rtol: float, t_end: float, t_eval: np.ndarray, 
     latest = [0.0]
     rhs = type(model).rhs.__get__(model)
 
-    def watched(t, x):
+    def watched(t, x, *terms):  # terms: the structured Jacobian's lane terms (rhs's optional argument)
         latest[0] = t
         if time.process_time() - started > budget:
             raise _OverBudget
-        return rhs(t, x)
+        return rhs(t, x, *terms)
     model.rhs = watched
     try:
         result = model.simulate(t_end, method=method, rtol=rtol, atol=rtol * atol_ratio, t_eval=t_eval,

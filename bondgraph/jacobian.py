@@ -8,7 +8,7 @@ tiny on purpose: diagonal, numeric matrix, composition and sum, which print dire
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import sympy as sp
 
@@ -256,6 +256,8 @@ class DerivativeProgram:
     #: (name, [(partial, source statement or None for the state itself, source lanes)], row lanes, col lanes)
     statements: list[tuple[str, list[tuple[object, str | None, int]], int, int]]
     blocks: dict[tuple[int, int], str]  # (row state index, col state index) -> statement name
+    #: every assigned variable's statements: variable -> {state: statement name}
+    variables: dict[sp.Symbol, dict[sp.Symbol, str]] = field(default_factory=dict)
 
 
 def derivative_program(system: EquationSystem) -> DerivativeProgram:
@@ -303,7 +305,7 @@ def derivative_program(system: EquationSystem) -> DerivativeProgram:
     for s, expr, _ in system.derivatives:
         for x, name in process(expr, s).items():
             blocks[(index[s], index[x])] = name
-    return DerivativeProgram(statements, blocks)
+    return DerivativeProgram(statements, blocks, derivs)
 
 
 def is_large(system: EquationSystem, limit: int = 1500) -> bool:

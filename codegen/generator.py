@@ -30,7 +30,7 @@ from bondgraph.symbols import Broadcast, LaneMax, LaneMin, LaneSum, MatVec, Solv
 
 from .optimize import ConstantHoister, band_arrays, gather_arrays, matvec_code
 from .printer import CodePrinter
-from .structure import jacobian_structure
+from .structure import jacobian_structure, lane_sum_recipes, lane_term_patterns, statement_patterns
 
 DENSE_JAC_LIMIT = 64  # scalar systems up to this many states get a dense Jacobian
 JACOBIAN_STRUCTURE_MIN_STATES = 250  # larger program-Jacobian models carry their Jacobian's structure
@@ -455,9 +455,13 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
     matrices = ctx.matrices()
     matvecs = ctx.matvec_methods()
     if program and system.n_states > JACOBIAN_STRUCTURE_MIN_STATES:
-        rows, cols, varying = jacobian_structure(system, ctx.jac, ctx.print)
+        patterns = statement_patterns(system, ctx.jac, ctx.print)
+        rows, cols, varying = jacobian_structure(system, ctx.jac, ctx.print, patterns)
         ctx.sidecar["jacobian.rows"], ctx.sidecar["jacobian.cols"] = rows, cols
         ctx.sidecar["jacobian.varying"] = varying
+        lane_terms = _lane_terms(system, ctx, patterns[0])
+    else:
+        lane_terms = []
     lane_params = ctx.lane_parameters()
     x0_literal = ctx.initial_state()
     tables = ctx.tables()
@@ -511,10 +515,29 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
         tables=tables,
         has_sidecar=bool(ctx.sidecar),
         has_structure="jacobian.rows" in ctx.sidecar,
+        lane_terms=lane_terms,
         runtime=runtime_source(),
         block_level=system.is_block_level,
     )
     return GeneratedModule(system.name, source, ctx.sidecar)
+
+
+def _lane_terms(system: EquationSystem, ctx: _Context, every: dict) -> list[str]:
+    """Record in the sidecar how the structured Jacobian recovers dense scalar rows from lane terms
+    (structure.lane_sum_recipes); returns the names of the lane variables rhs hands out for it."""
+    terms, recipes = lane_sum_recipes(system)
+    if not recipes:
+        return []
+    patterns = lane_term_patterns(system, ctx.jac, every, terms)
+    ctx.sidecar["jacobian.term_sizes"] = np.array([system.lanes[t] for t in terms], dtype=np.int64)
+    ctx.sidecar["jacobian.term_index"] = np.concatenate(
+        [np.full(lane.size, k, dtype=np.int64) for k, (lane, _) in enumerate(patterns)])
+    ctx.sidecar["jacobian.term_lane"] = np.concatenate([lane for lane, _ in patterns])
+    ctx.sidecar["jacobian.term_col"] = np.concatenate([col for _, col in patterns])
+    ctx.sidecar["jacobian.recipe_row"] = np.array([r for r, row in recipes for _ in row], dtype=np.int64)
+    ctx.sidecar["jacobian.recipe_term"] = np.array([k for _, row in recipes for k, _ in row], dtype=np.int64)
+    ctx.sidecar["jacobian.recipe_weight"] = np.array([w for _, row in recipes for _, w in row], dtype=float)
+    return [t.name for t in terms]
 
 
 def _is_zero(expr: sp.Expr) -> bool:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import sympy as sp
 from sympy.printing.numpy import NumPyPrinter
+from sympy.printing.precedence import precedence
 from sympy.printing.pycode import PythonCodePrinter
 
 from bondgraph.jacobian import Col, Compose, Diag, InvMat, Mat, Op, Row, SumOp
@@ -103,6 +104,29 @@ class LanePrinter(_Common, NumPyPrinter):
         if expr.exp == -1:
             return f"1/{self.parenthesize(expr.base, 100)}"
         return super()._print_Pow(expr, rational=rational)
+
+    def _print_Mul(self, expr):
+        return self._scalars_first(expr, sp.Mul, super()._print_Mul)
+
+    def _print_Add(self, expr, order=None):
+        return self._scalars_first(expr, sp.Add, lambda e: super(LanePrinter, self)._print_Add(e, order))
+
+    def _scalars_first(self, expr, kind, default):
+        """Combine the scalar factors (terms) of a lane product (sum) before any array operation.
+
+        Why: Python evaluates ``a*x*b*c`` left to right, so with ``a`` an array every later scalar is another
+        pass over the lane; ``(x*b*c)*a`` is one. A contact lane's arm terms carry three or four scalar
+        factors (quaternion entries, the radius): on Case 1 this removed a fifth of the rhs's array passes."""
+        scalars = [a for a in expr.args if not self._is_lane(a)]
+        if len(scalars) < 2 or len(scalars) == len(expr.args):
+            return default(expr)
+        grouped = f"({self._print(kind(*scalars))})"
+        rest = kind(*[a for a in expr.args if self._is_lane(a)])
+        if kind is sp.Add:  # the rest prints as a sum whose leading sign joins it: (a + b) - x + y
+            text = self._print(rest)
+            return grouped + (f" - {text[1:]}" if text.startswith("-") else f" + {text}")
+        return grouped + "*" + (self._print(rest) if isinstance(rest, sp.Mul)
+                                else self.parenthesize(rest, precedence(expr)))
 
     def _fold(self, name, args):
         out = self._print(args[-1])

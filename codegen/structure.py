@@ -16,6 +16,7 @@ import scipy.sparse as sps
 import sympy as sp
 
 from bondgraph.equations import EquationSystem
+from bondgraph.symbols import LaneMax, LaneMin, LaneSum
 from bondgraph.jacobian import (Col, Compose, DerivativeProgram, Diag, InvMat, Mat, Op, Row, SumOp,
                                 state_offsets)
 
@@ -68,9 +69,9 @@ class _Patterns:
         raise TypeError(op)
 
 
-def jacobian_structure(system: EquationSystem, program: DerivativeProgram, printer) \
-        -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(rows, cols, varying) of every structurally non-zero entry of d rhs / d x, in row-major order."""
+def statement_patterns(system: EquationSystem, program: DerivativeProgram, printer) \
+        -> tuple[dict[str, sps.csr_matrix], dict[str, sps.csr_matrix]]:
+    """The pattern of every statement of the program, and of its varying part."""
     patterns = _Patterns(system, printer)
     every: dict[str, sps.csr_matrix] = {}
     moving: dict[str, sps.csr_matrix] = {}
@@ -96,6 +97,14 @@ def jacobian_structure(system: EquationSystem, program: DerivativeProgram, print
             elif moving[source].nnz:
                 varying = varying + (moving[source] if local is None else local @ moving[source])
         every[name], moving[name] = _binary(total), _binary(varying)
+    return every, moving
+
+
+def jacobian_structure(system: EquationSystem, program: DerivativeProgram, printer, patterns=None) \
+        -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(rows, cols, varying) of every structurally non-zero entry of d rhs / d x, in row-major order.
+    ``patterns``: statement_patterns(...) if computed already."""
+    every, moving = patterns or statement_patterns(system, program, printer)
     syms = system.state_symbols
     lanes = {s: b.lanes for b in system.states for s in b.symbols}
     offsets = state_offsets(system)
@@ -112,3 +121,71 @@ def jacobian_structure(system: EquationSystem, program: DerivativeProgram, print
     rows, cols, vary = (np.concatenate(all_rows), np.concatenate(all_cols), np.concatenate(all_vary))
     order = np.lexsort((cols, rows))  # the blocks are disjoint: sorting is all that is left
     return rows[order].astype(np.int64), cols[order].astype(np.int64), vary[order]
+
+
+def lane_term_patterns(system: EquationSystem, program: DerivativeProgram, every: dict[str, sps.csr_matrix],
+                       terms: list[sp.Symbol]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """For each lane variable in ``terms``: (lane, column) of every entry of d term / d x that can be non-zero.
+    Why: a scalar row that sums a lane variable (a body's force from every contact lane) is dense, and its
+    entries are recovered from the lanes' own derivatives (see lane_sum_recipes). ``every``: the first of
+    statement_patterns(...)."""
+    offsets = state_offsets(system)
+    out = []
+    for term in terms:
+        lanes, cols = [], []
+        sources = dict(program.variables.get(term, {}))
+        if term in offsets:  # a lane state summed directly
+            size = system.lanes[term]
+            lanes.append(np.arange(size))
+            cols.append(np.arange(size) + offsets[term])
+        for state, name in sources.items():
+            block = every[name].tocoo()
+            lanes.append(block.row)
+            cols.append(block.col + offsets[state])
+        lane = np.concatenate(lanes) if lanes else np.zeros(0, np.int64)
+        col = np.concatenate(cols) if cols else np.zeros(0, np.int64)
+        order = np.lexsort((col, lane))
+        out.append((lane[order].astype(np.int64), col[order].astype(np.int64)))
+    return out
+
+
+def lane_sum_recipes(system: EquationSystem) -> tuple[list[sp.Symbol], list[tuple[int, list[tuple[int, float]]]]]:
+    """Scalar state rows that are constant-weighted sums of lane sums: (the summed lane variables, and per such
+    row, (row offset, [(term index, weight)])).
+
+    Why: a rigid body's momentum rate sums every contact lane's force, so its Jacobian row is dense and a
+    coloured difference cannot separate its entries. The lanes' own values can: each lane's force depends on
+    its own states, so the complex step of one colour gives every lane's derivative at once. A row qualifies
+    when, with every scalar assignment substituted, it reads lanes only through ``LaneSum(v)`` of named lane
+    variables, each with a constant weight; the rest of it reads scalar states only."""
+    sums = {a.target: a.expr.args[0] for a in system.assignments
+            if isinstance(a.expr, LaneSum) and isinstance(a.expr.args[0], sp.Symbol)}
+    scalar = {a.target: a.expr for a in system.assignments if a.target not in system.lanes and a.target not in sums}
+    lane_symbols = set(system.lanes) | {p.symbol for p in system.parameters.values() if p.lanes > 1}
+    offsets = state_offsets(system)
+    terms: list[sp.Symbol] = []
+    recipes = []
+    for state, expr, _ in system.derivatives:
+        if state in system.lanes:
+            continue
+        for _ in range(len(scalar) + 1):  # substitute scalar assignments down to lane sums and states
+            reach = expr.free_symbols & scalar.keys()
+            if not reach:
+                break
+            expr = expr.xreplace({v: scalar[v] for v in reach})
+        used = sorted(expr.free_symbols & sums.keys(), key=lambda s: s.name)
+        if not used:
+            continue
+        weights = [sp.diff(expr, s) for s in used]
+        if not all(w.is_number for w in weights):
+            continue
+        rest = sp.expand(expr - sum(w * s for w, s in zip(weights, used)))
+        if rest.free_symbols & (lane_symbols | sums.keys()) or rest.has(LaneSum, LaneMax, LaneMin):
+            continue
+        row = []
+        for s, w in zip(used, weights):
+            if sums[s] not in terms:
+                terms.append(sums[s])
+            row.append((terms.index(sums[s]), float(w)))
+        recipes.append((offsets[state], row))
+    return terms, recipes

@@ -415,6 +415,15 @@ def _solver_class(method):
     raise SimulationError(f"unknown method {method!r} (known: {known}, or an OdeSolver subclass)")
 
 
+def _hands_out_terms(fun):
+    """Whether ``fun`` takes rhs's ``terms`` list (a caller may have wrapped rhs in a function of (t, x))."""
+    try:
+        parameters = inspect.signature(fun).parameters.values()
+    except (TypeError, ValueError):
+        return False
+    return any(p.name == "terms" or p.kind == p.VAR_POSITIONAL for p in parameters)
+
+
 def _dense(matrix):
     return matrix.toarray() if scipy.sparse.issparse(matrix) else matrix
 
@@ -493,33 +502,47 @@ class _ProgressBar:
 # themselves, so they are eliminated exactly before factorising: their unknowns follow from the others,
 # and what is left for the sparse LU is about half the system (the FEM block's momenta and the contact
 # states), which factorises several times faster than the whole.
+#
+# A new Jacobian of the same sparsity pattern (the structured Jacobian's always is) reuses the previous
+# system's partition, slicing positions and column ordering (``ShiftedSystem(A, like=previous)``): a
+# refresh then only gathers values.
 
 import numpy
 import scipy.sparse
 import scipy.sparse.linalg
 
+# SuperLU column orderings tried on the first factorization; the one with the least fill is kept. Why not
+# one: the minimum-degree ordering on A + A^T fills Case 1's whole scene 2.4 times less than COLAMD, and the
+# mirrored half scene 1.14 times more (COLAMD factorises it in 3.5 ms against 5.1 ms).
+_ORDERINGS = ("MMD_AT_PLUS_A", "COLAMD")
+
 
 class ShiftedSystem:
     """The structure of ``I - c A`` worked out once; :meth:`factor` gives a solver for one c."""
 
-    def __init__(self, A):
+    def __init__(self, A, like=None):
         A = scipy.sparse.csr_matrix(A, dtype=float)
+        A.sort_indices()
         n = A.shape[0]
         self.n = n
-        keep = numpy.zeros(n, dtype=bool)
-        keep[A.diagonal() == 0.0] = True
-        while True:  # drop rows until no eliminated row reads another eliminated row
-            inner = A[keep][:, keep].tocoo()
-            if inner.nnz == 0:
-                break
-            keep[numpy.flatnonzero(keep)[numpy.unique(inner.row)]] = False
-        self.q, self.r = numpy.flatnonzero(keep), numpy.flatnonzero(~keep)
-        A_r = A[self.r]
-        self.A_rr = A_r[:, self.r].tocsr()
-        self.A_rq = A_r[:, self.q].tocsr()
-        self.A_qr = A[self.q][:, self.r].tocsr()
+        keep = _kinematic_rows(A)
+        if like is not None and like._fits(A, keep):
+            self._structure = like._structure
+        else:
+            self._structure = _Structure(A, keep)
+        s = self._structure
+        self.q, self.r = s.q, s.r
+        self.A_rr = s.block(s.rr, A.data)
+        self.A_rq = s.block(s.rq, A.data)
+        self.A_qr = s.block(s.qr, A.data)
         self.P = (self.A_rq @ self.A_qr).tocsr()
         self.identity = scipy.sparse.identity(self.r.size, format="csr")
+
+    def _fits(self, A, keep) -> bool:
+        """Whether A has this system's sparsity pattern and kinematic rows."""
+        s = self._structure
+        return (A.shape[0] == self.n and numpy.array_equal(A.indptr, s.indptr)
+                and numpy.array_equal(A.indices, s.indices) and numpy.array_equal(keep, s.keep))
 
     def factor(self, c):
         """A function b -> (I - c A)^-1 b.
@@ -527,7 +550,7 @@ class ShiftedSystem:
         With z_q = b_q + c A_qr z_r from the kinematic rows, the others read
         (I - c A_rr - c^2 A_rq A_qr) z_r = b_r + c A_rq b_q."""
         S = (self.identity - c * self.A_rr - (c * c) * self.P).tocsc()
-        lu = scipy.sparse.linalg.splu(S, permc_spec="MMD_AT_PLUS_A")
+        lu = self._structure.splu(S)
         n, q, r, A_rq, A_qr = self.n, self.q, self.r, self.A_rq, self.A_qr
 
         def solve(b):
@@ -538,6 +561,51 @@ class ShiftedSystem:
             z[q] = b_q + c * (A_qr @ z_r)
             return z
         return solve
+
+
+class _Structure:
+    """What depends on A's pattern only: the partition, where each block's entries sit in A.data, and the
+    LU's column ordering (chosen by fill at the first factorization)."""
+
+    def __init__(self, A, keep):
+        self.indptr, self.indices, self.keep = A.indptr.copy(), A.indices.copy(), keep
+        self.q, self.r = numpy.flatnonzero(keep), numpy.flatnonzero(~keep)
+        # a copy of A whose values are the positions of its entries: slicing it slices the positions
+        where = scipy.sparse.csr_matrix((numpy.arange(1, A.nnz + 1, dtype=float), A.indices, A.indptr),
+                                        shape=A.shape)
+        self.rr = self._positions(where[self.r][:, self.r])
+        self.rq = self._positions(where[self.r][:, self.q])
+        self.qr = self._positions(where[self.q][:, self.r])
+        self.ordering = None
+
+    @staticmethod
+    def _positions(block):
+        block = block.tocsr()
+        block.sort_indices()
+        return block.shape, block.indptr, block.indices, block.data.astype(numpy.int64) - 1
+
+    @staticmethod
+    def block(positions, data):
+        shape, indptr, indices, at = positions
+        return scipy.sparse.csr_matrix((data[at], indices, indptr), shape=shape)
+
+    def splu(self, S):
+        if self.ordering is None:
+            trials = [(scipy.sparse.linalg.splu(S, permc_spec=o), o) for o in _ORDERINGS]
+            best, self.ordering = min(trials, key=lambda t: t[0].L.nnz + t[0].U.nnz)
+            return best
+        return scipy.sparse.linalg.splu(S, permc_spec=self.ordering)
+
+
+def _kinematic_rows(A):
+    """Rows with a zero diagonal that read no other such row, found by dropping rows until none does."""
+    keep = numpy.zeros(A.shape[0], dtype=bool)
+    keep[A.diagonal() == 0.0] = True
+    while True:
+        inner = A[keep][:, keep].tocoo()
+        if inner.nnz == 0:
+            return keep
+        keep[numpy.flatnonzero(keep)[numpy.unique(inner.row)]] = False
 
 
 # ---- codegen/runtime/colored.py --------------------------------------------
@@ -555,9 +623,13 @@ class ShiftedSystem:
 #
 # Columns whose varying part is dense (a rigid body's states, which every lane reads) are groups of their
 # own. Rows whose varying part is dense (the body's momenta, which every lane pushes on) would join all their
-# columns into one group each; their entries outside the dense columns are left out instead. That makes the
-# result an approximation, which is what a W-method integrator is built to accept: its order does not depend
-# on the matrix, and a heavy body's coupling to light nodes is not what limits the step.
+# columns into one group each. Where the compiler found such a row to be a weighted sum over lane variables
+# (``LaneTerms``: the body's force, summed over the contact lanes), its entries are recovered from those
+# variables, which rhs hands out: the colours are chosen so that each lane of each summed variable sees one
+# column of a group, so the lane's complex step is that column's derivative. Without such a recipe a dense
+# row's entries outside the dense columns are left out. Why recover them: left out, they leave the body's
+# stiffness against the contact springs explicit; on Case 1's mirrored half, a sphere at rest then took a
+# third of its steps rejected at the stability limit.
 
 import warnings
 
@@ -569,12 +641,51 @@ _ComplexWarning = getattr(getattr(numpy, "exceptions", numpy), "ComplexWarning",
 _COMPLEX_STEP = 1e-20  # relative; no cancellation, so any step far below the state's precision will do
 
 
+class LaneTerms:
+    """How dense scalar rows follow from lane variables: ``row = sum_k weight_k * sum(term_k) + (terms in
+    scalar states only)``, one (row, term, weight) per recipe entry; and the pattern of every term: each
+    (term, lane, column) where d term[lane] / d x[column] can be non-zero. rhs(t, x, terms) appends the terms'
+    values to the list ``terms``."""
+
+    def __init__(self, sizes, term_index, term_lane, term_col, recipe_row, recipe_term, recipe_weight):
+        sizes = numpy.asarray(sizes, dtype=numpy.int64)
+        self.sizes = sizes
+        self.starts = numpy.concatenate([[0], numpy.cumsum(sizes)])
+        self.term_index = numpy.asarray(term_index, dtype=numpy.int64)
+        self.position = self.starts[self.term_index] + numpy.asarray(term_lane, dtype=numpy.int64)
+        self.term_col = numpy.asarray(term_col, dtype=numpy.int64)
+        self.recipe_row = numpy.asarray(recipe_row, dtype=numpy.int64)
+        self.recipe_term = numpy.asarray(recipe_term, dtype=numpy.int64)
+        self.recipe_weight = numpy.asarray(recipe_weight, dtype=float)
+
+    def values(self, terms):
+        """The terms handed out by rhs, one array (lane variables may be printed as scalars when constant)."""
+        return numpy.concatenate([numpy.broadcast_to(numpy.asarray(v), (int(k),))
+                                  for v, k in zip(terms, self.sizes)])
+
+    def weights(self, rows, cols):
+        """A sparse matrix from the terms' lanes (columns) to the entries (rows[i], cols[i]): the weight of
+        term k's lane l in entry (r, c) when r sums term k and its lane l reads column c."""
+        by_entry = {(int(r), int(c)): i for i, (r, c) in enumerate(zip(rows, cols))}
+        width = int(self.starts[-1])
+        e_rows, e_cols, e_vals = [], [], []
+        for r, k, w in zip(self.recipe_row, self.recipe_term, self.recipe_weight):
+            mine = self.term_index == k
+            for position, c in zip(self.position[mine], self.term_col[mine]):
+                i = by_entry.get((int(r), int(c)))
+                if i is not None:
+                    e_rows.append(i)
+                    e_cols.append(position)
+                    e_vals.append(w)
+        return scipy.sparse.csr_matrix((e_vals, (e_rows, e_cols)), shape=(len(rows), width))
+
+
 class ColoredJacobian:
     """``jac(t, y, f=None)``: the constant entries of ``exact(t0, y0)`` plus coloured differences."""
 
     wants_rhs = True  # the integrator passes f(t, y), which it has already
 
-    def __init__(self, fun, exact, rows, cols, varying, t0, y0, dense_row_limit=None):
+    def __init__(self, fun, exact, rows, cols, varying, t0, y0, dense_row_limit=None, lane_terms=None):
         y0 = numpy.asarray(y0, dtype=float)
         n = y0.size
         self.fun, self.n = fun, n
@@ -588,27 +699,49 @@ class ColoredJacobian:
         limit = dense_row_limit or max(64, int(4 * numpy.sqrt(n)))
         dense_row = numpy.bincount(v_rows, minlength=n) > limit
         dense_col = numpy.bincount(v_cols, minlength=n) > limit
-        self.dropped_rows = numpy.flatnonzero(dense_row)
+        summed = numpy.zeros(n, dtype=bool)
+        if lane_terms is not None:
+            summed[lane_terms.recipe_row] = True
+        recovered_row = dense_row & summed
+        self.lane_terms = lane_terms if recovered_row.any() else None
+        self.recovered_rows = numpy.flatnonzero(recovered_row)
+        self.dropped_rows = numpy.flatnonzero(dense_row & ~summed)
         self.dense_columns = numpy.flatnonzero(dense_col)
         # coloured: entries outside dense rows and dense columns; a dense column (a body every lane reads) is a
         # group of its own, which gives its entries in every row, dense ones included: the body's own
-        # stiffness against the lanes stays in A. Left out: dense rows' entries in the other columns.
+        # stiffness against the lanes stays in A. Recovered: the summed dense rows' other entries, from the
+        # lane terms. Left out: the other dense rows' entries in the other columns.
         colored = ~dense_row[v_rows] & ~dense_col[v_cols]
+        recovered = recovered_row[v_rows] & ~dense_col[v_cols]
         alone = dense_col[v_cols]
-        self.rows = numpy.concatenate([v_rows[colored], v_rows[alone]])
-        self.cols = numpy.concatenate([v_cols[colored], v_cols[alone]])
-        n_colored = int(colored.sum())
-        self.colors = _greedy_coloring(self.rows[:n_colored], self.cols[:n_colored], n)
+        self.rows = numpy.concatenate([v_rows[colored], v_rows[recovered], v_rows[alone]])
+        self.cols = numpy.concatenate([v_cols[colored], v_cols[recovered], v_cols[alone]])
+        n_colored, n_recovered = int(colored.sum()), int(recovered.sum())
+        conflict_rows, conflict_cols = self.rows[:n_colored], self.cols[:n_colored]
+        if self.lane_terms is not None:  # each term's lanes are rows too: no lane may see two columns of a colour
+            reads = ~dense_col[self.lane_terms.term_col]
+            conflict_rows = numpy.concatenate([conflict_rows, n + self.lane_terms.position[reads]])
+            conflict_cols = numpy.concatenate([conflict_cols, self.lane_terms.term_col[reads]])
+            weights = self.lane_terms.weights(self.rows[n_colored:n_colored + n_recovered],
+                                              self.cols[n_colored:n_colored + n_recovered])
+        self.colors = _greedy_coloring(conflict_rows, conflict_cols, n)
         order = numpy.argsort(self.colors[self.cols[:n_colored]], kind="stable")
         bounds = numpy.searchsorted(self.colors[self.cols[:n_colored]][order],
                                     numpy.arange(self.colors.max(initial=-1) + 2))
+        recovered_colors = self.colors[self.cols[n_colored:n_colored + n_recovered]]
         self.groups = []
         for c in range(bounds.size - 1):
             entries = order[bounds[c]:bounds[c + 1]]
-            self.groups.append((numpy.unique(self.cols[entries]), entries))
+            columns = numpy.unique(self.cols[entries])
+            sums = None
+            if n_recovered:
+                mine = numpy.flatnonzero(recovered_colors == c)
+                columns = numpy.union1d(columns, self.cols[n_colored + mine])
+                sums = (n_colored + mine, weights[mine]) if mine.size else None
+            self.groups.append((columns, entries, sums))
         for column in self.dense_columns:
-            entries = n_colored + numpy.flatnonzero(self.cols[n_colored:] == column)
-            self.groups.append((numpy.array([column]), entries))
+            entries = n_colored + n_recovered + numpy.flatnonzero(self.cols[n_colored + n_recovered:] == column)
+            self.groups.append((numpy.array([column]), entries, None))
         self.scale = numpy.maximum(numpy.abs(y0), 1e-6)
         self.complex_step = self._complex_step_works(t0, y0)
         # the result's structure, fixed: constant entries and varying ones placed by index
@@ -629,36 +762,60 @@ class ColoredJacobian:
     def __call__(self, t, y, f=None):
         values = numpy.empty(self.rows.size)
         if self.complex_step:
-            for columns, entries in self.groups:
-                values[entries] = self._complex_differences(t, y, columns, entries)
+            for group in self.groups:
+                self._complex_differences(t, y, group, values)
         else:
-            f = self.fun(t, y) if f is None else f
-            for columns, entries in self.groups:
-                values[entries] = self._forward_differences(t, y, f, columns, entries)
+            base = self._base(t, y, f)
+            for group in self.groups:
+                self._forward_differences(t, y, base, group, values)
         self.evaluations += len(self.groups)
         data = numpy.zeros(self._indices.size)
         data[self._constant_at] = self._constant_values
         data[self._varying_at] = values  # the structure's entries are distinct
         return scipy.sparse.csr_matrix((data, self._indices, self._indptr), shape=(self.n, self.n))
 
-    def _forward_differences(self, t, y, f, columns, entries):
+    def _evaluate(self, t, y):
+        """(rhs, the lane terms' values or None)."""
+        if self.lane_terms is None:
+            return self.fun(t, y), None
+        terms = []
+        out = self.fun(t, y, terms)
+        return out, self.lane_terms.values(terms)
+
+    def _base(self, t, y, f):
+        """What forward differences start from: f(t, y), and the lane terms there."""
+        if self.lane_terms is None:
+            return (self.fun(t, y) if f is None else f), None
+        return self._evaluate(t, y)
+
+    def _forward_differences(self, t, y, base, group, values):
+        columns, entries, sums = group
         step_size = _SQRT_EPS * numpy.maximum(numpy.abs(y[columns]), self.scale[columns])
         shifted = y.copy()
         shifted[columns] += step_size
         step = numpy.zeros(self.n)
         step[columns] = shifted[columns] - y[columns]  # the step actually taken, after rounding
-        change = self.fun(t, shifted) - f - self.constant @ step
-        return change[self.rows[entries]] / step[self.cols[entries]]
+        out, terms = self._evaluate(t, shifted) if sums is not None else (self.fun(t, shifted), None)
+        change = out - base[0] - self.constant @ step
+        values[entries] = change[self.rows[entries]] / step[self.cols[entries]]
+        if sums is not None:
+            at, weights = sums
+            values[at] = (weights @ (terms - base[1])) / step[self.cols[at]]
 
-    def _complex_differences(self, t, y, columns, entries):
+    def _complex_differences(self, t, y, group, values):
         """Im f(y + i h e) / h: the derivative without the cancellation of a difference, so to round-off.
         Why it matters: a forward difference turns the rhs's round-off into errors of 1e-8 in A, and in a
         mirror-symmetric scene that breaks the symmetry the exact solution keeps (Case 1's resting sphere
         then rolls off sideways: the rest state is unstable to it)."""
+        columns, entries, sums = group
         step = numpy.zeros(self.n)
         step[columns] = _COMPLEX_STEP * numpy.maximum(numpy.abs(y[columns]), self.scale[columns])
-        change = self.fun(t, y + 1j * step).imag - self.constant @ step
-        return change[self.rows[entries]] / step[self.cols[entries]]
+        out, terms = self._evaluate(t, y + 1j * step) if sums is not None else (self.fun(t, y + 1j * step), None)
+        change = out.imag - self.constant @ step
+        values[entries] = change[self.rows[entries]] / step[self.cols[entries]]
+        if sums is not None:
+            at, weights = sums
+            values[at] = (weights @ terms.imag) / step[self.cols[at]]
 
     def _complex_step_works(self, t0, y0):
         """Whether the rhs carries a complex step through (numpy kinks take the real part; math does
@@ -673,21 +830,20 @@ class ColoredJacobian:
             return False
 
     def _complex_matches_forward(self, t0, y0):
-        f0 = self.fun(t0, y0)
-        for columns, entries in self.groups:
-            exact = self._complex_differences(t0, y0, columns, entries)
-            rough = self._forward_differences(t0, y0, f0, columns, entries)
-            if not numpy.all(numpy.isfinite(exact)) or not numpy.allclose(
-                    exact, rough, rtol=1e-4, atol=1e-6 * (1 + numpy.abs(rough).max(initial=0.0))):
-                return False
-        return True
+        base = self._base(t0, y0, None)
+        exact, rough = numpy.zeros(self.rows.size), numpy.zeros(self.rows.size)
+        for group in self.groups:
+            self._complex_differences(t0, y0, group, exact)
+            self._forward_differences(t0, y0, base, group, rough)
+        return bool(numpy.all(numpy.isfinite(exact)) and numpy.allclose(
+            exact, rough, rtol=1e-4, atol=1e-6 * (1 + numpy.abs(rough).max(initial=0.0))))
 
 
 def _greedy_coloring(rows, cols, n):
-    """Colour columns so that no two of one colour share a row (largest degree first)."""
+    """Colour n columns so that no two of one colour share a row (largest degree first)."""
     if rows.size == 0:
         return numpy.zeros(n, dtype=numpy.int64)
-    V = scipy.sparse.csc_matrix((numpy.ones(rows.size), (rows, cols)), shape=(n, n))
+    V = scipy.sparse.csc_matrix((numpy.ones(rows.size), (rows, cols)), shape=(int(rows.max()) + 1, n))
     conflicts = (V.T @ V).tocsr()
     degree = numpy.diff(conflicts.indptr)
     colors = numpy.full(n, -1, dtype=numpy.int64)
@@ -834,7 +990,7 @@ class RosenbrockW(OdeSolver):
             self._dense = numpy.asarray(A, dtype=float)
             return
         self._dense = None
-        self._system = ShiftedSystem(A)
+        self._system = ShiftedSystem(A, like=getattr(self, "_system", None))  # same pattern: reuse its structure
 
     def _solver(self, h):
         """A function b -> W^-1 b, W = I - h_lu g A, with h_lu / h within _KAPPA.

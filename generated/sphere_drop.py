@@ -264,7 +264,7 @@ class Model:
         _k0 = 1/(block_m1*rho)
         _k1 = E*beta
         _k2 = alpha*rho
-        _k3 = -block_load_z*g_acc*rho
+        _k3 = (-g_acc*rho)*block_load_z
         _k4 = 1/mass
         _k5 = (5/2)/(mass*radius**2)
         _k6 = -g_acc*mass
@@ -279,6 +279,8 @@ class Model:
         self._tables = {name: {col: _data[f"table.{name}.{col}"] for col in cols} for name, cols in TABLES.items()}
         self._jac_const = None
         self._structure = (_data["jacobian.rows"], _data["jacobian.cols"], _data["jacobian.varying"])
+        self._lane_terms = LaneTerms(*(_data[f"jacobian.{key}"] for key in (
+            "term_sizes", "term_index", "term_lane", "term_col", "recipe_row", "recipe_term", "recipe_weight")))
         self._jac_fixed = None  # constant blocks are built on the first jac() call
         self._inverses = {}
 
@@ -334,8 +336,9 @@ class Model:
         y[self._top_select_z_T_rows] = x[self._top_select_z_T_cols]
         return y
 
-    def rhs(self, t, x):
-        """dx/dt at time t and state x."""
+    def rhs(self, t, x, terms=None):
+        """dx/dt at time t and state x. ``terms``: None, or a list that receives the lane variables summed into
+        scalar rows (jacobian_approximation() recovers those rows' entries from them)."""
         E, rho, alpha, beta, g_acc, radius, mass, k_n, c_n, k_m, tau_m, mu, k_t, c_t, eta, block_m1, block_load_z, contact_Xx, contact_Xy, contact_Xz, contact_area_weights = self._p
         _k0, _k1, _k2, _k3, _k4, _k5, _k6, _k7, _k8, _k9, _k10, _k11 = self._k
         p_block_inertia = x[0:1620]
@@ -429,32 +432,32 @@ class Model:
         _w28 = -radius
         _w29 = _w7*x_ball_orientation_2
         _w30 = -_w29 + 2*x_ball_orientation_1*x_ball_orientation_3
-        _w31 = _w10*_w27 + _w13*_w18*_w25*_w28*_w30
+        _w31 = _w10*_w27 + (_w25*_w28*_w30)*_w13*_w18
         _w32 = -_w20
         _w33 = -_w21
         _w34 = _w24 + _w32 + _w33
         _w35 = _w7*x_ball_orientation_1
         _w36 = _w35 + 2*x_ball_orientation_2*x_ball_orientation_3
-        _w37 = _w13*_w18*_w25*_w28*_w36 + _w27*_w34
+        _w37 = (_w25*_w28*_w36)*_w13*_w18 + _w27*_w34
         _w38 = -_w35 + 2*x_ball_orientation_2*x_ball_orientation_3
         _w39 = _w22 - _w23
         _w40 = _w21 + _w32 + _w39
-        _w41 = _w13*_w18*_w25*_w28*_w40 + _w27*_w38
+        _w41 = (_w25*_w28*_w40)*_w13*_w18 + _w27*_w38
         f_contact_arm_contact_point_0 = _w31*f_contact_spread_w_contact_arm_0 + _w37*f_contact_spread_w_contact_arm_1 + _w41*f_contact_spread_w_contact_arm_2
         _w42 = _w11*_w18
         _w43 = _w26*_w42
         _w44 = _w20 + _w33 + _w39
-        _w45 = _w15*_w18*_w25*_w28*_w44 + _w30*_w43
+        _w45 = (_w25*_w28*_w44)*_w15*_w18 + _w30*_w43
         _w46 = -_w8 + 2*x_ball_orientation_1*x_ball_orientation_2
-        _w47 = _w15*_w18*_w25*_w28*_w46 + _w36*_w43
+        _w47 = (_w25*_w28*_w46)*_w15*_w18 + _w36*_w43
         _w48 = _w29 + _w9*x_ball_orientation_3
-        _w49 = _w15*_w18*_w25*_w28*_w48 + _w40*_w43
+        _w49 = (_w25*_w28*_w48)*_w15*_w18 + _w40*_w43
         f_contact_arm_contact_point_1 = _w45*f_contact_spread_w_contact_arm_0 + _w47*f_contact_spread_w_contact_arm_1 + _w49*f_contact_spread_w_contact_arm_2
         _w50 = _w13*_w18
         _w51 = _w26*_w50
-        _w52 = _w10*_w11*_w18*_w25*_w28 + _w44*_w51
-        _w53 = _w11*_w18*_w25*_w28*_w34 + _w46*_w51
-        _w54 = _w11*_w18*_w25*_w28*_w38 + _w48*_w51
+        _w52 = (_w10*_w25*_w28)*_w11*_w18 + _w44*_w51
+        _w53 = (_w25*_w28*_w34)*_w11*_w18 + _w46*_w51
+        _w54 = (_w25*_w28*_w38)*_w11*_w18 + _w48*_w51
         f_contact_arm_contact_point_2 = _w52*f_contact_spread_w_contact_arm_0 + _w53*f_contact_spread_w_contact_arm_1 + _w54*f_contact_spread_w_contact_arm_2
         # contact.point (0)
         f_contact_point_contact_relative_0 = f_contact_arm_contact_point_0 + f_contact_spread_v_contact_point_0 - f_top_select_top_0
@@ -467,7 +470,7 @@ class Model:
         e_contact_gap = _k7*_w55*numpy.heaviside((q_contact_gap).real, 1/2)
         # contact.damping (R)
         _w56 = numpy.heaviside((q_contact_gap).real, 0)
-        e_contact_damping = _w56*numpy.maximum(-_w55*k_n, _w55*c_n*f_contact_normal_contact_gap_rate)
+        e_contact_damping = _w56*numpy.maximum((-k_n)*_w55, _w55*c_n*f_contact_normal_contact_gap_rate)
         # contact.relaxation_gate (MTF)
         f_contact_relaxation_gate_contact_relaxation = _w56*f_contact_normal_contact_gap_rate
         # contact.relaxation_spring (C)
@@ -511,7 +514,7 @@ class Model:
         _w72 = _w19*_w67
         _w73 = -_w72 + e_contact_stick_2
         _w74 = numpy.sqrt(_w69**2 + _w71**2 + _w73**2 + 1e-30)
-        _w75 = _k9*numpy.maximum(0, _w74 - mu*numpy.maximum(0, e_contact_normal_contact_gap_rate))/_w74
+        _w75 = _k9*numpy.maximum(0, _w74 + (-mu)*numpy.maximum(0, e_contact_normal_contact_gap_rate))/_w74
         f_contact_slip_0 = _k9*_w68 + _w69*_w75
         f_contact_slip_1 = _k9*_w70 + _w71*_w75
         f_contact_slip_2 = _k9*_w72 + _w73*_w75
@@ -590,6 +593,8 @@ class Model:
         _w81 = _k11*p_ball_angular_1
         _dx[4151] = _w76*x_ball_orientation_2 + _w77*p_ball_angular_2 + _w79*x_ball_orientation_3 + _w81*x_ball_orientation_0  # dx_ball_orientation_2/dt (ball.orientation)
         _dx[4152] = _k10*p_ball_angular_0*x_ball_orientation_2 + _w76*x_ball_orientation_3 + _w80*x_ball_orientation_0 + _w81*x_ball_orientation_1  # dx_ball_orientation_3/dt (ball.orientation)
+        if terms is not None:
+            terms.extend((e_contact_point_contact_relative_0, e_contact_point_contact_relative_1, e_contact_point_contact_relative_2, e_contact_spread_w_contact_arm_0, e_contact_spread_w_contact_arm_1, e_contact_spread_w_contact_arm_2,))
         return _dx
 
     def jac(self, t, x):
@@ -678,32 +683,32 @@ class Model:
         _w28 = -radius
         _w29 = _w7*x_ball_orientation_2
         _w30 = -_w29 + 2*x_ball_orientation_1*x_ball_orientation_3
-        _w31 = _w10*_w27 + _w13*_w18*_w25*_w28*_w30
+        _w31 = _w10*_w27 + (_w25*_w28*_w30)*_w13*_w18
         _w32 = -_w20
         _w33 = -_w21
         _w34 = _w24 + _w32 + _w33
         _w35 = _w7*x_ball_orientation_1
         _w36 = _w35 + 2*x_ball_orientation_2*x_ball_orientation_3
-        _w37 = _w13*_w18*_w25*_w28*_w36 + _w27*_w34
+        _w37 = (_w25*_w28*_w36)*_w13*_w18 + _w27*_w34
         _w38 = -_w35 + 2*x_ball_orientation_2*x_ball_orientation_3
         _w39 = _w22 - _w23
         _w40 = _w21 + _w32 + _w39
-        _w41 = _w13*_w18*_w25*_w28*_w40 + _w27*_w38
+        _w41 = (_w25*_w28*_w40)*_w13*_w18 + _w27*_w38
         f_contact_arm_contact_point_0 = _w31*f_contact_spread_w_contact_arm_0 + _w37*f_contact_spread_w_contact_arm_1 + _w41*f_contact_spread_w_contact_arm_2
         _w42 = _w11*_w18
         _w43 = _w26*_w42
         _w44 = _w20 + _w33 + _w39
-        _w45 = _w15*_w18*_w25*_w28*_w44 + _w30*_w43
+        _w45 = (_w25*_w28*_w44)*_w15*_w18 + _w30*_w43
         _w46 = -_w8 + 2*x_ball_orientation_1*x_ball_orientation_2
-        _w47 = _w15*_w18*_w25*_w28*_w46 + _w36*_w43
+        _w47 = (_w25*_w28*_w46)*_w15*_w18 + _w36*_w43
         _w48 = _w29 + _w9*x_ball_orientation_3
-        _w49 = _w15*_w18*_w25*_w28*_w48 + _w40*_w43
+        _w49 = (_w25*_w28*_w48)*_w15*_w18 + _w40*_w43
         f_contact_arm_contact_point_1 = _w45*f_contact_spread_w_contact_arm_0 + _w47*f_contact_spread_w_contact_arm_1 + _w49*f_contact_spread_w_contact_arm_2
         _w50 = _w13*_w18
         _w51 = _w26*_w50
-        _w52 = _w10*_w11*_w18*_w25*_w28 + _w44*_w51
-        _w53 = _w11*_w18*_w25*_w28*_w34 + _w46*_w51
-        _w54 = _w11*_w18*_w25*_w28*_w38 + _w48*_w51
+        _w52 = (_w10*_w25*_w28)*_w11*_w18 + _w44*_w51
+        _w53 = (_w25*_w28*_w34)*_w11*_w18 + _w46*_w51
+        _w54 = (_w25*_w28*_w38)*_w11*_w18 + _w48*_w51
         f_contact_arm_contact_point_2 = _w52*f_contact_spread_w_contact_arm_0 + _w53*f_contact_spread_w_contact_arm_1 + _w54*f_contact_spread_w_contact_arm_2
         f_contact_point_contact_relative_0 = f_contact_arm_contact_point_0 + f_contact_spread_v_contact_point_0 - f_top_select_top_0
         f_contact_point_contact_relative_1 = f_contact_arm_contact_point_1 + f_contact_spread_v_contact_point_1 - f_top_select_top_1
@@ -712,7 +717,7 @@ class Model:
         _w55 = numpy.maximum(0, q_contact_gap)**1.5
         e_contact_gap = _k7*_w55*numpy.heaviside((q_contact_gap).real, 1/2)
         _w56 = numpy.heaviside((q_contact_gap).real, 0)
-        e_contact_damping = _w56*numpy.maximum(-_w55*k_n, _w55*c_n*f_contact_normal_contact_gap_rate)
+        e_contact_damping = _w56*numpy.maximum((-k_n)*_w55, _w55*c_n*f_contact_normal_contact_gap_rate)
         f_contact_relaxation_gate_contact_relaxation = _w56*f_contact_normal_contact_gap_rate
         e_contact_relaxation_spring = k_m*numpy.heaviside((q_contact_relaxation_spring).real, 1/2)*numpy.maximum(0, q_contact_relaxation_spring)
         e_contact_gap_rate_contact_relaxation_gate = _w56*e_contact_relaxation_spring
@@ -746,7 +751,7 @@ class Model:
         _w72 = _w19*_w67
         _w73 = -_w72 + e_contact_stick_2
         _w74 = numpy.sqrt(_w69**2 + _w71**2 + _w73**2 + 1e-30)
-        _w75 = _k9*numpy.maximum(0, _w74 - mu*numpy.maximum(0, e_contact_normal_contact_gap_rate))/_w74
+        _w75 = _k9*numpy.maximum(0, _w74 + (-mu)*numpy.maximum(0, e_contact_normal_contact_gap_rate))/_w74
         f_contact_slip_0 = _k9*_w68 + _w69*_w75
         f_contact_slip_1 = _k9*_w70 + _w71*_w75
         f_contact_slip_2 = _k9*_w72 + _w73*_w75
@@ -833,18 +838,18 @@ class Model:
         _v45 = _v43 + _v44*x_ball_orientation_2
         _v46 = _v26*_v29
         _v47 = _v41*_v46
-        _v48 = _v18*_v42 - _v45*_v47
+        _v48 = _v18*_v42 + (-_v45)*_v47
         _v49 = _v16*x_ball_orientation_1
         _v50 = x_ball_orientation_2*x_ball_orientation_3
         _v51 = _v49 + 2*_v50
         _v52 = -_v31
         _v53 = -_v32
         _v54 = _v35 + _v52 + _v53
-        _v55 = _v42*_v51 - _v47*_v54
+        _v55 = _v42*_v51 + (-_v54)*_v47
         _v56 = -_v49 + 2*x_ball_orientation_2*x_ball_orientation_3
         _v57 = _v33 - _v34
         _v58 = _v32 + _v52 + _v57
-        _v59 = (1/2)*_v20*_v29*_v37*_v39*_v58*radius - _v47*_v56
+        _v59 = ((1/2)*_v37*_v58*radius)*_v20*_v29*_v39 + (-_v56)*_v47
         _v60 = 1/numpy.sqrt(_v28)
         _v61 = _v38*_v60
         _v62 = _v18*_v61
@@ -852,29 +857,29 @@ class Model:
         _v64 = (1/2)*_v63
         _v65 = _v38*_v64
         _v66 = _v46*_v65
-        _v67 = (1/2)*_v18*_v20*_v29*_v37*_v63*radius - _v45*_v66 - _v62
+        _v67 = ((1/2)*_v18*_v37*radius)*_v20*_v29*_v63 + (-_v45)*_v66 - _v62
         _v68 = _v51*_v61
-        _v69 = (1/2)*_v20*_v29*_v37*_v51*_v63*radius - _v54*_v66 - _v68
+        _v69 = ((1/2)*_v37*_v51*radius)*_v20*_v29*_v63 + (-_v54)*_v66 - _v68
         _v70 = _v58*_v61
-        _v71 = (1/2)*_v20*_v29*_v37*_v58*_v63*radius - _v56*_v66 - _v70
+        _v71 = ((1/2)*_v37*_v58*radius)*_v20*_v29*_v63 + (-_v56)*_v66 - _v70
         _v72 = _v45*_v61
         _v73 = 2*_v25 + 2*contact_Xz - 2*x_ball_position_2
         _v74 = (1/2)*_v73
         _v75 = _v38*_v74
         _v76 = _v30*_v75
         _v77 = _v46*_v75
-        _v78 = _v18*_v76 - _v45*_v77 + _v72
+        _v78 = _v18*_v76 + (-_v45)*_v77 + _v72
         _v79 = _v54*_v61
-        _v80 = _v51*_v76 - _v54*_v77 + _v79
+        _v80 = _v51*_v76 + (-_v54)*_v77 + _v79
         _v81 = _v56*_v61
-        _v82 = -_v56*_v77 + _v58*_v76 + _v81
+        _v82 = (-_v56)*_v77 + _v58*_v76 + _v81
         _v83 = _v20*_v60
         _v84 = _v38*_v83
-        _v85 = -_v18*_v84 + _v26*_v37*_v45*_v60*radius
-        _v86 = _v26*_v37*_v54*_v60*radius - _v51*_v84
+        _v85 = (-_v18)*_v84 + (_v37*_v45*radius)*_v26*_v60
+        _v86 = (_v37*_v54*radius)*_v26*_v60 + (-_v51)*_v84
         _v87 = _v26*_v60
         _v88 = _v38*_v87
-        _v89 = _v56*_v88 - _v58*_v84
+        _v89 = _v56*_v88 + (-_v58)*_v84
         _v90 = _v22*_v29
         _v91 = _v20*_v90
         _v92 = _v38*_v91
@@ -884,21 +889,21 @@ class Model:
         _v96 = _v45*_v95
         _v97 = -_v93 + _v96
         _v98 = _v51*_v92
-        _v99 = -_v54*_v95
+        _v99 = (-_v54)*_v95
         _v100 = -_v98 - _v99
         _v101 = _v56*_v95
-        _v102 = -_v58*_v92
+        _v102 = (-_v58)*_v92
         _v103 = _v101 + _v102
         _v104 = _v24*_v29
         _v105 = _v104*_v38
         _v106 = _v26*_v30
         _v107 = _v106*_v38
-        _v108 = -_v105*_v18 + _v107*_v45 + _v62
-        _v109 = -_v105*_v51 + _v107*_v54 + _v68
-        _v110 = -_v105*_v58 + _v107*_v56 + _v70
-        _v111 = -_v107*_v18 + _v27*_v29*_v37*_v45*radius - _v72
-        _v112 = -_v107*_v51 + _v27*_v29*_v37*_v54*radius - _v79
-        _v113 = -_v107*_v58 + _v27*_v29*_v37*_v56*radius - _v81
+        _v108 = (-_v18)*_v105 + _v107*_v45 + _v62
+        _v109 = (-_v51)*_v105 + _v107*_v54 + _v68
+        _v110 = (-_v58)*_v105 + _v107*_v56 + _v70
+        _v111 = (-_v18)*_v107 + (_v37*_v45*radius)*_v27*_v29 - _v72
+        _v112 = (-_v51)*_v107 + (_v37*_v54*radius)*_v27*_v29 - _v79
+        _v113 = (-_v58)*_v107 + (_v37*_v56*radius)*_v27*_v29 - _v81
         _v114 = _v36**(-2)
         _v115 = _v114*radius
         _v116 = _v115*_v16
@@ -909,64 +914,64 @@ class Model:
         _v121 = 2*_v88
         _v122 = _v121*x_ball_orientation_3
         _v123 = _v120 + _v122
-        _v124 = -_v117*_v45 + _v118*_v18 + _v123
+        _v124 = (-_v45)*_v117 + _v118*_v18 + _v123
         _v125 = _v44*_v84
         _v126 = _v16*_v88
         _v127 = -_v125 + _v126
-        _v128 = -_v117*_v54 + _v118*_v51 + _v127
+        _v128 = (-_v54)*_v117 + _v118*_v51 + _v127
         _v129 = _v16*_v84
         _v130 = _v44*_v88
         _v131 = _v129 + _v130
-        _v132 = 2*_v114*_v20*_v58*_v60*radius*x_ball_orientation_0 - _v117*_v56 - _v131
+        _v132 = (2*_v114*_v58*radius*x_ball_orientation_0)*_v20*_v60 + (-_v56)*_v117 - _v131
         _v133 = _v115*_v44
         _v134 = _v133*_v87
         _v135 = _v133*_v83
         _v136 = _v119*x_ball_orientation_3
         _v137 = _v121*x_ball_orientation_2
         _v138 = -_v136 + _v137
-        _v139 = -_v134*_v45 + _v135*_v18 + _v138
-        _v140 = 2*_v114*_v20*_v51*_v60*radius*x_ball_orientation_1 - _v131 - _v134*_v54
-        _v141 = 2*_v114*_v20*_v58*_v60*radius*x_ball_orientation_1 - _v127 - _v134*_v56
+        _v139 = (-_v45)*_v134 + _v135*_v18 + _v138
+        _v140 = (2*_v114*_v51*radius*x_ball_orientation_1)*_v20*_v60 - _v131 + (-_v54)*_v134
+        _v141 = (2*_v114*_v58*radius*x_ball_orientation_1)*_v20*_v60 - _v127 + (-_v56)*_v134
         _v142 = 2*_v115
         _v143 = _v142*x_ball_orientation_2
         _v144 = _v143*_v87
         _v145 = _v143*_v83
-        _v146 = _v131 - _v144*_v45 + _v145*_v18
-        _v147 = _v138 - _v144*_v54 + _v145*_v51
-        _v148 = _v123 - _v144*_v56 + _v145*_v58
+        _v146 = _v131 + (-_v45)*_v144 + _v145*_v18
+        _v147 = _v138 + (-_v54)*_v144 + _v145*_v51
+        _v148 = _v123 + (-_v56)*_v144 + _v145*_v58
         _v149 = _v142*x_ball_orientation_3
         _v150 = _v149*_v87
         _v151 = _v149*_v83
-        _v152 = _v127 - _v150*_v45 + _v151*_v18
-        _v153 = 2*_v114*_v20*_v51*_v60*radius*x_ball_orientation_3 - _v123 - _v150*_v54
-        _v154 = _v138 - _v150*_v56 + _v151*_v58
+        _v152 = _v127 + (-_v45)*_v150 + _v151*_v18
+        _v153 = (2*_v114*_v51*radius*x_ball_orientation_3)*_v20*_v60 - _v123 + (-_v54)*_v150
+        _v154 = _v138 + (-_v56)*_v150 + _v151*_v58
         _v155 = _v31 + _v53 + _v57
         _v156 = _v41*_v90
-        _v157 = _v155*_v47 - _v156*_v18 + _v62
+        _v157 = _v155*_v47 + (-_v18)*_v156 + _v62
         _v158 = -_v43 + 2*x_ball_orientation_1*x_ball_orientation_2
-        _v159 = -_v156*_v51 + _v158*_v47 + _v68
+        _v159 = (-_v51)*_v156 + _v158*_v47 + _v68
         _v160 = _v17 + _v44*x_ball_orientation_3
-        _v161 = -_v156*_v58 + _v160*_v47 + _v70
+        _v161 = (-_v58)*_v156 + _v160*_v47 + _v70
         _v162 = _v65*_v90
-        _v163 = (1/2)*_v155*_v26*_v29*_v37*_v63*radius - _v162*_v18
-        _v164 = (1/2)*_v158*_v26*_v29*_v37*_v63*radius - _v162*_v51
-        _v165 = _v160*_v66 - _v162*_v58
+        _v163 = ((1/2)*_v155*_v37*radius)*_v26*_v29*_v63 + (-_v18)*_v162
+        _v164 = ((1/2)*_v158*_v37*radius)*_v26*_v29*_v63 + (-_v51)*_v162
+        _v165 = _v160*_v66 + (-_v58)*_v162
         _v166 = _v155*_v61
         _v167 = _v75*_v90
-        _v168 = (1/2)*_v155*_v26*_v29*_v37*_v73*radius - _v166 - _v167*_v18
+        _v168 = ((1/2)*_v155*_v37*radius)*_v26*_v29*_v73 - _v166 + (-_v18)*_v167
         _v169 = _v158*_v61
-        _v170 = (1/2)*_v158*_v26*_v29*_v37*_v73*radius - _v167*_v51 - _v169
+        _v170 = ((1/2)*_v158*_v37*radius)*_v26*_v29*_v73 + (-_v51)*_v167 - _v169
         _v171 = _v160*_v61
-        _v172 = (1/2)*_v160*_v26*_v29*_v37*_v73*radius - _v167*_v58 - _v171
+        _v172 = ((1/2)*_v160*_v37*radius)*_v26*_v29*_v73 + (-_v58)*_v167 - _v171
         _v173 = _v22*_v60
         _v174 = _v173*_v38
-        _v175 = -_v155*_v88 + _v174*_v18
-        _v176 = -_v158*_v88 + _v174*_v51
-        _v177 = -_v160*_v88 + _v22*_v37*_v58*_v60*radius
-        _v178 = -_v155*_v95 + _v18*_v23*_v29*_v37*radius - _v62
-        _v179 = -_v158*_v95 + _v23*_v29*_v37*_v51*radius - _v68
-        _v180 = -_v160*_v95 + _v23*_v29*_v37*_v58*radius - _v70
-        _v181 = -_v107*_v155
+        _v175 = (-_v155)*_v88 + _v174*_v18
+        _v176 = (-_v158)*_v88 + _v174*_v51
+        _v177 = (-_v160)*_v88 + (_v37*_v58*radius)*_v22*_v60
+        _v178 = (-_v155)*_v95 + (_v18*_v37*radius)*_v23*_v29 - _v62
+        _v179 = (-_v158)*_v95 + (_v37*_v51*radius)*_v23*_v29 - _v68
+        _v180 = (-_v160)*_v95 + (_v37*_v58*radius)*_v23*_v29 - _v70
+        _v181 = (-_v155)*_v107
         _v182 = _v181 + _v93
         _v183 = _v107*_v158
         _v184 = -_v183 + _v98
@@ -974,74 +979,74 @@ class Model:
         _v186 = -_v102 - _v185
         _v187 = _v27*_v29
         _v188 = _v187*_v38
-        _v189 = -_v155*_v188 + _v166 + _v18*_v95
-        _v190 = -_v158*_v188 + _v169 + _v51*_v95
-        _v191 = -_v160*_v188 + _v171 + _v58*_v95
+        _v189 = (-_v155)*_v188 + _v166 + _v18*_v95
+        _v190 = (-_v158)*_v188 + _v169 + _v51*_v95
+        _v191 = (-_v160)*_v188 + _v171 + _v58*_v95
         _v192 = _v116*_v173
         _v193 = 2*_v174
         _v194 = _v193*x_ball_orientation_2
         _v195 = _v126 + _v194
-        _v196 = 2*_v114*_v155*_v26*_v60*radius*x_ball_orientation_0 - _v18*_v192 - _v195
+        _v196 = (2*_v114*_v155*radius*x_ball_orientation_0)*_v26*_v60 + (-_v18)*_v192 - _v195
         _v197 = _v174*_v44
         _v198 = _v122 + _v197
-        _v199 = _v117*_v158 - _v192*_v51 + _v198
+        _v199 = _v117*_v158 + (-_v51)*_v192 + _v198
         _v200 = _v16*_v174
         _v201 = -_v137 + _v200
-        _v202 = _v117*_v160 - _v192*_v58 + _v201
+        _v202 = _v117*_v160 + (-_v58)*_v192 + _v201
         _v203 = _v133*_v173
-        _v204 = -_v193*x_ball_orientation_3
+        _v204 = (-x_ball_orientation_3)*_v193
         _v205 = _v130 + _v204
-        _v206 = 2*_v114*_v155*_v26*_v60*radius*x_ball_orientation_1 - _v18*_v203 - _v205
-        _v207 = _v134*_v158 + _v201 - _v203*_v51
-        _v208 = 2*_v114*_v160*_v26*_v60*radius*x_ball_orientation_1 - _v198 - _v203*_v58
+        _v206 = (2*_v114*_v155*radius*x_ball_orientation_1)*_v26*_v60 + (-_v18)*_v203 - _v205
+        _v207 = _v134*_v158 + _v201 + (-_v51)*_v203
+        _v208 = (2*_v114*_v160*radius*x_ball_orientation_1)*_v26*_v60 - _v198 + (-_v58)*_v203
         _v209 = _v143*_v173
-        _v210 = 2*_v114*_v155*_v26*_v60*radius*x_ball_orientation_2 - _v18*_v209 - _v201
-        _v211 = 2*_v114*_v158*_v26*_v60*radius*x_ball_orientation_2 - _v205 - _v209*_v51
-        _v212 = 2*_v114*_v160*_v26*_v60*radius*x_ball_orientation_2 - _v195 - _v209*_v58
+        _v210 = (2*_v114*_v155*radius*x_ball_orientation_2)*_v26*_v60 + (-_v18)*_v209 - _v201
+        _v211 = (2*_v114*_v158*radius*x_ball_orientation_2)*_v26*_v60 - _v205 + (-_v51)*_v209
+        _v212 = (2*_v114*_v160*radius*x_ball_orientation_2)*_v26*_v60 - _v195 + (-_v58)*_v209
         _v213 = _v149*_v173
-        _v214 = _v150*_v155 - _v18*_v213 + _v198
-        _v215 = _v150*_v158 + _v195 - _v213*_v51
-        _v216 = 2*_v114*_v160*_v26*_v60*radius*x_ball_orientation_3 - _v205 - _v213*_v58
-        _v217 = -_v155*_v42 + (1/2)*_v22*_v29*_v37*_v39*_v45*radius - _v72
-        _v218 = -_v158*_v42 + (1/2)*_v22*_v29*_v37*_v39*_v54*radius - _v79
-        _v219 = -_v160*_v42 + (1/2)*_v22*_v29*_v37*_v39*_v56*radius - _v81
+        _v214 = _v150*_v155 + (-_v18)*_v213 + _v198
+        _v215 = _v150*_v158 + _v195 + (-_v51)*_v213
+        _v216 = (2*_v114*_v160*radius*x_ball_orientation_3)*_v26*_v60 - _v205 + (-_v58)*_v213
+        _v217 = (-_v155)*_v42 + ((1/2)*_v37*_v45*radius)*_v22*_v29*_v39 - _v72
+        _v218 = (-_v158)*_v42 + ((1/2)*_v37*_v54*radius)*_v22*_v29*_v39 - _v79
+        _v219 = (-_v160)*_v42 + ((1/2)*_v37*_v56*radius)*_v22*_v29*_v39 - _v81
         _v220 = _v30*_v65
-        _v221 = -_v155*_v220 + _v162*_v45 + _v166
-        _v222 = -_v158*_v220 + _v162*_v54 + _v169
-        _v223 = -_v160*_v220 + _v162*_v56 + _v171
-        _v224 = -_v155*_v76 + _v167*_v45
-        _v225 = -_v158*_v76 + (1/2)*_v22*_v29*_v37*_v54*_v73*radius
-        _v226 = -_v160*_v76 + _v167*_v56
-        _v227 = _v155*_v20*_v37*_v60*radius - _v174*_v45
-        _v228 = _v158*_v84 - _v174*_v54
-        _v229 = _v160*_v20*_v37*_v60*radius - _v174*_v56
+        _v221 = (-_v155)*_v220 + _v162*_v45 + _v166
+        _v222 = (-_v158)*_v220 + _v162*_v54 + _v169
+        _v223 = (-_v160)*_v220 + _v162*_v56 + _v171
+        _v224 = (-_v155)*_v76 + _v167*_v45
+        _v225 = (-_v158)*_v76 + ((1/2)*_v37*_v54*radius)*_v22*_v29*_v73
+        _v226 = (-_v160)*_v76 + _v167*_v56
+        _v227 = (_v155*_v37*radius)*_v20*_v60 + (-_v45)*_v174
+        _v228 = _v158*_v84 + (-_v54)*_v174
+        _v229 = (_v160*_v37*radius)*_v20*_v60 + (-_v56)*_v174
         _v230 = _v23*_v29
         _v231 = _v230*_v38
-        _v232 = _v155*_v92 - _v231*_v45 + _v72
-        _v233 = _v158*_v92 - _v231*_v54 + _v79
-        _v234 = _v160*_v92 - _v231*_v56 + _v81
-        _v235 = _v155*_v24*_v29*_v37*radius - _v166 - _v45*_v92
-        _v236 = _v158*_v24*_v29*_v37*radius - _v169 - _v54*_v92
-        _v237 = _v160*_v24*_v29*_v37*radius - _v171 - _v56*_v92
+        _v232 = _v155*_v92 + (-_v45)*_v231 + _v72
+        _v233 = _v158*_v92 + (-_v54)*_v231 + _v79
+        _v234 = _v160*_v92 + (-_v56)*_v231 + _v81
+        _v235 = (_v155*_v37*radius)*_v24*_v29 - _v166 + (-_v45)*_v92
+        _v236 = (_v158*_v37*radius)*_v24*_v29 - _v169 + (-_v54)*_v92
+        _v237 = (_v160*_v37*radius)*_v24*_v29 - _v171 + (-_v56)*_v92
         _v238 = -_v181 - _v96
         _v239 = _v183 + _v99
         _v240 = -_v101 + _v185
         _v241 = _v129 + _v204
-        _v242 = -_v118*_v155 + _v192*_v45 + _v241
+        _v242 = (-_v155)*_v118 + _v192*_v45 + _v241
         _v243 = _v136 + _v200
-        _v244 = 2*_v114*_v22*_v54*_v60*radius*x_ball_orientation_0 - _v118*_v158 - _v243
+        _v244 = (2*_v114*_v54*radius*x_ball_orientation_0)*_v22*_v60 + (-_v158)*_v118 - _v243
         _v245 = _v120 + _v197
-        _v246 = -_v118*_v160 + _v192*_v56 + _v245
+        _v246 = (-_v160)*_v118 + _v192*_v56 + _v245
         _v247 = _v125 - _v194
-        _v248 = -_v135*_v155 + _v203*_v45 + _v247
-        _v249 = -_v135*_v158 + _v203*_v54 + _v245
-        _v250 = -_v135*_v160 + _v203*_v56 + _v243
-        _v251 = 2*_v114*_v22*_v45*_v60*radius*x_ball_orientation_2 - _v145*_v155 - _v245
-        _v252 = -_v145*_v158 + _v209*_v54 + _v247
-        _v253 = -_v145*_v160 + _v209*_v56 + _v241
-        _v254 = 2*_v114*_v22*_v45*_v60*radius*x_ball_orientation_3 - _v151*_v155 - _v243
-        _v255 = 2*_v114*_v22*_v54*_v60*radius*x_ball_orientation_3 - _v151*_v158 - _v241
-        _v256 = -_v151*_v160 + _v213*_v56 + _v247
+        _v248 = (-_v155)*_v135 + _v203*_v45 + _v247
+        _v249 = (-_v158)*_v135 + _v203*_v54 + _v245
+        _v250 = (-_v160)*_v135 + _v203*_v56 + _v243
+        _v251 = (2*_v114*_v45*radius*x_ball_orientation_2)*_v22*_v60 + (-_v155)*_v145 - _v245
+        _v252 = (-_v158)*_v145 + _v209*_v54 + _v247
+        _v253 = (-_v160)*_v145 + _v209*_v56 + _v241
+        _v254 = (2*_v114*_v45*radius*x_ball_orientation_3)*_v22*_v60 + (-_v155)*_v151 - _v243
+        _v255 = (2*_v114*_v54*radius*x_ball_orientation_3)*_v22*_v60 + (-_v158)*_v151 - _v241
+        _v256 = (-_v160)*_v151 + _v213*_v56 + _v247
         _v257 = -_v60*f_contact_point_contact_relative_0
         _v258 = _v90*f_contact_point_contact_relative_0
         _v259 = _v30*f_contact_point_contact_relative_1
@@ -1145,7 +1150,7 @@ class Model:
         _v357 = numpy.sqrt(_v356)
         _v358 = 1/_v357
         _v359 = 1/eta
-        _v360 = _v357 - mu*numpy.maximum(0, e_contact_normal_contact_gap_rate)
+        _v360 = _v357 + (-mu)*numpy.maximum(0, e_contact_normal_contact_gap_rate)
         _v361 = _v359*numpy.heaviside((_v360).real, 1/2)
         _v362 = _v358*_v361*mu*numpy.heaviside((e_contact_normal_contact_gap_rate).real, 1/2)
         _v363 = -_v351*_v362
@@ -1620,7 +1625,7 @@ class Model:
         _d282 = ((k_t)*scipy.sparse.identity(180, format='csr'))
         _d283 = ((k_t)*scipy.sparse.identity(180, format='csr'))
         _d284 = (scipy.sparse.diags(_v363) @ _d151)
-        _d285 = (scipy.sparse.diags(_v363) @ _d152) + ((scipy.sparse.diags(_v359*_v372 - _v359*_v379*_v40 + _v365 + _v373*_v375 + _v385*_v387 - _v398*_v400) @ top_select_x) + (scipy.sparse.diags(_v359*_v404 - _v359*_v405 + _v375*_v406 + _v387*_v411 - _v400*_v418) @ top_select_y) + (scipy.sparse.diags(_v359*_v422 - _v359*_v423 + _v375*_v424 + _v387*_v429 - _v400*_v436) @ top_select_z))
+        _d285 = (scipy.sparse.diags(_v363) @ _d152) + ((scipy.sparse.diags(_v359*_v372 + (-_v359)*_v379*_v40 + _v365 + _v373*_v375 + _v385*_v387 - _v398*_v400) @ top_select_x) + (scipy.sparse.diags(_v359*_v404 + (-_v359)*_v405 + _v375*_v406 + _v387*_v411 - _v400*_v418) @ top_select_y) + (scipy.sparse.diags(_v359*_v422 + (-_v359)*_v423 + _v375*_v424 + _v387*_v429 - _v400*_v436) @ top_select_z))
         _d286 = (scipy.sparse.diags(_v363) @ _d153)
         _d287 = (scipy.sparse.diags(_v363) @ _d154)
         _d288 = (scipy.sparse.diags(_v363) @ _d155)
@@ -1640,7 +1645,7 @@ class Model:
         _d302 = (scipy.sparse.diags(_v363) @ _d166)
         _d303 = (scipy.sparse.diags(_v363) @ _d167)
         _d304 = (scipy.sparse.diags(_v480) @ _d151)
-        _d305 = (scipy.sparse.diags(_v480) @ _d152) + ((scipy.sparse.diags(_v359*_v390 - _v359*_v392 + _v375*_v393 + _v385*_v481 - _v398*_v482) @ top_select_x) + (scipy.sparse.diags(-_v30*_v359*_v415 + _v359*_v412 + _v365 + _v375*_v413 + _v411*_v481 - _v418*_v482) @ top_select_y) + (scipy.sparse.diags(_v359*_v430 - _v359*_v432 + _v375*_v433 + _v429*_v481 - _v436*_v482) @ top_select_z))
+        _d305 = (scipy.sparse.diags(_v480) @ _d152) + ((scipy.sparse.diags(_v359*_v390 + (-_v359)*_v392 + _v375*_v393 + _v385*_v481 - _v398*_v482) @ top_select_x) + (scipy.sparse.diags((-_v359)*_v30*_v415 + _v359*_v412 + _v365 + _v375*_v413 + _v411*_v481 - _v418*_v482) @ top_select_y) + (scipy.sparse.diags(_v359*_v430 + (-_v359)*_v432 + _v375*_v433 + _v429*_v481 - _v436*_v482) @ top_select_z))
         _d306 = (scipy.sparse.diags(_v480) @ _d153)
         _d307 = (scipy.sparse.diags(_v480) @ _d154)
         _d308 = (scipy.sparse.diags(_v480) @ _d155)
@@ -1660,7 +1665,7 @@ class Model:
         _d322 = (scipy.sparse.diags(_v480) @ _d166)
         _d323 = (scipy.sparse.diags(_v480) @ _d167)
         _d324 = (scipy.sparse.diags(_v486) @ _d151)
-        _d325 = (scipy.sparse.diags(_v486) @ _d152) + ((scipy.sparse.diags(_v359*_v395 - _v359*_v396 + _v375*_v397 + _v385*_v487 - _v398*_v488) @ top_select_x) + (scipy.sparse.diags(_v359*_v414 - _v359*_v416 + _v375*_v417 + _v411*_v487 - _v418*_v488) @ top_select_y) + (scipy.sparse.diags(-_v359*_v431*_v46 + _v359*_v434 + _v365 + _v375*_v435 + _v429*_v487 - _v436*_v488) @ top_select_z))
+        _d325 = (scipy.sparse.diags(_v486) @ _d152) + ((scipy.sparse.diags(_v359*_v395 + (-_v359)*_v396 + _v375*_v397 + _v385*_v487 - _v398*_v488) @ top_select_x) + (scipy.sparse.diags(_v359*_v414 + (-_v359)*_v416 + _v375*_v417 + _v411*_v487 - _v418*_v488) @ top_select_y) + (scipy.sparse.diags((-_v359)*_v431*_v46 + _v359*_v434 + _v365 + _v375*_v435 + _v429*_v487 - _v436*_v488) @ top_select_z))
         _d326 = (scipy.sparse.diags(_v486) @ _d153)
         _d327 = (scipy.sparse.diags(_v486) @ _d154)
         _d328 = (scipy.sparse.diags(_v486) @ _d155)
@@ -2935,8 +2940,8 @@ class Model:
         _total += (1/2)*(E)*((q_block_stiffness) @ (self._mv_block_K1(q_block_stiffness)))  # block.stiffness
         _total += (1/2)*p_ball_linear_0**2/mass + (1/2)*p_ball_linear_1**2/mass + (1/2)*p_ball_linear_2**2/mass  # ball.linear
         _total += (5/4)*p_ball_angular_0**2/(mass*radius**2) + (5/4)*p_ball_angular_1**2/(mass*radius**2) + (5/4)*p_ball_angular_2**2/(mass*radius**2)  # ball.angular
-        _total += numpy.sum(0.4*k_n*numpy.maximum(0, q_contact_gap)**2.5)  # contact.gap
-        _total += numpy.sum((1/2)*k_m*numpy.maximum(0, q_contact_relaxation_spring)**2)  # contact.relaxation_spring
+        _total += numpy.sum((0.4*k_n)*numpy.maximum(0, q_contact_gap)**2.5)  # contact.gap
+        _total += numpy.sum(((1/2)*k_m)*numpy.maximum(0, q_contact_relaxation_spring)**2)  # contact.relaxation_spring
         _total += (1/2)*numpy.sum(k_t*q_contact_stick_0**2) + (1/2)*numpy.sum(k_t*q_contact_stick_1**2) + (1/2)*numpy.sum(k_t*q_contact_stick_2**2)  # contact.stick
         return float(_total)
 
@@ -3023,32 +3028,32 @@ class Model:
         _w28 = -radius
         _w29 = _w7*x_ball_orientation_2
         _w30 = -_w29 + 2*x_ball_orientation_1*x_ball_orientation_3
-        _w31 = _w10*_w27 + _w13*_w18*_w25*_w28*_w30
+        _w31 = _w10*_w27 + (_w25*_w28*_w30)*_w13*_w18
         _w32 = -_w20
         _w33 = -_w21
         _w34 = _w24 + _w32 + _w33
         _w35 = _w7*x_ball_orientation_1
         _w36 = _w35 + 2*x_ball_orientation_2*x_ball_orientation_3
-        _w37 = _w13*_w18*_w25*_w28*_w36 + _w27*_w34
+        _w37 = (_w25*_w28*_w36)*_w13*_w18 + _w27*_w34
         _w38 = -_w35 + 2*x_ball_orientation_2*x_ball_orientation_3
         _w39 = _w22 - _w23
         _w40 = _w21 + _w32 + _w39
-        _w41 = _w13*_w18*_w25*_w28*_w40 + _w27*_w38
+        _w41 = (_w25*_w28*_w40)*_w13*_w18 + _w27*_w38
         f_contact_arm_contact_point_0 = _w31*f_contact_spread_w_contact_arm_0 + _w37*f_contact_spread_w_contact_arm_1 + _w41*f_contact_spread_w_contact_arm_2
         _w42 = _w11*_w18
         _w43 = _w26*_w42
         _w44 = _w20 + _w33 + _w39
-        _w45 = _w15*_w18*_w25*_w28*_w44 + _w30*_w43
+        _w45 = (_w25*_w28*_w44)*_w15*_w18 + _w30*_w43
         _w46 = -_w8 + 2*x_ball_orientation_1*x_ball_orientation_2
-        _w47 = _w15*_w18*_w25*_w28*_w46 + _w36*_w43
+        _w47 = (_w25*_w28*_w46)*_w15*_w18 + _w36*_w43
         _w48 = _w29 + _w9*x_ball_orientation_3
-        _w49 = _w15*_w18*_w25*_w28*_w48 + _w40*_w43
+        _w49 = (_w25*_w28*_w48)*_w15*_w18 + _w40*_w43
         f_contact_arm_contact_point_1 = _w45*f_contact_spread_w_contact_arm_0 + _w47*f_contact_spread_w_contact_arm_1 + _w49*f_contact_spread_w_contact_arm_2
         _w50 = _w13*_w18
         _w51 = _w26*_w50
-        _w52 = _w10*_w11*_w18*_w25*_w28 + _w44*_w51
-        _w53 = _w11*_w18*_w25*_w28*_w34 + _w46*_w51
-        _w54 = _w11*_w18*_w25*_w28*_w38 + _w48*_w51
+        _w52 = (_w10*_w25*_w28)*_w11*_w18 + _w44*_w51
+        _w53 = (_w25*_w28*_w34)*_w11*_w18 + _w46*_w51
+        _w54 = (_w25*_w28*_w38)*_w11*_w18 + _w48*_w51
         f_contact_arm_contact_point_2 = _w52*f_contact_spread_w_contact_arm_0 + _w53*f_contact_spread_w_contact_arm_1 + _w54*f_contact_spread_w_contact_arm_2
         f_contact_point_contact_relative_0 = f_contact_arm_contact_point_0 + f_contact_spread_v_contact_point_0 - f_top_select_top_0
         f_contact_point_contact_relative_1 = f_contact_arm_contact_point_1 + f_contact_spread_v_contact_point_1 - f_top_select_top_1
@@ -3057,7 +3062,7 @@ class Model:
         _w55 = numpy.maximum(0, q_contact_gap)**1.5
         e_contact_gap = _k7*_w55*numpy.heaviside((q_contact_gap).real, 1/2)
         _w56 = numpy.heaviside((q_contact_gap).real, 0)
-        e_contact_damping = _w56*numpy.maximum(-_w55*k_n, _w55*c_n*f_contact_normal_contact_gap_rate)
+        e_contact_damping = _w56*numpy.maximum((-k_n)*_w55, _w55*c_n*f_contact_normal_contact_gap_rate)
         f_contact_relaxation_gate_contact_relaxation = _w56*f_contact_normal_contact_gap_rate
         e_contact_relaxation_spring = k_m*numpy.heaviside((q_contact_relaxation_spring).real, 1/2)*numpy.maximum(0, q_contact_relaxation_spring)
         e_contact_gap_rate_contact_relaxation_gate = _w56*e_contact_relaxation_spring
@@ -3091,7 +3096,7 @@ class Model:
         _w72 = _w19*_w67
         _w73 = -_w72 + e_contact_stick_2
         _w74 = numpy.sqrt(_w69**2 + _w71**2 + _w73**2 + 1e-30)
-        _w75 = _k9*numpy.maximum(0, _w74 - mu*numpy.maximum(0, e_contact_normal_contact_gap_rate))/_w74
+        _w75 = _k9*numpy.maximum(0, _w74 + (-mu)*numpy.maximum(0, e_contact_normal_contact_gap_rate))/_w74
         f_contact_slip_0 = _k9*_w68 + _w69*_w75
         f_contact_slip_1 = _k9*_w70 + _w71*_w75
         f_contact_slip_2 = _k9*_w72 + _w73*_w75
@@ -3216,32 +3221,32 @@ class Model:
         _w28 = -radius
         _w29 = _w7*x_ball_orientation_2
         _w30 = -_w29 + 2*x_ball_orientation_1*x_ball_orientation_3
-        _w31 = _w10*_w27 + _w13*_w18*_w25*_w28*_w30
+        _w31 = _w10*_w27 + (_w25*_w28*_w30)*_w13*_w18
         _w32 = -_w20
         _w33 = -_w21
         _w34 = _w24 + _w32 + _w33
         _w35 = _w7*x_ball_orientation_1
         _w36 = _w35 + 2*x_ball_orientation_2*x_ball_orientation_3
-        _w37 = _w13*_w18*_w25*_w28*_w36 + _w27*_w34
+        _w37 = (_w25*_w28*_w36)*_w13*_w18 + _w27*_w34
         _w38 = -_w35 + 2*x_ball_orientation_2*x_ball_orientation_3
         _w39 = _w22 - _w23
         _w40 = _w21 + _w32 + _w39
-        _w41 = _w13*_w18*_w25*_w28*_w40 + _w27*_w38
+        _w41 = (_w25*_w28*_w40)*_w13*_w18 + _w27*_w38
         f_contact_arm_contact_point_0 = _w31*f_contact_spread_w_contact_arm_0 + _w37*f_contact_spread_w_contact_arm_1 + _w41*f_contact_spread_w_contact_arm_2
         _w42 = _w11*_w18
         _w43 = _w26*_w42
         _w44 = _w20 + _w33 + _w39
-        _w45 = _w15*_w18*_w25*_w28*_w44 + _w30*_w43
+        _w45 = (_w25*_w28*_w44)*_w15*_w18 + _w30*_w43
         _w46 = -_w8 + 2*x_ball_orientation_1*x_ball_orientation_2
-        _w47 = _w15*_w18*_w25*_w28*_w46 + _w36*_w43
+        _w47 = (_w25*_w28*_w46)*_w15*_w18 + _w36*_w43
         _w48 = _w29 + _w9*x_ball_orientation_3
-        _w49 = _w15*_w18*_w25*_w28*_w48 + _w40*_w43
+        _w49 = (_w25*_w28*_w48)*_w15*_w18 + _w40*_w43
         f_contact_arm_contact_point_1 = _w45*f_contact_spread_w_contact_arm_0 + _w47*f_contact_spread_w_contact_arm_1 + _w49*f_contact_spread_w_contact_arm_2
         _w50 = _w13*_w18
         _w51 = _w26*_w50
-        _w52 = _w10*_w11*_w18*_w25*_w28 + _w44*_w51
-        _w53 = _w11*_w18*_w25*_w28*_w34 + _w46*_w51
-        _w54 = _w11*_w18*_w25*_w28*_w38 + _w48*_w51
+        _w52 = (_w10*_w25*_w28)*_w11*_w18 + _w44*_w51
+        _w53 = (_w25*_w28*_w34)*_w11*_w18 + _w46*_w51
+        _w54 = (_w25*_w28*_w38)*_w11*_w18 + _w48*_w51
         f_contact_arm_contact_point_2 = _w52*f_contact_spread_w_contact_arm_0 + _w53*f_contact_spread_w_contact_arm_1 + _w54*f_contact_spread_w_contact_arm_2
         f_contact_point_contact_relative_0 = f_contact_arm_contact_point_0 + f_contact_spread_v_contact_point_0 - f_top_select_top_0
         f_contact_point_contact_relative_1 = f_contact_arm_contact_point_1 + f_contact_spread_v_contact_point_1 - f_top_select_top_1
@@ -3250,7 +3255,7 @@ class Model:
         _w55 = numpy.maximum(0, q_contact_gap)**1.5
         e_contact_gap = _k7*_w55*numpy.heaviside((q_contact_gap).real, 1/2)
         _w56 = numpy.heaviside((q_contact_gap).real, 0)
-        e_contact_damping = _w56*numpy.maximum(-_w55*k_n, _w55*c_n*f_contact_normal_contact_gap_rate)
+        e_contact_damping = _w56*numpy.maximum((-k_n)*_w55, _w55*c_n*f_contact_normal_contact_gap_rate)
         f_contact_relaxation_gate_contact_relaxation = _w56*f_contact_normal_contact_gap_rate
         e_contact_relaxation_spring = k_m*numpy.heaviside((q_contact_relaxation_spring).real, 1/2)*numpy.maximum(0, q_contact_relaxation_spring)
         e_contact_gap_rate_contact_relaxation_gate = _w56*e_contact_relaxation_spring
@@ -3284,7 +3289,7 @@ class Model:
         _w72 = _w19*_w67
         _w73 = -_w72 + e_contact_stick_2
         _w74 = numpy.sqrt(_w69**2 + _w71**2 + _w73**2 + 1e-30)
-        _w75 = _k9*numpy.maximum(0, _w74 - mu*numpy.maximum(0, e_contact_normal_contact_gap_rate))/_w74
+        _w75 = _k9*numpy.maximum(0, _w74 + (-mu)*numpy.maximum(0, e_contact_normal_contact_gap_rate))/_w74
         f_contact_slip_0 = _k9*_w68 + _w69*_w75
         f_contact_slip_1 = _k9*_w70 + _w71*_w75
         f_contact_slip_2 = _k9*_w72 + _w73*_w75
@@ -3417,32 +3422,32 @@ class Model:
         _w28 = -radius
         _w29 = _w7*x_ball_orientation_2
         _w30 = -_w29 + 2*x_ball_orientation_1*x_ball_orientation_3
-        _w31 = _w10*_w27 + _w13*_w18*_w25*_w28*_w30
+        _w31 = _w10*_w27 + (_w25*_w28*_w30)*_w13*_w18
         _w32 = -_w20
         _w33 = -_w21
         _w34 = _w24 + _w32 + _w33
         _w35 = _w7*x_ball_orientation_1
         _w36 = _w35 + 2*x_ball_orientation_2*x_ball_orientation_3
-        _w37 = _w13*_w18*_w25*_w28*_w36 + _w27*_w34
+        _w37 = (_w25*_w28*_w36)*_w13*_w18 + _w27*_w34
         _w38 = -_w35 + 2*x_ball_orientation_2*x_ball_orientation_3
         _w39 = _w22 - _w23
         _w40 = _w21 + _w32 + _w39
-        _w41 = _w13*_w18*_w25*_w28*_w40 + _w27*_w38
+        _w41 = (_w25*_w28*_w40)*_w13*_w18 + _w27*_w38
         f_contact_arm_contact_point_0 = _w31*f_contact_spread_w_contact_arm_0 + _w37*f_contact_spread_w_contact_arm_1 + _w41*f_contact_spread_w_contact_arm_2
         _w42 = _w11*_w18
         _w43 = _w26*_w42
         _w44 = _w20 + _w33 + _w39
-        _w45 = _w15*_w18*_w25*_w28*_w44 + _w30*_w43
+        _w45 = (_w25*_w28*_w44)*_w15*_w18 + _w30*_w43
         _w46 = -_w8 + 2*x_ball_orientation_1*x_ball_orientation_2
-        _w47 = _w15*_w18*_w25*_w28*_w46 + _w36*_w43
+        _w47 = (_w25*_w28*_w46)*_w15*_w18 + _w36*_w43
         _w48 = _w29 + _w9*x_ball_orientation_3
-        _w49 = _w15*_w18*_w25*_w28*_w48 + _w40*_w43
+        _w49 = (_w25*_w28*_w48)*_w15*_w18 + _w40*_w43
         f_contact_arm_contact_point_1 = _w45*f_contact_spread_w_contact_arm_0 + _w47*f_contact_spread_w_contact_arm_1 + _w49*f_contact_spread_w_contact_arm_2
         _w50 = _w13*_w18
         _w51 = _w26*_w50
-        _w52 = _w10*_w11*_w18*_w25*_w28 + _w44*_w51
-        _w53 = _w11*_w18*_w25*_w28*_w34 + _w46*_w51
-        _w54 = _w11*_w18*_w25*_w28*_w38 + _w48*_w51
+        _w52 = (_w10*_w25*_w28)*_w11*_w18 + _w44*_w51
+        _w53 = (_w25*_w28*_w34)*_w11*_w18 + _w46*_w51
+        _w54 = (_w25*_w28*_w38)*_w11*_w18 + _w48*_w51
         f_contact_arm_contact_point_2 = _w52*f_contact_spread_w_contact_arm_0 + _w53*f_contact_spread_w_contact_arm_1 + _w54*f_contact_spread_w_contact_arm_2
         f_contact_point_contact_relative_0 = f_contact_arm_contact_point_0 + f_contact_spread_v_contact_point_0 - f_top_select_top_0
         f_contact_point_contact_relative_1 = f_contact_arm_contact_point_1 + f_contact_spread_v_contact_point_1 - f_top_select_top_1
@@ -3451,7 +3456,7 @@ class Model:
         _w55 = numpy.maximum(0, q_contact_gap)**1.5
         e_contact_gap = _k7*_w55*numpy.heaviside((q_contact_gap).real, 1/2)
         _w56 = numpy.heaviside((q_contact_gap).real, 0)
-        e_contact_damping = _w56*numpy.maximum(-_w55*k_n, _w55*c_n*f_contact_normal_contact_gap_rate)
+        e_contact_damping = _w56*numpy.maximum((-k_n)*_w55, _w55*c_n*f_contact_normal_contact_gap_rate)
         f_contact_relaxation_gate_contact_relaxation = _w56*f_contact_normal_contact_gap_rate
         e_contact_relaxation_spring = k_m*numpy.heaviside((q_contact_relaxation_spring).real, 1/2)*numpy.maximum(0, q_contact_relaxation_spring)
         e_contact_gap_rate_contact_relaxation_gate = _w56*e_contact_relaxation_spring
@@ -3485,7 +3490,7 @@ class Model:
         _w72 = _w19*_w67
         _w73 = -_w72 + e_contact_stick_2
         _w74 = numpy.sqrt(_w69**2 + _w71**2 + _w73**2 + 1e-30)
-        _w75 = _k9*numpy.maximum(0, _w74 - mu*numpy.maximum(0, e_contact_normal_contact_gap_rate))/_w74
+        _w75 = _k9*numpy.maximum(0, _w74 + (-mu)*numpy.maximum(0, e_contact_normal_contact_gap_rate))/_w74
         f_contact_slip_0 = _k9*_w68 + _w69*_w75
         f_contact_slip_1 = _k9*_w70 + _w71*_w75
         f_contact_slip_2 = _k9*_w72 + _w73*_w75
@@ -3552,7 +3557,8 @@ class Model:
         its constant entries once and its varying ones by coloured differences (ColoredJacobian: a few
         rhs calls instead of the exact program's hundreds); otherwise the exact ``jac``."""
         rows, cols, varying = self._structure
-        return ColoredJacobian(self.rhs, self.jac, rows, cols, varying, 0.0, self.x0)
+        lane_terms = self._lane_terms if _hands_out_terms(self.rhs) else None  # a wrapped rhs may not
+        return ColoredJacobian(self.rhs, self.jac, rows, cols, varying, 0.0, self.x0, lane_terms=lane_terms)
 
     def simulate(self, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=None, max_step=numpy.inf,
                  first_step=None, progress=None, outputs=None, time_limit=None):
@@ -3671,6 +3677,15 @@ def _solver_class(method):
     raise SimulationError(f"unknown method {method!r} (known: {known}, or an OdeSolver subclass)")
 
 
+def _hands_out_terms(fun):
+    """Whether ``fun`` takes rhs's ``terms`` list (a caller may have wrapped rhs in a function of (t, x))."""
+    try:
+        parameters = inspect.signature(fun).parameters.values()
+    except (TypeError, ValueError):
+        return False
+    return any(p.name == "terms" or p.kind == p.VAR_POSITIONAL for p in parameters)
+
+
 def _dense(matrix):
     return matrix.toarray() if scipy.sparse.issparse(matrix) else matrix
 
@@ -3749,33 +3764,47 @@ class _ProgressBar:
 # themselves, so they are eliminated exactly before factorising: their unknowns follow from the others,
 # and what is left for the sparse LU is about half the system (the FEM block's momenta and the contact
 # states), which factorises several times faster than the whole.
+#
+# A new Jacobian of the same sparsity pattern (the structured Jacobian's always is) reuses the previous
+# system's partition, slicing positions and column ordering (``ShiftedSystem(A, like=previous)``): a
+# refresh then only gathers values.
 
 import numpy
 import scipy.sparse
 import scipy.sparse.linalg
 
+# SuperLU column orderings tried on the first factorization; the one with the least fill is kept. Why not
+# one: the minimum-degree ordering on A + A^T fills Case 1's whole scene 2.4 times less than COLAMD, and the
+# mirrored half scene 1.14 times more (COLAMD factorises it in 3.5 ms against 5.1 ms).
+_ORDERINGS = ("MMD_AT_PLUS_A", "COLAMD")
+
 
 class ShiftedSystem:
     """The structure of ``I - c A`` worked out once; :meth:`factor` gives a solver for one c."""
 
-    def __init__(self, A):
+    def __init__(self, A, like=None):
         A = scipy.sparse.csr_matrix(A, dtype=float)
+        A.sort_indices()
         n = A.shape[0]
         self.n = n
-        keep = numpy.zeros(n, dtype=bool)
-        keep[A.diagonal() == 0.0] = True
-        while True:  # drop rows until no eliminated row reads another eliminated row
-            inner = A[keep][:, keep].tocoo()
-            if inner.nnz == 0:
-                break
-            keep[numpy.flatnonzero(keep)[numpy.unique(inner.row)]] = False
-        self.q, self.r = numpy.flatnonzero(keep), numpy.flatnonzero(~keep)
-        A_r = A[self.r]
-        self.A_rr = A_r[:, self.r].tocsr()
-        self.A_rq = A_r[:, self.q].tocsr()
-        self.A_qr = A[self.q][:, self.r].tocsr()
+        keep = _kinematic_rows(A)
+        if like is not None and like._fits(A, keep):
+            self._structure = like._structure
+        else:
+            self._structure = _Structure(A, keep)
+        s = self._structure
+        self.q, self.r = s.q, s.r
+        self.A_rr = s.block(s.rr, A.data)
+        self.A_rq = s.block(s.rq, A.data)
+        self.A_qr = s.block(s.qr, A.data)
         self.P = (self.A_rq @ self.A_qr).tocsr()
         self.identity = scipy.sparse.identity(self.r.size, format="csr")
+
+    def _fits(self, A, keep) -> bool:
+        """Whether A has this system's sparsity pattern and kinematic rows."""
+        s = self._structure
+        return (A.shape[0] == self.n and numpy.array_equal(A.indptr, s.indptr)
+                and numpy.array_equal(A.indices, s.indices) and numpy.array_equal(keep, s.keep))
 
     def factor(self, c):
         """A function b -> (I - c A)^-1 b.
@@ -3783,7 +3812,7 @@ class ShiftedSystem:
         With z_q = b_q + c A_qr z_r from the kinematic rows, the others read
         (I - c A_rr - c^2 A_rq A_qr) z_r = b_r + c A_rq b_q."""
         S = (self.identity - c * self.A_rr - (c * c) * self.P).tocsc()
-        lu = scipy.sparse.linalg.splu(S, permc_spec="MMD_AT_PLUS_A")
+        lu = self._structure.splu(S)
         n, q, r, A_rq, A_qr = self.n, self.q, self.r, self.A_rq, self.A_qr
 
         def solve(b):
@@ -3794,6 +3823,51 @@ class ShiftedSystem:
             z[q] = b_q + c * (A_qr @ z_r)
             return z
         return solve
+
+
+class _Structure:
+    """What depends on A's pattern only: the partition, where each block's entries sit in A.data, and the
+    LU's column ordering (chosen by fill at the first factorization)."""
+
+    def __init__(self, A, keep):
+        self.indptr, self.indices, self.keep = A.indptr.copy(), A.indices.copy(), keep
+        self.q, self.r = numpy.flatnonzero(keep), numpy.flatnonzero(~keep)
+        # a copy of A whose values are the positions of its entries: slicing it slices the positions
+        where = scipy.sparse.csr_matrix((numpy.arange(1, A.nnz + 1, dtype=float), A.indices, A.indptr),
+                                        shape=A.shape)
+        self.rr = self._positions(where[self.r][:, self.r])
+        self.rq = self._positions(where[self.r][:, self.q])
+        self.qr = self._positions(where[self.q][:, self.r])
+        self.ordering = None
+
+    @staticmethod
+    def _positions(block):
+        block = block.tocsr()
+        block.sort_indices()
+        return block.shape, block.indptr, block.indices, block.data.astype(numpy.int64) - 1
+
+    @staticmethod
+    def block(positions, data):
+        shape, indptr, indices, at = positions
+        return scipy.sparse.csr_matrix((data[at], indices, indptr), shape=shape)
+
+    def splu(self, S):
+        if self.ordering is None:
+            trials = [(scipy.sparse.linalg.splu(S, permc_spec=o), o) for o in _ORDERINGS]
+            best, self.ordering = min(trials, key=lambda t: t[0].L.nnz + t[0].U.nnz)
+            return best
+        return scipy.sparse.linalg.splu(S, permc_spec=self.ordering)
+
+
+def _kinematic_rows(A):
+    """Rows with a zero diagonal that read no other such row, found by dropping rows until none does."""
+    keep = numpy.zeros(A.shape[0], dtype=bool)
+    keep[A.diagonal() == 0.0] = True
+    while True:
+        inner = A[keep][:, keep].tocoo()
+        if inner.nnz == 0:
+            return keep
+        keep[numpy.flatnonzero(keep)[numpy.unique(inner.row)]] = False
 
 
 # ---- codegen/runtime/colored.py --------------------------------------------
@@ -3811,9 +3885,13 @@ class ShiftedSystem:
 #
 # Columns whose varying part is dense (a rigid body's states, which every lane reads) are groups of their
 # own. Rows whose varying part is dense (the body's momenta, which every lane pushes on) would join all their
-# columns into one group each; their entries outside the dense columns are left out instead. That makes the
-# result an approximation, which is what a W-method integrator is built to accept: its order does not depend
-# on the matrix, and a heavy body's coupling to light nodes is not what limits the step.
+# columns into one group each. Where the compiler found such a row to be a weighted sum over lane variables
+# (``LaneTerms``: the body's force, summed over the contact lanes), its entries are recovered from those
+# variables, which rhs hands out: the colours are chosen so that each lane of each summed variable sees one
+# column of a group, so the lane's complex step is that column's derivative. Without such a recipe a dense
+# row's entries outside the dense columns are left out. Why recover them: left out, they leave the body's
+# stiffness against the contact springs explicit; on Case 1's mirrored half, a sphere at rest then took a
+# third of its steps rejected at the stability limit.
 
 import warnings
 
@@ -3825,12 +3903,51 @@ _ComplexWarning = getattr(getattr(numpy, "exceptions", numpy), "ComplexWarning",
 _COMPLEX_STEP = 1e-20  # relative; no cancellation, so any step far below the state's precision will do
 
 
+class LaneTerms:
+    """How dense scalar rows follow from lane variables: ``row = sum_k weight_k * sum(term_k) + (terms in
+    scalar states only)``, one (row, term, weight) per recipe entry; and the pattern of every term: each
+    (term, lane, column) where d term[lane] / d x[column] can be non-zero. rhs(t, x, terms) appends the terms'
+    values to the list ``terms``."""
+
+    def __init__(self, sizes, term_index, term_lane, term_col, recipe_row, recipe_term, recipe_weight):
+        sizes = numpy.asarray(sizes, dtype=numpy.int64)
+        self.sizes = sizes
+        self.starts = numpy.concatenate([[0], numpy.cumsum(sizes)])
+        self.term_index = numpy.asarray(term_index, dtype=numpy.int64)
+        self.position = self.starts[self.term_index] + numpy.asarray(term_lane, dtype=numpy.int64)
+        self.term_col = numpy.asarray(term_col, dtype=numpy.int64)
+        self.recipe_row = numpy.asarray(recipe_row, dtype=numpy.int64)
+        self.recipe_term = numpy.asarray(recipe_term, dtype=numpy.int64)
+        self.recipe_weight = numpy.asarray(recipe_weight, dtype=float)
+
+    def values(self, terms):
+        """The terms handed out by rhs, one array (lane variables may be printed as scalars when constant)."""
+        return numpy.concatenate([numpy.broadcast_to(numpy.asarray(v), (int(k),))
+                                  for v, k in zip(terms, self.sizes)])
+
+    def weights(self, rows, cols):
+        """A sparse matrix from the terms' lanes (columns) to the entries (rows[i], cols[i]): the weight of
+        term k's lane l in entry (r, c) when r sums term k and its lane l reads column c."""
+        by_entry = {(int(r), int(c)): i for i, (r, c) in enumerate(zip(rows, cols))}
+        width = int(self.starts[-1])
+        e_rows, e_cols, e_vals = [], [], []
+        for r, k, w in zip(self.recipe_row, self.recipe_term, self.recipe_weight):
+            mine = self.term_index == k
+            for position, c in zip(self.position[mine], self.term_col[mine]):
+                i = by_entry.get((int(r), int(c)))
+                if i is not None:
+                    e_rows.append(i)
+                    e_cols.append(position)
+                    e_vals.append(w)
+        return scipy.sparse.csr_matrix((e_vals, (e_rows, e_cols)), shape=(len(rows), width))
+
+
 class ColoredJacobian:
     """``jac(t, y, f=None)``: the constant entries of ``exact(t0, y0)`` plus coloured differences."""
 
     wants_rhs = True  # the integrator passes f(t, y), which it has already
 
-    def __init__(self, fun, exact, rows, cols, varying, t0, y0, dense_row_limit=None):
+    def __init__(self, fun, exact, rows, cols, varying, t0, y0, dense_row_limit=None, lane_terms=None):
         y0 = numpy.asarray(y0, dtype=float)
         n = y0.size
         self.fun, self.n = fun, n
@@ -3844,27 +3961,49 @@ class ColoredJacobian:
         limit = dense_row_limit or max(64, int(4 * numpy.sqrt(n)))
         dense_row = numpy.bincount(v_rows, minlength=n) > limit
         dense_col = numpy.bincount(v_cols, minlength=n) > limit
-        self.dropped_rows = numpy.flatnonzero(dense_row)
+        summed = numpy.zeros(n, dtype=bool)
+        if lane_terms is not None:
+            summed[lane_terms.recipe_row] = True
+        recovered_row = dense_row & summed
+        self.lane_terms = lane_terms if recovered_row.any() else None
+        self.recovered_rows = numpy.flatnonzero(recovered_row)
+        self.dropped_rows = numpy.flatnonzero(dense_row & ~summed)
         self.dense_columns = numpy.flatnonzero(dense_col)
         # coloured: entries outside dense rows and dense columns; a dense column (a body every lane reads) is a
         # group of its own, which gives its entries in every row, dense ones included: the body's own
-        # stiffness against the lanes stays in A. Left out: dense rows' entries in the other columns.
+        # stiffness against the lanes stays in A. Recovered: the summed dense rows' other entries, from the
+        # lane terms. Left out: the other dense rows' entries in the other columns.
         colored = ~dense_row[v_rows] & ~dense_col[v_cols]
+        recovered = recovered_row[v_rows] & ~dense_col[v_cols]
         alone = dense_col[v_cols]
-        self.rows = numpy.concatenate([v_rows[colored], v_rows[alone]])
-        self.cols = numpy.concatenate([v_cols[colored], v_cols[alone]])
-        n_colored = int(colored.sum())
-        self.colors = _greedy_coloring(self.rows[:n_colored], self.cols[:n_colored], n)
+        self.rows = numpy.concatenate([v_rows[colored], v_rows[recovered], v_rows[alone]])
+        self.cols = numpy.concatenate([v_cols[colored], v_cols[recovered], v_cols[alone]])
+        n_colored, n_recovered = int(colored.sum()), int(recovered.sum())
+        conflict_rows, conflict_cols = self.rows[:n_colored], self.cols[:n_colored]
+        if self.lane_terms is not None:  # each term's lanes are rows too: no lane may see two columns of a colour
+            reads = ~dense_col[self.lane_terms.term_col]
+            conflict_rows = numpy.concatenate([conflict_rows, n + self.lane_terms.position[reads]])
+            conflict_cols = numpy.concatenate([conflict_cols, self.lane_terms.term_col[reads]])
+            weights = self.lane_terms.weights(self.rows[n_colored:n_colored + n_recovered],
+                                              self.cols[n_colored:n_colored + n_recovered])
+        self.colors = _greedy_coloring(conflict_rows, conflict_cols, n)
         order = numpy.argsort(self.colors[self.cols[:n_colored]], kind="stable")
         bounds = numpy.searchsorted(self.colors[self.cols[:n_colored]][order],
                                     numpy.arange(self.colors.max(initial=-1) + 2))
+        recovered_colors = self.colors[self.cols[n_colored:n_colored + n_recovered]]
         self.groups = []
         for c in range(bounds.size - 1):
             entries = order[bounds[c]:bounds[c + 1]]
-            self.groups.append((numpy.unique(self.cols[entries]), entries))
+            columns = numpy.unique(self.cols[entries])
+            sums = None
+            if n_recovered:
+                mine = numpy.flatnonzero(recovered_colors == c)
+                columns = numpy.union1d(columns, self.cols[n_colored + mine])
+                sums = (n_colored + mine, weights[mine]) if mine.size else None
+            self.groups.append((columns, entries, sums))
         for column in self.dense_columns:
-            entries = n_colored + numpy.flatnonzero(self.cols[n_colored:] == column)
-            self.groups.append((numpy.array([column]), entries))
+            entries = n_colored + n_recovered + numpy.flatnonzero(self.cols[n_colored + n_recovered:] == column)
+            self.groups.append((numpy.array([column]), entries, None))
         self.scale = numpy.maximum(numpy.abs(y0), 1e-6)
         self.complex_step = self._complex_step_works(t0, y0)
         # the result's structure, fixed: constant entries and varying ones placed by index
@@ -3885,36 +4024,60 @@ class ColoredJacobian:
     def __call__(self, t, y, f=None):
         values = numpy.empty(self.rows.size)
         if self.complex_step:
-            for columns, entries in self.groups:
-                values[entries] = self._complex_differences(t, y, columns, entries)
+            for group in self.groups:
+                self._complex_differences(t, y, group, values)
         else:
-            f = self.fun(t, y) if f is None else f
-            for columns, entries in self.groups:
-                values[entries] = self._forward_differences(t, y, f, columns, entries)
+            base = self._base(t, y, f)
+            for group in self.groups:
+                self._forward_differences(t, y, base, group, values)
         self.evaluations += len(self.groups)
         data = numpy.zeros(self._indices.size)
         data[self._constant_at] = self._constant_values
         data[self._varying_at] = values  # the structure's entries are distinct
         return scipy.sparse.csr_matrix((data, self._indices, self._indptr), shape=(self.n, self.n))
 
-    def _forward_differences(self, t, y, f, columns, entries):
+    def _evaluate(self, t, y):
+        """(rhs, the lane terms' values or None)."""
+        if self.lane_terms is None:
+            return self.fun(t, y), None
+        terms = []
+        out = self.fun(t, y, terms)
+        return out, self.lane_terms.values(terms)
+
+    def _base(self, t, y, f):
+        """What forward differences start from: f(t, y), and the lane terms there."""
+        if self.lane_terms is None:
+            return (self.fun(t, y) if f is None else f), None
+        return self._evaluate(t, y)
+
+    def _forward_differences(self, t, y, base, group, values):
+        columns, entries, sums = group
         step_size = _SQRT_EPS * numpy.maximum(numpy.abs(y[columns]), self.scale[columns])
         shifted = y.copy()
         shifted[columns] += step_size
         step = numpy.zeros(self.n)
         step[columns] = shifted[columns] - y[columns]  # the step actually taken, after rounding
-        change = self.fun(t, shifted) - f - self.constant @ step
-        return change[self.rows[entries]] / step[self.cols[entries]]
+        out, terms = self._evaluate(t, shifted) if sums is not None else (self.fun(t, shifted), None)
+        change = out - base[0] - self.constant @ step
+        values[entries] = change[self.rows[entries]] / step[self.cols[entries]]
+        if sums is not None:
+            at, weights = sums
+            values[at] = (weights @ (terms - base[1])) / step[self.cols[at]]
 
-    def _complex_differences(self, t, y, columns, entries):
+    def _complex_differences(self, t, y, group, values):
         """Im f(y + i h e) / h: the derivative without the cancellation of a difference, so to round-off.
         Why it matters: a forward difference turns the rhs's round-off into errors of 1e-8 in A, and in a
         mirror-symmetric scene that breaks the symmetry the exact solution keeps (Case 1's resting sphere
         then rolls off sideways: the rest state is unstable to it)."""
+        columns, entries, sums = group
         step = numpy.zeros(self.n)
         step[columns] = _COMPLEX_STEP * numpy.maximum(numpy.abs(y[columns]), self.scale[columns])
-        change = self.fun(t, y + 1j * step).imag - self.constant @ step
-        return change[self.rows[entries]] / step[self.cols[entries]]
+        out, terms = self._evaluate(t, y + 1j * step) if sums is not None else (self.fun(t, y + 1j * step), None)
+        change = out.imag - self.constant @ step
+        values[entries] = change[self.rows[entries]] / step[self.cols[entries]]
+        if sums is not None:
+            at, weights = sums
+            values[at] = (weights @ terms.imag) / step[self.cols[at]]
 
     def _complex_step_works(self, t0, y0):
         """Whether the rhs carries a complex step through (numpy kinks take the real part; math does
@@ -3929,21 +4092,20 @@ class ColoredJacobian:
             return False
 
     def _complex_matches_forward(self, t0, y0):
-        f0 = self.fun(t0, y0)
-        for columns, entries in self.groups:
-            exact = self._complex_differences(t0, y0, columns, entries)
-            rough = self._forward_differences(t0, y0, f0, columns, entries)
-            if not numpy.all(numpy.isfinite(exact)) or not numpy.allclose(
-                    exact, rough, rtol=1e-4, atol=1e-6 * (1 + numpy.abs(rough).max(initial=0.0))):
-                return False
-        return True
+        base = self._base(t0, y0, None)
+        exact, rough = numpy.zeros(self.rows.size), numpy.zeros(self.rows.size)
+        for group in self.groups:
+            self._complex_differences(t0, y0, group, exact)
+            self._forward_differences(t0, y0, base, group, rough)
+        return bool(numpy.all(numpy.isfinite(exact)) and numpy.allclose(
+            exact, rough, rtol=1e-4, atol=1e-6 * (1 + numpy.abs(rough).max(initial=0.0))))
 
 
 def _greedy_coloring(rows, cols, n):
-    """Colour columns so that no two of one colour share a row (largest degree first)."""
+    """Colour n columns so that no two of one colour share a row (largest degree first)."""
     if rows.size == 0:
         return numpy.zeros(n, dtype=numpy.int64)
-    V = scipy.sparse.csc_matrix((numpy.ones(rows.size), (rows, cols)), shape=(n, n))
+    V = scipy.sparse.csc_matrix((numpy.ones(rows.size), (rows, cols)), shape=(int(rows.max()) + 1, n))
     conflicts = (V.T @ V).tocsr()
     degree = numpy.diff(conflicts.indptr)
     colors = numpy.full(n, -1, dtype=numpy.int64)
@@ -4090,7 +4252,7 @@ class RosenbrockW(OdeSolver):
             self._dense = numpy.asarray(A, dtype=float)
             return
         self._dense = None
-        self._system = ShiftedSystem(A)
+        self._system = ShiftedSystem(A, like=getattr(self, "_system", None))  # same pattern: reuse its structure
 
     def _solver(self, h):
         """A function b -> W^-1 b, W = I - h_lu g A, with h_lu / h within _KAPPA.

@@ -270,12 +270,12 @@ class Model:
         _k0 = 1/(block_m1*rho)
         _k1 = E*beta
         _k2 = alpha*rho
-        _k3 = -block_load_z*g_acc*rho
+        _k3 = (-g_acc*rho)*block_load_z
         _k4 = 2/mass
         _k5 = 5/(mass*radius**2)
         _k6 = -1/2*g_acc*mass
-        _k7 = 1.0*contact_share*k_n
-        _k8 = -contact_share*k_n
+        _k7 = (1.0*k_n)*contact_share
+        _k8 = (-k_n)*contact_share
         _k9 = c_n*contact_share
         _k10 = contact_share*k_m
         _k11 = 1/tau_m
@@ -290,6 +290,8 @@ class Model:
         self._tables = {name: {col: _data[f"table.{name}.{col}"] for col in cols} for name, cols in TABLES.items()}
         self._jac_const = None
         self._structure = (_data["jacobian.rows"], _data["jacobian.cols"], _data["jacobian.varying"])
+        self._lane_terms = LaneTerms(*(_data[f"jacobian.{key}"] for key in (
+            "term_sizes", "term_index", "term_lane", "term_col", "recipe_row", "recipe_term", "recipe_weight")))
         self._jac_fixed = None  # constant blocks are built on the first jac() call
         self._inverses = {}
 
@@ -347,8 +349,9 @@ class Model:
         y[self._top_select_z_T_rows] = x[self._top_select_z_T_cols]
         return y
 
-    def rhs(self, t, x):
-        """dx/dt at time t and state x."""
+    def rhs(self, t, x, terms=None):
+        """dx/dt at time t and state x. ``terms``: None, or a list that receives the lane variables summed into
+        scalar rows (jacobian_approximation() recovers those rows' entries from them)."""
         E, rho, alpha, beta, g_acc, radius, mass, k_n, c_n, k_m, tau_m, mu, k_t, c_t, eta, block_m1, block_load_z, contact_share, contact_Xx, contact_Xy, contact_Xz, contact_images, contact_area_weights = self._p
         _k0, _k1, _k2, _k3, _k4, _k5, _k6, _k7, _k8, _k9, _k10, _k11, _k12, _k13, _k14, _k15, _k16 = self._k
         p_block_inertia = x[0:864]
@@ -431,17 +434,17 @@ class Model:
         _w25 = _w24*x_ball_orientation_1
         _w26 = 2*x_ball_orientation_2
         _w27 = _w25 + _w26*x_ball_orientation_3
-        _w28 = _w10*_w22 + _w13*_w18*_w20*_w23*_w27
+        _w28 = _w10*_w22 + (_w20*_w23*_w27)*_w13*_w18
         f_contact_arm_contact_point_0 = _w28*f_contact_spread_w_contact_arm_1
         _w29 = _w11*_w18
         _w30 = _w21*_w29
         _w31 = _w24*x_ball_orientation_3
         _w32 = -_w31 + 2*x_ball_orientation_1*x_ball_orientation_2
-        _w33 = _w15*_w18*_w20*_w23*_w32 + _w27*_w30
+        _w33 = (_w20*_w23*_w32)*_w15*_w18 + _w27*_w30
         f_contact_arm_contact_point_1 = _w33*f_contact_spread_w_contact_arm_1
         _w34 = _w13*_w18
         _w35 = _w21*_w34
-        _w36 = _w10*_w11*_w18*_w20*_w23 + _w32*_w35
+        _w36 = (_w10*_w20*_w23)*_w11*_w18 + _w32*_w35
         f_contact_arm_contact_point_2 = _w36*f_contact_spread_w_contact_arm_1
         # contact.point (0)
         f_contact_point_contact_relative_0 = f_contact_arm_contact_point_0 + f_contact_spread_v_contact_point_0 - f_top_select_top_0
@@ -498,7 +501,7 @@ class Model:
         _w54 = _w19*_w49
         _w55 = -_w54 + e_contact_stick_2
         _w56 = numpy.sqrt(_w51**2 + _w53**2 + _w55**2 + 1e-30)
-        _w57 = _k13*numpy.maximum(0, _w56 - mu*numpy.maximum(0, e_contact_normal_contact_gap_rate))/_w56
+        _w57 = _k13*numpy.maximum(0, _w56 + (-mu)*numpy.maximum(0, e_contact_normal_contact_gap_rate))/_w56
         f_contact_slip_0 = _k13*_w50 + _w51*_w57
         f_contact_slip_1 = _k13*_w52 + _w53*_w57
         f_contact_slip_2 = _k13*_w54 + _w55*_w57
@@ -547,12 +550,12 @@ class Model:
         _w60 = -_w59 + 2*x_ball_orientation_1*x_ball_orientation_3
         _w61 = _w7 - _w8
         _w62 = _w3 + _w6 + _w61
-        e_contact_spread_w_contact_arm_0 = e_contact_point_contact_relative_0*(_w13*_w18*_w20*_w23*_w60 + _w22*_w58) + e_contact_point_contact_relative_1*(_w15*_w18*_w20*_w23*_w62 + _w30*_w60) + e_contact_point_contact_relative_2*(_w11*_w18*_w20*_w23*_w58 + _w35*_w62)
+        e_contact_spread_w_contact_arm_0 = e_contact_point_contact_relative_0*((_w20*_w23*_w60)*_w13*_w18 + _w22*_w58) + e_contact_point_contact_relative_1*((_w20*_w23*_w62)*_w15*_w18 + _w30*_w60) + e_contact_point_contact_relative_2*((_w20*_w23*_w58)*_w11*_w18 + _w35*_w62)
         e_contact_spread_w_contact_arm_1 = _w28*e_contact_point_contact_relative_0 + _w33*e_contact_point_contact_relative_1 + _w36*e_contact_point_contact_relative_2
         _w63 = -_w25 + 2*x_ball_orientation_2*x_ball_orientation_3
         _w64 = _w4 + _w5 + _w61
         _w65 = _w59 + 2*x_ball_orientation_1*x_ball_orientation_3
-        e_contact_spread_w_contact_arm_2 = e_contact_point_contact_relative_0*(_w13*_w18*_w20*_w23*_w64 + _w22*_w63) + e_contact_point_contact_relative_1*(_w15*_w18*_w20*_w23*_w65 + _w30*_w64) + e_contact_point_contact_relative_2*(_w11*_w18*_w20*_w23*_w63 + _w35*_w65)
+        e_contact_spread_w_contact_arm_2 = e_contact_point_contact_relative_0*((_w20*_w23*_w64)*_w13*_w18 + _w22*_w63) + e_contact_point_contact_relative_1*((_w20*_w23*_w65)*_w15*_w18 + _w30*_w64) + e_contact_point_contact_relative_2*((_w20*_w23*_w63)*_w11*_w18 + _w35*_w65)
         # contact.spread_w (TF)
         e_ball_omega_contact_spread_w_0 = numpy.sum(e_contact_spread_w_contact_arm_0)
         e_ball_omega_contact_spread_w_1 = numpy.sum(e_contact_spread_w_contact_arm_1)
@@ -580,6 +583,8 @@ class Model:
         _w68 = _k16*p_ball_angular
         _dx[2276] = _w66*x_ball_orientation_2 + _w68*x_ball_orientation_0  # dx_ball_orientation_2/dt (ball.orientation)
         _dx[2277] = _w66*x_ball_orientation_3 + _w68*x_ball_orientation_1  # dx_ball_orientation_3/dt (ball.orientation)
+        if terms is not None:
+            terms.extend((e_contact_point_contact_relative_0, e_contact_point_contact_relative_2, e_contact_spread_w_contact_arm_1,))
         return _dx
 
     def jac(self, t, x):
@@ -656,17 +661,17 @@ class Model:
         _w25 = _w24*x_ball_orientation_1
         _w26 = 2*x_ball_orientation_2
         _w27 = _w25 + _w26*x_ball_orientation_3
-        _w28 = _w10*_w22 + _w13*_w18*_w20*_w23*_w27
+        _w28 = _w10*_w22 + (_w20*_w23*_w27)*_w13*_w18
         f_contact_arm_contact_point_0 = _w28*f_contact_spread_w_contact_arm_1
         _w29 = _w11*_w18
         _w30 = _w21*_w29
         _w31 = _w24*x_ball_orientation_3
         _w32 = -_w31 + 2*x_ball_orientation_1*x_ball_orientation_2
-        _w33 = _w15*_w18*_w20*_w23*_w32 + _w27*_w30
+        _w33 = (_w20*_w23*_w32)*_w15*_w18 + _w27*_w30
         f_contact_arm_contact_point_1 = _w33*f_contact_spread_w_contact_arm_1
         _w34 = _w13*_w18
         _w35 = _w21*_w34
-        _w36 = _w10*_w11*_w18*_w20*_w23 + _w32*_w35
+        _w36 = (_w10*_w20*_w23)*_w11*_w18 + _w32*_w35
         f_contact_arm_contact_point_2 = _w36*f_contact_spread_w_contact_arm_1
         f_contact_point_contact_relative_0 = f_contact_arm_contact_point_0 + f_contact_spread_v_contact_point_0 - f_top_select_top_0
         f_contact_point_contact_relative_1 = f_contact_arm_contact_point_1 - f_top_select_top_1
@@ -709,7 +714,7 @@ class Model:
         _w54 = _w19*_w49
         _w55 = -_w54 + e_contact_stick_2
         _w56 = numpy.sqrt(_w51**2 + _w53**2 + _w55**2 + 1e-30)
-        _w57 = _k13*numpy.maximum(0, _w56 - mu*numpy.maximum(0, e_contact_normal_contact_gap_rate))/_w56
+        _w57 = _k13*numpy.maximum(0, _w56 + (-mu)*numpy.maximum(0, e_contact_normal_contact_gap_rate))/_w56
         f_contact_slip_0 = _k13*_w50 + _w51*_w57
         f_contact_slip_1 = _k13*_w52 + _w53*_w57
         f_contact_slip_2 = _k13*_w54 + _w55*_w57
@@ -746,12 +751,12 @@ class Model:
         _w60 = -_w59 + 2*x_ball_orientation_1*x_ball_orientation_3
         _w61 = _w7 - _w8
         _w62 = _w3 + _w6 + _w61
-        e_contact_spread_w_contact_arm_0 = e_contact_point_contact_relative_0*(_w13*_w18*_w20*_w23*_w60 + _w22*_w58) + e_contact_point_contact_relative_1*(_w15*_w18*_w20*_w23*_w62 + _w30*_w60) + e_contact_point_contact_relative_2*(_w11*_w18*_w20*_w23*_w58 + _w35*_w62)
+        e_contact_spread_w_contact_arm_0 = e_contact_point_contact_relative_0*((_w20*_w23*_w60)*_w13*_w18 + _w22*_w58) + e_contact_point_contact_relative_1*((_w20*_w23*_w62)*_w15*_w18 + _w30*_w60) + e_contact_point_contact_relative_2*((_w20*_w23*_w58)*_w11*_w18 + _w35*_w62)
         e_contact_spread_w_contact_arm_1 = _w28*e_contact_point_contact_relative_0 + _w33*e_contact_point_contact_relative_1 + _w36*e_contact_point_contact_relative_2
         _w63 = -_w25 + 2*x_ball_orientation_2*x_ball_orientation_3
         _w64 = _w4 + _w5 + _w61
         _w65 = _w59 + 2*x_ball_orientation_1*x_ball_orientation_3
-        e_contact_spread_w_contact_arm_2 = e_contact_point_contact_relative_0*(_w13*_w18*_w20*_w23*_w64 + _w22*_w63) + e_contact_point_contact_relative_1*(_w15*_w18*_w20*_w23*_w65 + _w30*_w64) + e_contact_point_contact_relative_2*(_w11*_w18*_w20*_w23*_w63 + _w35*_w65)
+        e_contact_spread_w_contact_arm_2 = e_contact_point_contact_relative_0*((_w20*_w23*_w64)*_w13*_w18 + _w22*_w63) + e_contact_point_contact_relative_1*((_w20*_w23*_w65)*_w15*_w18 + _w30*_w64) + e_contact_point_contact_relative_2*((_w20*_w23*_w63)*_w11*_w18 + _w35*_w65)
         e_ball_omega_contact_spread_w_0 = numpy.sum(e_contact_spread_w_contact_arm_0)
         e_ball_omega_contact_spread_w_1 = numpy.sum(e_contact_spread_w_contact_arm_1)
         e_ball_omega_contact_spread_w_2 = numpy.sum(e_contact_spread_w_contact_arm_2)
@@ -793,7 +798,7 @@ class Model:
         _v34 = 2*x_ball_orientation_1
         _v35 = _v33 + _v34*x_ball_orientation_2
         _v36 = _v14*_v35
-        _v37 = _v15*_v30 - _v32*_v36
+        _v37 = _v15*_v30 + (-_v36)*_v32
         _v38 = _v4*x_ball_orientation_1
         _v39 = x_ball_orientation_2*x_ball_orientation_3
         _v40 = _v38 + 2*_v39
@@ -802,36 +807,36 @@ class Model:
         _v43 = -_v8
         _v44 = _v11 + _v42 + _v43
         _v45 = _v14*_v44
-        _v46 = _v30*_v41 - _v32*_v45
+        _v46 = _v30*_v41 + (-_v45)*_v32
         _v47 = -_v38 + 2*x_ball_orientation_2*x_ball_orientation_3
         _v48 = _v14*_v47
         _v49 = -_v10 + _v9
         _v50 = _v42 + _v49 + _v8
-        _v51 = (1/2)*_v13*_v17*_v26*_v28*_v50*radius - _v32*_v48
+        _v51 = ((1/2)*_v13*_v50*radius)*_v17*_v26*_v28 + (-_v48)*_v32
         _v52 = 1/numpy.sqrt(_v25)
         _v53 = _v14*_v52
         _v54 = _v53*_v6
         _v55 = 2*_v16 + 2*contact_Xy - 2*x_ball_position_1
         _v56 = (1/2)*_v55
         _v57 = _v31*_v56
-        _v58 = (1/2)*_v13*_v17*_v26*_v55*_v6*radius - _v36*_v57 - _v54
+        _v58 = ((1/2)*_v13*_v6*radius)*_v17*_v26*_v55 + (-_v36)*_v57 - _v54
         _v59 = _v40*_v53
-        _v60 = (1/2)*_v13*_v17*_v26*_v40*_v55*radius - _v45*_v57 - _v59
+        _v60 = ((1/2)*_v13*_v40*radius)*_v17*_v26*_v55 + (-_v45)*_v57 - _v59
         _v61 = _v50*_v53
-        _v62 = (1/2)*_v13*_v17*_v26*_v50*_v55*radius - _v48*_v57 - _v61
+        _v62 = ((1/2)*_v13*_v50*radius)*_v17*_v26*_v55 + (-_v48)*_v57 - _v61
         _v63 = _v35*_v53
         _v64 = 2*_v22 + 2*contact_Xz - 2*x_ball_position_2
         _v65 = (1/2)*_v64
         _v66 = _v27*_v65
         _v67 = _v31*_v65
-        _v68 = _v15*_v66 - _v36*_v67 + _v63
+        _v68 = _v15*_v66 + (-_v36)*_v67 + _v63
         _v69 = _v44*_v53
-        _v70 = _v41*_v66 - _v45*_v67 + _v69
+        _v70 = _v41*_v66 + (-_v45)*_v67 + _v69
         _v71 = _v47*_v53
         _v72 = _v14*_v50
-        _v73 = -_v48*_v67 + _v66*_v72 + _v71
+        _v73 = (-_v48)*_v67 + _v66*_v72 + _v71
         _v74 = _v17*_v52
-        _v75 = _v13*_v23*_v44*_v52*radius - _v41*_v74
+        _v75 = (_v13*_v44*radius)*_v23*_v52 + (-_v41)*_v74
         _v76 = _v19*_v26
         _v77 = _v17*_v76
         _v78 = _v15*_v77
@@ -840,21 +845,21 @@ class Model:
         _v81 = _v35*_v80
         _v82 = -_v78 + _v81
         _v83 = _v41*_v77
-        _v84 = -_v45*_v79
+        _v84 = (-_v45)*_v79
         _v85 = -_v83 - _v84
         _v86 = _v47*_v80
-        _v87 = -_v72*_v77
+        _v87 = (-_v72)*_v77
         _v88 = _v86 + _v87
         _v89 = _v21*_v26
         _v90 = _v14*_v89
         _v91 = _v23*_v27
         _v92 = _v14*_v91
-        _v93 = _v35*_v92 + _v54 - _v6*_v90
-        _v94 = -_v41*_v89 + _v45*_v91 + _v59
-        _v95 = _v47*_v92 - _v50*_v90 + _v61
-        _v96 = _v13*_v24*_v26*_v35*radius - _v15*_v91 - _v63
-        _v97 = _v13*_v24*_v26*_v44*radius - _v41*_v91 - _v69
-        _v98 = _v13*_v24*_v26*_v47*radius - _v71 - _v72*_v91
+        _v93 = _v35*_v92 + _v54 + (-_v6)*_v90
+        _v94 = (-_v41)*_v89 + _v45*_v91 + _v59
+        _v95 = _v47*_v92 + (-_v50)*_v90 + _v61
+        _v96 = (_v13*_v35*radius)*_v24*_v26 + (-_v15)*_v91 - _v63
+        _v97 = (_v13*_v44*radius)*_v24*_v26 + (-_v41)*_v91 - _v69
+        _v98 = (_v13*_v47*radius)*_v24*_v26 - _v71 + (-_v72)*_v91
         _v99 = _v23*_v52
         _v100 = _v12**(-2)
         _v101 = _v100*radius
@@ -868,63 +873,63 @@ class Model:
         _v109 = 2*_v108
         _v110 = _v109*x_ball_orientation_3
         _v111 = _v107 + _v110
-        _v112 = -_v103*_v35 + _v104*_v6 + _v111
+        _v112 = (-_v35)*_v103 + _v104*_v6 + _v111
         _v113 = _v105*_v34
         _v114 = _v108*_v4
         _v115 = -_v113 + _v114
-        _v116 = -_v103*_v44 + _v104*_v40 + _v115
+        _v116 = (-_v44)*_v103 + _v104*_v40 + _v115
         _v117 = _v105*_v4
         _v118 = _v108*_v34
         _v119 = _v117 + _v118
-        _v120 = 2*_v100*_v17*_v50*_v52*radius*x_ball_orientation_0 - _v103*_v47 - _v119
+        _v120 = (2*_v100*_v50*radius*x_ball_orientation_0)*_v17*_v52 + (-_v47)*_v103 - _v119
         _v121 = _v101*_v34
         _v122 = _v121*_v99
         _v123 = _v121*_v74
         _v124 = _v106*x_ball_orientation_3
         _v125 = _v109*x_ball_orientation_2
         _v126 = -_v124 + _v125
-        _v127 = -_v122*_v35 + _v123*_v6 + _v126
-        _v128 = 2*_v100*_v17*_v40*_v52*radius*x_ball_orientation_1 - _v119 - _v122*_v44
-        _v129 = 2*_v100*_v17*_v50*_v52*radius*x_ball_orientation_1 - _v115 - _v122*_v47
+        _v127 = (-_v35)*_v122 + _v123*_v6 + _v126
+        _v128 = (2*_v100*_v40*radius*x_ball_orientation_1)*_v17*_v52 - _v119 + (-_v44)*_v122
+        _v129 = (2*_v100*_v50*radius*x_ball_orientation_1)*_v17*_v52 - _v115 + (-_v47)*_v122
         _v130 = 2*_v101
         _v131 = _v130*x_ball_orientation_2
         _v132 = _v131*_v99
         _v133 = _v131*_v74
-        _v134 = _v119 - _v132*_v35 + _v133*_v6
-        _v135 = _v126 - _v132*_v44 + _v133*_v40
-        _v136 = _v111 - _v132*_v47 + _v133*_v50
+        _v134 = _v119 + (-_v35)*_v132 + _v133*_v6
+        _v135 = _v126 + (-_v44)*_v132 + _v133*_v40
+        _v136 = _v111 + (-_v47)*_v132 + _v133*_v50
         _v137 = _v130*x_ball_orientation_3
         _v138 = _v137*_v99
         _v139 = _v137*_v74
-        _v140 = _v115 - _v138*_v35 + _v139*_v6
-        _v141 = 2*_v100*_v17*_v40*_v52*radius*x_ball_orientation_3 - _v111 - _v138*_v44
-        _v142 = _v126 - _v138*_v47 + _v139*_v50
+        _v140 = _v115 + (-_v35)*_v138 + _v139*_v6
+        _v141 = (2*_v100*_v40*radius*x_ball_orientation_3)*_v17*_v52 - _v111 + (-_v44)*_v138
+        _v142 = _v126 + (-_v47)*_v138 + _v139*_v50
         _v143 = _v43 + _v49 + _v7
         _v144 = _v14*_v32
         _v145 = _v29*_v76
-        _v146 = _v143*_v144 - _v145*_v15 + _v54
+        _v146 = _v143*_v144 + (-_v15)*_v145 + _v54
         _v147 = -_v33 + 2*x_ball_orientation_1*x_ball_orientation_2
         _v148 = _v14*_v147
-        _v149 = -_v145*_v41 + _v148*_v32 + _v59
+        _v149 = (-_v41)*_v145 + _v148*_v32 + _v59
         _v150 = _v34*x_ball_orientation_3 + _v5
-        _v151 = _v144*_v150 - _v145*_v72 + _v61
+        _v151 = _v144*_v150 + (-_v72)*_v145 + _v61
         _v152 = _v56*_v76
-        _v153 = (1/2)*_v13*_v143*_v23*_v26*_v55*radius - _v15*_v152
-        _v154 = (1/2)*_v13*_v147*_v23*_v26*_v55*radius - _v152*_v41
-        _v155 = _v14*_v150*_v57 - _v152*_v72
+        _v153 = ((1/2)*_v13*_v143*radius)*_v23*_v26*_v55 + (-_v15)*_v152
+        _v154 = ((1/2)*_v13*_v147*radius)*_v23*_v26*_v55 + (-_v41)*_v152
+        _v155 = (_v14*_v150)*_v57 + (-_v72)*_v152
         _v156 = _v143*_v53
         _v157 = _v65*_v76
-        _v158 = (1/2)*_v13*_v143*_v23*_v26*_v64*radius - _v15*_v157 - _v156
+        _v158 = ((1/2)*_v13*_v143*radius)*_v23*_v26*_v64 + (-_v15)*_v157 - _v156
         _v159 = _v147*_v53
-        _v160 = (1/2)*_v13*_v147*_v23*_v26*_v64*radius - _v157*_v41 - _v159
+        _v160 = ((1/2)*_v13*_v147*radius)*_v23*_v26*_v64 + (-_v41)*_v157 - _v159
         _v161 = _v150*_v53
-        _v162 = (1/2)*_v13*_v150*_v23*_v26*_v64*radius - _v157*_v72 - _v161
+        _v162 = ((1/2)*_v13*_v150*radius)*_v23*_v26*_v64 + (-_v72)*_v157 - _v161
         _v163 = _v19*_v52
-        _v164 = -_v148*_v99 + _v163*_v41
-        _v165 = _v13*_v20*_v26*_v6*radius - _v143*_v80 - _v54
-        _v166 = _v13*_v20*_v26*_v40*radius - _v148*_v79 - _v59
-        _v167 = _v13*_v20*_v26*_v50*radius - _v150*_v80 - _v61
-        _v168 = -_v143*_v92
+        _v164 = (-_v148)*_v99 + _v163*_v41
+        _v165 = (_v13*_v6*radius)*_v20*_v26 + (-_v143)*_v80 - _v54
+        _v166 = (_v13*_v40*radius)*_v20*_v26 + (-_v148)*_v79 - _v59
+        _v167 = (_v13*_v50*radius)*_v20*_v26 + (-_v150)*_v80 - _v61
+        _v168 = (-_v143)*_v92
         _v169 = _v168 + _v78
         _v170 = _v148*_v91
         _v171 = -_v170 + _v83
@@ -932,77 +937,77 @@ class Model:
         _v173 = -_v172 - _v87
         _v174 = _v24*_v26
         _v175 = _v14*_v174
-        _v176 = -_v143*_v175 + _v15*_v79 + _v156
-        _v177 = -_v147*_v175 + _v159 + _v41*_v79
-        _v178 = -_v150*_v175 + _v161 + _v50*_v80
+        _v176 = (-_v143)*_v175 + _v15*_v79 + _v156
+        _v177 = (-_v147)*_v175 + _v159 + _v41*_v79
+        _v178 = (-_v150)*_v175 + _v161 + _v50*_v80
         _v179 = _v102*_v163
         _v180 = _v14*_v163
         _v181 = 2*_v180
         _v182 = _v181*x_ball_orientation_2
         _v183 = _v114 + _v182
-        _v184 = 2*_v100*_v143*_v23*_v52*radius*x_ball_orientation_0 - _v179*_v6 - _v183
+        _v184 = (2*_v100*_v143*radius*x_ball_orientation_0)*_v23*_v52 + (-_v6)*_v179 - _v183
         _v185 = _v180*_v34
         _v186 = _v110 + _v185
-        _v187 = _v103*_v147 - _v179*_v40 + _v186
+        _v187 = _v103*_v147 + (-_v40)*_v179 + _v186
         _v188 = _v180*_v4
         _v189 = -_v125 + _v188
-        _v190 = _v103*_v150 - _v179*_v50 + _v189
+        _v190 = _v103*_v150 + (-_v50)*_v179 + _v189
         _v191 = _v121*_v163
-        _v192 = -_v181*x_ball_orientation_3
+        _v192 = (-x_ball_orientation_3)*_v181
         _v193 = _v118 + _v192
-        _v194 = 2*_v100*_v143*_v23*_v52*radius*x_ball_orientation_1 - _v191*_v6 - _v193
-        _v195 = _v122*_v147 + _v189 - _v191*_v40
-        _v196 = 2*_v100*_v150*_v23*_v52*radius*x_ball_orientation_1 - _v186 - _v191*_v50
+        _v194 = (2*_v100*_v143*radius*x_ball_orientation_1)*_v23*_v52 + (-_v6)*_v191 - _v193
+        _v195 = _v122*_v147 + _v189 + (-_v40)*_v191
+        _v196 = (2*_v100*_v150*radius*x_ball_orientation_1)*_v23*_v52 - _v186 + (-_v50)*_v191
         _v197 = _v131*_v163
-        _v198 = 2*_v100*_v143*_v23*_v52*radius*x_ball_orientation_2 - _v189 - _v197*_v6
-        _v199 = 2*_v100*_v147*_v23*_v52*radius*x_ball_orientation_2 - _v193 - _v197*_v40
-        _v200 = 2*_v100*_v150*_v23*_v52*radius*x_ball_orientation_2 - _v183 - _v197*_v50
+        _v198 = (2*_v100*_v143*radius*x_ball_orientation_2)*_v23*_v52 - _v189 + (-_v6)*_v197
+        _v199 = (2*_v100*_v147*radius*x_ball_orientation_2)*_v23*_v52 - _v193 + (-_v40)*_v197
+        _v200 = (2*_v100*_v150*radius*x_ball_orientation_2)*_v23*_v52 - _v183 + (-_v50)*_v197
         _v201 = _v137*_v163
-        _v202 = _v138*_v143 + _v186 - _v201*_v6
-        _v203 = _v138*_v147 + _v183 - _v201*_v40
-        _v204 = 2*_v100*_v150*_v23*_v52*radius*x_ball_orientation_3 - _v193 - _v201*_v50
+        _v202 = _v138*_v143 + _v186 + (-_v6)*_v201
+        _v203 = _v138*_v147 + _v183 + (-_v40)*_v201
+        _v204 = (2*_v100*_v150*radius*x_ball_orientation_3)*_v23*_v52 - _v193 + (-_v50)*_v201
         _v205 = _v14*_v30
-        _v206 = (1/2)*_v13*_v19*_v26*_v28*_v35*radius - _v143*_v205 - _v63
-        _v207 = (1/2)*_v13*_v19*_v26*_v28*_v44*radius - _v148*_v30 - _v69
-        _v208 = (1/2)*_v13*_v19*_v26*_v28*_v47*radius - _v150*_v205 - _v71
+        _v206 = ((1/2)*_v13*_v35*radius)*_v19*_v26*_v28 + (-_v143)*_v205 - _v63
+        _v207 = ((1/2)*_v13*_v44*radius)*_v19*_v26*_v28 + (-_v148)*_v30 - _v69
+        _v208 = ((1/2)*_v13*_v47*radius)*_v19*_v26*_v28 + (-_v150)*_v205 - _v71
         _v209 = _v27*_v56
         _v210 = _v14*_v209
-        _v211 = -_v143*_v210 + _v152*_v36 + _v156
-        _v212 = -_v148*_v209 + _v152*_v45 + _v159
-        _v213 = -_v150*_v210 + _v152*_v48 + _v161
+        _v211 = (-_v143)*_v210 + _v152*_v36 + _v156
+        _v212 = (-_v148)*_v209 + _v152*_v45 + _v159
+        _v213 = (-_v150)*_v210 + _v152*_v48 + _v161
         _v214 = _v14*_v66
-        _v215 = -_v143*_v214 + _v157*_v36
-        _v216 = (1/2)*_v13*_v19*_v26*_v44*_v64*radius - _v148*_v66
-        _v217 = -_v150*_v214 + _v157*_v48
-        _v218 = _v148*_v74 - _v163*_v45
+        _v215 = (-_v143)*_v214 + _v157*_v36
+        _v216 = ((1/2)*_v13*_v44*radius)*_v19*_v26*_v64 + (-_v148)*_v66
+        _v217 = (-_v150)*_v214 + _v157*_v48
+        _v218 = _v148*_v74 + (-_v45)*_v163
         _v219 = _v20*_v26
         _v220 = _v14*_v219
         _v221 = _v14*_v77
-        _v222 = _v143*_v221 - _v220*_v35 + _v63
-        _v223 = _v148*_v77 - _v219*_v45 + _v69
-        _v224 = _v150*_v221 - _v220*_v47 + _v71
-        _v225 = _v13*_v143*_v21*_v26*radius - _v156 - _v221*_v35
-        _v226 = _v13*_v147*_v21*_v26*radius - _v159 - _v45*_v77
-        _v227 = _v13*_v150*_v21*_v26*radius - _v161 - _v221*_v47
+        _v222 = _v143*_v221 + (-_v35)*_v220 + _v63
+        _v223 = _v148*_v77 + (-_v45)*_v219 + _v69
+        _v224 = _v150*_v221 + (-_v47)*_v220 + _v71
+        _v225 = (_v13*_v143*radius)*_v21*_v26 - _v156 + (-_v35)*_v221
+        _v226 = (_v13*_v147*radius)*_v21*_v26 - _v159 + (-_v45)*_v77
+        _v227 = (_v13*_v150*radius)*_v21*_v26 - _v161 + (-_v47)*_v221
         _v228 = -_v168 - _v81
         _v229 = _v170 + _v84
         _v230 = _v172 - _v86
         _v231 = _v117 + _v192
-        _v232 = -_v104*_v143 + _v179*_v35 + _v231
+        _v232 = (-_v143)*_v104 + _v179*_v35 + _v231
         _v233 = _v124 + _v188
-        _v234 = 2*_v100*_v19*_v44*_v52*radius*x_ball_orientation_0 - _v104*_v147 - _v233
+        _v234 = (2*_v100*_v44*radius*x_ball_orientation_0)*_v19*_v52 + (-_v147)*_v104 - _v233
         _v235 = _v107 + _v185
-        _v236 = -_v104*_v150 + _v179*_v47 + _v235
+        _v236 = (-_v150)*_v104 + _v179*_v47 + _v235
         _v237 = _v113 - _v182
-        _v238 = -_v123*_v143 + _v191*_v35 + _v237
-        _v239 = -_v123*_v147 + _v191*_v44 + _v235
-        _v240 = -_v123*_v150 + _v191*_v47 + _v233
-        _v241 = 2*_v100*_v19*_v35*_v52*radius*x_ball_orientation_2 - _v133*_v143 - _v235
-        _v242 = -_v133*_v147 + _v197*_v44 + _v237
-        _v243 = -_v133*_v150 + _v197*_v47 + _v231
-        _v244 = 2*_v100*_v19*_v35*_v52*radius*x_ball_orientation_3 - _v139*_v143 - _v233
-        _v245 = 2*_v100*_v19*_v44*_v52*radius*x_ball_orientation_3 - _v139*_v147 - _v231
-        _v246 = -_v139*_v150 + _v201*_v47 + _v237
+        _v238 = (-_v143)*_v123 + _v191*_v35 + _v237
+        _v239 = (-_v147)*_v123 + _v191*_v44 + _v235
+        _v240 = (-_v150)*_v123 + _v191*_v47 + _v233
+        _v241 = (2*_v100*_v35*radius*x_ball_orientation_2)*_v19*_v52 + (-_v143)*_v133 - _v235
+        _v242 = (-_v147)*_v133 + _v197*_v44 + _v237
+        _v243 = (-_v150)*_v133 + _v197*_v47 + _v231
+        _v244 = (2*_v100*_v35*radius*x_ball_orientation_3)*_v19*_v52 + (-_v143)*_v139 - _v233
+        _v245 = (2*_v100*_v44*radius*x_ball_orientation_3)*_v19*_v52 + (-_v147)*_v139 - _v231
+        _v246 = (-_v150)*_v139 + _v201*_v47 + _v237
         _v247 = -_v52*f_contact_point_contact_relative_0
         _v248 = _v76*f_contact_point_contact_relative_0
         _v249 = _v27*f_contact_point_contact_relative_1
@@ -1106,7 +1111,7 @@ class Model:
         _v347 = _v342**2 + _v344**2 + _v346**2 + 1e-30
         _v348 = numpy.sqrt(_v347)
         _v349 = 1/_v348
-        _v350 = _v348 - mu*numpy.maximum(0, e_contact_normal_contact_gap_rate)
+        _v350 = _v348 + (-mu)*numpy.maximum(0, e_contact_normal_contact_gap_rate)
         _v351 = 1/(contact_share*eta)
         _v352 = _v351*numpy.heaviside((_v350).real, 1/2)
         _v353 = _v349*_v352*mu*numpy.heaviside((e_contact_normal_contact_gap_rate).real, 1/2)
@@ -1270,12 +1275,12 @@ class Model:
         _v511 = -_v278*_v483 + _v299*_v507 + _v506*_v55 + _v510*_v55
         _v512 = _v301*_v507
         _v513 = _v510*_v64
-        _v514 = _v13*_v23*_v35*_v52*radius - _v15*_v74
-        _v515 = -_v108*_v143 + _v15*_v163
-        _v516 = _v13*_v143*_v17*_v52*radius - _v180*_v35
-        _v517 = -_v105*_v50 + _v108*_v47
-        _v518 = -_v108*_v150 + _v13*_v19*_v50*_v52*radius
-        _v519 = _v13*_v150*_v17*_v52*radius - _v180*_v47
+        _v514 = (_v13*_v35*radius)*_v23*_v52 + (-_v15)*_v74
+        _v515 = (-_v143)*_v108 + _v15*_v163
+        _v516 = (_v13*_v143*radius)*_v17*_v52 + (-_v35)*_v180
+        _v517 = (-_v50)*_v105 + _v108*_v47
+        _v518 = (-_v150)*_v108 + (_v13*_v50*radius)*_v19*_v52
+        _v519 = (_v13*_v150*radius)*_v17*_v52 + (-_v47)*_v180
         _v520 = (5/2)*_v2
         _v521 = 1.0*_v7
         _v522 = 1.0*_v10
@@ -2596,17 +2601,17 @@ class Model:
         _w25 = _w24*x_ball_orientation_1
         _w26 = 2*x_ball_orientation_2
         _w27 = _w25 + _w26*x_ball_orientation_3
-        _w28 = _w10*_w22 + _w13*_w18*_w20*_w23*_w27
+        _w28 = _w10*_w22 + (_w20*_w23*_w27)*_w13*_w18
         f_contact_arm_contact_point_0 = _w28*f_contact_spread_w_contact_arm_1
         _w29 = _w11*_w18
         _w30 = _w21*_w29
         _w31 = _w24*x_ball_orientation_3
         _w32 = -_w31 + 2*x_ball_orientation_1*x_ball_orientation_2
-        _w33 = _w15*_w18*_w20*_w23*_w32 + _w27*_w30
+        _w33 = (_w20*_w23*_w32)*_w15*_w18 + _w27*_w30
         f_contact_arm_contact_point_1 = _w33*f_contact_spread_w_contact_arm_1
         _w34 = _w13*_w18
         _w35 = _w21*_w34
-        _w36 = _w10*_w11*_w18*_w20*_w23 + _w32*_w35
+        _w36 = (_w10*_w20*_w23)*_w11*_w18 + _w32*_w35
         f_contact_arm_contact_point_2 = _w36*f_contact_spread_w_contact_arm_1
         f_contact_point_contact_relative_0 = f_contact_arm_contact_point_0 + f_contact_spread_v_contact_point_0 - f_top_select_top_0
         f_contact_point_contact_relative_1 = f_contact_arm_contact_point_1 - f_top_select_top_1
@@ -2649,7 +2654,7 @@ class Model:
         _w54 = _w19*_w49
         _w55 = -_w54 + e_contact_stick_2
         _w56 = numpy.sqrt(_w51**2 + _w53**2 + _w55**2 + 1e-30)
-        _w57 = _k13*numpy.maximum(0, _w56 - mu*numpy.maximum(0, e_contact_normal_contact_gap_rate))/_w56
+        _w57 = _k13*numpy.maximum(0, _w56 + (-mu)*numpy.maximum(0, e_contact_normal_contact_gap_rate))/_w56
         f_contact_slip_0 = _k13*_w50 + _w51*_w57
         f_contact_slip_1 = _k13*_w52 + _w53*_w57
         f_contact_slip_2 = _k13*_w54 + _w55*_w57
@@ -2686,12 +2691,12 @@ class Model:
         _w60 = -_w59 + 2*x_ball_orientation_1*x_ball_orientation_3
         _w61 = _w7 - _w8
         _w62 = _w3 + _w6 + _w61
-        e_contact_spread_w_contact_arm_0 = e_contact_point_contact_relative_0*(_w13*_w18*_w20*_w23*_w60 + _w22*_w58) + e_contact_point_contact_relative_1*(_w15*_w18*_w20*_w23*_w62 + _w30*_w60) + e_contact_point_contact_relative_2*(_w11*_w18*_w20*_w23*_w58 + _w35*_w62)
+        e_contact_spread_w_contact_arm_0 = e_contact_point_contact_relative_0*((_w20*_w23*_w60)*_w13*_w18 + _w22*_w58) + e_contact_point_contact_relative_1*((_w20*_w23*_w62)*_w15*_w18 + _w30*_w60) + e_contact_point_contact_relative_2*((_w20*_w23*_w58)*_w11*_w18 + _w35*_w62)
         e_contact_spread_w_contact_arm_1 = _w28*e_contact_point_contact_relative_0 + _w33*e_contact_point_contact_relative_1 + _w36*e_contact_point_contact_relative_2
         _w63 = -_w25 + 2*x_ball_orientation_2*x_ball_orientation_3
         _w64 = _w4 + _w5 + _w61
         _w65 = _w59 + 2*x_ball_orientation_1*x_ball_orientation_3
-        e_contact_spread_w_contact_arm_2 = e_contact_point_contact_relative_0*(_w13*_w18*_w20*_w23*_w64 + _w22*_w63) + e_contact_point_contact_relative_1*(_w15*_w18*_w20*_w23*_w65 + _w30*_w64) + e_contact_point_contact_relative_2*(_w11*_w18*_w20*_w23*_w63 + _w35*_w65)
+        e_contact_spread_w_contact_arm_2 = e_contact_point_contact_relative_0*((_w20*_w23*_w64)*_w13*_w18 + _w22*_w63) + e_contact_point_contact_relative_1*((_w20*_w23*_w65)*_w15*_w18 + _w30*_w64) + e_contact_point_contact_relative_2*((_w20*_w23*_w63)*_w11*_w18 + _w35*_w65)
         e_ball_omega_contact_spread_w_0 = numpy.sum(e_contact_spread_w_contact_arm_0)
         e_ball_omega_contact_spread_w_1 = numpy.sum(e_contact_spread_w_contact_arm_1)
         e_ball_omega_contact_spread_w_2 = numpy.sum(e_contact_spread_w_contact_arm_2)
@@ -2770,17 +2775,17 @@ class Model:
         _w25 = _w24*x_ball_orientation_1
         _w26 = 2*x_ball_orientation_2
         _w27 = _w25 + _w26*x_ball_orientation_3
-        _w28 = _w10*_w22 + _w13*_w18*_w20*_w23*_w27
+        _w28 = _w10*_w22 + (_w20*_w23*_w27)*_w13*_w18
         f_contact_arm_contact_point_0 = _w28*f_contact_spread_w_contact_arm_1
         _w29 = _w11*_w18
         _w30 = _w21*_w29
         _w31 = _w24*x_ball_orientation_3
         _w32 = -_w31 + 2*x_ball_orientation_1*x_ball_orientation_2
-        _w33 = _w15*_w18*_w20*_w23*_w32 + _w27*_w30
+        _w33 = (_w20*_w23*_w32)*_w15*_w18 + _w27*_w30
         f_contact_arm_contact_point_1 = _w33*f_contact_spread_w_contact_arm_1
         _w34 = _w13*_w18
         _w35 = _w21*_w34
-        _w36 = _w10*_w11*_w18*_w20*_w23 + _w32*_w35
+        _w36 = (_w10*_w20*_w23)*_w11*_w18 + _w32*_w35
         f_contact_arm_contact_point_2 = _w36*f_contact_spread_w_contact_arm_1
         f_contact_point_contact_relative_0 = f_contact_arm_contact_point_0 + f_contact_spread_v_contact_point_0 - f_top_select_top_0
         f_contact_point_contact_relative_1 = f_contact_arm_contact_point_1 - f_top_select_top_1
@@ -2823,7 +2828,7 @@ class Model:
         _w54 = _w19*_w49
         _w55 = -_w54 + e_contact_stick_2
         _w56 = numpy.sqrt(_w51**2 + _w53**2 + _w55**2 + 1e-30)
-        _w57 = _k13*numpy.maximum(0, _w56 - mu*numpy.maximum(0, e_contact_normal_contact_gap_rate))/_w56
+        _w57 = _k13*numpy.maximum(0, _w56 + (-mu)*numpy.maximum(0, e_contact_normal_contact_gap_rate))/_w56
         f_contact_slip_0 = _k13*_w50 + _w51*_w57
         f_contact_slip_1 = _k13*_w52 + _w53*_w57
         f_contact_slip_2 = _k13*_w54 + _w55*_w57
@@ -2860,12 +2865,12 @@ class Model:
         _w60 = -_w59 + 2*x_ball_orientation_1*x_ball_orientation_3
         _w61 = _w7 - _w8
         _w62 = _w3 + _w6 + _w61
-        e_contact_spread_w_contact_arm_0 = e_contact_point_contact_relative_0*(_w13*_w18*_w20*_w23*_w60 + _w22*_w58) + e_contact_point_contact_relative_1*(_w15*_w18*_w20*_w23*_w62 + _w30*_w60) + e_contact_point_contact_relative_2*(_w11*_w18*_w20*_w23*_w58 + _w35*_w62)
+        e_contact_spread_w_contact_arm_0 = e_contact_point_contact_relative_0*((_w20*_w23*_w60)*_w13*_w18 + _w22*_w58) + e_contact_point_contact_relative_1*((_w20*_w23*_w62)*_w15*_w18 + _w30*_w60) + e_contact_point_contact_relative_2*((_w20*_w23*_w58)*_w11*_w18 + _w35*_w62)
         e_contact_spread_w_contact_arm_1 = _w28*e_contact_point_contact_relative_0 + _w33*e_contact_point_contact_relative_1 + _w36*e_contact_point_contact_relative_2
         _w63 = -_w25 + 2*x_ball_orientation_2*x_ball_orientation_3
         _w64 = _w4 + _w5 + _w61
         _w65 = _w59 + 2*x_ball_orientation_1*x_ball_orientation_3
-        e_contact_spread_w_contact_arm_2 = e_contact_point_contact_relative_0*(_w13*_w18*_w20*_w23*_w64 + _w22*_w63) + e_contact_point_contact_relative_1*(_w15*_w18*_w20*_w23*_w65 + _w30*_w64) + e_contact_point_contact_relative_2*(_w11*_w18*_w20*_w23*_w63 + _w35*_w65)
+        e_contact_spread_w_contact_arm_2 = e_contact_point_contact_relative_0*((_w20*_w23*_w64)*_w13*_w18 + _w22*_w63) + e_contact_point_contact_relative_1*((_w20*_w23*_w65)*_w15*_w18 + _w30*_w64) + e_contact_point_contact_relative_2*((_w20*_w23*_w63)*_w11*_w18 + _w35*_w65)
         e_ball_omega_contact_spread_w_0 = numpy.sum(e_contact_spread_w_contact_arm_0)
         e_ball_omega_contact_spread_w_1 = numpy.sum(e_contact_spread_w_contact_arm_1)
         e_ball_omega_contact_spread_w_2 = numpy.sum(e_contact_spread_w_contact_arm_2)
@@ -2952,17 +2957,17 @@ class Model:
         _w25 = _w24*x_ball_orientation_1
         _w26 = 2*x_ball_orientation_2
         _w27 = _w25 + _w26*x_ball_orientation_3
-        _w28 = _w10*_w22 + _w13*_w18*_w20*_w23*_w27
+        _w28 = _w10*_w22 + (_w20*_w23*_w27)*_w13*_w18
         f_contact_arm_contact_point_0 = _w28*f_contact_spread_w_contact_arm_1
         _w29 = _w11*_w18
         _w30 = _w21*_w29
         _w31 = _w24*x_ball_orientation_3
         _w32 = -_w31 + 2*x_ball_orientation_1*x_ball_orientation_2
-        _w33 = _w15*_w18*_w20*_w23*_w32 + _w27*_w30
+        _w33 = (_w20*_w23*_w32)*_w15*_w18 + _w27*_w30
         f_contact_arm_contact_point_1 = _w33*f_contact_spread_w_contact_arm_1
         _w34 = _w13*_w18
         _w35 = _w21*_w34
-        _w36 = _w10*_w11*_w18*_w20*_w23 + _w32*_w35
+        _w36 = (_w10*_w20*_w23)*_w11*_w18 + _w32*_w35
         f_contact_arm_contact_point_2 = _w36*f_contact_spread_w_contact_arm_1
         f_contact_point_contact_relative_0 = f_contact_arm_contact_point_0 + f_contact_spread_v_contact_point_0 - f_top_select_top_0
         f_contact_point_contact_relative_1 = f_contact_arm_contact_point_1 - f_top_select_top_1
@@ -3005,7 +3010,7 @@ class Model:
         _w54 = _w19*_w49
         _w55 = -_w54 + e_contact_stick_2
         _w56 = numpy.sqrt(_w51**2 + _w53**2 + _w55**2 + 1e-30)
-        _w57 = _k13*numpy.maximum(0, _w56 - mu*numpy.maximum(0, e_contact_normal_contact_gap_rate))/_w56
+        _w57 = _k13*numpy.maximum(0, _w56 + (-mu)*numpy.maximum(0, e_contact_normal_contact_gap_rate))/_w56
         f_contact_slip_0 = _k13*_w50 + _w51*_w57
         f_contact_slip_1 = _k13*_w52 + _w53*_w57
         f_contact_slip_2 = _k13*_w54 + _w55*_w57
@@ -3042,12 +3047,12 @@ class Model:
         _w60 = -_w59 + 2*x_ball_orientation_1*x_ball_orientation_3
         _w61 = _w7 - _w8
         _w62 = _w3 + _w6 + _w61
-        e_contact_spread_w_contact_arm_0 = e_contact_point_contact_relative_0*(_w13*_w18*_w20*_w23*_w60 + _w22*_w58) + e_contact_point_contact_relative_1*(_w15*_w18*_w20*_w23*_w62 + _w30*_w60) + e_contact_point_contact_relative_2*(_w11*_w18*_w20*_w23*_w58 + _w35*_w62)
+        e_contact_spread_w_contact_arm_0 = e_contact_point_contact_relative_0*((_w20*_w23*_w60)*_w13*_w18 + _w22*_w58) + e_contact_point_contact_relative_1*((_w20*_w23*_w62)*_w15*_w18 + _w30*_w60) + e_contact_point_contact_relative_2*((_w20*_w23*_w58)*_w11*_w18 + _w35*_w62)
         e_contact_spread_w_contact_arm_1 = _w28*e_contact_point_contact_relative_0 + _w33*e_contact_point_contact_relative_1 + _w36*e_contact_point_contact_relative_2
         _w63 = -_w25 + 2*x_ball_orientation_2*x_ball_orientation_3
         _w64 = _w4 + _w5 + _w61
         _w65 = _w59 + 2*x_ball_orientation_1*x_ball_orientation_3
-        e_contact_spread_w_contact_arm_2 = e_contact_point_contact_relative_0*(_w13*_w18*_w20*_w23*_w64 + _w22*_w63) + e_contact_point_contact_relative_1*(_w15*_w18*_w20*_w23*_w65 + _w30*_w64) + e_contact_point_contact_relative_2*(_w11*_w18*_w20*_w23*_w63 + _w35*_w65)
+        e_contact_spread_w_contact_arm_2 = e_contact_point_contact_relative_0*((_w20*_w23*_w64)*_w13*_w18 + _w22*_w63) + e_contact_point_contact_relative_1*((_w20*_w23*_w65)*_w15*_w18 + _w30*_w64) + e_contact_point_contact_relative_2*((_w20*_w23*_w63)*_w11*_w18 + _w35*_w65)
         e_ball_omega_contact_spread_w_0 = numpy.sum(e_contact_spread_w_contact_arm_0)
         e_ball_omega_contact_spread_w_1 = numpy.sum(e_contact_spread_w_contact_arm_1)
         e_ball_omega_contact_spread_w_2 = numpy.sum(e_contact_spread_w_contact_arm_2)
@@ -3080,7 +3085,8 @@ class Model:
         its constant entries once and its varying ones by coloured differences (ColoredJacobian: a few
         rhs calls instead of the exact program's hundreds); otherwise the exact ``jac``."""
         rows, cols, varying = self._structure
-        return ColoredJacobian(self.rhs, self.jac, rows, cols, varying, 0.0, self.x0)
+        lane_terms = self._lane_terms if _hands_out_terms(self.rhs) else None  # a wrapped rhs may not
+        return ColoredJacobian(self.rhs, self.jac, rows, cols, varying, 0.0, self.x0, lane_terms=lane_terms)
 
     def simulate(self, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=None, max_step=numpy.inf,
                  first_step=None, progress=None, outputs=None, time_limit=None):
@@ -3199,6 +3205,15 @@ def _solver_class(method):
     raise SimulationError(f"unknown method {method!r} (known: {known}, or an OdeSolver subclass)")
 
 
+def _hands_out_terms(fun):
+    """Whether ``fun`` takes rhs's ``terms`` list (a caller may have wrapped rhs in a function of (t, x))."""
+    try:
+        parameters = inspect.signature(fun).parameters.values()
+    except (TypeError, ValueError):
+        return False
+    return any(p.name == "terms" or p.kind == p.VAR_POSITIONAL for p in parameters)
+
+
 def _dense(matrix):
     return matrix.toarray() if scipy.sparse.issparse(matrix) else matrix
 
@@ -3277,33 +3292,47 @@ class _ProgressBar:
 # themselves, so they are eliminated exactly before factorising: their unknowns follow from the others,
 # and what is left for the sparse LU is about half the system (the FEM block's momenta and the contact
 # states), which factorises several times faster than the whole.
+#
+# A new Jacobian of the same sparsity pattern (the structured Jacobian's always is) reuses the previous
+# system's partition, slicing positions and column ordering (``ShiftedSystem(A, like=previous)``): a
+# refresh then only gathers values.
 
 import numpy
 import scipy.sparse
 import scipy.sparse.linalg
 
+# SuperLU column orderings tried on the first factorization; the one with the least fill is kept. Why not
+# one: the minimum-degree ordering on A + A^T fills Case 1's whole scene 2.4 times less than COLAMD, and the
+# mirrored half scene 1.14 times more (COLAMD factorises it in 3.5 ms against 5.1 ms).
+_ORDERINGS = ("MMD_AT_PLUS_A", "COLAMD")
+
 
 class ShiftedSystem:
     """The structure of ``I - c A`` worked out once; :meth:`factor` gives a solver for one c."""
 
-    def __init__(self, A):
+    def __init__(self, A, like=None):
         A = scipy.sparse.csr_matrix(A, dtype=float)
+        A.sort_indices()
         n = A.shape[0]
         self.n = n
-        keep = numpy.zeros(n, dtype=bool)
-        keep[A.diagonal() == 0.0] = True
-        while True:  # drop rows until no eliminated row reads another eliminated row
-            inner = A[keep][:, keep].tocoo()
-            if inner.nnz == 0:
-                break
-            keep[numpy.flatnonzero(keep)[numpy.unique(inner.row)]] = False
-        self.q, self.r = numpy.flatnonzero(keep), numpy.flatnonzero(~keep)
-        A_r = A[self.r]
-        self.A_rr = A_r[:, self.r].tocsr()
-        self.A_rq = A_r[:, self.q].tocsr()
-        self.A_qr = A[self.q][:, self.r].tocsr()
+        keep = _kinematic_rows(A)
+        if like is not None and like._fits(A, keep):
+            self._structure = like._structure
+        else:
+            self._structure = _Structure(A, keep)
+        s = self._structure
+        self.q, self.r = s.q, s.r
+        self.A_rr = s.block(s.rr, A.data)
+        self.A_rq = s.block(s.rq, A.data)
+        self.A_qr = s.block(s.qr, A.data)
         self.P = (self.A_rq @ self.A_qr).tocsr()
         self.identity = scipy.sparse.identity(self.r.size, format="csr")
+
+    def _fits(self, A, keep) -> bool:
+        """Whether A has this system's sparsity pattern and kinematic rows."""
+        s = self._structure
+        return (A.shape[0] == self.n and numpy.array_equal(A.indptr, s.indptr)
+                and numpy.array_equal(A.indices, s.indices) and numpy.array_equal(keep, s.keep))
 
     def factor(self, c):
         """A function b -> (I - c A)^-1 b.
@@ -3311,7 +3340,7 @@ class ShiftedSystem:
         With z_q = b_q + c A_qr z_r from the kinematic rows, the others read
         (I - c A_rr - c^2 A_rq A_qr) z_r = b_r + c A_rq b_q."""
         S = (self.identity - c * self.A_rr - (c * c) * self.P).tocsc()
-        lu = scipy.sparse.linalg.splu(S, permc_spec="MMD_AT_PLUS_A")
+        lu = self._structure.splu(S)
         n, q, r, A_rq, A_qr = self.n, self.q, self.r, self.A_rq, self.A_qr
 
         def solve(b):
@@ -3322,6 +3351,51 @@ class ShiftedSystem:
             z[q] = b_q + c * (A_qr @ z_r)
             return z
         return solve
+
+
+class _Structure:
+    """What depends on A's pattern only: the partition, where each block's entries sit in A.data, and the
+    LU's column ordering (chosen by fill at the first factorization)."""
+
+    def __init__(self, A, keep):
+        self.indptr, self.indices, self.keep = A.indptr.copy(), A.indices.copy(), keep
+        self.q, self.r = numpy.flatnonzero(keep), numpy.flatnonzero(~keep)
+        # a copy of A whose values are the positions of its entries: slicing it slices the positions
+        where = scipy.sparse.csr_matrix((numpy.arange(1, A.nnz + 1, dtype=float), A.indices, A.indptr),
+                                        shape=A.shape)
+        self.rr = self._positions(where[self.r][:, self.r])
+        self.rq = self._positions(where[self.r][:, self.q])
+        self.qr = self._positions(where[self.q][:, self.r])
+        self.ordering = None
+
+    @staticmethod
+    def _positions(block):
+        block = block.tocsr()
+        block.sort_indices()
+        return block.shape, block.indptr, block.indices, block.data.astype(numpy.int64) - 1
+
+    @staticmethod
+    def block(positions, data):
+        shape, indptr, indices, at = positions
+        return scipy.sparse.csr_matrix((data[at], indices, indptr), shape=shape)
+
+    def splu(self, S):
+        if self.ordering is None:
+            trials = [(scipy.sparse.linalg.splu(S, permc_spec=o), o) for o in _ORDERINGS]
+            best, self.ordering = min(trials, key=lambda t: t[0].L.nnz + t[0].U.nnz)
+            return best
+        return scipy.sparse.linalg.splu(S, permc_spec=self.ordering)
+
+
+def _kinematic_rows(A):
+    """Rows with a zero diagonal that read no other such row, found by dropping rows until none does."""
+    keep = numpy.zeros(A.shape[0], dtype=bool)
+    keep[A.diagonal() == 0.0] = True
+    while True:
+        inner = A[keep][:, keep].tocoo()
+        if inner.nnz == 0:
+            return keep
+        keep[numpy.flatnonzero(keep)[numpy.unique(inner.row)]] = False
 
 
 # ---- codegen/runtime/colored.py --------------------------------------------
@@ -3339,9 +3413,13 @@ class ShiftedSystem:
 #
 # Columns whose varying part is dense (a rigid body's states, which every lane reads) are groups of their
 # own. Rows whose varying part is dense (the body's momenta, which every lane pushes on) would join all their
-# columns into one group each; their entries outside the dense columns are left out instead. That makes the
-# result an approximation, which is what a W-method integrator is built to accept: its order does not depend
-# on the matrix, and a heavy body's coupling to light nodes is not what limits the step.
+# columns into one group each. Where the compiler found such a row to be a weighted sum over lane variables
+# (``LaneTerms``: the body's force, summed over the contact lanes), its entries are recovered from those
+# variables, which rhs hands out: the colours are chosen so that each lane of each summed variable sees one
+# column of a group, so the lane's complex step is that column's derivative. Without such a recipe a dense
+# row's entries outside the dense columns are left out. Why recover them: left out, they leave the body's
+# stiffness against the contact springs explicit; on Case 1's mirrored half, a sphere at rest then took a
+# third of its steps rejected at the stability limit.
 
 import warnings
 
@@ -3353,12 +3431,51 @@ _ComplexWarning = getattr(getattr(numpy, "exceptions", numpy), "ComplexWarning",
 _COMPLEX_STEP = 1e-20  # relative; no cancellation, so any step far below the state's precision will do
 
 
+class LaneTerms:
+    """How dense scalar rows follow from lane variables: ``row = sum_k weight_k * sum(term_k) + (terms in
+    scalar states only)``, one (row, term, weight) per recipe entry; and the pattern of every term: each
+    (term, lane, column) where d term[lane] / d x[column] can be non-zero. rhs(t, x, terms) appends the terms'
+    values to the list ``terms``."""
+
+    def __init__(self, sizes, term_index, term_lane, term_col, recipe_row, recipe_term, recipe_weight):
+        sizes = numpy.asarray(sizes, dtype=numpy.int64)
+        self.sizes = sizes
+        self.starts = numpy.concatenate([[0], numpy.cumsum(sizes)])
+        self.term_index = numpy.asarray(term_index, dtype=numpy.int64)
+        self.position = self.starts[self.term_index] + numpy.asarray(term_lane, dtype=numpy.int64)
+        self.term_col = numpy.asarray(term_col, dtype=numpy.int64)
+        self.recipe_row = numpy.asarray(recipe_row, dtype=numpy.int64)
+        self.recipe_term = numpy.asarray(recipe_term, dtype=numpy.int64)
+        self.recipe_weight = numpy.asarray(recipe_weight, dtype=float)
+
+    def values(self, terms):
+        """The terms handed out by rhs, one array (lane variables may be printed as scalars when constant)."""
+        return numpy.concatenate([numpy.broadcast_to(numpy.asarray(v), (int(k),))
+                                  for v, k in zip(terms, self.sizes)])
+
+    def weights(self, rows, cols):
+        """A sparse matrix from the terms' lanes (columns) to the entries (rows[i], cols[i]): the weight of
+        term k's lane l in entry (r, c) when r sums term k and its lane l reads column c."""
+        by_entry = {(int(r), int(c)): i for i, (r, c) in enumerate(zip(rows, cols))}
+        width = int(self.starts[-1])
+        e_rows, e_cols, e_vals = [], [], []
+        for r, k, w in zip(self.recipe_row, self.recipe_term, self.recipe_weight):
+            mine = self.term_index == k
+            for position, c in zip(self.position[mine], self.term_col[mine]):
+                i = by_entry.get((int(r), int(c)))
+                if i is not None:
+                    e_rows.append(i)
+                    e_cols.append(position)
+                    e_vals.append(w)
+        return scipy.sparse.csr_matrix((e_vals, (e_rows, e_cols)), shape=(len(rows), width))
+
+
 class ColoredJacobian:
     """``jac(t, y, f=None)``: the constant entries of ``exact(t0, y0)`` plus coloured differences."""
 
     wants_rhs = True  # the integrator passes f(t, y), which it has already
 
-    def __init__(self, fun, exact, rows, cols, varying, t0, y0, dense_row_limit=None):
+    def __init__(self, fun, exact, rows, cols, varying, t0, y0, dense_row_limit=None, lane_terms=None):
         y0 = numpy.asarray(y0, dtype=float)
         n = y0.size
         self.fun, self.n = fun, n
@@ -3372,27 +3489,49 @@ class ColoredJacobian:
         limit = dense_row_limit or max(64, int(4 * numpy.sqrt(n)))
         dense_row = numpy.bincount(v_rows, minlength=n) > limit
         dense_col = numpy.bincount(v_cols, minlength=n) > limit
-        self.dropped_rows = numpy.flatnonzero(dense_row)
+        summed = numpy.zeros(n, dtype=bool)
+        if lane_terms is not None:
+            summed[lane_terms.recipe_row] = True
+        recovered_row = dense_row & summed
+        self.lane_terms = lane_terms if recovered_row.any() else None
+        self.recovered_rows = numpy.flatnonzero(recovered_row)
+        self.dropped_rows = numpy.flatnonzero(dense_row & ~summed)
         self.dense_columns = numpy.flatnonzero(dense_col)
         # coloured: entries outside dense rows and dense columns; a dense column (a body every lane reads) is a
         # group of its own, which gives its entries in every row, dense ones included: the body's own
-        # stiffness against the lanes stays in A. Left out: dense rows' entries in the other columns.
+        # stiffness against the lanes stays in A. Recovered: the summed dense rows' other entries, from the
+        # lane terms. Left out: the other dense rows' entries in the other columns.
         colored = ~dense_row[v_rows] & ~dense_col[v_cols]
+        recovered = recovered_row[v_rows] & ~dense_col[v_cols]
         alone = dense_col[v_cols]
-        self.rows = numpy.concatenate([v_rows[colored], v_rows[alone]])
-        self.cols = numpy.concatenate([v_cols[colored], v_cols[alone]])
-        n_colored = int(colored.sum())
-        self.colors = _greedy_coloring(self.rows[:n_colored], self.cols[:n_colored], n)
+        self.rows = numpy.concatenate([v_rows[colored], v_rows[recovered], v_rows[alone]])
+        self.cols = numpy.concatenate([v_cols[colored], v_cols[recovered], v_cols[alone]])
+        n_colored, n_recovered = int(colored.sum()), int(recovered.sum())
+        conflict_rows, conflict_cols = self.rows[:n_colored], self.cols[:n_colored]
+        if self.lane_terms is not None:  # each term's lanes are rows too: no lane may see two columns of a colour
+            reads = ~dense_col[self.lane_terms.term_col]
+            conflict_rows = numpy.concatenate([conflict_rows, n + self.lane_terms.position[reads]])
+            conflict_cols = numpy.concatenate([conflict_cols, self.lane_terms.term_col[reads]])
+            weights = self.lane_terms.weights(self.rows[n_colored:n_colored + n_recovered],
+                                              self.cols[n_colored:n_colored + n_recovered])
+        self.colors = _greedy_coloring(conflict_rows, conflict_cols, n)
         order = numpy.argsort(self.colors[self.cols[:n_colored]], kind="stable")
         bounds = numpy.searchsorted(self.colors[self.cols[:n_colored]][order],
                                     numpy.arange(self.colors.max(initial=-1) + 2))
+        recovered_colors = self.colors[self.cols[n_colored:n_colored + n_recovered]]
         self.groups = []
         for c in range(bounds.size - 1):
             entries = order[bounds[c]:bounds[c + 1]]
-            self.groups.append((numpy.unique(self.cols[entries]), entries))
+            columns = numpy.unique(self.cols[entries])
+            sums = None
+            if n_recovered:
+                mine = numpy.flatnonzero(recovered_colors == c)
+                columns = numpy.union1d(columns, self.cols[n_colored + mine])
+                sums = (n_colored + mine, weights[mine]) if mine.size else None
+            self.groups.append((columns, entries, sums))
         for column in self.dense_columns:
-            entries = n_colored + numpy.flatnonzero(self.cols[n_colored:] == column)
-            self.groups.append((numpy.array([column]), entries))
+            entries = n_colored + n_recovered + numpy.flatnonzero(self.cols[n_colored + n_recovered:] == column)
+            self.groups.append((numpy.array([column]), entries, None))
         self.scale = numpy.maximum(numpy.abs(y0), 1e-6)
         self.complex_step = self._complex_step_works(t0, y0)
         # the result's structure, fixed: constant entries and varying ones placed by index
@@ -3413,36 +3552,60 @@ class ColoredJacobian:
     def __call__(self, t, y, f=None):
         values = numpy.empty(self.rows.size)
         if self.complex_step:
-            for columns, entries in self.groups:
-                values[entries] = self._complex_differences(t, y, columns, entries)
+            for group in self.groups:
+                self._complex_differences(t, y, group, values)
         else:
-            f = self.fun(t, y) if f is None else f
-            for columns, entries in self.groups:
-                values[entries] = self._forward_differences(t, y, f, columns, entries)
+            base = self._base(t, y, f)
+            for group in self.groups:
+                self._forward_differences(t, y, base, group, values)
         self.evaluations += len(self.groups)
         data = numpy.zeros(self._indices.size)
         data[self._constant_at] = self._constant_values
         data[self._varying_at] = values  # the structure's entries are distinct
         return scipy.sparse.csr_matrix((data, self._indices, self._indptr), shape=(self.n, self.n))
 
-    def _forward_differences(self, t, y, f, columns, entries):
+    def _evaluate(self, t, y):
+        """(rhs, the lane terms' values or None)."""
+        if self.lane_terms is None:
+            return self.fun(t, y), None
+        terms = []
+        out = self.fun(t, y, terms)
+        return out, self.lane_terms.values(terms)
+
+    def _base(self, t, y, f):
+        """What forward differences start from: f(t, y), and the lane terms there."""
+        if self.lane_terms is None:
+            return (self.fun(t, y) if f is None else f), None
+        return self._evaluate(t, y)
+
+    def _forward_differences(self, t, y, base, group, values):
+        columns, entries, sums = group
         step_size = _SQRT_EPS * numpy.maximum(numpy.abs(y[columns]), self.scale[columns])
         shifted = y.copy()
         shifted[columns] += step_size
         step = numpy.zeros(self.n)
         step[columns] = shifted[columns] - y[columns]  # the step actually taken, after rounding
-        change = self.fun(t, shifted) - f - self.constant @ step
-        return change[self.rows[entries]] / step[self.cols[entries]]
+        out, terms = self._evaluate(t, shifted) if sums is not None else (self.fun(t, shifted), None)
+        change = out - base[0] - self.constant @ step
+        values[entries] = change[self.rows[entries]] / step[self.cols[entries]]
+        if sums is not None:
+            at, weights = sums
+            values[at] = (weights @ (terms - base[1])) / step[self.cols[at]]
 
-    def _complex_differences(self, t, y, columns, entries):
+    def _complex_differences(self, t, y, group, values):
         """Im f(y + i h e) / h: the derivative without the cancellation of a difference, so to round-off.
         Why it matters: a forward difference turns the rhs's round-off into errors of 1e-8 in A, and in a
         mirror-symmetric scene that breaks the symmetry the exact solution keeps (Case 1's resting sphere
         then rolls off sideways: the rest state is unstable to it)."""
+        columns, entries, sums = group
         step = numpy.zeros(self.n)
         step[columns] = _COMPLEX_STEP * numpy.maximum(numpy.abs(y[columns]), self.scale[columns])
-        change = self.fun(t, y + 1j * step).imag - self.constant @ step
-        return change[self.rows[entries]] / step[self.cols[entries]]
+        out, terms = self._evaluate(t, y + 1j * step) if sums is not None else (self.fun(t, y + 1j * step), None)
+        change = out.imag - self.constant @ step
+        values[entries] = change[self.rows[entries]] / step[self.cols[entries]]
+        if sums is not None:
+            at, weights = sums
+            values[at] = (weights @ terms.imag) / step[self.cols[at]]
 
     def _complex_step_works(self, t0, y0):
         """Whether the rhs carries a complex step through (numpy kinks take the real part; math does
@@ -3457,21 +3620,20 @@ class ColoredJacobian:
             return False
 
     def _complex_matches_forward(self, t0, y0):
-        f0 = self.fun(t0, y0)
-        for columns, entries in self.groups:
-            exact = self._complex_differences(t0, y0, columns, entries)
-            rough = self._forward_differences(t0, y0, f0, columns, entries)
-            if not numpy.all(numpy.isfinite(exact)) or not numpy.allclose(
-                    exact, rough, rtol=1e-4, atol=1e-6 * (1 + numpy.abs(rough).max(initial=0.0))):
-                return False
-        return True
+        base = self._base(t0, y0, None)
+        exact, rough = numpy.zeros(self.rows.size), numpy.zeros(self.rows.size)
+        for group in self.groups:
+            self._complex_differences(t0, y0, group, exact)
+            self._forward_differences(t0, y0, base, group, rough)
+        return bool(numpy.all(numpy.isfinite(exact)) and numpy.allclose(
+            exact, rough, rtol=1e-4, atol=1e-6 * (1 + numpy.abs(rough).max(initial=0.0))))
 
 
 def _greedy_coloring(rows, cols, n):
-    """Colour columns so that no two of one colour share a row (largest degree first)."""
+    """Colour n columns so that no two of one colour share a row (largest degree first)."""
     if rows.size == 0:
         return numpy.zeros(n, dtype=numpy.int64)
-    V = scipy.sparse.csc_matrix((numpy.ones(rows.size), (rows, cols)), shape=(n, n))
+    V = scipy.sparse.csc_matrix((numpy.ones(rows.size), (rows, cols)), shape=(int(rows.max()) + 1, n))
     conflicts = (V.T @ V).tocsr()
     degree = numpy.diff(conflicts.indptr)
     colors = numpy.full(n, -1, dtype=numpy.int64)
@@ -3618,7 +3780,7 @@ class RosenbrockW(OdeSolver):
             self._dense = numpy.asarray(A, dtype=float)
             return
         self._dense = None
-        self._system = ShiftedSystem(A)
+        self._system = ShiftedSystem(A, like=getattr(self, "_system", None))  # same pattern: reuse its structure
 
     def _solver(self, h):
         """A function b -> W^-1 b, W = I - h_lu g A, with h_lu / h within _KAPPA.

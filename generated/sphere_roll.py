@@ -302,7 +302,7 @@ class Model:
         _k0 = 1/(block_m1*rho)
         _k1 = E*beta
         _k2 = alpha*rho
-        _k3 = -block_load_z*g_acc*rho
+        _k3 = (-g_acc*rho)*block_load_z
         _k4 = 1/mass
         _k5 = (5/2)/(mass*radius**2)
         _k6 = -g_acc*mass
@@ -321,6 +321,8 @@ class Model:
         self._tables = {name: {col: _data[f"table.{name}.{col}"] for col in cols} for name, cols in TABLES.items()}
         self._jac_const = None
         self._structure = (_data["jacobian.rows"], _data["jacobian.cols"], _data["jacobian.varying"])
+        self._lane_terms = LaneTerms(*(_data[f"jacobian.{key}"] for key in (
+            "term_sizes", "term_index", "term_lane", "term_col", "recipe_row", "recipe_term", "recipe_weight")))
         self._jac_fixed = None  # constant blocks are built on the first jac() call
         self._inverses = {}
 
@@ -376,8 +378,9 @@ class Model:
         y[self._top_select_z_T_rows] = x[self._top_select_z_T_cols]
         return y
 
-    def rhs(self, t, x):
-        """dx/dt at time t and state x."""
+    def rhs(self, t, x, terms=None):
+        """dx/dt at time t and state x. ``terms``: None, or a list that receives the lane variables summed into
+        scalar rows (jacobian_approximation() recovers those rows' entries from them)."""
         E, rho, alpha, beta, g_acc, radius, mass, k_n, c_n, k_m, tau_m, mu, k_t, c_t, eta, block_m1, block_load_z, contact_Xx, contact_Xy, contact_Xz, push_force, push_start, push_duration, pd_start, pd_kp, pd_kd, pd_kp_rot, pd_kd_rot, contact_area_weights = self._p
         _k0, _k1, _k2, _k3, _k4, _k5, _k6, _k7, _k8, _k9, _k10, _k11, _k12, _k13, _k14, _k15 = self._k
         p_block_inertia = x[0:1620]
@@ -479,32 +482,32 @@ class Model:
         _w31 = -radius
         _w32 = _w10*x_ball_orientation_2
         _w33 = -_w32 + 2*x_ball_orientation_1*x_ball_orientation_3
-        _w34 = _w13*_w30 + _w16*_w21*_w28*_w31*_w33
+        _w34 = _w13*_w30 + (_w28*_w31*_w33)*_w16*_w21
         _w35 = -_w23
         _w36 = -_w24
         _w37 = _w27 + _w35 + _w36
         _w38 = _w10*x_ball_orientation_1
         _w39 = _w38 + 2*x_ball_orientation_2*x_ball_orientation_3
-        _w40 = _w16*_w21*_w28*_w31*_w39 + _w30*_w37
+        _w40 = (_w28*_w31*_w39)*_w16*_w21 + _w30*_w37
         _w41 = -_w38 + 2*x_ball_orientation_2*x_ball_orientation_3
         _w42 = _w25 - _w26
         _w43 = _w24 + _w35 + _w42
-        _w44 = _w16*_w21*_w28*_w31*_w43 + _w30*_w41
+        _w44 = (_w28*_w31*_w43)*_w16*_w21 + _w30*_w41
         f_contact_arm_contact_point_0 = _w34*f_contact_spread_w_contact_arm_0 + _w40*f_contact_spread_w_contact_arm_1 + _w44*f_contact_spread_w_contact_arm_2
         _w45 = _w14*_w21
         _w46 = _w29*_w45
         _w47 = _w23 + _w36 + _w42
-        _w48 = _w18*_w21*_w28*_w31*_w47 + _w33*_w46
+        _w48 = (_w28*_w31*_w47)*_w18*_w21 + _w33*_w46
         _w49 = -_w11 + 2*x_ball_orientation_1*x_ball_orientation_2
-        _w50 = _w18*_w21*_w28*_w31*_w49 + _w39*_w46
+        _w50 = (_w28*_w31*_w49)*_w18*_w21 + _w39*_w46
         _w51 = _w12*x_ball_orientation_3 + _w32
-        _w52 = _w18*_w21*_w28*_w31*_w51 + _w43*_w46
+        _w52 = (_w28*_w31*_w51)*_w18*_w21 + _w43*_w46
         f_contact_arm_contact_point_1 = _w48*f_contact_spread_w_contact_arm_0 + _w50*f_contact_spread_w_contact_arm_1 + _w52*f_contact_spread_w_contact_arm_2
         _w53 = _w16*_w21
         _w54 = _w29*_w53
-        _w55 = _w13*_w14*_w21*_w28*_w31 + _w47*_w54
-        _w56 = _w14*_w21*_w28*_w31*_w37 + _w49*_w54
-        _w57 = _w14*_w21*_w28*_w31*_w41 + _w51*_w54
+        _w55 = (_w13*_w28*_w31)*_w14*_w21 + _w47*_w54
+        _w56 = (_w28*_w31*_w37)*_w14*_w21 + _w49*_w54
+        _w57 = (_w28*_w31*_w41)*_w14*_w21 + _w51*_w54
         f_contact_arm_contact_point_2 = _w55*f_contact_spread_w_contact_arm_0 + _w56*f_contact_spread_w_contact_arm_1 + _w57*f_contact_spread_w_contact_arm_2
         # contact.point (0)
         f_contact_point_contact_relative_0 = f_contact_arm_contact_point_0 + f_contact_spread_v_contact_point_0 - f_top_select_top_0
@@ -517,7 +520,7 @@ class Model:
         e_contact_gap = _k7*_w58*numpy.heaviside((q_contact_gap).real, 1/2)
         # contact.damping (R)
         _w59 = numpy.heaviside((q_contact_gap).real, 0)
-        e_contact_damping = _w59*numpy.maximum(-_w58*k_n, _w58*c_n*f_contact_normal_contact_gap_rate)
+        e_contact_damping = _w59*numpy.maximum((-k_n)*_w58, _w58*c_n*f_contact_normal_contact_gap_rate)
         # contact.relaxation_gate (MTF)
         f_contact_relaxation_gate_contact_relaxation = _w59*f_contact_normal_contact_gap_rate
         # contact.relaxation_spring (C)
@@ -561,7 +564,7 @@ class Model:
         _w75 = _w22*_w70
         _w76 = -_w75 + e_contact_stick_2
         _w77 = numpy.sqrt(_w72**2 + _w74**2 + _w76**2 + 1e-30)
-        _w78 = _k9*numpy.maximum(0, _w77 - mu*numpy.maximum(0, e_contact_normal_contact_gap_rate))/_w77
+        _w78 = _k9*numpy.maximum(0, _w77 + (-mu)*numpy.maximum(0, e_contact_normal_contact_gap_rate))/_w77
         f_contact_slip_0 = _k9*_w71 + _w72*_w78
         f_contact_slip_1 = _k9*_w73 + _w74*_w78
         f_contact_slip_2 = _k9*_w75 + _w76*_w78
@@ -659,6 +662,8 @@ class Model:
         _dx[4155] = _w3*_w80  # dx_pd_rotation_0/dt (pd.rotation)
         _dx[4156] = _w4*_w80  # dx_pd_rotation_1/dt (pd.rotation)
         _dx[4157] = _w5*_w80  # dx_pd_rotation_2/dt (pd.rotation)
+        if terms is not None:
+            terms.extend((e_contact_point_contact_relative_0, e_contact_point_contact_relative_1, e_contact_point_contact_relative_2, e_contact_spread_w_contact_arm_0, e_contact_spread_w_contact_arm_1, e_contact_spread_w_contact_arm_2,))
         return _dx
 
     def jac(self, t, x):
@@ -755,32 +760,32 @@ class Model:
         _w31 = -radius
         _w32 = _w10*x_ball_orientation_2
         _w33 = -_w32 + 2*x_ball_orientation_1*x_ball_orientation_3
-        _w34 = _w13*_w30 + _w16*_w21*_w28*_w31*_w33
+        _w34 = _w13*_w30 + (_w28*_w31*_w33)*_w16*_w21
         _w35 = -_w23
         _w36 = -_w24
         _w37 = _w27 + _w35 + _w36
         _w38 = _w10*x_ball_orientation_1
         _w39 = _w38 + 2*x_ball_orientation_2*x_ball_orientation_3
-        _w40 = _w16*_w21*_w28*_w31*_w39 + _w30*_w37
+        _w40 = (_w28*_w31*_w39)*_w16*_w21 + _w30*_w37
         _w41 = -_w38 + 2*x_ball_orientation_2*x_ball_orientation_3
         _w42 = _w25 - _w26
         _w43 = _w24 + _w35 + _w42
-        _w44 = _w16*_w21*_w28*_w31*_w43 + _w30*_w41
+        _w44 = (_w28*_w31*_w43)*_w16*_w21 + _w30*_w41
         f_contact_arm_contact_point_0 = _w34*f_contact_spread_w_contact_arm_0 + _w40*f_contact_spread_w_contact_arm_1 + _w44*f_contact_spread_w_contact_arm_2
         _w45 = _w14*_w21
         _w46 = _w29*_w45
         _w47 = _w23 + _w36 + _w42
-        _w48 = _w18*_w21*_w28*_w31*_w47 + _w33*_w46
+        _w48 = (_w28*_w31*_w47)*_w18*_w21 + _w33*_w46
         _w49 = -_w11 + 2*x_ball_orientation_1*x_ball_orientation_2
-        _w50 = _w18*_w21*_w28*_w31*_w49 + _w39*_w46
+        _w50 = (_w28*_w31*_w49)*_w18*_w21 + _w39*_w46
         _w51 = _w12*x_ball_orientation_3 + _w32
-        _w52 = _w18*_w21*_w28*_w31*_w51 + _w43*_w46
+        _w52 = (_w28*_w31*_w51)*_w18*_w21 + _w43*_w46
         f_contact_arm_contact_point_1 = _w48*f_contact_spread_w_contact_arm_0 + _w50*f_contact_spread_w_contact_arm_1 + _w52*f_contact_spread_w_contact_arm_2
         _w53 = _w16*_w21
         _w54 = _w29*_w53
-        _w55 = _w13*_w14*_w21*_w28*_w31 + _w47*_w54
-        _w56 = _w14*_w21*_w28*_w31*_w37 + _w49*_w54
-        _w57 = _w14*_w21*_w28*_w31*_w41 + _w51*_w54
+        _w55 = (_w13*_w28*_w31)*_w14*_w21 + _w47*_w54
+        _w56 = (_w28*_w31*_w37)*_w14*_w21 + _w49*_w54
+        _w57 = (_w28*_w31*_w41)*_w14*_w21 + _w51*_w54
         f_contact_arm_contact_point_2 = _w55*f_contact_spread_w_contact_arm_0 + _w56*f_contact_spread_w_contact_arm_1 + _w57*f_contact_spread_w_contact_arm_2
         f_contact_point_contact_relative_0 = f_contact_arm_contact_point_0 + f_contact_spread_v_contact_point_0 - f_top_select_top_0
         f_contact_point_contact_relative_1 = f_contact_arm_contact_point_1 + f_contact_spread_v_contact_point_1 - f_top_select_top_1
@@ -789,7 +794,7 @@ class Model:
         _w58 = numpy.maximum(0, q_contact_gap)**1.5
         e_contact_gap = _k7*_w58*numpy.heaviside((q_contact_gap).real, 1/2)
         _w59 = numpy.heaviside((q_contact_gap).real, 0)
-        e_contact_damping = _w59*numpy.maximum(-_w58*k_n, _w58*c_n*f_contact_normal_contact_gap_rate)
+        e_contact_damping = _w59*numpy.maximum((-k_n)*_w58, _w58*c_n*f_contact_normal_contact_gap_rate)
         f_contact_relaxation_gate_contact_relaxation = _w59*f_contact_normal_contact_gap_rate
         e_contact_relaxation_spring = k_m*numpy.heaviside((q_contact_relaxation_spring).real, 1/2)*numpy.maximum(0, q_contact_relaxation_spring)
         e_contact_gap_rate_contact_relaxation_gate = _w59*e_contact_relaxation_spring
@@ -823,7 +828,7 @@ class Model:
         _w75 = _w22*_w70
         _w76 = -_w75 + e_contact_stick_2
         _w77 = numpy.sqrt(_w72**2 + _w74**2 + _w76**2 + 1e-30)
-        _w78 = _k9*numpy.maximum(0, _w77 - mu*numpy.maximum(0, e_contact_normal_contact_gap_rate))/_w77
+        _w78 = _k9*numpy.maximum(0, _w77 + (-mu)*numpy.maximum(0, e_contact_normal_contact_gap_rate))/_w77
         f_contact_slip_0 = _k9*_w71 + _w72*_w78
         f_contact_slip_1 = _k9*_w73 + _w74*_w78
         f_contact_slip_2 = _k9*_w75 + _w76*_w78
@@ -922,18 +927,18 @@ class Model:
         _v46 = _v44 + _v45*x_ball_orientation_2
         _v47 = _v27*_v30
         _v48 = _v42*_v47
-        _v49 = _v19*_v43 - _v46*_v48
+        _v49 = _v19*_v43 + (-_v46)*_v48
         _v50 = _v17*x_ball_orientation_1
         _v51 = x_ball_orientation_2*x_ball_orientation_3
         _v52 = _v50 + 2*_v51
         _v53 = -_v32
         _v54 = -_v33
         _v55 = _v36 + _v53 + _v54
-        _v56 = _v43*_v52 - _v48*_v55
+        _v56 = _v43*_v52 + (-_v55)*_v48
         _v57 = -_v50 + 2*x_ball_orientation_2*x_ball_orientation_3
         _v58 = _v34 - _v35
         _v59 = _v33 + _v53 + _v58
-        _v60 = (1/2)*_v21*_v30*_v38*_v40*_v59*radius - _v48*_v57
+        _v60 = ((1/2)*_v38*_v59*radius)*_v21*_v30*_v40 + (-_v57)*_v48
         _v61 = 1/numpy.sqrt(_v29)
         _v62 = _v39*_v61
         _v63 = _v19*_v62
@@ -941,29 +946,29 @@ class Model:
         _v65 = (1/2)*_v64
         _v66 = _v39*_v65
         _v67 = _v47*_v66
-        _v68 = (1/2)*_v19*_v21*_v30*_v38*_v64*radius - _v46*_v67 - _v63
+        _v68 = ((1/2)*_v19*_v38*radius)*_v21*_v30*_v64 + (-_v46)*_v67 - _v63
         _v69 = _v52*_v62
-        _v70 = (1/2)*_v21*_v30*_v38*_v52*_v64*radius - _v55*_v67 - _v69
+        _v70 = ((1/2)*_v38*_v52*radius)*_v21*_v30*_v64 + (-_v55)*_v67 - _v69
         _v71 = _v59*_v62
-        _v72 = (1/2)*_v21*_v30*_v38*_v59*_v64*radius - _v57*_v67 - _v71
+        _v72 = ((1/2)*_v38*_v59*radius)*_v21*_v30*_v64 + (-_v57)*_v67 - _v71
         _v73 = _v46*_v62
         _v74 = 2*_v26 + 2*contact_Xz - 2*x_ball_position_2
         _v75 = (1/2)*_v74
         _v76 = _v39*_v75
         _v77 = _v31*_v76
         _v78 = _v47*_v76
-        _v79 = _v19*_v77 - _v46*_v78 + _v73
+        _v79 = _v19*_v77 + (-_v46)*_v78 + _v73
         _v80 = _v55*_v62
-        _v81 = _v52*_v77 - _v55*_v78 + _v80
+        _v81 = _v52*_v77 + (-_v55)*_v78 + _v80
         _v82 = _v57*_v62
-        _v83 = -_v57*_v78 + _v59*_v77 + _v82
+        _v83 = (-_v57)*_v78 + _v59*_v77 + _v82
         _v84 = _v21*_v61
         _v85 = _v39*_v84
-        _v86 = -_v19*_v85 + _v27*_v38*_v46*_v61*radius
-        _v87 = _v27*_v38*_v55*_v61*radius - _v52*_v85
+        _v86 = (-_v19)*_v85 + (_v38*_v46*radius)*_v27*_v61
+        _v87 = (_v38*_v55*radius)*_v27*_v61 + (-_v52)*_v85
         _v88 = _v27*_v61
         _v89 = _v39*_v88
-        _v90 = _v57*_v89 - _v59*_v85
+        _v90 = _v57*_v89 + (-_v59)*_v85
         _v91 = _v23*_v30
         _v92 = _v21*_v91
         _v93 = _v39*_v92
@@ -973,21 +978,21 @@ class Model:
         _v97 = _v46*_v96
         _v98 = -_v94 + _v97
         _v99 = _v52*_v93
-        _v100 = -_v55*_v96
+        _v100 = (-_v55)*_v96
         _v101 = -_v100 - _v99
         _v102 = _v57*_v96
-        _v103 = -_v59*_v93
+        _v103 = (-_v59)*_v93
         _v104 = _v102 + _v103
         _v105 = _v25*_v30
         _v106 = _v105*_v39
         _v107 = _v27*_v31
         _v108 = _v107*_v39
-        _v109 = -_v106*_v19 + _v108*_v46 + _v63
-        _v110 = -_v106*_v52 + _v108*_v55 + _v69
-        _v111 = -_v106*_v59 + _v108*_v57 + _v71
-        _v112 = -_v108*_v19 + _v28*_v30*_v38*_v46*radius - _v73
-        _v113 = -_v108*_v52 + _v28*_v30*_v38*_v55*radius - _v80
-        _v114 = -_v108*_v59 + _v28*_v30*_v38*_v57*radius - _v82
+        _v109 = (-_v19)*_v106 + _v108*_v46 + _v63
+        _v110 = (-_v52)*_v106 + _v108*_v55 + _v69
+        _v111 = (-_v59)*_v106 + _v108*_v57 + _v71
+        _v112 = (-_v19)*_v108 + (_v38*_v46*radius)*_v28*_v30 - _v73
+        _v113 = (-_v52)*_v108 + (_v38*_v55*radius)*_v28*_v30 - _v80
+        _v114 = (-_v59)*_v108 + (_v38*_v57*radius)*_v28*_v30 - _v82
         _v115 = _v37**(-2)
         _v116 = _v115*radius
         _v117 = _v116*_v17
@@ -998,64 +1003,64 @@ class Model:
         _v122 = 2*_v89
         _v123 = _v122*x_ball_orientation_3
         _v124 = _v121 + _v123
-        _v125 = -_v118*_v46 + _v119*_v19 + _v124
+        _v125 = (-_v46)*_v118 + _v119*_v19 + _v124
         _v126 = _v45*_v85
         _v127 = _v17*_v89
         _v128 = -_v126 + _v127
-        _v129 = -_v118*_v55 + _v119*_v52 + _v128
+        _v129 = (-_v55)*_v118 + _v119*_v52 + _v128
         _v130 = _v17*_v85
         _v131 = _v45*_v89
         _v132 = _v130 + _v131
-        _v133 = 2*_v115*_v21*_v59*_v61*radius*x_ball_orientation_0 - _v118*_v57 - _v132
+        _v133 = (2*_v115*_v59*radius*x_ball_orientation_0)*_v21*_v61 + (-_v57)*_v118 - _v132
         _v134 = _v116*_v45
         _v135 = _v134*_v88
         _v136 = _v134*_v84
         _v137 = _v120*x_ball_orientation_3
         _v138 = _v122*x_ball_orientation_2
         _v139 = -_v137 + _v138
-        _v140 = -_v135*_v46 + _v136*_v19 + _v139
-        _v141 = 2*_v115*_v21*_v52*_v61*radius*x_ball_orientation_1 - _v132 - _v135*_v55
-        _v142 = 2*_v115*_v21*_v59*_v61*radius*x_ball_orientation_1 - _v128 - _v135*_v57
+        _v140 = (-_v46)*_v135 + _v136*_v19 + _v139
+        _v141 = (2*_v115*_v52*radius*x_ball_orientation_1)*_v21*_v61 - _v132 + (-_v55)*_v135
+        _v142 = (2*_v115*_v59*radius*x_ball_orientation_1)*_v21*_v61 - _v128 + (-_v57)*_v135
         _v143 = 2*_v116
         _v144 = _v143*x_ball_orientation_2
         _v145 = _v144*_v88
         _v146 = _v144*_v84
-        _v147 = _v132 - _v145*_v46 + _v146*_v19
-        _v148 = _v139 - _v145*_v55 + _v146*_v52
-        _v149 = _v124 - _v145*_v57 + _v146*_v59
+        _v147 = _v132 + (-_v46)*_v145 + _v146*_v19
+        _v148 = _v139 + (-_v55)*_v145 + _v146*_v52
+        _v149 = _v124 + (-_v57)*_v145 + _v146*_v59
         _v150 = _v143*x_ball_orientation_3
         _v151 = _v150*_v88
         _v152 = _v150*_v84
-        _v153 = _v128 - _v151*_v46 + _v152*_v19
-        _v154 = 2*_v115*_v21*_v52*_v61*radius*x_ball_orientation_3 - _v124 - _v151*_v55
-        _v155 = _v139 - _v151*_v57 + _v152*_v59
+        _v153 = _v128 + (-_v46)*_v151 + _v152*_v19
+        _v154 = (2*_v115*_v52*radius*x_ball_orientation_3)*_v21*_v61 - _v124 + (-_v55)*_v151
+        _v155 = _v139 + (-_v57)*_v151 + _v152*_v59
         _v156 = _v32 + _v54 + _v58
         _v157 = _v42*_v91
-        _v158 = _v156*_v48 - _v157*_v19 + _v63
+        _v158 = _v156*_v48 + (-_v19)*_v157 + _v63
         _v159 = -_v44 + 2*x_ball_orientation_1*x_ball_orientation_2
-        _v160 = -_v157*_v52 + _v159*_v48 + _v69
+        _v160 = (-_v52)*_v157 + _v159*_v48 + _v69
         _v161 = _v18 + _v45*x_ball_orientation_3
-        _v162 = -_v157*_v59 + _v161*_v48 + _v71
+        _v162 = (-_v59)*_v157 + _v161*_v48 + _v71
         _v163 = _v66*_v91
-        _v164 = (1/2)*_v156*_v27*_v30*_v38*_v64*radius - _v163*_v19
-        _v165 = (1/2)*_v159*_v27*_v30*_v38*_v64*radius - _v163*_v52
-        _v166 = _v161*_v67 - _v163*_v59
+        _v164 = ((1/2)*_v156*_v38*radius)*_v27*_v30*_v64 + (-_v19)*_v163
+        _v165 = ((1/2)*_v159*_v38*radius)*_v27*_v30*_v64 + (-_v52)*_v163
+        _v166 = _v161*_v67 + (-_v59)*_v163
         _v167 = _v156*_v62
         _v168 = _v76*_v91
-        _v169 = (1/2)*_v156*_v27*_v30*_v38*_v74*radius - _v167 - _v168*_v19
+        _v169 = ((1/2)*_v156*_v38*radius)*_v27*_v30*_v74 - _v167 + (-_v19)*_v168
         _v170 = _v159*_v62
-        _v171 = (1/2)*_v159*_v27*_v30*_v38*_v74*radius - _v168*_v52 - _v170
+        _v171 = ((1/2)*_v159*_v38*radius)*_v27*_v30*_v74 + (-_v52)*_v168 - _v170
         _v172 = _v161*_v62
-        _v173 = (1/2)*_v161*_v27*_v30*_v38*_v74*radius - _v168*_v59 - _v172
+        _v173 = ((1/2)*_v161*_v38*radius)*_v27*_v30*_v74 + (-_v59)*_v168 - _v172
         _v174 = _v23*_v61
         _v175 = _v174*_v39
-        _v176 = -_v156*_v89 + _v175*_v19
-        _v177 = -_v159*_v89 + _v175*_v52
-        _v178 = -_v161*_v89 + _v23*_v38*_v59*_v61*radius
-        _v179 = -_v156*_v96 + _v19*_v24*_v30*_v38*radius - _v63
-        _v180 = -_v159*_v96 + _v24*_v30*_v38*_v52*radius - _v69
-        _v181 = -_v161*_v96 + _v24*_v30*_v38*_v59*radius - _v71
-        _v182 = -_v108*_v156
+        _v176 = (-_v156)*_v89 + _v175*_v19
+        _v177 = (-_v159)*_v89 + _v175*_v52
+        _v178 = (-_v161)*_v89 + (_v38*_v59*radius)*_v23*_v61
+        _v179 = (-_v156)*_v96 + (_v19*_v38*radius)*_v24*_v30 - _v63
+        _v180 = (-_v159)*_v96 + (_v38*_v52*radius)*_v24*_v30 - _v69
+        _v181 = (-_v161)*_v96 + (_v38*_v59*radius)*_v24*_v30 - _v71
+        _v182 = (-_v156)*_v108
         _v183 = _v182 + _v94
         _v184 = _v108*_v159
         _v185 = -_v184 + _v99
@@ -1063,74 +1068,74 @@ class Model:
         _v187 = -_v103 - _v186
         _v188 = _v28*_v30
         _v189 = _v188*_v39
-        _v190 = -_v156*_v189 + _v167 + _v19*_v96
-        _v191 = -_v159*_v189 + _v170 + _v52*_v96
-        _v192 = -_v161*_v189 + _v172 + _v59*_v96
+        _v190 = (-_v156)*_v189 + _v167 + _v19*_v96
+        _v191 = (-_v159)*_v189 + _v170 + _v52*_v96
+        _v192 = (-_v161)*_v189 + _v172 + _v59*_v96
         _v193 = _v117*_v174
         _v194 = 2*_v175
         _v195 = _v194*x_ball_orientation_2
         _v196 = _v127 + _v195
-        _v197 = 2*_v115*_v156*_v27*_v61*radius*x_ball_orientation_0 - _v19*_v193 - _v196
+        _v197 = (2*_v115*_v156*radius*x_ball_orientation_0)*_v27*_v61 + (-_v19)*_v193 - _v196
         _v198 = _v175*_v45
         _v199 = _v123 + _v198
-        _v200 = _v118*_v159 - _v193*_v52 + _v199
+        _v200 = _v118*_v159 + (-_v52)*_v193 + _v199
         _v201 = _v17*_v175
         _v202 = -_v138 + _v201
-        _v203 = _v118*_v161 - _v193*_v59 + _v202
+        _v203 = _v118*_v161 + (-_v59)*_v193 + _v202
         _v204 = _v134*_v174
-        _v205 = -_v194*x_ball_orientation_3
+        _v205 = (-x_ball_orientation_3)*_v194
         _v206 = _v131 + _v205
-        _v207 = 2*_v115*_v156*_v27*_v61*radius*x_ball_orientation_1 - _v19*_v204 - _v206
-        _v208 = _v135*_v159 + _v202 - _v204*_v52
-        _v209 = 2*_v115*_v161*_v27*_v61*radius*x_ball_orientation_1 - _v199 - _v204*_v59
+        _v207 = (2*_v115*_v156*radius*x_ball_orientation_1)*_v27*_v61 + (-_v19)*_v204 - _v206
+        _v208 = _v135*_v159 + _v202 + (-_v52)*_v204
+        _v209 = (2*_v115*_v161*radius*x_ball_orientation_1)*_v27*_v61 - _v199 + (-_v59)*_v204
         _v210 = _v144*_v174
-        _v211 = 2*_v115*_v156*_v27*_v61*radius*x_ball_orientation_2 - _v19*_v210 - _v202
-        _v212 = 2*_v115*_v159*_v27*_v61*radius*x_ball_orientation_2 - _v206 - _v210*_v52
-        _v213 = 2*_v115*_v161*_v27*_v61*radius*x_ball_orientation_2 - _v196 - _v210*_v59
+        _v211 = (2*_v115*_v156*radius*x_ball_orientation_2)*_v27*_v61 + (-_v19)*_v210 - _v202
+        _v212 = (2*_v115*_v159*radius*x_ball_orientation_2)*_v27*_v61 - _v206 + (-_v52)*_v210
+        _v213 = (2*_v115*_v161*radius*x_ball_orientation_2)*_v27*_v61 - _v196 + (-_v59)*_v210
         _v214 = _v150*_v174
-        _v215 = _v151*_v156 - _v19*_v214 + _v199
-        _v216 = _v151*_v159 + _v196 - _v214*_v52
-        _v217 = 2*_v115*_v161*_v27*_v61*radius*x_ball_orientation_3 - _v206 - _v214*_v59
-        _v218 = -_v156*_v43 + (1/2)*_v23*_v30*_v38*_v40*_v46*radius - _v73
-        _v219 = -_v159*_v43 + (1/2)*_v23*_v30*_v38*_v40*_v55*radius - _v80
-        _v220 = -_v161*_v43 + (1/2)*_v23*_v30*_v38*_v40*_v57*radius - _v82
+        _v215 = _v151*_v156 + (-_v19)*_v214 + _v199
+        _v216 = _v151*_v159 + _v196 + (-_v52)*_v214
+        _v217 = (2*_v115*_v161*radius*x_ball_orientation_3)*_v27*_v61 - _v206 + (-_v59)*_v214
+        _v218 = (-_v156)*_v43 + ((1/2)*_v38*_v46*radius)*_v23*_v30*_v40 - _v73
+        _v219 = (-_v159)*_v43 + ((1/2)*_v38*_v55*radius)*_v23*_v30*_v40 - _v80
+        _v220 = (-_v161)*_v43 + ((1/2)*_v38*_v57*radius)*_v23*_v30*_v40 - _v82
         _v221 = _v31*_v66
-        _v222 = -_v156*_v221 + _v163*_v46 + _v167
-        _v223 = -_v159*_v221 + _v163*_v55 + _v170
-        _v224 = -_v161*_v221 + _v163*_v57 + _v172
-        _v225 = -_v156*_v77 + _v168*_v46
-        _v226 = -_v159*_v77 + (1/2)*_v23*_v30*_v38*_v55*_v74*radius
-        _v227 = -_v161*_v77 + _v168*_v57
-        _v228 = _v156*_v21*_v38*_v61*radius - _v175*_v46
-        _v229 = _v159*_v85 - _v175*_v55
-        _v230 = _v161*_v21*_v38*_v61*radius - _v175*_v57
+        _v222 = (-_v156)*_v221 + _v163*_v46 + _v167
+        _v223 = (-_v159)*_v221 + _v163*_v55 + _v170
+        _v224 = (-_v161)*_v221 + _v163*_v57 + _v172
+        _v225 = (-_v156)*_v77 + _v168*_v46
+        _v226 = (-_v159)*_v77 + ((1/2)*_v38*_v55*radius)*_v23*_v30*_v74
+        _v227 = (-_v161)*_v77 + _v168*_v57
+        _v228 = (_v156*_v38*radius)*_v21*_v61 + (-_v46)*_v175
+        _v229 = _v159*_v85 + (-_v55)*_v175
+        _v230 = (_v161*_v38*radius)*_v21*_v61 + (-_v57)*_v175
         _v231 = _v24*_v30
         _v232 = _v231*_v39
-        _v233 = _v156*_v93 - _v232*_v46 + _v73
-        _v234 = _v159*_v93 - _v232*_v55 + _v80
-        _v235 = _v161*_v93 - _v232*_v57 + _v82
-        _v236 = _v156*_v25*_v30*_v38*radius - _v167 - _v46*_v93
-        _v237 = _v159*_v25*_v30*_v38*radius - _v170 - _v55*_v93
-        _v238 = _v161*_v25*_v30*_v38*radius - _v172 - _v57*_v93
+        _v233 = _v156*_v93 + (-_v46)*_v232 + _v73
+        _v234 = _v159*_v93 + (-_v55)*_v232 + _v80
+        _v235 = _v161*_v93 + (-_v57)*_v232 + _v82
+        _v236 = (_v156*_v38*radius)*_v25*_v30 - _v167 + (-_v46)*_v93
+        _v237 = (_v159*_v38*radius)*_v25*_v30 - _v170 + (-_v55)*_v93
+        _v238 = (_v161*_v38*radius)*_v25*_v30 - _v172 + (-_v57)*_v93
         _v239 = -_v182 - _v97
         _v240 = _v100 + _v184
         _v241 = -_v102 + _v186
         _v242 = _v130 + _v205
-        _v243 = -_v119*_v156 + _v193*_v46 + _v242
+        _v243 = (-_v156)*_v119 + _v193*_v46 + _v242
         _v244 = _v137 + _v201
-        _v245 = 2*_v115*_v23*_v55*_v61*radius*x_ball_orientation_0 - _v119*_v159 - _v244
+        _v245 = (2*_v115*_v55*radius*x_ball_orientation_0)*_v23*_v61 + (-_v159)*_v119 - _v244
         _v246 = _v121 + _v198
-        _v247 = -_v119*_v161 + _v193*_v57 + _v246
+        _v247 = (-_v161)*_v119 + _v193*_v57 + _v246
         _v248 = _v126 - _v195
-        _v249 = -_v136*_v156 + _v204*_v46 + _v248
-        _v250 = -_v136*_v159 + _v204*_v55 + _v246
-        _v251 = -_v136*_v161 + _v204*_v57 + _v244
-        _v252 = 2*_v115*_v23*_v46*_v61*radius*x_ball_orientation_2 - _v146*_v156 - _v246
-        _v253 = -_v146*_v159 + _v210*_v55 + _v248
-        _v254 = -_v146*_v161 + _v210*_v57 + _v242
-        _v255 = 2*_v115*_v23*_v46*_v61*radius*x_ball_orientation_3 - _v152*_v156 - _v244
-        _v256 = 2*_v115*_v23*_v55*_v61*radius*x_ball_orientation_3 - _v152*_v159 - _v242
-        _v257 = -_v152*_v161 + _v214*_v57 + _v248
+        _v249 = (-_v156)*_v136 + _v204*_v46 + _v248
+        _v250 = (-_v159)*_v136 + _v204*_v55 + _v246
+        _v251 = (-_v161)*_v136 + _v204*_v57 + _v244
+        _v252 = (2*_v115*_v46*radius*x_ball_orientation_2)*_v23*_v61 + (-_v156)*_v146 - _v246
+        _v253 = (-_v159)*_v146 + _v210*_v55 + _v248
+        _v254 = (-_v161)*_v146 + _v210*_v57 + _v242
+        _v255 = (2*_v115*_v46*radius*x_ball_orientation_3)*_v23*_v61 + (-_v156)*_v152 - _v244
+        _v256 = (2*_v115*_v55*radius*x_ball_orientation_3)*_v23*_v61 + (-_v159)*_v152 - _v242
+        _v257 = (-_v161)*_v152 + _v214*_v57 + _v248
         _v258 = -_v61*f_contact_point_contact_relative_0
         _v259 = _v91*f_contact_point_contact_relative_0
         _v260 = _v31*f_contact_point_contact_relative_1
@@ -1234,7 +1239,7 @@ class Model:
         _v358 = numpy.sqrt(_v357)
         _v359 = 1/_v358
         _v360 = 1/eta
-        _v361 = _v358 - mu*numpy.maximum(0, e_contact_normal_contact_gap_rate)
+        _v361 = _v358 + (-mu)*numpy.maximum(0, e_contact_normal_contact_gap_rate)
         _v362 = _v360*numpy.heaviside((_v361).real, 1/2)
         _v363 = _v359*_v362*mu*numpy.heaviside((e_contact_normal_contact_gap_rate).real, 1/2)
         _v364 = -_v352*_v363
@@ -1716,7 +1721,7 @@ class Model:
         _d282 = ((k_t)*scipy.sparse.identity(180, format='csr'))
         _d283 = ((k_t)*scipy.sparse.identity(180, format='csr'))
         _d284 = (scipy.sparse.diags(_v364) @ _d151)
-        _d285 = (scipy.sparse.diags(_v364) @ _d152) + ((scipy.sparse.diags(_v360*_v373 - _v360*_v380*_v41 + _v366 + _v374*_v376 + _v386*_v388 - _v399*_v401) @ top_select_x) + (scipy.sparse.diags(_v360*_v405 - _v360*_v406 + _v376*_v407 + _v388*_v412 - _v401*_v419) @ top_select_y) + (scipy.sparse.diags(_v360*_v423 - _v360*_v424 + _v376*_v425 + _v388*_v430 - _v401*_v437) @ top_select_z))
+        _d285 = (scipy.sparse.diags(_v364) @ _d152) + ((scipy.sparse.diags(_v360*_v373 + (-_v360)*_v380*_v41 + _v366 + _v374*_v376 + _v386*_v388 - _v399*_v401) @ top_select_x) + (scipy.sparse.diags(_v360*_v405 + (-_v360)*_v406 + _v376*_v407 + _v388*_v412 - _v401*_v419) @ top_select_y) + (scipy.sparse.diags(_v360*_v423 + (-_v360)*_v424 + _v376*_v425 + _v388*_v430 - _v401*_v437) @ top_select_z))
         _d286 = (scipy.sparse.diags(_v364) @ _d153)
         _d287 = (scipy.sparse.diags(_v364) @ _d154)
         _d288 = (scipy.sparse.diags(_v364) @ _d155)
@@ -1736,7 +1741,7 @@ class Model:
         _d302 = (scipy.sparse.diags(_v364) @ _d166)
         _d303 = (scipy.sparse.diags(_v364) @ _d167)
         _d304 = (scipy.sparse.diags(_v481) @ _d151)
-        _d305 = (scipy.sparse.diags(_v481) @ _d152) + ((scipy.sparse.diags(_v360*_v391 - _v360*_v393 + _v376*_v394 + _v386*_v482 - _v399*_v483) @ top_select_x) + (scipy.sparse.diags(-_v31*_v360*_v416 + _v360*_v413 + _v366 + _v376*_v414 + _v412*_v482 - _v419*_v483) @ top_select_y) + (scipy.sparse.diags(_v360*_v431 - _v360*_v433 + _v376*_v434 + _v430*_v482 - _v437*_v483) @ top_select_z))
+        _d305 = (scipy.sparse.diags(_v481) @ _d152) + ((scipy.sparse.diags(_v360*_v391 + (-_v360)*_v393 + _v376*_v394 + _v386*_v482 - _v399*_v483) @ top_select_x) + (scipy.sparse.diags((-_v360)*_v31*_v416 + _v360*_v413 + _v366 + _v376*_v414 + _v412*_v482 - _v419*_v483) @ top_select_y) + (scipy.sparse.diags(_v360*_v431 + (-_v360)*_v433 + _v376*_v434 + _v430*_v482 - _v437*_v483) @ top_select_z))
         _d306 = (scipy.sparse.diags(_v481) @ _d153)
         _d307 = (scipy.sparse.diags(_v481) @ _d154)
         _d308 = (scipy.sparse.diags(_v481) @ _d155)
@@ -1756,7 +1761,7 @@ class Model:
         _d322 = (scipy.sparse.diags(_v481) @ _d166)
         _d323 = (scipy.sparse.diags(_v481) @ _d167)
         _d324 = (scipy.sparse.diags(_v487) @ _d151)
-        _d325 = (scipy.sparse.diags(_v487) @ _d152) + ((scipy.sparse.diags(_v360*_v396 - _v360*_v397 + _v376*_v398 + _v386*_v488 - _v399*_v489) @ top_select_x) + (scipy.sparse.diags(_v360*_v415 - _v360*_v417 + _v376*_v418 + _v412*_v488 - _v419*_v489) @ top_select_y) + (scipy.sparse.diags(-_v360*_v432*_v47 + _v360*_v435 + _v366 + _v376*_v436 + _v430*_v488 - _v437*_v489) @ top_select_z))
+        _d325 = (scipy.sparse.diags(_v487) @ _d152) + ((scipy.sparse.diags(_v360*_v396 + (-_v360)*_v397 + _v376*_v398 + _v386*_v488 - _v399*_v489) @ top_select_x) + (scipy.sparse.diags(_v360*_v415 + (-_v360)*_v417 + _v376*_v418 + _v412*_v488 - _v419*_v489) @ top_select_y) + (scipy.sparse.diags((-_v360)*_v432*_v47 + _v360*_v435 + _v366 + _v376*_v436 + _v430*_v488 - _v437*_v489) @ top_select_z))
         _d326 = (scipy.sparse.diags(_v487) @ _d153)
         _d327 = (scipy.sparse.diags(_v487) @ _d154)
         _d328 = (scipy.sparse.diags(_v487) @ _d155)
@@ -3071,8 +3076,8 @@ class Model:
         _total += (1/2)*(E)*((q_block_stiffness) @ (self._mv_block_K1(q_block_stiffness)))  # block.stiffness
         _total += (1/2)*p_ball_linear_0**2/mass + (1/2)*p_ball_linear_1**2/mass + (1/2)*p_ball_linear_2**2/mass  # ball.linear
         _total += (5/4)*p_ball_angular_0**2/(mass*radius**2) + (5/4)*p_ball_angular_1**2/(mass*radius**2) + (5/4)*p_ball_angular_2**2/(mass*radius**2)  # ball.angular
-        _total += numpy.sum(0.4*k_n*numpy.maximum(0, q_contact_gap)**2.5)  # contact.gap
-        _total += numpy.sum((1/2)*k_m*numpy.maximum(0, q_contact_relaxation_spring)**2)  # contact.relaxation_spring
+        _total += numpy.sum((0.4*k_n)*numpy.maximum(0, q_contact_gap)**2.5)  # contact.gap
+        _total += numpy.sum(((1/2)*k_m)*numpy.maximum(0, q_contact_relaxation_spring)**2)  # contact.relaxation_spring
         _total += (1/2)*numpy.sum(k_t*q_contact_stick_0**2) + (1/2)*numpy.sum(k_t*q_contact_stick_1**2) + (1/2)*numpy.sum(k_t*q_contact_stick_2**2)  # contact.stick
         return float(_total)
 
@@ -3167,32 +3172,32 @@ class Model:
         _w31 = -radius
         _w32 = _w10*x_ball_orientation_2
         _w33 = -_w32 + 2*x_ball_orientation_1*x_ball_orientation_3
-        _w34 = _w13*_w30 + _w16*_w21*_w28*_w31*_w33
+        _w34 = _w13*_w30 + (_w28*_w31*_w33)*_w16*_w21
         _w35 = -_w23
         _w36 = -_w24
         _w37 = _w27 + _w35 + _w36
         _w38 = _w10*x_ball_orientation_1
         _w39 = _w38 + 2*x_ball_orientation_2*x_ball_orientation_3
-        _w40 = _w16*_w21*_w28*_w31*_w39 + _w30*_w37
+        _w40 = (_w28*_w31*_w39)*_w16*_w21 + _w30*_w37
         _w41 = -_w38 + 2*x_ball_orientation_2*x_ball_orientation_3
         _w42 = _w25 - _w26
         _w43 = _w24 + _w35 + _w42
-        _w44 = _w16*_w21*_w28*_w31*_w43 + _w30*_w41
+        _w44 = (_w28*_w31*_w43)*_w16*_w21 + _w30*_w41
         f_contact_arm_contact_point_0 = _w34*f_contact_spread_w_contact_arm_0 + _w40*f_contact_spread_w_contact_arm_1 + _w44*f_contact_spread_w_contact_arm_2
         _w45 = _w14*_w21
         _w46 = _w29*_w45
         _w47 = _w23 + _w36 + _w42
-        _w48 = _w18*_w21*_w28*_w31*_w47 + _w33*_w46
+        _w48 = (_w28*_w31*_w47)*_w18*_w21 + _w33*_w46
         _w49 = -_w11 + 2*x_ball_orientation_1*x_ball_orientation_2
-        _w50 = _w18*_w21*_w28*_w31*_w49 + _w39*_w46
+        _w50 = (_w28*_w31*_w49)*_w18*_w21 + _w39*_w46
         _w51 = _w12*x_ball_orientation_3 + _w32
-        _w52 = _w18*_w21*_w28*_w31*_w51 + _w43*_w46
+        _w52 = (_w28*_w31*_w51)*_w18*_w21 + _w43*_w46
         f_contact_arm_contact_point_1 = _w48*f_contact_spread_w_contact_arm_0 + _w50*f_contact_spread_w_contact_arm_1 + _w52*f_contact_spread_w_contact_arm_2
         _w53 = _w16*_w21
         _w54 = _w29*_w53
-        _w55 = _w13*_w14*_w21*_w28*_w31 + _w47*_w54
-        _w56 = _w14*_w21*_w28*_w31*_w37 + _w49*_w54
-        _w57 = _w14*_w21*_w28*_w31*_w41 + _w51*_w54
+        _w55 = (_w13*_w28*_w31)*_w14*_w21 + _w47*_w54
+        _w56 = (_w28*_w31*_w37)*_w14*_w21 + _w49*_w54
+        _w57 = (_w28*_w31*_w41)*_w14*_w21 + _w51*_w54
         f_contact_arm_contact_point_2 = _w55*f_contact_spread_w_contact_arm_0 + _w56*f_contact_spread_w_contact_arm_1 + _w57*f_contact_spread_w_contact_arm_2
         f_contact_point_contact_relative_0 = f_contact_arm_contact_point_0 + f_contact_spread_v_contact_point_0 - f_top_select_top_0
         f_contact_point_contact_relative_1 = f_contact_arm_contact_point_1 + f_contact_spread_v_contact_point_1 - f_top_select_top_1
@@ -3201,7 +3206,7 @@ class Model:
         _w58 = numpy.maximum(0, q_contact_gap)**1.5
         e_contact_gap = _k7*_w58*numpy.heaviside((q_contact_gap).real, 1/2)
         _w59 = numpy.heaviside((q_contact_gap).real, 0)
-        e_contact_damping = _w59*numpy.maximum(-_w58*k_n, _w58*c_n*f_contact_normal_contact_gap_rate)
+        e_contact_damping = _w59*numpy.maximum((-k_n)*_w58, _w58*c_n*f_contact_normal_contact_gap_rate)
         f_contact_relaxation_gate_contact_relaxation = _w59*f_contact_normal_contact_gap_rate
         e_contact_relaxation_spring = k_m*numpy.heaviside((q_contact_relaxation_spring).real, 1/2)*numpy.maximum(0, q_contact_relaxation_spring)
         e_contact_gap_rate_contact_relaxation_gate = _w59*e_contact_relaxation_spring
@@ -3235,7 +3240,7 @@ class Model:
         _w75 = _w22*_w70
         _w76 = -_w75 + e_contact_stick_2
         _w77 = numpy.sqrt(_w72**2 + _w74**2 + _w76**2 + 1e-30)
-        _w78 = _k9*numpy.maximum(0, _w77 - mu*numpy.maximum(0, e_contact_normal_contact_gap_rate))/_w77
+        _w78 = _k9*numpy.maximum(0, _w77 + (-mu)*numpy.maximum(0, e_contact_normal_contact_gap_rate))/_w77
         f_contact_slip_0 = _k9*_w71 + _w72*_w78
         f_contact_slip_1 = _k9*_w73 + _w74*_w78
         f_contact_slip_2 = _k9*_w75 + _w76*_w78
@@ -3379,32 +3384,32 @@ class Model:
         _w31 = -radius
         _w32 = _w10*x_ball_orientation_2
         _w33 = -_w32 + 2*x_ball_orientation_1*x_ball_orientation_3
-        _w34 = _w13*_w30 + _w16*_w21*_w28*_w31*_w33
+        _w34 = _w13*_w30 + (_w28*_w31*_w33)*_w16*_w21
         _w35 = -_w23
         _w36 = -_w24
         _w37 = _w27 + _w35 + _w36
         _w38 = _w10*x_ball_orientation_1
         _w39 = _w38 + 2*x_ball_orientation_2*x_ball_orientation_3
-        _w40 = _w16*_w21*_w28*_w31*_w39 + _w30*_w37
+        _w40 = (_w28*_w31*_w39)*_w16*_w21 + _w30*_w37
         _w41 = -_w38 + 2*x_ball_orientation_2*x_ball_orientation_3
         _w42 = _w25 - _w26
         _w43 = _w24 + _w35 + _w42
-        _w44 = _w16*_w21*_w28*_w31*_w43 + _w30*_w41
+        _w44 = (_w28*_w31*_w43)*_w16*_w21 + _w30*_w41
         f_contact_arm_contact_point_0 = _w34*f_contact_spread_w_contact_arm_0 + _w40*f_contact_spread_w_contact_arm_1 + _w44*f_contact_spread_w_contact_arm_2
         _w45 = _w14*_w21
         _w46 = _w29*_w45
         _w47 = _w23 + _w36 + _w42
-        _w48 = _w18*_w21*_w28*_w31*_w47 + _w33*_w46
+        _w48 = (_w28*_w31*_w47)*_w18*_w21 + _w33*_w46
         _w49 = -_w11 + 2*x_ball_orientation_1*x_ball_orientation_2
-        _w50 = _w18*_w21*_w28*_w31*_w49 + _w39*_w46
+        _w50 = (_w28*_w31*_w49)*_w18*_w21 + _w39*_w46
         _w51 = _w12*x_ball_orientation_3 + _w32
-        _w52 = _w18*_w21*_w28*_w31*_w51 + _w43*_w46
+        _w52 = (_w28*_w31*_w51)*_w18*_w21 + _w43*_w46
         f_contact_arm_contact_point_1 = _w48*f_contact_spread_w_contact_arm_0 + _w50*f_contact_spread_w_contact_arm_1 + _w52*f_contact_spread_w_contact_arm_2
         _w53 = _w16*_w21
         _w54 = _w29*_w53
-        _w55 = _w13*_w14*_w21*_w28*_w31 + _w47*_w54
-        _w56 = _w14*_w21*_w28*_w31*_w37 + _w49*_w54
-        _w57 = _w14*_w21*_w28*_w31*_w41 + _w51*_w54
+        _w55 = (_w13*_w28*_w31)*_w14*_w21 + _w47*_w54
+        _w56 = (_w28*_w31*_w37)*_w14*_w21 + _w49*_w54
+        _w57 = (_w28*_w31*_w41)*_w14*_w21 + _w51*_w54
         f_contact_arm_contact_point_2 = _w55*f_contact_spread_w_contact_arm_0 + _w56*f_contact_spread_w_contact_arm_1 + _w57*f_contact_spread_w_contact_arm_2
         f_contact_point_contact_relative_0 = f_contact_arm_contact_point_0 + f_contact_spread_v_contact_point_0 - f_top_select_top_0
         f_contact_point_contact_relative_1 = f_contact_arm_contact_point_1 + f_contact_spread_v_contact_point_1 - f_top_select_top_1
@@ -3413,7 +3418,7 @@ class Model:
         _w58 = numpy.maximum(0, q_contact_gap)**1.5
         e_contact_gap = _k7*_w58*numpy.heaviside((q_contact_gap).real, 1/2)
         _w59 = numpy.heaviside((q_contact_gap).real, 0)
-        e_contact_damping = _w59*numpy.maximum(-_w58*k_n, _w58*c_n*f_contact_normal_contact_gap_rate)
+        e_contact_damping = _w59*numpy.maximum((-k_n)*_w58, _w58*c_n*f_contact_normal_contact_gap_rate)
         f_contact_relaxation_gate_contact_relaxation = _w59*f_contact_normal_contact_gap_rate
         e_contact_relaxation_spring = k_m*numpy.heaviside((q_contact_relaxation_spring).real, 1/2)*numpy.maximum(0, q_contact_relaxation_spring)
         e_contact_gap_rate_contact_relaxation_gate = _w59*e_contact_relaxation_spring
@@ -3447,7 +3452,7 @@ class Model:
         _w75 = _w22*_w70
         _w76 = -_w75 + e_contact_stick_2
         _w77 = numpy.sqrt(_w72**2 + _w74**2 + _w76**2 + 1e-30)
-        _w78 = _k9*numpy.maximum(0, _w77 - mu*numpy.maximum(0, e_contact_normal_contact_gap_rate))/_w77
+        _w78 = _k9*numpy.maximum(0, _w77 + (-mu)*numpy.maximum(0, e_contact_normal_contact_gap_rate))/_w77
         f_contact_slip_0 = _k9*_w71 + _w72*_w78
         f_contact_slip_1 = _k9*_w73 + _w74*_w78
         f_contact_slip_2 = _k9*_w75 + _w76*_w78
@@ -3602,32 +3607,32 @@ class Model:
         _w31 = -radius
         _w32 = _w10*x_ball_orientation_2
         _w33 = -_w32 + 2*x_ball_orientation_1*x_ball_orientation_3
-        _w34 = _w13*_w30 + _w16*_w21*_w28*_w31*_w33
+        _w34 = _w13*_w30 + (_w28*_w31*_w33)*_w16*_w21
         _w35 = -_w23
         _w36 = -_w24
         _w37 = _w27 + _w35 + _w36
         _w38 = _w10*x_ball_orientation_1
         _w39 = _w38 + 2*x_ball_orientation_2*x_ball_orientation_3
-        _w40 = _w16*_w21*_w28*_w31*_w39 + _w30*_w37
+        _w40 = (_w28*_w31*_w39)*_w16*_w21 + _w30*_w37
         _w41 = -_w38 + 2*x_ball_orientation_2*x_ball_orientation_3
         _w42 = _w25 - _w26
         _w43 = _w24 + _w35 + _w42
-        _w44 = _w16*_w21*_w28*_w31*_w43 + _w30*_w41
+        _w44 = (_w28*_w31*_w43)*_w16*_w21 + _w30*_w41
         f_contact_arm_contact_point_0 = _w34*f_contact_spread_w_contact_arm_0 + _w40*f_contact_spread_w_contact_arm_1 + _w44*f_contact_spread_w_contact_arm_2
         _w45 = _w14*_w21
         _w46 = _w29*_w45
         _w47 = _w23 + _w36 + _w42
-        _w48 = _w18*_w21*_w28*_w31*_w47 + _w33*_w46
+        _w48 = (_w28*_w31*_w47)*_w18*_w21 + _w33*_w46
         _w49 = -_w11 + 2*x_ball_orientation_1*x_ball_orientation_2
-        _w50 = _w18*_w21*_w28*_w31*_w49 + _w39*_w46
+        _w50 = (_w28*_w31*_w49)*_w18*_w21 + _w39*_w46
         _w51 = _w12*x_ball_orientation_3 + _w32
-        _w52 = _w18*_w21*_w28*_w31*_w51 + _w43*_w46
+        _w52 = (_w28*_w31*_w51)*_w18*_w21 + _w43*_w46
         f_contact_arm_contact_point_1 = _w48*f_contact_spread_w_contact_arm_0 + _w50*f_contact_spread_w_contact_arm_1 + _w52*f_contact_spread_w_contact_arm_2
         _w53 = _w16*_w21
         _w54 = _w29*_w53
-        _w55 = _w13*_w14*_w21*_w28*_w31 + _w47*_w54
-        _w56 = _w14*_w21*_w28*_w31*_w37 + _w49*_w54
-        _w57 = _w14*_w21*_w28*_w31*_w41 + _w51*_w54
+        _w55 = (_w13*_w28*_w31)*_w14*_w21 + _w47*_w54
+        _w56 = (_w28*_w31*_w37)*_w14*_w21 + _w49*_w54
+        _w57 = (_w28*_w31*_w41)*_w14*_w21 + _w51*_w54
         f_contact_arm_contact_point_2 = _w55*f_contact_spread_w_contact_arm_0 + _w56*f_contact_spread_w_contact_arm_1 + _w57*f_contact_spread_w_contact_arm_2
         f_contact_point_contact_relative_0 = f_contact_arm_contact_point_0 + f_contact_spread_v_contact_point_0 - f_top_select_top_0
         f_contact_point_contact_relative_1 = f_contact_arm_contact_point_1 + f_contact_spread_v_contact_point_1 - f_top_select_top_1
@@ -3636,7 +3641,7 @@ class Model:
         _w58 = numpy.maximum(0, q_contact_gap)**1.5
         e_contact_gap = _k7*_w58*numpy.heaviside((q_contact_gap).real, 1/2)
         _w59 = numpy.heaviside((q_contact_gap).real, 0)
-        e_contact_damping = _w59*numpy.maximum(-_w58*k_n, _w58*c_n*f_contact_normal_contact_gap_rate)
+        e_contact_damping = _w59*numpy.maximum((-k_n)*_w58, _w58*c_n*f_contact_normal_contact_gap_rate)
         f_contact_relaxation_gate_contact_relaxation = _w59*f_contact_normal_contact_gap_rate
         e_contact_relaxation_spring = k_m*numpy.heaviside((q_contact_relaxation_spring).real, 1/2)*numpy.maximum(0, q_contact_relaxation_spring)
         e_contact_gap_rate_contact_relaxation_gate = _w59*e_contact_relaxation_spring
@@ -3670,7 +3675,7 @@ class Model:
         _w75 = _w22*_w70
         _w76 = -_w75 + e_contact_stick_2
         _w77 = numpy.sqrt(_w72**2 + _w74**2 + _w76**2 + 1e-30)
-        _w78 = _k9*numpy.maximum(0, _w77 - mu*numpy.maximum(0, e_contact_normal_contact_gap_rate))/_w77
+        _w78 = _k9*numpy.maximum(0, _w77 + (-mu)*numpy.maximum(0, e_contact_normal_contact_gap_rate))/_w77
         f_contact_slip_0 = _k9*_w71 + _w72*_w78
         f_contact_slip_1 = _k9*_w73 + _w74*_w78
         f_contact_slip_2 = _k9*_w75 + _w76*_w78
@@ -3748,7 +3753,8 @@ class Model:
         its constant entries once and its varying ones by coloured differences (ColoredJacobian: a few
         rhs calls instead of the exact program's hundreds); otherwise the exact ``jac``."""
         rows, cols, varying = self._structure
-        return ColoredJacobian(self.rhs, self.jac, rows, cols, varying, 0.0, self.x0)
+        lane_terms = self._lane_terms if _hands_out_terms(self.rhs) else None  # a wrapped rhs may not
+        return ColoredJacobian(self.rhs, self.jac, rows, cols, varying, 0.0, self.x0, lane_terms=lane_terms)
 
     def simulate(self, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=None, max_step=numpy.inf,
                  first_step=None, progress=None, outputs=None, time_limit=None):
@@ -3867,6 +3873,15 @@ def _solver_class(method):
     raise SimulationError(f"unknown method {method!r} (known: {known}, or an OdeSolver subclass)")
 
 
+def _hands_out_terms(fun):
+    """Whether ``fun`` takes rhs's ``terms`` list (a caller may have wrapped rhs in a function of (t, x))."""
+    try:
+        parameters = inspect.signature(fun).parameters.values()
+    except (TypeError, ValueError):
+        return False
+    return any(p.name == "terms" or p.kind == p.VAR_POSITIONAL for p in parameters)
+
+
 def _dense(matrix):
     return matrix.toarray() if scipy.sparse.issparse(matrix) else matrix
 
@@ -3945,33 +3960,47 @@ class _ProgressBar:
 # themselves, so they are eliminated exactly before factorising: their unknowns follow from the others,
 # and what is left for the sparse LU is about half the system (the FEM block's momenta and the contact
 # states), which factorises several times faster than the whole.
+#
+# A new Jacobian of the same sparsity pattern (the structured Jacobian's always is) reuses the previous
+# system's partition, slicing positions and column ordering (``ShiftedSystem(A, like=previous)``): a
+# refresh then only gathers values.
 
 import numpy
 import scipy.sparse
 import scipy.sparse.linalg
 
+# SuperLU column orderings tried on the first factorization; the one with the least fill is kept. Why not
+# one: the minimum-degree ordering on A + A^T fills Case 1's whole scene 2.4 times less than COLAMD, and the
+# mirrored half scene 1.14 times more (COLAMD factorises it in 3.5 ms against 5.1 ms).
+_ORDERINGS = ("MMD_AT_PLUS_A", "COLAMD")
+
 
 class ShiftedSystem:
     """The structure of ``I - c A`` worked out once; :meth:`factor` gives a solver for one c."""
 
-    def __init__(self, A):
+    def __init__(self, A, like=None):
         A = scipy.sparse.csr_matrix(A, dtype=float)
+        A.sort_indices()
         n = A.shape[0]
         self.n = n
-        keep = numpy.zeros(n, dtype=bool)
-        keep[A.diagonal() == 0.0] = True
-        while True:  # drop rows until no eliminated row reads another eliminated row
-            inner = A[keep][:, keep].tocoo()
-            if inner.nnz == 0:
-                break
-            keep[numpy.flatnonzero(keep)[numpy.unique(inner.row)]] = False
-        self.q, self.r = numpy.flatnonzero(keep), numpy.flatnonzero(~keep)
-        A_r = A[self.r]
-        self.A_rr = A_r[:, self.r].tocsr()
-        self.A_rq = A_r[:, self.q].tocsr()
-        self.A_qr = A[self.q][:, self.r].tocsr()
+        keep = _kinematic_rows(A)
+        if like is not None and like._fits(A, keep):
+            self._structure = like._structure
+        else:
+            self._structure = _Structure(A, keep)
+        s = self._structure
+        self.q, self.r = s.q, s.r
+        self.A_rr = s.block(s.rr, A.data)
+        self.A_rq = s.block(s.rq, A.data)
+        self.A_qr = s.block(s.qr, A.data)
         self.P = (self.A_rq @ self.A_qr).tocsr()
         self.identity = scipy.sparse.identity(self.r.size, format="csr")
+
+    def _fits(self, A, keep) -> bool:
+        """Whether A has this system's sparsity pattern and kinematic rows."""
+        s = self._structure
+        return (A.shape[0] == self.n and numpy.array_equal(A.indptr, s.indptr)
+                and numpy.array_equal(A.indices, s.indices) and numpy.array_equal(keep, s.keep))
 
     def factor(self, c):
         """A function b -> (I - c A)^-1 b.
@@ -3979,7 +4008,7 @@ class ShiftedSystem:
         With z_q = b_q + c A_qr z_r from the kinematic rows, the others read
         (I - c A_rr - c^2 A_rq A_qr) z_r = b_r + c A_rq b_q."""
         S = (self.identity - c * self.A_rr - (c * c) * self.P).tocsc()
-        lu = scipy.sparse.linalg.splu(S, permc_spec="MMD_AT_PLUS_A")
+        lu = self._structure.splu(S)
         n, q, r, A_rq, A_qr = self.n, self.q, self.r, self.A_rq, self.A_qr
 
         def solve(b):
@@ -3990,6 +4019,51 @@ class ShiftedSystem:
             z[q] = b_q + c * (A_qr @ z_r)
             return z
         return solve
+
+
+class _Structure:
+    """What depends on A's pattern only: the partition, where each block's entries sit in A.data, and the
+    LU's column ordering (chosen by fill at the first factorization)."""
+
+    def __init__(self, A, keep):
+        self.indptr, self.indices, self.keep = A.indptr.copy(), A.indices.copy(), keep
+        self.q, self.r = numpy.flatnonzero(keep), numpy.flatnonzero(~keep)
+        # a copy of A whose values are the positions of its entries: slicing it slices the positions
+        where = scipy.sparse.csr_matrix((numpy.arange(1, A.nnz + 1, dtype=float), A.indices, A.indptr),
+                                        shape=A.shape)
+        self.rr = self._positions(where[self.r][:, self.r])
+        self.rq = self._positions(where[self.r][:, self.q])
+        self.qr = self._positions(where[self.q][:, self.r])
+        self.ordering = None
+
+    @staticmethod
+    def _positions(block):
+        block = block.tocsr()
+        block.sort_indices()
+        return block.shape, block.indptr, block.indices, block.data.astype(numpy.int64) - 1
+
+    @staticmethod
+    def block(positions, data):
+        shape, indptr, indices, at = positions
+        return scipy.sparse.csr_matrix((data[at], indices, indptr), shape=shape)
+
+    def splu(self, S):
+        if self.ordering is None:
+            trials = [(scipy.sparse.linalg.splu(S, permc_spec=o), o) for o in _ORDERINGS]
+            best, self.ordering = min(trials, key=lambda t: t[0].L.nnz + t[0].U.nnz)
+            return best
+        return scipy.sparse.linalg.splu(S, permc_spec=self.ordering)
+
+
+def _kinematic_rows(A):
+    """Rows with a zero diagonal that read no other such row, found by dropping rows until none does."""
+    keep = numpy.zeros(A.shape[0], dtype=bool)
+    keep[A.diagonal() == 0.0] = True
+    while True:
+        inner = A[keep][:, keep].tocoo()
+        if inner.nnz == 0:
+            return keep
+        keep[numpy.flatnonzero(keep)[numpy.unique(inner.row)]] = False
 
 
 # ---- codegen/runtime/colored.py --------------------------------------------
@@ -4007,9 +4081,13 @@ class ShiftedSystem:
 #
 # Columns whose varying part is dense (a rigid body's states, which every lane reads) are groups of their
 # own. Rows whose varying part is dense (the body's momenta, which every lane pushes on) would join all their
-# columns into one group each; their entries outside the dense columns are left out instead. That makes the
-# result an approximation, which is what a W-method integrator is built to accept: its order does not depend
-# on the matrix, and a heavy body's coupling to light nodes is not what limits the step.
+# columns into one group each. Where the compiler found such a row to be a weighted sum over lane variables
+# (``LaneTerms``: the body's force, summed over the contact lanes), its entries are recovered from those
+# variables, which rhs hands out: the colours are chosen so that each lane of each summed variable sees one
+# column of a group, so the lane's complex step is that column's derivative. Without such a recipe a dense
+# row's entries outside the dense columns are left out. Why recover them: left out, they leave the body's
+# stiffness against the contact springs explicit; on Case 1's mirrored half, a sphere at rest then took a
+# third of its steps rejected at the stability limit.
 
 import warnings
 
@@ -4021,12 +4099,51 @@ _ComplexWarning = getattr(getattr(numpy, "exceptions", numpy), "ComplexWarning",
 _COMPLEX_STEP = 1e-20  # relative; no cancellation, so any step far below the state's precision will do
 
 
+class LaneTerms:
+    """How dense scalar rows follow from lane variables: ``row = sum_k weight_k * sum(term_k) + (terms in
+    scalar states only)``, one (row, term, weight) per recipe entry; and the pattern of every term: each
+    (term, lane, column) where d term[lane] / d x[column] can be non-zero. rhs(t, x, terms) appends the terms'
+    values to the list ``terms``."""
+
+    def __init__(self, sizes, term_index, term_lane, term_col, recipe_row, recipe_term, recipe_weight):
+        sizes = numpy.asarray(sizes, dtype=numpy.int64)
+        self.sizes = sizes
+        self.starts = numpy.concatenate([[0], numpy.cumsum(sizes)])
+        self.term_index = numpy.asarray(term_index, dtype=numpy.int64)
+        self.position = self.starts[self.term_index] + numpy.asarray(term_lane, dtype=numpy.int64)
+        self.term_col = numpy.asarray(term_col, dtype=numpy.int64)
+        self.recipe_row = numpy.asarray(recipe_row, dtype=numpy.int64)
+        self.recipe_term = numpy.asarray(recipe_term, dtype=numpy.int64)
+        self.recipe_weight = numpy.asarray(recipe_weight, dtype=float)
+
+    def values(self, terms):
+        """The terms handed out by rhs, one array (lane variables may be printed as scalars when constant)."""
+        return numpy.concatenate([numpy.broadcast_to(numpy.asarray(v), (int(k),))
+                                  for v, k in zip(terms, self.sizes)])
+
+    def weights(self, rows, cols):
+        """A sparse matrix from the terms' lanes (columns) to the entries (rows[i], cols[i]): the weight of
+        term k's lane l in entry (r, c) when r sums term k and its lane l reads column c."""
+        by_entry = {(int(r), int(c)): i for i, (r, c) in enumerate(zip(rows, cols))}
+        width = int(self.starts[-1])
+        e_rows, e_cols, e_vals = [], [], []
+        for r, k, w in zip(self.recipe_row, self.recipe_term, self.recipe_weight):
+            mine = self.term_index == k
+            for position, c in zip(self.position[mine], self.term_col[mine]):
+                i = by_entry.get((int(r), int(c)))
+                if i is not None:
+                    e_rows.append(i)
+                    e_cols.append(position)
+                    e_vals.append(w)
+        return scipy.sparse.csr_matrix((e_vals, (e_rows, e_cols)), shape=(len(rows), width))
+
+
 class ColoredJacobian:
     """``jac(t, y, f=None)``: the constant entries of ``exact(t0, y0)`` plus coloured differences."""
 
     wants_rhs = True  # the integrator passes f(t, y), which it has already
 
-    def __init__(self, fun, exact, rows, cols, varying, t0, y0, dense_row_limit=None):
+    def __init__(self, fun, exact, rows, cols, varying, t0, y0, dense_row_limit=None, lane_terms=None):
         y0 = numpy.asarray(y0, dtype=float)
         n = y0.size
         self.fun, self.n = fun, n
@@ -4040,27 +4157,49 @@ class ColoredJacobian:
         limit = dense_row_limit or max(64, int(4 * numpy.sqrt(n)))
         dense_row = numpy.bincount(v_rows, minlength=n) > limit
         dense_col = numpy.bincount(v_cols, minlength=n) > limit
-        self.dropped_rows = numpy.flatnonzero(dense_row)
+        summed = numpy.zeros(n, dtype=bool)
+        if lane_terms is not None:
+            summed[lane_terms.recipe_row] = True
+        recovered_row = dense_row & summed
+        self.lane_terms = lane_terms if recovered_row.any() else None
+        self.recovered_rows = numpy.flatnonzero(recovered_row)
+        self.dropped_rows = numpy.flatnonzero(dense_row & ~summed)
         self.dense_columns = numpy.flatnonzero(dense_col)
         # coloured: entries outside dense rows and dense columns; a dense column (a body every lane reads) is a
         # group of its own, which gives its entries in every row, dense ones included: the body's own
-        # stiffness against the lanes stays in A. Left out: dense rows' entries in the other columns.
+        # stiffness against the lanes stays in A. Recovered: the summed dense rows' other entries, from the
+        # lane terms. Left out: the other dense rows' entries in the other columns.
         colored = ~dense_row[v_rows] & ~dense_col[v_cols]
+        recovered = recovered_row[v_rows] & ~dense_col[v_cols]
         alone = dense_col[v_cols]
-        self.rows = numpy.concatenate([v_rows[colored], v_rows[alone]])
-        self.cols = numpy.concatenate([v_cols[colored], v_cols[alone]])
-        n_colored = int(colored.sum())
-        self.colors = _greedy_coloring(self.rows[:n_colored], self.cols[:n_colored], n)
+        self.rows = numpy.concatenate([v_rows[colored], v_rows[recovered], v_rows[alone]])
+        self.cols = numpy.concatenate([v_cols[colored], v_cols[recovered], v_cols[alone]])
+        n_colored, n_recovered = int(colored.sum()), int(recovered.sum())
+        conflict_rows, conflict_cols = self.rows[:n_colored], self.cols[:n_colored]
+        if self.lane_terms is not None:  # each term's lanes are rows too: no lane may see two columns of a colour
+            reads = ~dense_col[self.lane_terms.term_col]
+            conflict_rows = numpy.concatenate([conflict_rows, n + self.lane_terms.position[reads]])
+            conflict_cols = numpy.concatenate([conflict_cols, self.lane_terms.term_col[reads]])
+            weights = self.lane_terms.weights(self.rows[n_colored:n_colored + n_recovered],
+                                              self.cols[n_colored:n_colored + n_recovered])
+        self.colors = _greedy_coloring(conflict_rows, conflict_cols, n)
         order = numpy.argsort(self.colors[self.cols[:n_colored]], kind="stable")
         bounds = numpy.searchsorted(self.colors[self.cols[:n_colored]][order],
                                     numpy.arange(self.colors.max(initial=-1) + 2))
+        recovered_colors = self.colors[self.cols[n_colored:n_colored + n_recovered]]
         self.groups = []
         for c in range(bounds.size - 1):
             entries = order[bounds[c]:bounds[c + 1]]
-            self.groups.append((numpy.unique(self.cols[entries]), entries))
+            columns = numpy.unique(self.cols[entries])
+            sums = None
+            if n_recovered:
+                mine = numpy.flatnonzero(recovered_colors == c)
+                columns = numpy.union1d(columns, self.cols[n_colored + mine])
+                sums = (n_colored + mine, weights[mine]) if mine.size else None
+            self.groups.append((columns, entries, sums))
         for column in self.dense_columns:
-            entries = n_colored + numpy.flatnonzero(self.cols[n_colored:] == column)
-            self.groups.append((numpy.array([column]), entries))
+            entries = n_colored + n_recovered + numpy.flatnonzero(self.cols[n_colored + n_recovered:] == column)
+            self.groups.append((numpy.array([column]), entries, None))
         self.scale = numpy.maximum(numpy.abs(y0), 1e-6)
         self.complex_step = self._complex_step_works(t0, y0)
         # the result's structure, fixed: constant entries and varying ones placed by index
@@ -4081,36 +4220,60 @@ class ColoredJacobian:
     def __call__(self, t, y, f=None):
         values = numpy.empty(self.rows.size)
         if self.complex_step:
-            for columns, entries in self.groups:
-                values[entries] = self._complex_differences(t, y, columns, entries)
+            for group in self.groups:
+                self._complex_differences(t, y, group, values)
         else:
-            f = self.fun(t, y) if f is None else f
-            for columns, entries in self.groups:
-                values[entries] = self._forward_differences(t, y, f, columns, entries)
+            base = self._base(t, y, f)
+            for group in self.groups:
+                self._forward_differences(t, y, base, group, values)
         self.evaluations += len(self.groups)
         data = numpy.zeros(self._indices.size)
         data[self._constant_at] = self._constant_values
         data[self._varying_at] = values  # the structure's entries are distinct
         return scipy.sparse.csr_matrix((data, self._indices, self._indptr), shape=(self.n, self.n))
 
-    def _forward_differences(self, t, y, f, columns, entries):
+    def _evaluate(self, t, y):
+        """(rhs, the lane terms' values or None)."""
+        if self.lane_terms is None:
+            return self.fun(t, y), None
+        terms = []
+        out = self.fun(t, y, terms)
+        return out, self.lane_terms.values(terms)
+
+    def _base(self, t, y, f):
+        """What forward differences start from: f(t, y), and the lane terms there."""
+        if self.lane_terms is None:
+            return (self.fun(t, y) if f is None else f), None
+        return self._evaluate(t, y)
+
+    def _forward_differences(self, t, y, base, group, values):
+        columns, entries, sums = group
         step_size = _SQRT_EPS * numpy.maximum(numpy.abs(y[columns]), self.scale[columns])
         shifted = y.copy()
         shifted[columns] += step_size
         step = numpy.zeros(self.n)
         step[columns] = shifted[columns] - y[columns]  # the step actually taken, after rounding
-        change = self.fun(t, shifted) - f - self.constant @ step
-        return change[self.rows[entries]] / step[self.cols[entries]]
+        out, terms = self._evaluate(t, shifted) if sums is not None else (self.fun(t, shifted), None)
+        change = out - base[0] - self.constant @ step
+        values[entries] = change[self.rows[entries]] / step[self.cols[entries]]
+        if sums is not None:
+            at, weights = sums
+            values[at] = (weights @ (terms - base[1])) / step[self.cols[at]]
 
-    def _complex_differences(self, t, y, columns, entries):
+    def _complex_differences(self, t, y, group, values):
         """Im f(y + i h e) / h: the derivative without the cancellation of a difference, so to round-off.
         Why it matters: a forward difference turns the rhs's round-off into errors of 1e-8 in A, and in a
         mirror-symmetric scene that breaks the symmetry the exact solution keeps (Case 1's resting sphere
         then rolls off sideways: the rest state is unstable to it)."""
+        columns, entries, sums = group
         step = numpy.zeros(self.n)
         step[columns] = _COMPLEX_STEP * numpy.maximum(numpy.abs(y[columns]), self.scale[columns])
-        change = self.fun(t, y + 1j * step).imag - self.constant @ step
-        return change[self.rows[entries]] / step[self.cols[entries]]
+        out, terms = self._evaluate(t, y + 1j * step) if sums is not None else (self.fun(t, y + 1j * step), None)
+        change = out.imag - self.constant @ step
+        values[entries] = change[self.rows[entries]] / step[self.cols[entries]]
+        if sums is not None:
+            at, weights = sums
+            values[at] = (weights @ terms.imag) / step[self.cols[at]]
 
     def _complex_step_works(self, t0, y0):
         """Whether the rhs carries a complex step through (numpy kinks take the real part; math does
@@ -4125,21 +4288,20 @@ class ColoredJacobian:
             return False
 
     def _complex_matches_forward(self, t0, y0):
-        f0 = self.fun(t0, y0)
-        for columns, entries in self.groups:
-            exact = self._complex_differences(t0, y0, columns, entries)
-            rough = self._forward_differences(t0, y0, f0, columns, entries)
-            if not numpy.all(numpy.isfinite(exact)) or not numpy.allclose(
-                    exact, rough, rtol=1e-4, atol=1e-6 * (1 + numpy.abs(rough).max(initial=0.0))):
-                return False
-        return True
+        base = self._base(t0, y0, None)
+        exact, rough = numpy.zeros(self.rows.size), numpy.zeros(self.rows.size)
+        for group in self.groups:
+            self._complex_differences(t0, y0, group, exact)
+            self._forward_differences(t0, y0, base, group, rough)
+        return bool(numpy.all(numpy.isfinite(exact)) and numpy.allclose(
+            exact, rough, rtol=1e-4, atol=1e-6 * (1 + numpy.abs(rough).max(initial=0.0))))
 
 
 def _greedy_coloring(rows, cols, n):
-    """Colour columns so that no two of one colour share a row (largest degree first)."""
+    """Colour n columns so that no two of one colour share a row (largest degree first)."""
     if rows.size == 0:
         return numpy.zeros(n, dtype=numpy.int64)
-    V = scipy.sparse.csc_matrix((numpy.ones(rows.size), (rows, cols)), shape=(n, n))
+    V = scipy.sparse.csc_matrix((numpy.ones(rows.size), (rows, cols)), shape=(int(rows.max()) + 1, n))
     conflicts = (V.T @ V).tocsr()
     degree = numpy.diff(conflicts.indptr)
     colors = numpy.full(n, -1, dtype=numpy.int64)
@@ -4286,7 +4448,7 @@ class RosenbrockW(OdeSolver):
             self._dense = numpy.asarray(A, dtype=float)
             return
         self._dense = None
-        self._system = ShiftedSystem(A)
+        self._system = ShiftedSystem(A, like=getattr(self, "_system", None))  # same pattern: reuse its structure
 
     def _solver(self, h):
         """A function b -> W^-1 b, W = I - h_lu g A, with h_lu / h within _KAPPA.

@@ -49,11 +49,11 @@ def budget(model, calls: int) -> Iterator[list[int]]:
     count = [0]
     rhs = model.rhs
 
-    def counted(t, x):
+    def counted(t, x, *terms):  # terms: the list the structured Jacobian collects lane terms in
         count[0] += 1
         if count[0] > calls:
             raise BudgetExceeded(f"more than {calls} rhs calls by t = {t:.6g}")
-        return rhs(t, x)
+        return rhs(t, x, *terms)
 
     model.rhs = counted
     try:

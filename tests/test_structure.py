@@ -1,7 +1,7 @@
 """The Jacobian's structure recorded at compile time (codegen/structure.py) and the coloured-difference
 Jacobian built on it (codegen/runtime/colored.py), on the coarse sphere scene: the structure contains every
 entry the exact Jacobian ever has, its constant entries never change, and the cheap Jacobian equals the
-exact one except in the rows it leaves out on purpose."""
+exact one, its dense summed rows recovered from the lane terms (or, without them, left out on purpose)."""
 
 from __future__ import annotations
 
@@ -33,20 +33,54 @@ def test_structure_contains_every_entry_and_constant_entries_are_constant(coarse
     assert 0 < varying.sum() < rows.size  # the FEM block is constant, the contact is not
 
 
-def test_coloured_jacobian_equals_the_exact_one_but_for_the_rows_it_drops(coarse):
-    """By complex steps: to round-off, where forward differences were 1e-5 off (and in a mirror-symmetric
-    scene that error is what breaks the symmetry)."""
+def test_coloured_jacobian_equals_the_exact_one_with_the_summed_rows_recovered(coarse):
+    """By complex steps, to round-off (forward differences were 1e-5 off, and in a mirror-symmetric scene that
+    error is what breaks the symmetry), and in every row: the sphere's momentum rows, which sum every contact
+    lane's force, come from the lanes' own derivatives (LaneTerms)."""
     model = coarse.Model()
     approx = model.jacobian_approximation()
     assert approx.complex_step  # the generated rhs carries a complex step through
     assert approx.n_groups <= 30  # a few per contact node's states, not one per column
-    dropped = {model.state_names[i].rsplit("[", 1)[0] for i in approx.dropped_rows}
-    assert dropped <= {"ball.linear.p", "ball.angular.p"}  # the sphere, which every node pushes on
-    keep = np.ones(model.x0.size, bool)
-    keep[approx.dropped_rows] = False
-    body = approx.dense_columns  # the sphere's states, read by every lane: their columns are exact, in full
+    recovered = {model.state_names[i].rsplit("[", 1)[0] for i in approx.recovered_rows}
+    assert recovered == {"ball.linear.p", "ball.angular.p"} and approx.dropped_rows.size == 0
+    body = approx.dense_columns  # the sphere's states, read by every lane: groups of their own
     assert {model.state_names[i].rsplit("[", 1)[0] for i in body} <= {
         "ball.linear.p", "ball.angular.p", "ball.position.x", "ball.orientation.x"}
+    lanes = np.setdiff1d(np.arange(model.x0.size), body)
+    for x in _states(model):
+        full = sps.csr_matrix(model.jac(0.0, x)).toarray()
+        cheap = approx(0.0, x).toarray()
+        scale = np.abs(full).max()
+        assert np.abs(cheap - full).max() < 1e-12 * scale
+        # what was recovered is there: the sphere's stiffness against the nodes and the contact springs
+        assert np.abs(full[np.ix_(approx.recovered_rows, lanes)]).max() > 1e-6 * scale
+
+
+def test_forward_differences_recover_the_summed_rows_too(coarse):
+    """Where rhs takes no complex step, the lane terms' forward differences give the same rows, to the
+    differences' own accuracy."""
+    model = coarse.Model()
+    approx = model.jacobian_approximation()
+    approx.complex_step = False
+    for x in _states(model, count=2):
+        full = sps.csr_matrix(model.jac(0.0, x)).toarray()
+        cheap = approx(0.0, x).toarray()
+        rows = approx.recovered_rows
+        assert np.abs(cheap[rows] - full[rows]).max() < 1e-5 * np.abs(full[rows]).max()
+
+
+def test_without_lane_terms_the_summed_rows_are_left_out_and_the_rest_is_exact(coarse):
+    """The fallback for a dense row with no recipe: its entries outside the body's columns are dropped."""
+    from codegen.runtime.colored import ColoredJacobian
+
+    model = coarse.Model()
+    rows, cols, varying = model._structure
+    approx = ColoredJacobian(model.rhs, model.jac, rows, cols, varying, 0.0, model.x0)
+    dropped = {model.state_names[i].rsplit("[", 1)[0] for i in approx.dropped_rows}
+    assert dropped == {"ball.linear.p", "ball.angular.p"} and approx.recovered_rows.size == 0
+    keep = np.ones(model.x0.size, bool)
+    keep[approx.dropped_rows] = False
+    body = approx.dense_columns
     for x in _states(model):
         full = sps.csr_matrix(model.jac(0.0, x)).toarray()
         cheap = approx(0.0, x).toarray()
@@ -54,6 +88,31 @@ def test_coloured_jacobian_equals_the_exact_one_but_for_the_rows_it_drops(coarse
         assert np.abs(cheap[keep] - full[keep]).max() < 1e-12 * scale
         assert np.abs(cheap[:, body] - full[:, body]).max() < 1e-12 * scale
         assert np.abs(full[np.ix_(approx.dropped_rows, body)]).max() > 0  # the sphere's own contact stiffness
+
+
+def test_lane_sum_recipes_take_constant_weighted_lane_sums_only(monkeypatch):
+    """The recipe is structural: a row that is a constant-weighted lane sum plus scalar-state terms qualifies;
+    one whose lane sum is scaled by a state does not."""
+    from types import SimpleNamespace
+
+    import sympy as sp
+
+    import codegen.structure as structure
+    from bondgraph.equations import Assignment
+    from bondgraph.symbols import LaneSum
+
+    lane, other, p, q, k = sp.symbols("lane other p q k")
+    s_sum, s_twice, s_other = sp.symbols("s_sum s_twice s_other")
+    system = SimpleNamespace(
+        lanes={lane: 4, other: 4}, parameters={},
+        assignments=[Assignment(s_sum, LaneSum(lane), "a", "TF", "effort"),
+                     Assignment(s_twice, 2 * s_sum + q, "b", "1", "effort"),
+                     Assignment(s_other, LaneSum(other), "c", "TF", "effort")],
+        derivatives=[(p, -s_twice + k * q, "body"), (q, s_other * q, "other")])
+    monkeypatch.setattr(structure, "state_offsets", lambda _system: {p: 7, q: 8})
+    terms, recipes = structure.lane_sum_recipes(system)
+    assert terms == [lane]
+    assert recipes == [(7, [(0, -2.0)])]
 
 
 def _coloured(fun, n=6):
@@ -109,3 +168,14 @@ def test_models_without_a_recorded_structure_use_the_exact_jacobian(tmp_path):
     model = import_generated(tmp_path / "quarter_car.py").Model()
     assert model._structure is None
     assert model.jacobian_approximation() == model.jac
+
+
+def test_a_wrapped_rhs_without_terms_falls_back_to_leaving_the_rows_out(coarse):
+    """A caller may replace rhs by a function of (t, x) (a counter, a watchdog): the structured Jacobian then
+    works without the lane terms instead of failing."""
+    model = coarse.Model()
+    rhs = model.rhs
+    model.rhs = lambda t, x: rhs(t, x)
+    approx = model.jacobian_approximation()
+    assert approx.recovered_rows.size == 0 and approx.dropped_rows.size > 0
+    approx(0.0, _states(model, count=1)[0])

@@ -12,9 +12,13 @@ off by 1e-6 of the largest entry, and in a mirror-symmetric scene that error is 
 
 Columns whose varying part is dense (a rigid body's states, which every lane reads) are groups of their
 own. Rows whose varying part is dense (the body's momenta, which every lane pushes on) would join all their
-columns into one group each; their entries outside the dense columns are left out instead. That makes the
-result an approximation, which is what a W-method integrator is built to accept: its order does not depend
-on the matrix, and a heavy body's coupling to light nodes is not what limits the step.
+columns into one group each. Where the compiler found such a row to be a weighted sum over lane variables
+(``LaneTerms``: the body's force, summed over the contact lanes), its entries are recovered from those
+variables, which rhs hands out: the colours are chosen so that each lane of each summed variable sees one
+column of a group, so the lane's complex step is that column's derivative. Without such a recipe a dense
+row's entries outside the dense columns are left out. Why recover them: left out, they leave the body's
+stiffness against the contact springs explicit; on Case 1's mirrored half, a sphere at rest then took a
+third of its steps rejected at the stability limit.
 """
 
 import warnings
@@ -27,12 +31,51 @@ _ComplexWarning = getattr(getattr(numpy, "exceptions", numpy), "ComplexWarning",
 _COMPLEX_STEP = 1e-20  # relative; no cancellation, so any step far below the state's precision will do
 
 
+class LaneTerms:
+    """How dense scalar rows follow from lane variables: ``row = sum_k weight_k * sum(term_k) + (terms in
+    scalar states only)``, one (row, term, weight) per recipe entry; and the pattern of every term: each
+    (term, lane, column) where d term[lane] / d x[column] can be non-zero. rhs(t, x, terms) appends the terms'
+    values to the list ``terms``."""
+
+    def __init__(self, sizes, term_index, term_lane, term_col, recipe_row, recipe_term, recipe_weight):
+        sizes = numpy.asarray(sizes, dtype=numpy.int64)
+        self.sizes = sizes
+        self.starts = numpy.concatenate([[0], numpy.cumsum(sizes)])
+        self.term_index = numpy.asarray(term_index, dtype=numpy.int64)
+        self.position = self.starts[self.term_index] + numpy.asarray(term_lane, dtype=numpy.int64)
+        self.term_col = numpy.asarray(term_col, dtype=numpy.int64)
+        self.recipe_row = numpy.asarray(recipe_row, dtype=numpy.int64)
+        self.recipe_term = numpy.asarray(recipe_term, dtype=numpy.int64)
+        self.recipe_weight = numpy.asarray(recipe_weight, dtype=float)
+
+    def values(self, terms):
+        """The terms handed out by rhs, one array (lane variables may be printed as scalars when constant)."""
+        return numpy.concatenate([numpy.broadcast_to(numpy.asarray(v), (int(k),))
+                                  for v, k in zip(terms, self.sizes)])
+
+    def weights(self, rows, cols):
+        """A sparse matrix from the terms' lanes (columns) to the entries (rows[i], cols[i]): the weight of
+        term k's lane l in entry (r, c) when r sums term k and its lane l reads column c."""
+        by_entry = {(int(r), int(c)): i for i, (r, c) in enumerate(zip(rows, cols))}
+        width = int(self.starts[-1])
+        e_rows, e_cols, e_vals = [], [], []
+        for r, k, w in zip(self.recipe_row, self.recipe_term, self.recipe_weight):
+            mine = self.term_index == k
+            for position, c in zip(self.position[mine], self.term_col[mine]):
+                i = by_entry.get((int(r), int(c)))
+                if i is not None:
+                    e_rows.append(i)
+                    e_cols.append(position)
+                    e_vals.append(w)
+        return scipy.sparse.csr_matrix((e_vals, (e_rows, e_cols)), shape=(len(rows), width))
+
+
 class ColoredJacobian:
     """``jac(t, y, f=None)``: the constant entries of ``exact(t0, y0)`` plus coloured differences."""
 
     wants_rhs = True  # the integrator passes f(t, y), which it has already
 
-    def __init__(self, fun, exact, rows, cols, varying, t0, y0, dense_row_limit=None):
+    def __init__(self, fun, exact, rows, cols, varying, t0, y0, dense_row_limit=None, lane_terms=None):
         y0 = numpy.asarray(y0, dtype=float)
         n = y0.size
         self.fun, self.n = fun, n
@@ -46,27 +89,49 @@ class ColoredJacobian:
         limit = dense_row_limit or max(64, int(4 * numpy.sqrt(n)))
         dense_row = numpy.bincount(v_rows, minlength=n) > limit
         dense_col = numpy.bincount(v_cols, minlength=n) > limit
-        self.dropped_rows = numpy.flatnonzero(dense_row)
+        summed = numpy.zeros(n, dtype=bool)
+        if lane_terms is not None:
+            summed[lane_terms.recipe_row] = True
+        recovered_row = dense_row & summed
+        self.lane_terms = lane_terms if recovered_row.any() else None
+        self.recovered_rows = numpy.flatnonzero(recovered_row)
+        self.dropped_rows = numpy.flatnonzero(dense_row & ~summed)
         self.dense_columns = numpy.flatnonzero(dense_col)
         # coloured: entries outside dense rows and dense columns; a dense column (a body every lane reads) is a
         # group of its own, which gives its entries in every row, dense ones included: the body's own
-        # stiffness against the lanes stays in A. Left out: dense rows' entries in the other columns.
+        # stiffness against the lanes stays in A. Recovered: the summed dense rows' other entries, from the
+        # lane terms. Left out: the other dense rows' entries in the other columns.
         colored = ~dense_row[v_rows] & ~dense_col[v_cols]
+        recovered = recovered_row[v_rows] & ~dense_col[v_cols]
         alone = dense_col[v_cols]
-        self.rows = numpy.concatenate([v_rows[colored], v_rows[alone]])
-        self.cols = numpy.concatenate([v_cols[colored], v_cols[alone]])
-        n_colored = int(colored.sum())
-        self.colors = _greedy_coloring(self.rows[:n_colored], self.cols[:n_colored], n)
+        self.rows = numpy.concatenate([v_rows[colored], v_rows[recovered], v_rows[alone]])
+        self.cols = numpy.concatenate([v_cols[colored], v_cols[recovered], v_cols[alone]])
+        n_colored, n_recovered = int(colored.sum()), int(recovered.sum())
+        conflict_rows, conflict_cols = self.rows[:n_colored], self.cols[:n_colored]
+        if self.lane_terms is not None:  # each term's lanes are rows too: no lane may see two columns of a colour
+            reads = ~dense_col[self.lane_terms.term_col]
+            conflict_rows = numpy.concatenate([conflict_rows, n + self.lane_terms.position[reads]])
+            conflict_cols = numpy.concatenate([conflict_cols, self.lane_terms.term_col[reads]])
+            weights = self.lane_terms.weights(self.rows[n_colored:n_colored + n_recovered],
+                                              self.cols[n_colored:n_colored + n_recovered])
+        self.colors = _greedy_coloring(conflict_rows, conflict_cols, n)
         order = numpy.argsort(self.colors[self.cols[:n_colored]], kind="stable")
         bounds = numpy.searchsorted(self.colors[self.cols[:n_colored]][order],
                                     numpy.arange(self.colors.max(initial=-1) + 2))
+        recovered_colors = self.colors[self.cols[n_colored:n_colored + n_recovered]]
         self.groups = []
         for c in range(bounds.size - 1):
             entries = order[bounds[c]:bounds[c + 1]]
-            self.groups.append((numpy.unique(self.cols[entries]), entries))
+            columns = numpy.unique(self.cols[entries])
+            sums = None
+            if n_recovered:
+                mine = numpy.flatnonzero(recovered_colors == c)
+                columns = numpy.union1d(columns, self.cols[n_colored + mine])
+                sums = (n_colored + mine, weights[mine]) if mine.size else None
+            self.groups.append((columns, entries, sums))
         for column in self.dense_columns:
-            entries = n_colored + numpy.flatnonzero(self.cols[n_colored:] == column)
-            self.groups.append((numpy.array([column]), entries))
+            entries = n_colored + n_recovered + numpy.flatnonzero(self.cols[n_colored + n_recovered:] == column)
+            self.groups.append((numpy.array([column]), entries, None))
         self.scale = numpy.maximum(numpy.abs(y0), 1e-6)
         self.complex_step = self._complex_step_works(t0, y0)
         # the result's structure, fixed: constant entries and varying ones placed by index
@@ -87,36 +152,60 @@ class ColoredJacobian:
     def __call__(self, t, y, f=None):
         values = numpy.empty(self.rows.size)
         if self.complex_step:
-            for columns, entries in self.groups:
-                values[entries] = self._complex_differences(t, y, columns, entries)
+            for group in self.groups:
+                self._complex_differences(t, y, group, values)
         else:
-            f = self.fun(t, y) if f is None else f
-            for columns, entries in self.groups:
-                values[entries] = self._forward_differences(t, y, f, columns, entries)
+            base = self._base(t, y, f)
+            for group in self.groups:
+                self._forward_differences(t, y, base, group, values)
         self.evaluations += len(self.groups)
         data = numpy.zeros(self._indices.size)
         data[self._constant_at] = self._constant_values
         data[self._varying_at] = values  # the structure's entries are distinct
         return scipy.sparse.csr_matrix((data, self._indices, self._indptr), shape=(self.n, self.n))
 
-    def _forward_differences(self, t, y, f, columns, entries):
+    def _evaluate(self, t, y):
+        """(rhs, the lane terms' values or None)."""
+        if self.lane_terms is None:
+            return self.fun(t, y), None
+        terms = []
+        out = self.fun(t, y, terms)
+        return out, self.lane_terms.values(terms)
+
+    def _base(self, t, y, f):
+        """What forward differences start from: f(t, y), and the lane terms there."""
+        if self.lane_terms is None:
+            return (self.fun(t, y) if f is None else f), None
+        return self._evaluate(t, y)
+
+    def _forward_differences(self, t, y, base, group, values):
+        columns, entries, sums = group
         step_size = _SQRT_EPS * numpy.maximum(numpy.abs(y[columns]), self.scale[columns])
         shifted = y.copy()
         shifted[columns] += step_size
         step = numpy.zeros(self.n)
         step[columns] = shifted[columns] - y[columns]  # the step actually taken, after rounding
-        change = self.fun(t, shifted) - f - self.constant @ step
-        return change[self.rows[entries]] / step[self.cols[entries]]
+        out, terms = self._evaluate(t, shifted) if sums is not None else (self.fun(t, shifted), None)
+        change = out - base[0] - self.constant @ step
+        values[entries] = change[self.rows[entries]] / step[self.cols[entries]]
+        if sums is not None:
+            at, weights = sums
+            values[at] = (weights @ (terms - base[1])) / step[self.cols[at]]
 
-    def _complex_differences(self, t, y, columns, entries):
+    def _complex_differences(self, t, y, group, values):
         """Im f(y + i h e) / h: the derivative without the cancellation of a difference, so to round-off.
         Why it matters: a forward difference turns the rhs's round-off into errors of 1e-8 in A, and in a
         mirror-symmetric scene that breaks the symmetry the exact solution keeps (Case 1's resting sphere
         then rolls off sideways: the rest state is unstable to it)."""
+        columns, entries, sums = group
         step = numpy.zeros(self.n)
         step[columns] = _COMPLEX_STEP * numpy.maximum(numpy.abs(y[columns]), self.scale[columns])
-        change = self.fun(t, y + 1j * step).imag - self.constant @ step
-        return change[self.rows[entries]] / step[self.cols[entries]]
+        out, terms = self._evaluate(t, y + 1j * step) if sums is not None else (self.fun(t, y + 1j * step), None)
+        change = out.imag - self.constant @ step
+        values[entries] = change[self.rows[entries]] / step[self.cols[entries]]
+        if sums is not None:
+            at, weights = sums
+            values[at] = (weights @ terms.imag) / step[self.cols[at]]
 
     def _complex_step_works(self, t0, y0):
         """Whether the rhs carries a complex step through (numpy kinks take the real part; math does
@@ -131,21 +220,20 @@ class ColoredJacobian:
             return False
 
     def _complex_matches_forward(self, t0, y0):
-        f0 = self.fun(t0, y0)
-        for columns, entries in self.groups:
-            exact = self._complex_differences(t0, y0, columns, entries)
-            rough = self._forward_differences(t0, y0, f0, columns, entries)
-            if not numpy.all(numpy.isfinite(exact)) or not numpy.allclose(
-                    exact, rough, rtol=1e-4, atol=1e-6 * (1 + numpy.abs(rough).max(initial=0.0))):
-                return False
-        return True
+        base = self._base(t0, y0, None)
+        exact, rough = numpy.zeros(self.rows.size), numpy.zeros(self.rows.size)
+        for group in self.groups:
+            self._complex_differences(t0, y0, group, exact)
+            self._forward_differences(t0, y0, base, group, rough)
+        return bool(numpy.all(numpy.isfinite(exact)) and numpy.allclose(
+            exact, rough, rtol=1e-4, atol=1e-6 * (1 + numpy.abs(rough).max(initial=0.0))))
 
 
 def _greedy_coloring(rows, cols, n):
-    """Colour columns so that no two of one colour share a row (largest degree first)."""
+    """Colour n columns so that no two of one colour share a row (largest degree first)."""
     if rows.size == 0:
         return numpy.zeros(n, dtype=numpy.int64)
-    V = scipy.sparse.csc_matrix((numpy.ones(rows.size), (rows, cols)), shape=(n, n))
+    V = scipy.sparse.csc_matrix((numpy.ones(rows.size), (rows, cols)), shape=(int(rows.max()) + 1, n))
     conflicts = (V.T @ V).tocsr()
     degree = numpy.diff(conflicts.indptr)
     colors = numpy.full(n, -1, dtype=numpy.int64)

@@ -110,7 +110,7 @@ class RosenbrockW(OdeSolver):
             self._dense = numpy.asarray(A, dtype=float)
             return
         self._dense = None
-        self._system = ShiftedSystem(A)
+        self._system = ShiftedSystem(A, like=getattr(self, "_system", None))  # same pattern: reuse its structure
 
     def _solver(self, h):
         """A function b -> W^-1 b, W = I - h_lu g A, with h_lu / h within _KAPPA.
