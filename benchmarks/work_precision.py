@@ -143,8 +143,9 @@ def simulate(model, method: str, rtol: float, t_end: float, t_eval: np.ndarray, 
         return rhs(t, x, *terms)
     model.rhs = watched
     try:
+        # outputs=[]: the errors are taken from the states, and the baseline computes no outputs either
         result = model.simulate(t_end, method=method, rtol=rtol, atol=rtol * atol_ratio, t_eval=t_eval,
-                                **options)
+                                outputs=[], **options)
     except _OverBudget:
         return Run(method, rtol, f"over budget ({budget:.0f} s) at t = {latest[0]:.3g} s",
                    cpu=time.process_time() - started)

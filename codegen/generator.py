@@ -13,6 +13,7 @@ import io
 import os
 import tempfile
 import zipfile
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,6 +29,7 @@ from bondgraph.jacobian import (Col, Compose, DerivativeProgram, Diag, JacobianS
                                 is_large, jacobian, state_offsets)
 from bondgraph.symbols import Broadcast, LaneMax, LaneMin, LaneSum, MatVec, Solve
 
+from .fusion import Fusion, fuse_products
 from .optimize import ConstantHoister, band_arrays, gather_arrays, matvec_code
 from .printer import CodePrinter
 from .structure import jacobian_structure, lane_sum_recipes, lane_term_patterns, statement_patterns
@@ -226,8 +228,8 @@ class _Context:
                 lines.append(f"{sym.name} = x[{_block_slice(offsets[sym], block.lanes)}]")
         return lines
 
-    def assignment_blocks(self, assignments=None) -> list[tuple[str, list[str]]]:
-        """[(comment, [code lines])] grouped by consecutive element."""
+    def assignment_blocks(self, assignments=None, fusion: Fusion | None = None) -> list[tuple[str, list[str]]]:
+        """[(comment, [code lines])] grouped by consecutive element; ``fusion``: rhs's fused products."""
         groups: list[tuple[str, list[str]]] = []
         current = None
         for index, (a, expr) in enumerate(self.assignments if assignments is None else assignments):
@@ -238,8 +240,25 @@ class _Context:
                 current = key
             for sym, e in self.temporaries.get(index, []):
                 groups[-1][1].append(f"{sym.name} = {self.print(e)}")
+            if fusion is not None and index in fusion.absorbed:
+                into, matrices = fusion.absorbed[index]
+                groups[-1][1].append(f"# {a.target.name}: summed into {self.assignments[into][0].target.name} "
+                                     f"(one product with {', '.join(matrices)})")
+                continue
+            if fusion is not None:
+                expr = fusion.replaced.get(index, expr)
             groups[-1][1].append(f"{a.target.name} = {self.print(expr)}")
         return groups
+
+    def rhs_fusion(self, handed_out: list[str]) -> Fusion:
+        """rhs's fused products (codegen/fusion.py). ``handed_out``: names rhs returns besides dx."""
+        readers: Counter = Counter()
+        exprs = [e for _, e in self.assignments] + [e for _, e, _ in self.derivative_exprs]
+        exprs += [e for placed in self.temporaries.values() for _, e in placed]
+        for e in exprs:
+            readers.update(e.free_symbols)
+        readers.update(a.target for a, _ in self.assignments if a.target.name in handed_out)
+        return fuse_products([(a.target, e) for a, e in self.assignments], readers, self.print.is_lane)
 
     def derivative_lines(self) -> list[str]:
         offsets = state_offsets(self.s)
@@ -498,6 +517,7 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
         x0=x0_literal,
         unpack=ctx.state_unpack(),
         blocks=ctx.assignment_blocks(),
+        rhs_blocks=ctx.assignment_blocks(fusion=ctx.rhs_fusion(lane_terms)),
         derivatives=ctx.derivative_lines(),
         jac=ctx.jacobian_code(),
         energy=ctx.energy_lines(),

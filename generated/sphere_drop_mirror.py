@@ -374,9 +374,9 @@ class Model:
         # block.inertia (I)
         f_block_inertia = _k0*p_block_inertia
         # block.stiffness (C)
-        e_block_stiffness = E*self._mv_block_K1(q_block_stiffness)
+        # e_block_stiffness: summed into e_block_inertia (one product with block_K1)
         # block.damping (R)
-        e_block_damping = _k1*self._mv_block_K1(f_block_inertia) + _k2*self._mv_block_M1(f_block_inertia)
+        # e_block_damping: summed into e_block_inertia (one product with block_K1)
         # block.gravity (Se)
         e_block_gravity = _k3
         # top.select (TF)
@@ -532,7 +532,7 @@ class Model:
         # top.select (TF)
         e_block_v_top_select = self._mv_top_select_x_T(e_top_select_top_0) + self._mv_top_select_y_T(e_top_select_top_1) + self._mv_top_select_z_T(e_top_select_top_2)
         # block.v (1)
-        e_block_inertia = -e_block_damping + e_block_gravity - e_block_stiffness - e_block_v_top_select
+        e_block_inertia = (-_k2)*self._mv_block_M1(f_block_inertia) + e_block_gravity - e_block_v_top_select + self._mv_block_K1((-E)*q_block_stiffness + (-_k1)*f_block_inertia)
         # contact.spread_v (TF)
         e_ball_v_contact_spread_v_0 = numpy.sum(e_contact_point_contact_relative_0)
         e_ball_v_contact_spread_v_1 = numpy.sum(e_contact_point_contact_relative_1)
