@@ -1,4 +1,5 @@
-"""Fusing products with one matrix in rhs: ``E*K q + b*K f`` becomes ``K (E q + b f)``.
+"""rhs's own plan: products with one matrix fused (``E*K q + b*K f`` becomes ``K (E q + b f)``), and what the
+state derivatives do not read left out.
 
 Why: an FEM block's stiffness (C field) and its Rayleigh damping (R field) are separate elements, each with its
 own product with the stiffness matrix, summed at the block's 1-junction. A product with the matrix is the
@@ -7,13 +8,15 @@ complex step); by linearity one product serves both. Only rhs is fused: the othe
 outputs) keep every element's own effort, which they report.
 
 The pass works on the CSE'd assignments: an assignment that sums scalar multiples of products absorbs the
-variables it alone reads when they are such sums too and share a matrix with it.
+variables it alone reads when they are such sums too and share a matrix with it. Then a backward pass from the
+state derivatives drops what none of them reads: a mirrored scene's held torque components, for one, which
+signals() and the outputs still compute (a fifth of the mirrored half's rhs).
 """
 
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable
 
 import sympy as sp
@@ -28,6 +31,8 @@ class Fusion:
 
     replaced: dict[int, sp.Expr]
     absorbed: dict[int, tuple[int, list[str]]]
+    dead: set[int] = field(default_factory=set)  # assignments nothing in rhs reads (after the fusions)
+    dead_temporaries: set[sp.Symbol] = field(default_factory=set)
 
 
 def _products(expr: sp.Expr, is_lane: Callable[[sp.Expr], bool]) -> list[tuple[sp.Expr, sp.Expr, sp.Expr]] | None:
@@ -85,3 +90,24 @@ def fuse_products(assignments: list[tuple[sp.Symbol, sp.Expr]], readers: Counter
         for i in taken:
             absorbed[i] = (j, names)
     return Fusion(replaced, absorbed)
+
+
+def prune_dead(fusion: Fusion, assignments: list[tuple[sp.Symbol, sp.Expr]],
+               temporaries: dict[int, list[tuple[sp.Symbol, sp.Expr]]], roots: set[sp.Symbol],
+               handed_out: set[sp.Symbol]) -> Fusion:
+    """Mark the assignments and temporaries that no state derivative reads, directly or through others.
+    ``roots``: the symbols the derivative lines (and their temporaries) read; ``handed_out``: the variables rhs
+    returns besides dx (they stay)."""
+    live = set(roots) | set(handed_out)
+    for index in range(len(assignments) - 1, -1, -1):
+        target, expr = assignments[index]
+        if target in live:
+            live |= fusion.replaced.get(index, expr).free_symbols
+        else:
+            fusion.dead.add(index)
+        for sym, e in reversed(temporaries.get(index, [])):
+            if sym in live:
+                live |= e.free_symbols
+            else:
+                fusion.dead_temporaries.add(sym)
+    return fusion

@@ -29,7 +29,7 @@ from bondgraph.jacobian import (Col, Compose, DerivativeProgram, Diag, JacobianS
                                 is_large, jacobian, state_offsets)
 from bondgraph.symbols import Broadcast, LaneMax, LaneMin, LaneSum, MatVec, Solve
 
-from .fusion import Fusion, fuse_products
+from .fusion import Fusion, fuse_products, prune_dead
 from .optimize import ConstantHoister, band_arrays, gather_arrays, matvec_code
 from .printer import CodePrinter
 from .structure import jacobian_structure, lane_sum_recipes, lane_term_patterns, statement_patterns
@@ -239,11 +239,15 @@ class _Context:
                 groups.append((f"{a.element} ({a.kind}{note.get(a.role, '')})", []))
                 current = key
             for sym, e in self.temporaries.get(index, []):
-                groups[-1][1].append(f"{sym.name} = {self.print(e)}")
+                if fusion is None or sym not in fusion.dead_temporaries:
+                    groups[-1][1].append(f"{sym.name} = {self.print(e)}")
             if fusion is not None and index in fusion.absorbed:
                 into, matrices = fusion.absorbed[index]
                 groups[-1][1].append(f"# {a.target.name}: summed into {self.assignments[into][0].target.name} "
                                      f"(one product with {', '.join(matrices)})")
+                continue
+            if fusion is not None and index in fusion.dead:
+                groups[-1][1].append(f"# {a.target.name}: no state derivative reads it (signals() computes it)")
                 continue
             if fusion is not None:
                 expr = fusion.replaced.get(index, expr)
@@ -251,14 +255,23 @@ class _Context:
         return groups
 
     def rhs_fusion(self, handed_out: list[str]) -> Fusion:
-        """rhs's fused products (codegen/fusion.py). ``handed_out``: names rhs returns besides dx."""
+        """rhs's plan (codegen/fusion.py): fused products and, in block-level models, what no state derivative
+        reads left out. ``handed_out``: names rhs returns besides dx."""
         readers: Counter = Counter()
         exprs = [e for _, e in self.assignments] + [e for _, e, _ in self.derivative_exprs]
         exprs += [e for placed in self.temporaries.values() for _, e in placed]
         for e in exprs:
             readers.update(e.free_symbols)
-        readers.update(a.target for a, _ in self.assignments if a.target.name in handed_out)
-        return fuse_products([(a.target, e) for a, e in self.assignments], readers, self.print.is_lane)
+        kept = {a.target for a, _ in self.assignments if a.target.name in handed_out}
+        readers.update(kept)
+        plain = [(a.target, e) for a, e in self.assignments]
+        fusion = fuse_products(plain, readers, self.print.is_lane)
+        if not self.s.is_block_level:  # a scalar model's rhs is cheap: it keeps every element's line to read
+            return fusion
+        n = len(self.assignments)
+        roots = set().union(*(e.free_symbols for _, e, _ in self.derivative_exprs),
+                            *(e.free_symbols for k, placed in self.temporaries.items() if k >= n for _, e in placed))
+        return prune_dead(fusion, plain, self.temporaries, roots, kept)
 
     def derivative_lines(self) -> list[str]:
         offsets = state_offsets(self.s)

@@ -396,8 +396,8 @@ class Model:
         e_ball_omega_ball_gyro_1 = -_w5
         e_ball_omega_ball_gyro_2 = _w6
         # ball.gravity (Se)
-        e_ball_gravity_0 = 0
-        e_ball_gravity_1 = 0
+        # e_ball_gravity_0: no state derivative reads it (signals() computes it)
+        # e_ball_gravity_1: no state derivative reads it (signals() computes it)
         e_ball_gravity_2 = _k6
         # contact.spread_v (TF)
         f_contact_spread_v_contact_point_0 = numpy.full(180, f_ball_linear_0)

@@ -389,25 +389,24 @@ class Model:
         _w1 = _k4*p_ball_linear_1
         f_ball_linear_1 = _w1
         # ball.linear.embed (TF)
-        f_ball_linear_embed_ball_v_1 = 0
+        # f_ball_linear_embed_ball_v_1: no state derivative reads it (signals() computes it)
         # ball.angular (I)
         f_ball_angular = _k5*p_ball_angular
         # ball.angular.embed (TF)
-        f_ball_angular_embed_ball_omega_0 = 0
-        f_ball_angular_embed_ball_omega_2 = 0
+        # f_ball_angular_embed_ball_omega_0: no state derivative reads it (signals() computes it)
+        # f_ball_angular_embed_ball_omega_2: no state derivative reads it (signals() computes it)
         # ball.gravity (Se)
-        e_ball_gravity_0 = 0
-        e_ball_gravity_1 = 0
+        # e_ball_gravity_0: no state derivative reads it (signals() computes it)
+        # e_ball_gravity_1: no state derivative reads it (signals() computes it)
         e_ball_gravity_2 = _k6
         # contact.spread_v (TF)
         f_contact_spread_v_contact_point_0 = numpy.full(108, f_ball_linear_0)
-        _w2 = numpy.full(108, 0.0)
-        f_contact_spread_v_contact_point_1 = _w2
+        # f_contact_spread_v_contact_point_1: no state derivative reads it (signals() computes it)
         f_contact_spread_v_contact_point_2 = numpy.full(108, f_ball_linear_1)
         # contact.spread_w (TF)
-        f_contact_spread_w_contact_arm_0 = _w2
+        # f_contact_spread_w_contact_arm_0: no state derivative reads it (signals() computes it)
         f_contact_spread_w_contact_arm_1 = numpy.full(108, f_ball_angular)
-        f_contact_spread_w_contact_arm_2 = _w2
+        # f_contact_spread_w_contact_arm_2: no state derivative reads it (signals() computes it)
         # contact.arm (MTF)
         _w3 = x_ball_orientation_1**2
         _w4 = -_w3
@@ -535,31 +534,23 @@ class Model:
         e_block_inertia = (-_k2)*self._mv_block_M1(f_block_inertia) + e_block_gravity - e_block_v_top_select + self._mv_block_K1((-E)*q_block_stiffness + (-_k1)*f_block_inertia)
         # contact.spread_v (TF)
         e_ball_v_contact_spread_v_0 = numpy.sum(e_contact_point_contact_relative_0)
-        e_ball_v_contact_spread_v_1 = numpy.sum(e_contact_point_contact_relative_1)
+        # e_ball_v_contact_spread_v_1: no state derivative reads it (signals() computes it)
         e_ball_v_contact_spread_v_2 = numpy.sum(e_contact_point_contact_relative_2)
         # ball.v (1)
         e_ball_linear_embed_ball_v_0 = e_ball_v_contact_spread_v_0
-        e_ball_linear_embed_ball_v_1 = e_ball_v_contact_spread_v_1
+        # e_ball_linear_embed_ball_v_1: no state derivative reads it (signals() computes it)
         e_ball_linear_embed_ball_v_2 = -e_ball_gravity_2 + e_ball_v_contact_spread_v_2
         # ball.linear.free (1)
         e_ball_linear_0 = -e_ball_linear_embed_ball_v_0
         e_ball_linear_1 = -e_ball_linear_embed_ball_v_2
         # contact.arm (MTF)
-        _w58 = _w26*x_ball_orientation_1 + _w31
-        _w59 = _w24*x_ball_orientation_2
-        _w60 = -_w59 + 2*x_ball_orientation_1*x_ball_orientation_3
-        _w61 = _w7 - _w8
-        _w62 = _w3 + _w6 + _w61
-        e_contact_spread_w_contact_arm_0 = e_contact_point_contact_relative_0*((_w20*_w23*_w60)*_w13*_w18 + _w22*_w58) + e_contact_point_contact_relative_1*((_w20*_w23*_w62)*_w15*_w18 + _w30*_w60) + e_contact_point_contact_relative_2*((_w20*_w23*_w58)*_w11*_w18 + _w35*_w62)
+        # e_contact_spread_w_contact_arm_0: no state derivative reads it (signals() computes it)
         e_contact_spread_w_contact_arm_1 = _w28*e_contact_point_contact_relative_0 + _w33*e_contact_point_contact_relative_1 + _w36*e_contact_point_contact_relative_2
-        _w63 = -_w25 + 2*x_ball_orientation_2*x_ball_orientation_3
-        _w64 = _w4 + _w5 + _w61
-        _w65 = _w59 + 2*x_ball_orientation_1*x_ball_orientation_3
-        e_contact_spread_w_contact_arm_2 = e_contact_point_contact_relative_0*((_w20*_w23*_w64)*_w13*_w18 + _w22*_w63) + e_contact_point_contact_relative_1*((_w20*_w23*_w65)*_w15*_w18 + _w30*_w64) + e_contact_point_contact_relative_2*((_w20*_w23*_w63)*_w11*_w18 + _w35*_w65)
+        # e_contact_spread_w_contact_arm_2: no state derivative reads it (signals() computes it)
         # contact.spread_w (TF)
-        e_ball_omega_contact_spread_w_0 = numpy.sum(e_contact_spread_w_contact_arm_0)
+        # e_ball_omega_contact_spread_w_0: no state derivative reads it (signals() computes it)
         e_ball_omega_contact_spread_w_1 = numpy.sum(e_contact_spread_w_contact_arm_1)
-        e_ball_omega_contact_spread_w_2 = numpy.sum(e_contact_spread_w_contact_arm_2)
+        # e_ball_omega_contact_spread_w_2: no state derivative reads it (signals() computes it)
         # ball.angular.free (1)
         e_ball_angular = -e_ball_omega_contact_spread_w_1
         _dx = numpy.empty(2278, dtype=complex if numpy.iscomplexobj(x) else float)

@@ -446,8 +446,8 @@ class Model:
         e_ball_omega_ball_gyro_1 = -_w8
         e_ball_omega_ball_gyro_2 = _w9
         # ball.gravity (Se)
-        e_ball_gravity_0 = 0
-        e_ball_gravity_1 = 0
+        # e_ball_gravity_0: no state derivative reads it (signals() computes it)
+        # e_ball_gravity_1: no state derivative reads it (signals() computes it)
         e_ball_gravity_2 = _k6
         # contact.spread_v (TF)
         f_contact_spread_v_contact_point_0 = numpy.full(180, f_ball_linear_0)
@@ -611,13 +611,13 @@ class Model:
         # push (Se)
         _w79 = -t
         e_push_0 = _k11*(-(1.0 if _k10 + t >= 0 else 0.0) + (1.0 if -_w79 - push_start >= 0 else 0.0))
-        e_push_1 = 0
-        e_push_2 = 0
+        # e_push_1: no state derivative reads it (signals() computes it)
+        # e_push_2: no state derivative reads it (signals() computes it)
         # pd.force (Se)
         _w80 = (1.0 if -_w79 - pd_start >= 0 else 0.0)
         e_pd_force_0 = -_w80*(_k12*p_ball_linear_0 + pd_kp*x_pd_translation_0)
         e_pd_force_1 = -_w80*(_k12*p_ball_linear_1 + pd_kp*x_pd_translation_1)
-        e_pd_force_2 = 0
+        # e_pd_force_2: no state derivative reads it (signals() computes it)
         # ball.v (1)
         e_ball_linear_0 = -e_ball_v_contact_spread_v_0 + e_pd_force_0 + e_push_0
         e_ball_linear_1 = -e_ball_v_contact_spread_v_1 + e_pd_force_1

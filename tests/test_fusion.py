@@ -45,3 +45,13 @@ def test_different_matrices_and_lane_coefficients_do_not_fuse():
     assert plan.absorbed == {} and plan.replaced == {}
     plan = _plan([(stiffness, lane * MatVec(K, q)), (damping, b * MatVec(K, f)), (total, stiffness + damping)])
     assert plan.absorbed == {} and plan.replaced == {}  # a lane-valued coefficient is not a scalar multiple
+
+
+def test_what_no_state_derivative_reads_is_pruned_and_what_is_handed_out_stays():
+    from codegen.fusion import Fusion, prune_dead
+
+    used, unused, handed, temp, dead_temp = sp.symbols("used unused handed _w0 _w1")
+    assignments = [(used, 2 * q), (unused, used + q), (handed, q * f), (total, used + temp)]
+    temporaries = {1: [(dead_temp, q * q)], 3: [(temp, f + 1)]}
+    plan = prune_dead(Fusion({}, {}), assignments, temporaries, roots={total}, handed_out={handed})
+    assert plan.dead == {1} and plan.dead_temporaries == {dead_temp}
