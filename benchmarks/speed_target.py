@@ -99,7 +99,7 @@ def _over_the_horizon(model, horizon: float, baseline_cpu: float | None, budget:
     half_module, _ = compile_model("sphere_drop_mirror", scratch_dir())
     half = half_module.Model()
     runs = []
-    for label, sim, rtols in (("whole scene", model, (1e-3,)), ("mirrored half", half, (1e-3, 3e-4, 1e-4))):
+    for label, sim, rtols in (("whole scene", model, (1e-3,)), ("mirrored half", half, (1e-3, 7e-4, 5e-4, 3e-4))):
         height = sim.state_names.index("ball.position.x[2]")
         for rtol in rtols:
             run = simulate(sim, "RosenbrockW", rtol, horizon, t, 1e-3, budget, {})

@@ -107,7 +107,10 @@ SCENES = {
                          "CM height, max over time (mm)", 0.1, "mm", budget=900.0,
                          budgets=SPHERE_BUDGETS, explicit_options={"max_step": 2e-4}),
     # Case 1 as half a scene (models/sphere_drop_mirror.py): the symmetric trajectory, held exactly
-    "sphere_drop_mirror": Scene("sphere_drop_mirror", 3.0, 3001, SPHERE_METHODS, ("DOP853", 1e-9), _cm_height_errors,
+    # (RosenbrockW's error near 0.1 mm is not monotone in rtol at single runs: the sweep is finer there)
+    "sphere_drop_mirror": Scene("sphere_drop_mirror", 3.0, 3001,
+                                {**SPHERE_METHODS, "RosenbrockW": [1e-3, 7e-4, 5e-4, 3e-4, 1e-4]},
+                                ("DOP853", 1e-9), _cm_height_errors,
                                 "CM height, max over time (mm)", 0.1, "mm", budget=900.0,
                                 budgets=SPHERE_BUDGETS, explicit_options={"max_step": 2e-4}),
     # Case 2's RosenbrockW converges with its tolerance (2.5, 0.46, 0.10 mm at 1e-3, 3e-4, 1e-4): one more

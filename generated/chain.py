@@ -686,14 +686,14 @@ class ColoredJacobian:
         self.fun, self.n = fun, n
         self.evaluations = 0
         rows, cols, varying = numpy.asarray(rows), numpy.asarray(cols), numpy.asarray(varying, dtype=bool)
-        J0 = scipy.sparse.csr_matrix(exact(t0, y0))
         c_rows, c_cols = rows[~varying], cols[~varying]
-        constant = numpy.asarray(J0[c_rows, c_cols]).ravel() if c_rows.size else numpy.zeros(0)
-        self.constant = scipy.sparse.csr_matrix((constant, (c_rows, c_cols)), shape=(n, n))
         v_rows, v_cols = rows[varying], cols[varying]
         limit = dense_row_limit or max(64, int(4 * numpy.sqrt(n)))
         dense_row = numpy.bincount(v_rows, minlength=n) > limit
         dense_col = numpy.bincount(v_cols, minlength=n) > limit
+        self.scale = numpy.maximum(numpy.abs(y0), 1e-6)
+        constant = self._constant_values(exact, rows, cols, c_rows, c_cols, dense_row, dense_col, t0, y0)
+        self.constant = scipy.sparse.csr_matrix((constant, (c_rows, c_cols)), shape=(n, n))
         summed = numpy.zeros(n, dtype=bool)
         if lane_terms is not None:
             summed[lane_terms.recipe_row] = True
@@ -737,7 +737,6 @@ class ColoredJacobian:
         for column in self.dense_columns:
             entries = n_colored + n_recovered + numpy.flatnonzero(self.cols[n_colored + n_recovered:] == column)
             self.groups.append((numpy.array([column]), entries, None))
-        self.scale = numpy.maximum(numpy.abs(y0), 1e-6)
         self.complex_step = self._complex_step_works(t0, y0)
         # the result's structure, fixed: constant entries and varying ones placed by index
         both = scipy.sparse.csr_matrix((numpy.ones(c_rows.size + self.rows.size),
@@ -749,6 +748,47 @@ class ColoredJacobian:
         self._constant_at = _positions(both, c_rows, c_cols)
         self._varying_at = _positions(both, self.rows, self.cols)
         self._constant_values = constant
+
+    def _constant_values(self, exact, rows, cols, c_rows, c_cols, dense_row, dense_col, t0, y0):
+        """The constant entries' values: by complex steps over a colouring of every entry outside the dense
+        rows (a dense column is a group of its own), checked against forward differences; where that cannot
+        be done (rhs takes no complex step, or a dense row has a constant entry), from ``exact(t0, y0)``.
+        Why: the exact program's first call costs half a CPU second on Case 1's mirrored half, the
+        colouring (about a hundred rhs calls) a tenth of that."""
+        n = self.n
+        inside = ~dense_row[c_rows] & ~dense_col[c_cols]
+        if c_rows.size and not (inside | dense_col[c_cols]).all():
+            return self._exact_values(exact, c_rows, c_cols, t0, y0)
+        keep = ~dense_row[rows] & ~dense_col[cols]
+        colors = _greedy_coloring(rows[keep], cols[keep], n)
+        colors[dense_col] = colors.max(initial=-1) + 1 + numpy.arange(int(dense_col.sum()))
+        values = numpy.empty(c_rows.size)
+        rough = numpy.empty(c_rows.size)
+        f0 = self.fun(t0, y0)
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("error", _ComplexWarning)
+                for color in numpy.unique(colors[c_cols]):
+                    columns = numpy.flatnonzero(colors == color)
+                    at = numpy.flatnonzero(colors[c_cols] == color)
+                    step = numpy.zeros(n)
+                    step[columns] = _COMPLEX_STEP * self.scale[columns]
+                    values[at] = self.fun(t0, y0 + 1j * step).imag[c_rows[at]] / step[c_cols[at]]
+                    shifted = y0.copy()
+                    shifted[columns] += _SQRT_EPS * self.scale[columns]
+                    taken = shifted - y0
+                    rough[at] = (self.fun(t0, shifted) - f0)[c_rows[at]] / taken[c_cols[at]]
+        except (TypeError, ValueError, _ComplexWarning):
+            return self._exact_values(exact, c_rows, c_cols, t0, y0)
+        if not (numpy.all(numpy.isfinite(values)) and numpy.allclose(
+                values, rough, rtol=1e-4, atol=1e-6 * (1 + numpy.abs(rough).max(initial=0.0)))):
+            return self._exact_values(exact, c_rows, c_cols, t0, y0)
+        return values
+
+    @staticmethod
+    def _exact_values(exact, c_rows, c_cols, t0, y0):
+        J0 = scipy.sparse.csr_matrix(exact(t0, y0))
+        return numpy.asarray(J0[c_rows, c_cols]).ravel() if c_rows.size else numpy.zeros(0)
 
     @property
     def n_groups(self) -> int:
@@ -1041,16 +1081,15 @@ class RosenbrockW(OdeSolver):
                 return False, f"step size fell below the resolution of t at t = {t:.6g}"
             hs = self.direction * h
             solve = self._solver(h)
-            u = []
+            u = numpy.empty((4, self.n))  # the stages; combinations of them are single matrix products
             for i in range(4):
                 if i == 0:
                     f_i = f0
                 else:
-                    Y = y + hs * sum(_STAGE_A[i, j] * u[j] for j in range(i) if _STAGE_A[i, j] != 0.0)
-                    f_i = self.fun(t + _TIMES[i] * hs, Y)
-                u.append(solve(_G * (f_i - sum(_STAGE_C[i, j] * u[j] for j in range(i)))))
-            y_new = y + hs * sum(_M[j] * u[j] for j in range(4))
-            error = self._error_norm(hs * sum(_M_ERROR[j] * u[j] for j in range(4)), y_new)
+                    f_i = self.fun(t + _TIMES[i] * hs, y + hs * (_STAGE_A[i, :i] @ u[:i]))
+                u[i] = solve(_G * (f_i - _STAGE_C[i, :i] @ u[:i]))
+            y_new = y + hs * (_M @ u)
+            error = self._error_norm(hs * (_M_ERROR @ u), y_new)
             if error <= 1.0 and numpy.all(numpy.isfinite(y_new)):
                 break
             self.n_rejected += 1

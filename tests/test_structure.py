@@ -179,3 +179,38 @@ def test_a_wrapped_rhs_without_terms_falls_back_to_leaving_the_rows_out(coarse):
     approx = model.jacobian_approximation()
     assert approx.recovered_rows.size == 0 and approx.dropped_rows.size > 0
     approx(0.0, _states(model, count=1)[0])
+
+
+def test_constant_entries_come_from_complex_steps_not_the_exact_program(coarse):
+    """The exact program is the fallback only (its first call costs half a second on Case 1's half scene)."""
+    model = coarse.Model()
+    exact = model.jac
+    calls = []
+    model.jac = lambda t, x: calls.append(t) or exact(t, x)
+    approx = model.jacobian_approximation()
+    assert calls == []
+    x = _states(model, count=1)[0]
+    full = sps.csr_matrix(exact(0.0, x)).toarray()
+    assert np.abs(approx(0.0, x).toarray() - full).max() < 1e-12 * np.abs(full).max()
+
+
+def test_a_rhs_without_complex_steps_takes_the_constants_from_the_exact_program(coarse):
+    from codegen.runtime.colored import ColoredJacobian
+
+    model = coarse.Model()
+    rows, cols, varying = model._structure
+    calls = []
+
+    def real_only(t, x):
+        return model.rhs(t, np.asarray(x, dtype=float))  # drops a complex step (a warning, made an error)
+
+    def exact(t, x):
+        calls.append(t)
+        return model.jac(t, x)
+    approx = ColoredJacobian(real_only, exact, rows, cols, varying, 0.0, model.x0)
+    assert calls == [0.0] and not approx.complex_step
+    x = _states(model, count=1)[0]
+    full = sps.csr_matrix(model.jac(0.0, x)).toarray()
+    keep = np.ones(x.size, bool)
+    keep[approx.dropped_rows] = False
+    assert np.abs(approx(0.0, x).toarray()[keep] - full[keep]).max() < 1e-5 * np.abs(full).max()

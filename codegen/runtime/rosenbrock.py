@@ -166,16 +166,15 @@ class RosenbrockW(OdeSolver):
                 return False, f"step size fell below the resolution of t at t = {t:.6g}"
             hs = self.direction * h
             solve = self._solver(h)
-            u = []
+            u = numpy.empty((4, self.n))  # the stages; combinations of them are single matrix products
             for i in range(4):
                 if i == 0:
                     f_i = f0
                 else:
-                    Y = y + hs * sum(_STAGE_A[i, j] * u[j] for j in range(i) if _STAGE_A[i, j] != 0.0)
-                    f_i = self.fun(t + _TIMES[i] * hs, Y)
-                u.append(solve(_G * (f_i - sum(_STAGE_C[i, j] * u[j] for j in range(i)))))
-            y_new = y + hs * sum(_M[j] * u[j] for j in range(4))
-            error = self._error_norm(hs * sum(_M_ERROR[j] * u[j] for j in range(4)), y_new)
+                    f_i = self.fun(t + _TIMES[i] * hs, y + hs * (_STAGE_A[i, :i] @ u[:i]))
+                u[i] = solve(_G * (f_i - _STAGE_C[i, :i] @ u[:i]))
+            y_new = y + hs * (_M @ u)
+            error = self._error_norm(hs * (_M_ERROR @ u), y_new)
             if error <= 1.0 and numpy.all(numpy.isfinite(y_new)):
                 break
             self.n_rejected += 1
