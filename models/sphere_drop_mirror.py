@@ -28,9 +28,9 @@ def build(nx=35, ny=4, nz=3, E=1.75971e6, rho=1148.0, nu=0.45, alpha=100.0, beta
 
 
 # Defaults from docs/benchmarks/work_precision.md: the fastest run there with the CM height within 0.1 mm of
-# the reference over 3 s (RosenbrockW at 1e-3: 0.093 mm, 13.5 CPU s; at 3e-4 0.023 mm in 16.5 s; RK45 at 1e-5
-# takes 96 s).
-SCENE = {"t_end": 3.0, "method": "RosenbrockW", "rtol": 1e-3, "atol": 1e-6,
-         "accuracy": "CM height within 0.1 mm of the reference over 3 s (measured: 0.093 mm; "
+# the reference over 3 s (RosenbrockW at 7e-4: 0.084 mm, 7.7 CPU s; at 5e-4 0.030 mm in 8.3 s; at 1e-3 0.203 mm,
+# outside; RK45 at 1e-5 takes 72 s).
+SCENE = {"t_end": 3.0, "method": "RosenbrockW", "rtol": 7e-4, "atol": 7e-7,
+         "accuracy": "CM height within 0.1 mm of the reference over 3 s (measured: 0.084 mm; "
                      "docs/benchmarks/work_precision.md)",
          "plot": ["ball.position.x[2]"]}
