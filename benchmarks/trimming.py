@@ -260,8 +260,8 @@ def run(quick: bool = False) -> str:
         f"that is {every.t.size} samples and {every.stats['nfev']} rhs calls; the run costs "
         f"{every_cpu:.2f} s against {few_cpu:.2f} s with 11 `t_eval` points, so sampling every step costs "
         f"about {sampling:.2f} s ({sampling / every.t.size * 1e3:.2f} ms a sample), "
-        f"{sampling / rhs_part:.0%} of the rhs calls' own cost. Choosing which outputs to sample "
-        "(`simulate(..., outputs=[...])`) is another engineer's work; it would cut that per-sample cost.",
+        f"{sampling / rhs_part:.0%} of the rhs calls' own cost. `simulate(..., outputs=[...])` samples only "
+        "the outputs named (`[]`: none), which removes that cost for what is not wanted.",
         "",
         "## Cost of the untrimmed parts",
         "",
