@@ -38,10 +38,11 @@ def build(nx=35, ny=4, nz=3, E=1.75971e6, rho=1148.0, nu=0.45, alpha=100.0, beta
 
 
 # Defaults from docs/benchmarks/work_precision.md: the fastest run there with the CM position within 0.1 mm of
-# the reference over 4 s: RosenbrockW at 3e-5 (0.011 mm, 112 CPU s; RK45 at 1e-5: 0.022 mm, 227 s). Unlike
+# the reference over 4 s: RosenbrockW at 3e-5 (0.0051 mm, 84 CPU s; at 1e-4 0.108 mm, just outside; RK45 at
+# 1e-5: 0.022 mm, 163 s; DOP853 at 1e-6: 0.0058 mm, 145 s). Unlike
 # Case 1 this scene has no unstable rest: the PD controllers hold the sphere from 1.5 s. No step bound: the
 # implicit steps meet the contact through their error estimate.
 SCENE = {"t_end": 4.0, "method": "RosenbrockW", "rtol": 3e-5, "atol": 3e-8,
-         "accuracy": "CM position within 0.1 mm of the reference over 4 s (measured: 0.011 mm; "
+         "accuracy": "CM position within 0.1 mm of the reference over 4 s (measured: 0.0051 mm; "
                      "docs/benchmarks/work_precision.md)",
          "plot": ["ball.position.x[0]", "ball.position.x[2]"]}
