@@ -558,7 +558,7 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
 def _lane_terms(system: EquationSystem, ctx: _Context, every: dict) -> list[str]:
     """Record in the sidecar how the structured Jacobian recovers dense scalar rows from lane terms
     (structure.lane_sum_recipes); returns the names of the lane variables rhs hands out for it."""
-    terms, recipes = lane_sum_recipes(system)
+    terms, recipes, rest_cols = lane_sum_recipes(system)
     if not recipes:
         return []
     patterns = lane_term_patterns(system, ctx.jac, every, terms)
@@ -570,6 +570,7 @@ def _lane_terms(system: EquationSystem, ctx: _Context, every: dict) -> list[str]
     ctx.sidecar["jacobian.recipe_row"] = np.array([r for r, row in recipes for _ in row], dtype=np.int64)
     ctx.sidecar["jacobian.recipe_term"] = np.array([k for _, row in recipes for k, _ in row], dtype=np.int64)
     ctx.sidecar["jacobian.recipe_weight"] = np.array([w for _, row in recipes for _, w in row], dtype=float)
+    ctx.sidecar["jacobian.rest_cols"] = np.array(rest_cols, dtype=np.int64)
     return [t.name for t in terms]
 
 

@@ -149,9 +149,11 @@ def lane_term_patterns(system: EquationSystem, program: DerivativeProgram, every
     return out
 
 
-def lane_sum_recipes(system: EquationSystem) -> tuple[list[sp.Symbol], list[tuple[int, list[tuple[int, float]]]]]:
-    """Scalar state rows that are constant-weighted sums of lane sums: (the summed lane variables, and per such
-    row, (row offset, [(term index, weight)])).
+def lane_sum_recipes(system: EquationSystem) \
+        -> tuple[list[sp.Symbol], list[tuple[int, list[tuple[int, float]]]], list[int]]:
+    """Scalar state rows that are constant-weighted sums of lane sums: (the summed lane variables; per such
+    row, (row offset, [(term index, weight)]); and the offsets of the states the rest of those rows reads,
+    whose columns the Jacobian takes on their own).
 
     Why: a rigid body's momentum rate sums every contact lane's force, so its Jacobian row is dense and a
     coloured difference cannot separate its entries. The lanes' own values can: each lane's force depends on
@@ -165,6 +167,7 @@ def lane_sum_recipes(system: EquationSystem) -> tuple[list[sp.Symbol], list[tupl
     offsets = state_offsets(system)
     terms: list[sp.Symbol] = []
     recipes = []
+    rest_reads: set[int] = set()
     for state, expr, _ in system.derivatives:
         if state in system.lanes:
             continue
@@ -188,4 +191,5 @@ def lane_sum_recipes(system: EquationSystem) -> tuple[list[sp.Symbol], list[tupl
                 terms.append(sums[s])
             row.append((terms.index(sums[s]), float(w)))
         recipes.append((offsets[state], row))
-    return terms, recipes
+        rest_reads |= {offsets[s] for s in rest.free_symbols if s in offsets}
+    return terms, recipes, sorted(rest_reads)

@@ -579,10 +579,12 @@ _COMPLEX_STEP = 1e-20  # relative; no cancellation, so any step far below the st
 class LaneTerms:
     """How dense scalar rows follow from lane variables: ``row = sum_k weight_k * sum(term_k) + (terms in
     scalar states only)``, one (row, term, weight) per recipe entry; and the pattern of every term: each
-    (term, lane, column) where d term[lane] / d x[column] can be non-zero. rhs(t, x, terms) appends the terms'
-    values to the list ``terms``."""
+    (term, lane, column) where d term[lane] / d x[column] can be non-zero; ``rest_cols``: the states the rows
+    read besides the sums (their columns become groups of their own, so those entries are exact in full).
+    rhs(t, x, terms) appends the terms' values to the list ``terms``."""
 
-    def __init__(self, sizes, term_index, term_lane, term_col, recipe_row, recipe_term, recipe_weight):
+    def __init__(self, sizes, term_index, term_lane, term_col, recipe_row, recipe_term, recipe_weight,
+                 rest_cols=()):
         sizes = numpy.asarray(sizes, dtype=numpy.int64)
         self.sizes = sizes
         self.starts = numpy.concatenate([[0], numpy.cumsum(sizes)])
@@ -592,6 +594,7 @@ class LaneTerms:
         self.recipe_row = numpy.asarray(recipe_row, dtype=numpy.int64)
         self.recipe_term = numpy.asarray(recipe_term, dtype=numpy.int64)
         self.recipe_weight = numpy.asarray(recipe_weight, dtype=float)
+        self.rest_cols = numpy.asarray(rest_cols, dtype=numpy.int64)
 
     def values(self, terms):
         """The terms handed out by rhs, one array (lane variables may be printed as scalars when constant)."""
@@ -616,7 +619,7 @@ class LaneTerms:
 
 
 class ColoredJacobian:
-    """``jac(t, y, f=None)``: the constant entries of ``exact(t0, y0)`` plus coloured differences."""
+    """``jac(t, y, f=None)``: the constant entries (taken once) plus coloured differences."""
 
     wants_rhs = True  # the integrator passes f(t, y), which it has already
 
@@ -641,6 +644,9 @@ class ColoredJacobian:
         self.lane_terms = lane_terms if recovered_row.any() else None
         self.recovered_rows = numpy.flatnonzero(recovered_row)
         self.dropped_rows = numpy.flatnonzero(dense_row & ~summed)
+        dense_col = dense_col.copy()  # from here: the columns that are groups of their own
+        if self.lane_terms is not None:
+            dense_col[self.lane_terms.rest_cols] = True  # what the summed rows read besides the sums
         self.dense_columns = numpy.flatnonzero(dense_col)
         # coloured: entries outside dense rows and dense columns; a dense column (a body every lane reads) is a
         # group of its own, which gives its entries in every row, dense ones included: the body's own

@@ -110,9 +110,10 @@ def test_lane_sum_recipes_take_constant_weighted_lane_sums_only(monkeypatch):
                      Assignment(s_other, LaneSum(other), "c", "TF", "effort")],
         derivatives=[(p, -s_twice + k * q, "body"), (q, s_other * q, "other")])
     monkeypatch.setattr(structure, "state_offsets", lambda _system: {p: 7, q: 8})
-    terms, recipes = structure.lane_sum_recipes(system)
+    terms, recipes, rest_cols = structure.lane_sum_recipes(system)
     assert terms == [lane]
     assert recipes == [(7, [(0, -2.0)])]
+    assert rest_cols == [8]  # the row's k q - q + ... reads q besides its lane sum
 
 
 def _coloured(fun, n=6):
@@ -214,3 +215,44 @@ def test_a_rhs_without_complex_steps_takes_the_constants_from_the_exact_program(
     keep = np.ones(x.size, bool)
     keep[approx.dropped_rows] = False
     assert np.abs(approx(0.0, x).toarray()[keep] - full[keep]).max() < 1e-5 * np.abs(full).max()
+
+
+def test_a_summed_row_that_also_reads_a_scalar_state_is_exact_in_that_column():
+    """p' = -sum(a^2) + s^2 with 100 lanes a: the row is dense and recovered from the lanes; its entry in the
+    scalar state s comes from s's own group (LaneTerms.rest_cols), not from the lanes, which do not read s."""
+    from codegen.runtime.colored import ColoredJacobian, LaneTerms
+
+    lanes = 100
+    n = lanes + 2  # a (lanes), p, s
+    p, s = lanes, lanes + 1
+
+    def fun(t, y, terms=None):
+        a = y[:lanes]
+        out = np.empty(n, dtype=y.dtype)
+        out[:lanes] = -a + y[p]
+        squares = a * a
+        out[p] = -np.sum(squares) + y[s] ** 2
+        out[s] = -y[s]
+        if terms is not None:
+            terms.append(squares)
+        return out
+
+    def exact(t, y):
+        J = np.zeros((n, n))
+        J[np.arange(lanes), np.arange(lanes)] = -1.0
+        J[:lanes, p] = 1.0
+        J[p, :lanes] = -2.0 * y[:lanes]
+        J[p, s] = 2.0 * y[s]
+        J[s, s] = -1.0
+        return J
+
+    y0 = np.concatenate([np.linspace(0.1, 1.0, lanes), [0.3, 0.7]])
+    pattern = exact(0.0, y0) != 0
+    rows, cols = np.nonzero(pattern)
+    varying = (rows == p)
+    terms = LaneTerms([lanes], np.zeros(lanes, int), np.arange(lanes), np.arange(lanes), [p], [0], [-1.0],
+                      rest_cols=[s])
+    approx = ColoredJacobian(fun, exact, rows, cols, varying, 0.0, y0, lane_terms=terms)
+    assert list(approx.recovered_rows) == [p] and s in approx.dense_columns
+    y = y0 * 1.3
+    assert np.abs(approx(0.0, y).toarray() - exact(0.0, y)).max() < 1e-12
