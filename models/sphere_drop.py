@@ -60,8 +60,8 @@ def build(nx=35, ny=4, nz=3, E=1.75971e6, rho=1148.0, nu=0.45, alpha=100.0, beta
 
 
 # Defaults from docs/benchmarks/work_precision.md: the fastest run there with the CM height within 0.1 mm of
-# the reference over 3 s (RK45 at 1e-5: 0.022 mm, 161 CPU s; DOP853 at 1e-6: 0.001 mm, 181 CPU s; the two
-# swap places between measurements on a shared machine). RosenbrockW is 0.16-0.17 mm off at every
+# the reference over 3 s (RK45 at 1e-5: 0.022 mm, 119.0 CPU s; DOP853 at 1e-6: 0.0003 mm, 119.1 CPU s; the two
+# swap places between measurements on a shared machine). RosenbrockW is 0.17 mm off at every
 # tolerance: the resting sphere is unstable to rolling sideways, and only explicit steps keep the symmetric
 # rest (the report measures it). The step bound keeps the free fall from stepping over the contact.
 SCENE = {"t_end": 3.0, "method": "RK45", "rtol": 1e-5, "atol": 1e-8, "max_step": 2e-4,
