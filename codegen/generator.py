@@ -229,7 +229,8 @@ class _Context:
         return lines
 
     def assignment_blocks(self, assignments=None, fusion: Fusion | None = None) -> list[tuple[str, list[str]]]:
-        """[(comment, [code lines])] grouped by consecutive element; ``fusion``: rhs's fused products."""
+        """[(comment, [code lines])] grouped by consecutive element; ``fusion``: rhs's plan (fused products,
+        lines left out)."""
         groups: list[tuple[str, list[str]]] = []
         current = None
         for index, (a, expr) in enumerate(self.assignments if assignments is None else assignments):
