@@ -80,11 +80,11 @@ def fuse_products(assignments: list[tuple[sp.Symbol, sp.Expr]], readers: Counter
         kept = [term for term in others
                 if position.get(term.as_coeff_Mul()[1]) not in taken]
         products = direct + [p for inner in taken.values() for p in inner]
-        by_matrix: dict[sp.Expr, list[sp.Expr]] = {}
+        by_matrix: dict[sp.Expr, list[tuple[sp.Expr, sp.Expr]]] = {}
         for c, m, v in products:
-            by_matrix.setdefault(m, []).append(c * v)
-        fused = [MatVec(m, sp.Add(*vectors)) if len(vectors) > 1 else
-                 next(c * MatVec(m, v) for c, mm, v in products if mm == m) for m, vectors in by_matrix.items()]
+            by_matrix.setdefault(m, []).append((c, v))
+        fused = [MatVec(m, sp.Add(*(c * v for c, v in scaled))) if len(scaled) > 1 else
+                 scaled[0][0] * MatVec(m, scaled[0][1]) for m, scaled in by_matrix.items()]
         replaced[j] = sp.Add(*kept, *fused)
         names = sorted(str(m) for m in shared)
         for i in taken:
