@@ -17,6 +17,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from .errors import BondGraphError
+from .names import one_line
 
 EXIT_BAD_INPUT = 2
 EXIT_TIME_LIMIT = 3  # `run --time-limit` reached: partial results only
@@ -149,7 +150,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return {"compile": cmd_compile, "equations": cmd_equations, "run": cmd_run, "check": cmd_check,
                 "draw": cmd_draw, "sweep": cmd_sweep}[args.command](args)
     except BondGraphError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {one_line(exc)}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)

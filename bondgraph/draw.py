@@ -22,6 +22,7 @@ import numpy as np
 
 from .errors import BondGraphError, CausalityError
 from .graph import BondGraph
+from .names import label, one_line
 
 #: Output formats by file suffix.
 FORMATS = {".svg": "svg", ".png": "png", ".pdf": "pdf"}
@@ -110,7 +111,7 @@ def array_groups(graph: BondGraph) -> dict[str, list[str]]:
 
 
 def _element_label(element, lanes_of_bond: int) -> str:
-    label = f"{element.kind}:{element.name}"
+    label = f"{element.kind}:{one_line(element.name)}"
     if is_field(element):
         return f"{label}\nfield, {element.lanes} ports"
     if lanes_of_bond > 1:
@@ -143,7 +144,7 @@ def diagram(graph: BondGraph, *, collapse: bool = True) -> Diagram:
             lanes = max(graph.element(m).lanes for m in groups[key])
             count = len(groups[key])
             prefix = groups[key][0].split(".", 1)[0]
-            nodes[key] = Node(key, f"{prefix} ×{lanes}\narray of {count} elements", "array", [el.name])
+            nodes[key] = Node(key, f"{one_line(prefix)} ×{lanes}\narray of {count} elements", "array", [el.name])
         else:
             lanes = el.lanes
             if el.kind in ("0", "1"):
@@ -297,9 +298,7 @@ def layout(d: Diagram) -> Diagram:
 
 
 # ----------------------------------------------------------------------------------------------- rendering
-def _escape(text: str) -> str:
-    return text.replace("$", r"\$")
-
+_escape = label  # every string drawn goes through the names layer
 
 def _label_spot(start, end, note_w, note_h, taken, outer: float = 0.0):
     """A place for a bond's size label beside the bond that overlaps no box or label already placed."""
@@ -337,7 +336,7 @@ def render(d: Diagram):
     legend = ["half-arrow: the direction of positive power", "red stroke: the end that receives effort",
               "thick bond: a vector (size n, or n×lanes)"]
     if d.causality_error:
-        legend = textwrap.wrap("no causal strokes: " + d.causality_error, 110)
+        legend = textwrap.wrap("no causal strokes: " + one_line(d.causality_error), 110)
     key_prop = FontProperties(size=FONT_SIZE - 2)
     key_width = [TextPath((0, 0), _escape(s), prop=key_prop).get_extents().width / 72 for s in legend]
     margin, top = 0.3, 0.45
@@ -364,27 +363,27 @@ def render(d: Diagram):
                                     edgecolor="#555555", linewidth=1.4 if node.kind == "array" else 0.7,
                                     linestyle="--" if node.kind == "array" else "-", zorder=3))
         ax.text(x, y, _escape(node.label), ha="center", va="center", fontsize=FONT_SIZE, zorder=4,
-                multialignment="center", gid=f"node:{key}")
+                multialignment="center", gid=f"node:{one_line(key)}")
     prop = FontProperties(size=FONT_SIZE - 1)
     for e, start, end, outer in _segments(d):
         lw = bond_width(e.total)
         ax.plot(*np.transpose([start, end]), color="black", lw=lw, solid_capstyle="butt", zorder=2,
-                gid=f"bond:{e.bond}")
+                gid=f"bond:{one_line(e.bond)}")
         barb, tip = half_arrow(start, end, ARROW + 0.01 * lw)
         ax.plot(*np.transpose([barb, tip]), color="black", lw=max(lw * 0.7, 1.0), zorder=2,
-                solid_capstyle="round", gid=f"arrow:{e.bond}")
+                solid_capstyle="round", gid=f"arrow:{one_line(e.bond)}")
         if e.stroke_at is not None:
             p, q = causal_stroke(start, end, e.stroke_at == e.dst, STROKE + 0.01 * lw)
             ax.plot(*np.transpose([p, q]), color="#b00000", lw=max(lw * 0.7, 1.3), zorder=2,
-                    solid_capstyle="butt", gid=f"stroke:{e.bond}")
+                    solid_capstyle="butt", gid=f"stroke:{one_line(e.bond)}")
         if e.note:
             ext = TextPath((0, 0), e.note, prop=prop).get_extents()
             spot, box = _label_spot(start, end, ext.width / 72 + 0.04, (FONT_SIZE - 1) * 1.2 / 72, taken,
                                     outer)
             taken.append(box)
             ax.text(*spot, e.note, ha="center", va="center", fontsize=FONT_SIZE - 1, color="#1f3f99",
-                    zorder=4, gid=f"size:{e.bond}")
-    title = f"bond graph '{d.name}'"
+                    zorder=4, gid=f"size:{one_line(e.bond)}")
+    title = f"bond graph '{one_line(d.name)}'"
     ax.text(-margin + 0.1, height - bottom - 0.12, _escape(title), ha="left", va="top", fontsize=FONT_SIZE + 2,
             fontweight="bold")
     ax.text(-margin + 0.1, -bottom + 0.1, _escape("\n".join(legend)), ha="left", va="bottom",

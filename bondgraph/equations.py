@@ -20,7 +20,8 @@ import sympy as sp
 from .causality import CausalityResult, assign_causality
 from .elements import GY, R, Junction, Se, Sf, Zero, _Storage, _TwoPort, dot
 from .errors import CausalityError, ModelError, ParameterError
-from .graph import RESERVED_NAMES, Bond, BondGraph, NumericMatrix, Parameter, _identifier
+from .graph import Bond, BondGraph, NumericMatrix, Parameter
+from .names import Namer
 from .symbols import block_simplify, placeholder_element, placeholder_signal, t
 
 
@@ -131,7 +132,7 @@ class _Deriver:
         self.owner: dict[sp.Symbol, tuple[str, str, str]] = {}  # var -> (element, kind, role)
         self.e: dict[str, sp.Matrix] = {}
         self.f: dict[str, sp.Matrix] = {}
-        self.used_names: set[str] = set()
+        self.namer = Namer(graph.namer.taken)  # continues the graph's: parameters and matrices keep theirs
         self.states: list[StateBlock] = []
         self.state_of: dict[str, sp.Matrix] = {}  # element -> state column (symbols, or dependent expressions)
         self.derivatives: list[tuple[sp.Symbol, sp.Expr, str]] = []
@@ -142,19 +143,10 @@ class _Deriver:
         for p in graph.parameters.values():
             if p.lanes > 1:
                 self.lanes[p.symbol] = p.lanes
-        for m in graph.matrices.values():
-            self.used_names.add(m.symbol.name)
-        for p in graph.parameters.values():
-            self.used_names.add(p.name)
 
     # ------------------------------------------------------------------------------ symbols
     def fresh(self, base: str) -> str:
-        ident = _identifier(base)
-        name, k = ident, 2
-        while name in self.used_names or name in RESERVED_NAMES or name.startswith("_k"):
-            name, k = f"{ident}_{k}", k + 1
-        self.used_names.add(name)
-        return name
+        return self.namer.fresh(base)
 
     def column(self, base: str, size: int, lanes: int, label: str | None = None) -> sp.Matrix:
         """Symbols ``base`` (or ``base_k``, k < size); ``label`` says whose they are, for printing."""
@@ -164,7 +156,7 @@ class _Deriver:
         for k, s in enumerate(syms):
             self.labels[s.name] = (letter, owner, k if size > 1 else None)
         if size > 1:
-            vector = _identifier(base)
+            vector = self.fresh(base)
             self.labels.setdefault(vector, (letter, owner, None))
             for k, s in enumerate(syms):
                 self.components[s] = (vector, k, size)
@@ -395,7 +387,12 @@ class _Deriver:
 
 
 def _initial_value(value: Any, bond: Bond, name: str) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"initial value of '{name}' is not numeric: {value!r}") from None
+    if not np.all(np.isfinite(arr)):
+        raise ParameterError(f"initial value of '{name}' is not finite: {value!r}")
     n, L = bond.size, bond.lanes
     if arr.ndim == 0:
         return np.full(n * L, float(arr))

@@ -8,8 +8,6 @@ array of components is kept as lanes, one symbol per component standing for a wh
 from __future__ import annotations
 
 import contextlib
-import keyword
-import re
 from dataclasses import dataclass
 from typing import Any, Iterator
 
@@ -20,25 +18,17 @@ import sympy as sp
 
 from .elements import KINDS, Element, Junction, Modulus, _TwoPort
 from .errors import ModelError, ParameterError
+from .names import Namer
 from .symbols import placeholder_element, t
 
 
-#: Names the generated module uses in the methods that bind parameters (arguments, modules, globals); its
-#: other locals start with "_", which a parameter name cannot.
-RESERVED_NAMES = frozenset("""
-    t x self math os time numpy scipy Model ParameterError SimulationError SimulationResult PARAMETERS
-    LANE_PARAMETERS STRUCTURAL_PARAMETERS SCENE TABLES ELEMENTS STATE_LAYOUT N_STATES GENERATOR_VERSION
-    SOURCE_HASH
-""".split())
-
-
-def check_identifier(name: str, what: str) -> None:
-    """A user-chosen name that becomes an identifier in generated code must not be code or clash with it."""
-    if not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", name) or keyword.iskeyword(name):
-        raise ParameterError(f"{what} name '{name}' is not a plain identifier (letters, digits, '_'; "
-                             f"starting with a letter; not a Python keyword)")
-    if name in RESERVED_NAMES:
-        raise ParameterError(f"{what} name '{name}' is reserved in generated code; choose another")
+def check_name(name: Any, what: str) -> str:
+    """A user-chosen name is a non-empty string (any text: it is data, see :mod:`bondgraph.names`)."""
+    if not isinstance(name, str):
+        raise ParameterError(f"a {what} name must be a string, got {type(name).__name__} {name!r}")
+    if not name:
+        raise ParameterError(f"a {what} name must not be empty")
+    return name
 
 
 @dataclass
@@ -84,7 +74,8 @@ class BondGraph:
     """A multibond graph under construction. Build it with :meth:`add` and :meth:`connect`, then compile."""
 
     def __init__(self, name: str):
-        self.name = name
+        self.name = check_name(name, "bond graph")
+        self.namer = Namer()  # identifiers of parameters and matrices (the equations layer continues it)
         self.nx = nx.MultiDiGraph()
         self.bonds: dict[str, Bond] = {}
         self._bonds_at: dict[str, list[Bond]] = {}
@@ -105,13 +96,13 @@ class BondGraph:
         """Register a parameter and return its symbol; its value can be overridden in ``Model(**overrides)``."""
         if name in self.parameters:
             raise ParameterError(f"parameter '{name}' is declared twice")
-        check_identifier(name, "parameter")
+        check_name(name, "parameter")
         arr = np.asarray(value)
         if arr.dtype.kind not in "biuf":
             raise ParameterError(f"parameter '{name}' = {value!r} is not numeric")
         if not np.all(np.isfinite(arr)):
             raise ParameterError(f"parameter '{name}' = {value!r} is not finite")
-        sym = sp.Symbol(name, real=True)
+        sym = sp.Symbol(self.namer.fresh(name), real=True)
         lanes = arr.size if arr.ndim == 1 else 1
         if arr.ndim > 1:
             raise ParameterError(f"parameter '{name}' must be a scalar or a 1-D array")
@@ -119,7 +110,7 @@ class BondGraph:
         self.parameters[name] = Parameter(name, sym, stored, lanes)
         return sym
 
-    def parameters_from(self, **values: Any) -> list[sp.Symbol]:
+    def parameters_from(self, /, **values: Any) -> list[sp.Symbol]:
         """Register several parameters at once: ``m, k = g.parameters_from(m=m, k=k)``."""
         return [self.parameter(name, value) for name, value in values.items()]
 
@@ -127,6 +118,7 @@ class BondGraph:
                ) -> Modulus:
         """Register a numeric matrix (dense or sparse) and return it as a block-level operator. A caller that
         knows the matrix is symmetric, or has a structure such as "kron3", may say so (it is not re-checked)."""
+        check_name(name, "matrix")
         if name in self.matrices:
             raise ModelError(f"matrix '{name}' is declared twice")
         mat = sps.csr_matrix(value, dtype=float) if (sps.issparse(value) or np.asarray(value).size > 0) else None
@@ -137,15 +129,14 @@ class BondGraph:
             raise ModelError(f"matrix '{name}' has non-finite entries")
         if symmetric is None:
             symmetric = mat.shape[0] == mat.shape[1] and abs(mat - mat.T).max() <= 1e-12 * max(abs(mat).max(), 1e-300)
-        sym = sp.Symbol(_identifier(name))
-        if sym.name in RESERVED_NAMES or sym.name in self.parameters or any(
-                m.symbol == sym for m in self.matrices.values()):
-            raise ModelError(f"matrix name '{name}' clashes with a reserved or existing name")
+        sym = sp.Symbol(self.namer.fresh(name))
         self.matrices[name] = NumericMatrix(name, sym, mat, bool(symmetric), structure)
         sym_T = sym
         if not symmetric:
             name_T = name + "_T"
-            sym_T = sp.Symbol(_identifier(name_T))
+            if name_T in self.matrices:
+                raise ModelError(f"matrix '{name_T}' is declared twice (the transpose of '{name}' is named so)")
+            sym_T = sp.Symbol(self.namer.fresh(name_T))
             self.matrices[name_T] = NumericMatrix(name_T, sym_T, mat.T.tocsr(), False)
         return Modulus(terms=((sp.S.One, sym, sym_T),), shape=mat.shape)
 
@@ -389,11 +380,3 @@ class BondGraph:
         from .latex import graph_latex
 
         return graph_latex(self)
-
-
-def _identifier(name: str) -> str:
-    """A Python identifier for a user-chosen name (a name is never code)."""
-    ident = re.sub(r"\W", "_", name)
-    if not ident or ident[0].isdigit():
-        ident = "_" + ident
-    return ident

@@ -17,6 +17,8 @@ import sympy as sp
 from sympy.printing.latex import LatexPrinter
 from sympy.printing.precedence import PRECEDENCE
 
+from .names import tex_text
+
 if TYPE_CHECKING:
     from .equations import EquationSystem
     from .graph import BondGraph
@@ -63,15 +65,6 @@ def number(value: float) -> str:
     text = f"{value:g}"
     mantissa, _, exponent = text.partition("e")
     return rf"{mantissa} \times 10^{{{int(exponent)}}}" if exponent else text
-
-
-def tex_text(s: str) -> str:
-    """Escape plain text for LaTeX text mode."""
-    out = []
-    for ch in s:
-        out.append({"\\": r"\textbackslash{}", "_": r"\_", "&": r"\&", "%": r"\%", "#": r"\#", "$": r"\$",
-                    "{": r"\{", "}": r"\}", "^": r"\^{}", "~": r"\~{}"}.get(ch, ch))
-    return "".join(out)
 
 
 def _name(s: str) -> str:

@@ -12,6 +12,7 @@ from typing import Any
 import sympy as sp
 
 from .equations import Assignment, EquationSystem
+from .names import one_line
 
 
 def _vectorize(system: EquationSystem, targets: list[sp.Symbol], exprs: list[sp.Expr]):
@@ -51,32 +52,33 @@ def _lane_note(system: EquationSystem, sym: sp.Symbol) -> str:
 
 
 def to_text(system: EquationSystem) -> str:
-    lines = [f"Equations of '{system.name}': {system.n_states} states"]
+    name = one_line  # user names are shown escaped: a terminal's control sequences are not names
+    lines = [f"Equations of '{name(system.name)}': {system.n_states} states"]
     lines.append("")
     lines.append("States:")
     for block in system.states:
         shape = f"{len(block.symbols)}" + (f" x {block.lanes} lanes" if block.lanes > 1 else "")
-        lines.append(f"  {block.element}.{block.letter}  ({shape})")
+        lines.append(f"  {name(block.element)}.{block.letter}  ({shape})")
     if system.parameters:
-        lines.append("Parameters: " + ", ".join(f"{p.name}={p.value if p.lanes == 1 else f'[{p.lanes}]'}"
+        lines.append("Parameters: " + ", ".join(f"{name(p.name)}={p.value if p.lanes == 1 else f'[{p.lanes}]'}"
                                                  for p in system.parameters.values()))
     if system.matrices:
-        lines.append("Numeric matrices: " + ", ".join(f"{m.name} {m.value.shape[0]}x{m.value.shape[1]}"
+        lines.append("Numeric matrices: " + ", ".join(f"{name(m.name)} {m.value.shape[0]}x{m.value.shape[1]}"
                                                        for m in system.matrices.values()))
     causality = system.causality
-    lines.append("Causality: " + ", ".join([f"{k} {v}" for k, v in causality.storage.items()]
-                                           + [f"{k} {v}" for k, v in causality.resistors.items()]))
+    lines.append("Causality: " + ", ".join([f"{name(k)} {v}" for k, v in causality.storage.items()]
+                                           + [f"{name(k)} {v}" for k, v in causality.resistors.items()]))
     if system.eliminated:
-        lines.append("Derivative causality eliminated: " + ", ".join(system.eliminated))
+        lines.append("Derivative causality eliminated: " + ", ".join(map(name, system.eliminated)))
     for loop in system.loops:
-        lines.append("Algebraic loop solved through: " + ", ".join(loop))
+        lines.append("Algebraic loop solved through: " + ", ".join(map(name, loop)))
     lines.append("")
     lines.append("Causal assignments:")
     current = None
     groups = _groups(system.assignments)
     for element, kind, items in groups:
         if element != current:
-            lines.append(f"  # {element} ({kind})")
+            lines.append(f"  # {name(element)} ({kind})")
             current = element
         for target, expr, _ in _vectorize(system, [a.target for a in items], [a.expr for a in items]):
             lines.append(f"  {target} = {_str(expr)}{_lane_note(system, target)}")

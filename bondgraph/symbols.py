@@ -73,6 +73,20 @@ class Solve(sp.Function):
             return sp.S.Zero
 
 
+_CODES = {"%": "%25", "(": "%28", ")": "%29", "[": "%5B", "]": "%5D", "<": "%3C", ">": "%3E"}
+
+
+def _encode(name: str) -> str:
+    """A name inside a placeholder's symbol name, with the brackets that delimit it percent-encoded."""
+    return "".join(_CODES.get(ch, ch) for ch in str(name))
+
+
+def _decode(text: str) -> str:
+    for ch, code in reversed(list(_CODES.items())):  # "%25" last, so that "%2528" reads back as "%28"
+        text = text.replace(code, ch)
+    return text
+
+
 def state(element: str, size: int | None = None):
     """Placeholder for the state of storage element ``element`` (its q or p), for modulated laws.
 
@@ -80,8 +94,8 @@ def state(element: str, size: int | None = None):
     replaces placeholders by the actual state (or, for a storage element in derivative causality, by the
     expression of the independent states that determines it)."""
     if size is None:
-        return sp.Symbol(f"state({element})", real=True)
-    return sp.Matrix([sp.Symbol(f"state({element})[{i}]", real=True) for i in range(size)])
+        return sp.Symbol(f"state({_encode(element)})", real=True)
+    return sp.Matrix([sp.Symbol(f"state({_encode(element)})[{i}]", real=True) for i in range(size)])
 
 
 def placeholder_element(sym: sp.Symbol) -> tuple[str, int | None] | None:
@@ -91,8 +105,8 @@ def placeholder_element(sym: sp.Symbol) -> tuple[str, int | None] | None:
         return None
     element, _, rest = name[len("state("):].partition(")")
     if rest.startswith("[") and rest.endswith("]"):
-        return element, int(rest[1:-1])
-    return element, None
+        return _decode(element), int(rest[1:-1])
+    return _decode(element), None
 
 
 def effort(bond: str, size: int | None = None):
@@ -107,8 +121,8 @@ def flow(bond: str, size: int | None = None):
 
 def _signal(kind: str, bond: str, size: int | None):
     if size is None:
-        return sp.Symbol(f"{kind}<{bond}>", real=True)
-    return sp.Matrix([sp.Symbol(f"{kind}<{bond}>[{i}]", real=True) for i in range(size)])
+        return sp.Symbol(f"{kind}<{_encode(bond)}>", real=True)
+    return sp.Matrix([sp.Symbol(f"{kind}<{_encode(bond)}>[{i}]", real=True) for i in range(size)])
 
 
 def placeholder_signal(sym: sp.Symbol) -> tuple[str, str, int | None] | None:
@@ -117,7 +131,7 @@ def placeholder_signal(sym: sp.Symbol) -> tuple[str, str, int | None] | None:
         head = kind + "<"
         if sym.name.startswith(head) and ">" in sym.name:
             bond, _, rest = sym.name[len(head):].rpartition(">")
-            return kind, bond, int(rest[1:-1]) if rest.startswith("[") else None
+            return kind, _decode(bond), int(rest[1:-1]) if rest.startswith("[") else None
     return None
 
 

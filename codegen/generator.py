@@ -25,6 +25,7 @@ import sympy as sp
 
 from bondgraph import __version__
 from bondgraph.equations import EquationSystem
+from bondgraph.names import escape, literal
 from bondgraph.jacobian import (Col, Compose, DerivativeProgram, Diag, JacobianSpec, Row, SumOp, derivative_program,
                                 is_large, jacobian, state_offsets)
 from bondgraph.symbols import Broadcast, LaneMax, LaneMin, LaneSum, MatVec, Solve
@@ -95,9 +96,24 @@ def source_hash(text: bytes, overrides: dict[str, Any]) -> str:
     return digest.hexdigest()[:16]
 
 
+class _Block(str):
+    """Text of several lines that the generator wrote itself (the embedded runtime)."""
+
+
+def _single_line(value: Any) -> Any:
+    """jinja2's finalize: every value put into the module is one printable line (user text went through
+    bondgraph.names), or a block the generator wrote itself. A line break here would be an injection."""
+    if isinstance(value, str) and not isinstance(value, _Block) and not value.isprintable():
+        raise RuntimeError(f"internal error: unescaped text would reach the generated module: {escape(value)[:200]}")
+    return value
+
+
 _ENV = jinja2.Environment(loader=jinja2.PackageLoader("codegen", "templates"), keep_trailing_newline=True,
-                          trim_blocks=True, lstrip_blocks=True, undefined=jinja2.StrictUndefined)
-_ENV.filters["repr"] = repr
+                          trim_blocks=True, lstrip_blocks=True, undefined=jinja2.StrictUndefined,
+                          finalize=_single_line)
+_ENV.filters["block"] = _Block
+_ENV.filters["repr"] = literal  # plain data as a Python literal; nan and inf included
+_ENV.filters["text"] = escape  # user text inside a docstring or comment
 
 
 RUNTIME_FILES = ("linear.py", "colored.py", "rosenbrock.py")  # in dependency order
@@ -237,7 +253,7 @@ class _Context:
             key = (a.element, a.role == "loop")
             if key != current:
                 note = {"loop": ", algebraic loop solved", "dependent": ", derivative causality eliminated"}
-                groups.append((f"{a.element} ({a.kind}{note.get(a.role, '')})", []))
+                groups.append((f"{escape(a.element)} ({a.kind}{note.get(a.role, '')})", []))
                 current = key
             for sym, e in self.temporaries.get(index, []):
                 if fusion is None or sym not in fusion.dead_temporaries:
@@ -282,7 +298,7 @@ class _Context:
         for k, (sym, expr, element) in enumerate(self.derivative_exprs):
             lines += [f"{w.name} = {self.print(e)}" for w, e in self.temporaries.get(start + k, [])]
             lines.append(f"_dx[{_block_slice(offsets[sym], lanes[sym])}] = {self.print(expr)}  "
-                         f"# d{sym.name}/dt ({element})")
+                         f"# d{sym.name}/dt ({escape(element)})")
         return lines
 
     def matrices(self) -> list[str]:
@@ -318,7 +334,7 @@ class _Context:
         if self.s.is_block_level:
             self.sidecar["x0"] = x0
             return None
-        return "[" + ", ".join(repr(float(v)) for v in x0) + "]"
+        return literal([float(v) for v in x0])
 
     # ---------------------------------------------------------------- Jacobian
     def jacobian_code(self) -> dict[str, Any]:
@@ -512,9 +528,9 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
         overrides=sorted(overrides.items()),
         parameters=[(p.name, p.value) for p in system.parameters.values() if p.lanes == 1],
         lane_parameters=lane_params,
-        param_names=[p.name for p in system.parameters.values()],
-        param_unpack=_unpack([p.name for p in system.parameters.values()], "self._p"),
-        param_tuple=_tuple([p.name for p in system.parameters.values()]),
+        param_names=[(p.symbol.name, p.name) for p in system.parameters.values()],
+        param_unpack=_unpack([p.symbol.name for p in system.parameters.values()], "self._p"),
+        param_tuple=_tuple([p.symbol.name for p in system.parameters.values()]),
         matrix_unpack=_unpack(matrices, "self._m"),
         matrix_tuple=_tuple(matrices),
         matvecs=matvecs,
@@ -542,7 +558,7 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
         lane_outputs=ctx.lane_outputs(),
         static_outputs=system.static_outputs,
         constraints=constraints,
-        scene=repr(_plain(scene or {})),
+        scene=literal(_plain(scene or {})),
         eliminated=system.eliminated,
         loops=system.loops,
         elements=sorted(system.element_kinds.items()),

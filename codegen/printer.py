@@ -7,13 +7,20 @@ cached factorisations (``solve``) and sums. Names are the sanitised identifiers 
 
 from __future__ import annotations
 
+import re
+
 import sympy as sp
 from sympy.printing.numpy import NumPyPrinter
 from sympy.printing.precedence import precedence
 from sympy.printing.pycode import PythonCodePrinter
 
+from bondgraph.errors import ModelError
+from bondgraph.names import escape, literal
 from bondgraph.jacobian import Col, Compose, Diag, InvMat, Mat, Op, Row, SumOp
 from bondgraph.symbols import Broadcast, LaneMax, LaneMin, LaneSum, MatVec, Solve
+
+
+_IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 
 class _Common:
@@ -72,7 +79,13 @@ class _Common:
         return f"(1.0 if {arg} > 0 else (0.0 if {arg} < 0 else {self._print(at_zero)}))"
 
     def _print_Float(self, expr):
-        return repr(float(expr))
+        return literal(float(expr))
+
+    def _print_Symbol(self, expr):
+        # every name reaching code was chosen by a Namer; anything else (a placeholder left unresolved) is refused
+        if not _IDENTIFIER.fullmatch(expr.name):
+            raise ModelError(f"'{escape(expr.name)}' is not resolved to a variable of the model")
+        return super()._print_Symbol(expr)
 
     def _print_Rational(self, expr):
         return f"{expr.p}/{expr.q}" if expr.q != 1 else str(expr.p)
