@@ -171,7 +171,7 @@ def cmd_check(args) -> int:
     model.graph.validate()
     causality = assign_causality(model.graph)
     derive(model.graph, causality)  # loops and derivative causality are resolved (or reported) here
-    print(causality.report(model.graph))
+    print("\n".join(map(one_line, causality.report(model.graph).splitlines())))  # names are shown escaped
     print("ok: the graph is valid and its equations can be derived")
     return 0
 

@@ -35,7 +35,7 @@ GENERATED_GLOBALS = frozenset("""
     t x self math os sys time inspect numpy scipy Model ParameterError SimulationError SimulationResult
     SidecarError PARAMETERS LANE_PARAMETERS STRUCTURAL_PARAMETERS SCENE TABLES ELEMENTS STATE_LAYOUT N_STATES
     GENERATOR_VERSION SOURCE_HASH SIDECAR_DIGEST LANE_OUTPUTS STATIC_OUTPUTS OUTPUT_NAMES METHODS RUNTIME_VERSION
-    LaneTerms RosenbrockW ColoredJacobian
+    LaneTerms RosenbrockW ColoredJacobian ShiftedSystem DenseOutput OdeSolver warnings
 """.split())
 
 #: Names no user identifier may take: the generated module's own, Python's keywords and builtins.

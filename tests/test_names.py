@@ -179,8 +179,15 @@ def test_model_file_name_and_set_values_in_the_docstring(tmp_path):
 
 @pytest.mark.parametrize("hostile", HOSTILE)
 def test_element_names_in_comments_and_identifiers(tmp_path, hostile):
+    from bondgraph.symbols import effort, state
+
     names = dict(PLAIN, mass=hostile, damper=hostile + "R", src=hostile + "S")
-    module, source = _compile(_oscillator(names), tmp_path)
+    graph = _oscillator(names)
+    graph.output(hostile, state(hostile))  # a placeholder whose element name holds brackets and quotes
+    graph.output(hostile + "e", effort(f"{names['junction']}->{hostile}R"))
+    module, source = _compile(graph, tmp_path)
+    outputs = module.Model().outputs(0.0, np.array([0.7, -0.2, 0.3]))
+    assert outputs[hostile] == 0.7 and outputs[hostile + "e"] == pytest.approx(3.0 * 0.7 / 2.0)
     plain, _ = _compile(_oscillator(PLAIN), tmp_path)
     x = np.array([0.7, -0.2, 0.3])
     assert _close(module.Model().rhs(0.0, x), plain.Model().rhs(0.0, x))
@@ -366,3 +373,13 @@ def test_random_names_on_random_graphs(tmp_path, names, params, cells, data):
     assert np.allclose(hostile.Model().rhs(0.3, x), plain.Model().rhs(0.3, x), rtol=1e-12, atol=1e-12)
     assert hostile.Model().energy(x) == pytest.approx(plain.Model().energy(x), rel=1e-12, abs=1e-12)
     assert h_source.count("\n") == p_source.count("\n")  # no name added a line
+
+
+def test_reserved_names_cover_every_global_of_a_generated_module():
+    """A user's identifier is a local inside the module's methods: it must not shadow any module global."""
+    from .conftest import GENERATED
+
+    for path in sorted(GENERATED.glob("*.py")):
+        module = _import(path)
+        public = {name for name in vars(module) if not name.startswith("_")}
+        assert public <= RESERVED, (path.name, sorted(public - RESERVED))

@@ -93,9 +93,17 @@ def test_max_on_lanes_prints_with_numpy(tmp_path):
 
 
 @pytest.mark.parametrize("name", ["x", "t", "numpy", "_k0", "lambda", "Model"])
-def test_parameter_names_that_would_clash_in_generated_code_are_refused(name):
-    with pytest.raises(ParameterError, match="name"):
-        BondGraph("g").parameter(name, 1.0)
+def test_parameter_names_that_would_clash_in_generated_code_are_renamed(tmp_path, name):
+    g = BondGraph("g")
+    k = g.parameter(name, 4.0)
+    assert k.name != name and k.name.isidentifier() and not k.name.startswith("_")
+    g.add(One("v"))
+    g.add(I("mass", mass=1.0))
+    g.add(C("spring", stiffness=k))
+    for element in ("mass", "spring"):
+        g.connect("v", element)
+    module = compile_graph(g, tmp_path)
+    assert module.Model(**{name: 2.0}).rhs(0.0, np.array([0.0, 1.0]))[0] == -2.0
 
 
 def test_generated_locals_do_not_shadow_common_parameter_names(tmp_path):
