@@ -21,6 +21,8 @@ import numpy as np
 #: One collected column, resolved on the client:
 #: (column, kind "output" or "state", name, index, reducer, at, shape of one output sample).
 Resolved = tuple
+#: Status of a point whose simulation a Ctrl-C cut short: the sweep driver stops on it.
+INTERRUPTED = "interrupted"
 
 
 def _scratch() -> str | None:
@@ -117,6 +119,9 @@ def run_point(payload: dict[str, Any], params: dict[str, Any], options: dict[str
             options = dict(options)
             t_end = options.pop("t_end")
             result = model.simulate(t_end, **options)
+            if result.stats.get("stopped_by") == "interrupt":  # Ctrl-C: the sweep stops, this point is not run
+                row.update(status=INTERRUPTED, error="interrupted")
+                return row
             if not result.stats.get("complete", True):  # its time limit: a partial run is not a result
                 why = (f"time limit of {options['time_limit']:g} s" if result.stats.get("stopped_by") == "time_limit"
                        else "interrupt")

@@ -100,11 +100,13 @@ def _sweep_parser(sub) -> None:
                "  REDUCER  final (default), initial, min, max, mean (time average), argmin, argmax (time of\n"
                "           the extremum), at=T (value at time T)\n"
                "  default: the final values of the scalar outputs, or of the first four states\n\n"
-               "table columns: the grid parameters, the collected values, status (ok/failed), error, wall_time\n"
-               "(seconds per point, on its worker) and nfev (rhs evaluations).\n\n"
+               "table columns: the grid parameters, the collected values, status (ok/failed/not run), error,\n"
+               "wall_time (seconds per point, on its worker) and nfev (rhs evaluations).\n\n"
                "exit status: 0 every point ran; 1 the table was written but some points failed (each is\n"
                "reported on stderr and in the table); 2 bad input (an unknown grid name, a bad value or\n"
-               "collect spec, an unwritable output), with one line 'error: ...' on stderr.\n\n"
+               "collect spec, an unwritable output), with one line 'error: ...' on stderr; 130 Ctrl-C: the\n"
+               "pending points are cancelled and the partial table is written (the points not run have\n"
+               "status 'not run').\n\n"
                "example:\n"
                "  bondgraph sweep models/sphere_drop.py --grid height=0.06,0.08,0.1 --grid mu=0.2,0.8 \\\n"
                "      --t-end 0.25 --collect indentation:max --out docs/sweeps/drop.csv --plot drop.png")
@@ -177,14 +179,18 @@ def cmd_check(args) -> int:
 
 def cmd_equations(args) -> int:
     from .equations import derive
+    from .outputs import check_file, writing
     from .report import FORMATS
 
+    if args.output:
+        check_file(args.output, "-o")
     model = _load(args)
     text = FORMATS[args.format](derive(model.graph))
     if args.output:
         from codegen import atomic_write
 
-        atomic_write(Path(args.output), text.encode())
+        with writing("-o", args.output):
+            atomic_write(Path(args.output), text.encode())
         print(f"wrote {args.output}")
     else:
         sys.stdout.write(text)
@@ -193,34 +199,44 @@ def cmd_equations(args) -> int:
 
 def cmd_draw(args) -> int:
     from .draw import FORMATS, draw
+    from .outputs import check_file, writing
 
-    target = Path(args.output)
-    if target.suffix.lower() not in FORMATS:
-        raise UserError(f"output '{target}' must end in {', '.join(FORMATS)}")
+    target = check_file(args.output, "-o", FORMATS)
     model = _load(args)
-    diagram = draw(model.graph, target, collapse=not args.expand)
+    with writing("-o", target):
+        diagram = draw(model.graph, target, collapse=not args.expand)
     if diagram.causality_error:
         print(f"warning: drawn without causal strokes: {diagram.causality_error}", file=sys.stderr)
     print(f"wrote {target}")
     return 0
 
 
-def _output_path(model, output: str | None) -> Path:
-    return Path(output) if output else Path("generated") / f"{model.stem}.py"
-
-
 def cmd_compile(args) -> int:
-    from codegen import compile_loaded, is_generated
+    """Both outputs are checked before the model is even loaded: writable, and (unless --force) provably
+    this compiler's own if they exist (codegen.ownership): the module by its digest line, the sidecar by its
+    key. The sidecar path is checked whether or not this model needs one: that is known only after the
+    derivation, which may take long."""
+    from codegen import compile_loaded, module_problem, sidecar_problem
 
+    from .outputs import check_file, writing
+
+    target = check_file(Path(args.output) if args.output else Path("generated") / f"{Path(args.model).stem}.py",
+                        "-o", (".py",))
+    npz = check_file(target.with_suffix(".npz"), "-o (its sidecar)")
+    if not args.force:
+        why = module_problem(target) if target.exists() else None
+        if why:
+            raise UserError(f"-o '{target}' exists and is not the compiler's to replace: {why}; use --force "
+                            f"to overwrite it")
+        why = sidecar_problem(npz) if npz.exists() else None
+        if why:
+            raise UserError(f"'{npz}' (the sidecar path of -o '{target}') exists and is not the compiler's to "
+                            f"replace: {why}; use --force to overwrite it, or choose another -o")
     model = _load(args)
-    target = _output_path(model, args.output)
-    if target.suffix != ".py":
-        raise UserError(f"output '{target}' must end in .py")
-    for path in (target, target.with_suffix(".npz")):
-        if path.exists() and not args.force and path.suffix == ".py" and not is_generated(path):
-            raise UserError(f"'{path}' exists and was not written by bondgraph; use --force to overwrite it")
     module = compile_loaded(model)
-    for path in module.write(target):
+    with writing("-o", target):
+        written = module.write(target)
+    for path in written:
         print(f"wrote {path}")
     return 0
 
@@ -248,12 +264,37 @@ def _is_model_file(path: Path) -> bool:
     return "def build(" in text
 
 
+def _check_run_outputs(args, path: Path, is_model: bool) -> None:
+    """Every output of ``run``, checked before the model is compiled or simulated."""
+    from .outputs import PLOT_SUFFIXES, check_file, check_folder, distinct
+
+    if args.out:
+        check_file(args.out, "--out", (".npz",))
+    if args.plot:
+        check_file(args.plot, "--plot", PLOT_SUFFIXES)
+    if args.vtk:
+        check_folder(args.vtk, "--vtk")
+    if args.animate:
+        from .animate import AnimationError, check_target
+
+        try:
+            check_target(Path(args.animate))
+        except AnimationError as exc:
+            raise UserError(f"--animate: {exc}") from None
+        check_file(args.animate, "--animate")
+    inputs = [("the model", path)] + ([] if is_model else [("the module's sidecar", path.with_suffix(".npz"))])
+    distinct([("--out", args.out), ("--plot", args.plot), ("--animate", args.animate)], inputs)
+
+
 def cmd_run(args) -> int:
     from .loader import parse_assignments
+    from .outputs import writing
 
     path = Path(args.model)
+    is_model = _is_model_file(path)
+    _check_run_outputs(args, path, is_model)
     with tempfile.TemporaryDirectory() as tmp:
-        if _is_model_file(path):
+        if is_model:
             from codegen import compile_loaded
 
             model = _load(args)
@@ -299,17 +340,17 @@ def cmd_run(args) -> int:
     final = ", ".join(f"{n}={v:.6g}" for n, v in list(zip(result.state_names, result.y[:, -1]))[:8])
     print(f"final state: {final}{' ...' if len(result.state_names) > 8 else ''}")
     if args.out:
-        write_results(Path(args.out), result)
+        with writing("--out", args.out):
+            write_results(Path(args.out), result)
         print(f"wrote {args.out}")
-    for flag, export in exporters:
-        try:
+    for flag, target, export in exporters:
+        with writing(flag, target):
             written = export(result)
-        except OSError as exc:
-            raise UserError(f"{flag}: cannot write '{exc.filename or ''}': {exc.strerror or exc}") from None
         for path_written in written:
             print(f"wrote {path_written}")
     if args.plot:
-        plot_results(Path(args.plot), result, scene.get("plot"), title=scene.get("title", path.stem))
+        with writing("--plot", args.plot):
+            plot_results(Path(args.plot), result, scene.get("plot"), title=scene.get("title", path.stem))
         print(f"wrote {args.plot}")
     return 0
 
@@ -327,15 +368,13 @@ def accuracy_note(scene: dict, method: str, rtol: float, atol: float) -> str:
 
 def cmd_sweep(args) -> int:
     from . import sweep
+    from .outputs import writing
 
     if args.workers is not None and args.workers < 0:
         raise UserError(f"--workers {args.workers}: must be 0 (in this process) or more")
     if args.workers and args.scheduler:
         raise UserError("--workers sizes the local cluster; it cannot be used with --scheduler")
-    if args.out:
-        sweep.check_output(Path(args.out))
-    if args.plot and not Path(args.plot).suffix:
-        raise UserError(f"--plot {args.plot}: give a file name with a suffix, e.g. .png")
+    _check_sweep_outputs(args)
     specs = [sweep.parse_collect(text) for text in args.collect]
     grid = sweep.parse_grid(args.grid)
     plan = sweep.plan(Path(args.model), grid, progress=sys.stderr)
@@ -346,23 +385,59 @@ def cmd_sweep(args) -> int:
                                         at_times, time_limit=args.time_limit)
 
     result = sweep.run_sweep(plan, specs, options, scheduler=args.scheduler, workers=args.workers)
+    if result.interrupted:
+        return _sweep_interrupted(args, result)
     where = f"on {result.workers} workers" if result.workers else "in this process"
+    not_run = f", {result.not_run} not run" if result.not_run else ""
     print(f"swept {len(result.rows)} points of {Path(args.model).name} {where} in {result.wall_time:.1f} s: "
-          f"{len(result.rows) - result.failed} ok, {result.failed} failed")
+          f"{len(result.rows) - result.failed} ok, {result.failed - result.not_run} failed{not_run}")
     if args.out:
-        sweep.write_table(Path(args.out), result)
+        with writing("--out", args.out):
+            sweep.write_table(Path(args.out), result)
         print(f"wrote {args.out}")
     else:
         sys.stdout.write(sweep.table_csv(result))
     if args.plot:
-        sweep.plot_sweep(Path(args.plot), result, title=Path(args.model).stem)
+        with writing("--plot", args.plot):
+            sweep.plot_sweep(Path(args.plot), result, title=Path(args.model).stem)
         print(f"wrote {args.plot}")
     return sweep.EXIT_POINTS_FAILED if result.failed else 0
 
 
+def _check_sweep_outputs(args) -> None:
+    """--out and --plot, checked before the model is compiled or a point is run."""
+    from . import sweep
+    from .outputs import PLOT_SUFFIXES, check_file
+
+    if args.out:
+        sweep.check_output(Path(args.out))  # the suffix, and pyarrow for Parquet
+        check_file(args.out, "--out")
+    if args.plot:
+        check_file(args.plot, "--plot", PLOT_SUFFIXES)
+
+
+def _sweep_interrupted(args, result) -> int:
+    """Ctrl-C stopped the sweep: write the partial table (the points not run marked so) and exit 130."""
+    from . import sweep
+
+    n_done = len(result.rows) - result.not_run
+    counts = (f"after {n_done} of {len(result.rows)} points ({result.failed - result.not_run} of them failed; "
+              f"{result.not_run} have status '{sweep.NOT_RUN}')")
+    if args.out:
+        with writing("--out", args.out):
+            sweep.write_table(Path(args.out), result)
+        where = f"partial table written to {args.out}"
+    else:
+        sys.stdout.write(sweep.table_csv(result))
+        where = "partial table written to stdout"
+    skipped = "; --plot skipped" if args.plot else ""
+    print(f"error: interrupted {counts}; {where}{skipped}", file=sys.stderr)
+    return 130
+
+
 def _exporters(args, module, sim) -> list:
-    """(flag, writer) for --vtk and --animate, each checked against the module and its target now, before a
-    long run rather than after it."""
+    """(flag, target, writer) for --vtk and --animate, each checked against the module and its target now,
+    before a long run rather than after it."""
     exporters = []
     if args.vtk_every != 1 and not args.vtk:
         raise UserError("--vtk-every goes with --vtk")
@@ -383,7 +458,7 @@ def _exporters(args, module, sim) -> list:
                 raise UserError(f"--vtk: '{directory}' exists and is not a directory")
             stem = module.__name__.removeprefix("_bondgraph_generated_")
             every = args.vtk_every
-            exporters.append(("--vtk", lambda result: write_series(directory, field, result, stem, every)))
+            exporters.append(("--vtk", directory, lambda result: write_series(directory, field, result, stem, every)))
         if args.animate:
             from .animate import AnimationError, animate, check_target
 
@@ -392,7 +467,7 @@ def _exporters(args, module, sim) -> list:
                 check_target(target)
             except AnimationError as exc:
                 raise UserError(f"--animate: {exc}") from None
-            exporters.append(("--animate", lambda result: [animate(target, field, result)]))
+            exporters.append(("--animate", target, lambda result: [animate(target, field, result)]))
     return exporters
 
 
@@ -405,7 +480,10 @@ def _stopped(args, result) -> int:
     else:
         why, code = "interrupted", 130
     if args.out:
-        write_results(Path(args.out), result)
+        from .outputs import writing
+
+        with writing("--out", args.out):
+            write_results(Path(args.out), result)
         print(f"error: {why} at t = {at:.6g} s; partial results written to {args.out}", file=sys.stderr)
     else:
         print(f"error: {why} at t = {at:.6g} s; nothing written (no --out)", file=sys.stderr)

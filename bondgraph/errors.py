@@ -18,3 +18,9 @@ class ParameterError(BondGraphError):
 
 class CausalityError(BondGraphError):
     """Causal conflict, or a derivative causality / algebraic loop the compiler cannot eliminate."""
+
+
+class OutputError(BondGraphError, OSError):
+    """An output cannot be written where the user asked for it (a folder in the way, no permission, a full
+    disk, an unknown suffix), or belongs to the user and is not the compiler's to replace. Also an OSError, so
+    code that catches write failures as OSError keeps working."""

@@ -44,6 +44,8 @@ MAX_EXPANDED = 16
 DEFAULT_STATES = 4
 #: Exit status of ``bondgraph sweep`` when the table was written but some points failed.
 EXIT_POINTS_FAILED = 1
+#: Status of a point a Ctrl-C stopped before it finished (its row is in the table, marked so).
+NOT_RUN = "not run"
 
 
 class SweepError(BondGraphError):
@@ -256,6 +258,8 @@ def _sample_shapes(module) -> tuple[dict[str, tuple], list[str]]:
     try:
         model = module.Model()
         sample = model.outputs(0.0, model.x0)
+    except getattr(module, "SidecarError", ()) as exc:  # missing, corrupt or stale: names the file already
+        raise SweepError(str(exc)) from None
     except Exception as exc:
         raise SweepError(f"cannot evaluate the outputs of Model() at its defaults: {type(exc).__name__}: {exc}"
                          ) from None
@@ -310,10 +314,21 @@ class SweepResult:
     collected: list[str]
     wall_time: float
     workers: int
+    #: True when Ctrl-C stopped the sweep: the points it did not finish have status NOT_RUN.
+    interrupted: bool = False
 
     @property
     def failed(self) -> int:
+        """Points that did not give a result: failed or not run."""
         return sum(row["status"] != "ok" for row in self.rows)
+
+    @property
+    def not_run(self) -> int:
+        return sum(row["status"] == NOT_RUN for row in self.rows)
+
+    @property
+    def complete(self) -> bool:
+        return not self.not_run
 
 
 def simulation_options(module, t_end=None, method=None, rtol=None, atol=None, samples=None,
@@ -371,7 +386,11 @@ def run_sweep(plan_: Plan, specs: list[Collect] | None, options_fn: Callable[[An
               progress: TextIO | bool = True) -> SweepResult:
     """Run every grid point; ``workers=0`` runs them one by one in this process (no Dask), ``client`` uses
     an existing dask.distributed Client. A failed point is a row with status 'failed', never an exception.
-    Progress goes to ``progress`` (True: stderr; False: nowhere)."""
+    Progress goes to ``progress`` (True: stderr; False: nowhere).
+
+    Ctrl-C (KeyboardInterrupt) stops the whole sweep: pending points are cancelled, the cluster is stopped,
+    and the result (``interrupted`` True) keeps the rows of the points done; the others have status
+    NOT_RUN."""
     stream = sys.stderr if progress is True else (progress or None)
     started = time.perf_counter()
     points = plan_.points()
@@ -405,22 +424,29 @@ def run_sweep(plan_: Plan, specs: list[Collect] | None, options_fn: Callable[[An
         else:
             pending.append((i, point, compiled))
     n_workers = 0
+    interrupted = False
     if workers == 0 and client is None and not scheduler:
-        for i, point, compiled in pending:
-            runtime = {k: v for k, v in point.items() if k in plan_.runtime}
-            done(i, worker.run_point(compiled.payload, runtime, options, compiled.specs))
+        try:
+            for i, point, compiled in pending:
+                runtime = {k: v for k, v in point.items() if k in plan_.runtime}
+                row = worker.run_point(compiled.payload, runtime, options, compiled.specs)
+                if row["status"] == worker.INTERRUPTED:  # simulate() caught the Ctrl-C and returned early
+                    raise KeyboardInterrupt
+                done(i, row)
+        except KeyboardInterrupt:
+            interrupted = True
     elif pending:
         cluster = None
-        if client is None:
-            count = workers or os.cpu_count() or 2
-            client, cluster = _client(scheduler, min(count, len(pending)))
-            owned = True
-        else:
-            import cloudpickle
-
-            cloudpickle.register_pickle_by_value(worker)
-            owned = False
+        owned = client is None
+        futures: dict[Any, int] = {}
         try:
+            if owned:
+                count = workers or os.cpu_count() or 2
+                client, cluster = _client(scheduler, min(count, len(pending)))
+            else:
+                import cloudpickle
+
+                cloudpickle.register_pickle_by_value(worker)
             from distributed import as_completed
 
             n_workers = len(client.scheduler_info().get("workers", {}))
@@ -437,15 +463,30 @@ def run_sweep(plan_: Plan, specs: list[Collect] | None, options_fn: Callable[[An
                 except Exception as exc:  # the worker died or the task could not run
                     row = {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "nfev": None,
                            "wall_time": float("nan")}
-                done(futures[future], row)
+                if row["status"] != worker.INTERRUPTED:  # a worker that got the Ctrl-C: its point is not run
+                    done(futures[future], row)
+        except KeyboardInterrupt:
+            interrupted = True
+            if client is not None and futures:
+                try:
+                    client.cancel(list(futures))
+                except Exception:  # noqa: BLE001 - closing the client below cancels them as well
+                    pass
         finally:
-            if owned:
+            if owned and client is not None:
                 client.close()
                 if cluster is not None:
                     cluster.close()
+    if interrupted and stream is not None:
+        print(f"sweep: interrupted; {sum(r is None for r in rows)} of {len(points)} points not run", file=stream,
+              flush=True)
+    for i, row in enumerate(rows):
+        if row is None:
+            rows[i] = {**points[i], "status": NOT_RUN, "error": "the sweep was interrupted before this point ran"}
     table_columns = list(plan_.names) + columns + ["status", "error", "wall_time", "nfev"]
     full = [{c: r.get(c) for c in table_columns} for r in rows]  # failed points have no collected values
-    return SweepResult(full, table_columns, list(plan_.names), columns, time.perf_counter() - started, n_workers)
+    return SweepResult(full, table_columns, list(plan_.names), columns, time.perf_counter() - started, n_workers,
+                       interrupted)
 
 
 # ----------------------------------------------------------------------------------------------- output
@@ -471,9 +512,9 @@ def table_csv(result: SweepResult) -> str:
 
 def check_output(path: Path) -> None:
     """Refuse an output the sweep could not write, before running it."""
-    if path.suffix == ".csv":
+    if path.suffix.lower() == ".csv":
         return
-    if path.suffix == ".parquet":
+    if path.suffix.lower() == ".parquet":
         try:
             import pyarrow  # noqa: F401
             import pyarrow.parquet  # noqa: F401
@@ -489,7 +530,7 @@ def write_table(path: Path, result: SweepResult) -> None:
     from codegen import atomic_write
 
     check_output(path)
-    if path.suffix == ".csv":
+    if path.suffix.lower() == ".csv":
         atomic_write(path, table_csv(result).encode())
         return
     import pyarrow as pa
@@ -498,8 +539,9 @@ def write_table(path: Path, result: SweepResult) -> None:
     columns = {c: [row[c] for row in result.rows] for c in result.columns}
     for c in result.collected + ["wall_time"]:
         columns[c] = pa.array([math.nan if v is None else float(v) for v in columns[c]], type=pa.float64())
+    table = pa.table(columns).replace_schema_metadata({"bondgraph.sweep.complete": str(result.complete).lower()})
     sink = pa.BufferOutputStream()
-    pq.write_table(pa.table(columns), sink)
+    pq.write_table(table, sink)
     atomic_write(path, sink.getvalue().to_pybytes())
 
 

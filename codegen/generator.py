@@ -25,12 +25,14 @@ import sympy as sp
 
 from bondgraph import __version__
 from bondgraph.equations import EquationSystem
+from bondgraph.errors import OutputError
 from bondgraph.jacobian import (Col, Compose, DerivativeProgram, Diag, JacobianSpec, Row, SumOp, derivative_program,
                                 is_large, jacobian, state_offsets)
 from bondgraph.symbols import Broadcast, LaneMax, LaneMin, LaneSum, MatVec, Solve
 
 from .fusion import Fusion, fuse_products, prune_dead
 from .optimize import ConstantHoister, band_arrays, gather_arrays, matvec_code
+from .ownership import SIDECAR_KEY, key_member, members_digest, npy_members, sidecar_digest, sign_module
 from .printer import CodePrinter
 from .structure import jacobian_structure, lane_sum_recipes, lane_term_patterns, statement_patterns
 
@@ -47,44 +49,68 @@ class GeneratedModule:
     sidecar: dict[str, np.ndarray] = field(default_factory=dict)
 
     def write(self, path: str | Path) -> list[Path]:
-        """Write ``path`` (and ``path`` with suffix .npz when there are arrays) atomically."""
+        """Write ``path`` (and ``path`` with suffix .npz when there are arrays) atomically, the sidecar first:
+        a module never appears before its sidecar. A sidecar of this compiler's left beside a module that
+        no longer needs one is removed (a file it cannot prove its own is left alone)."""
+        from .ownership import sidecar_problem
+
         path = Path(path)
-        written = [path]
-        atomic_write(path, self.source.encode())
         npz = path.with_suffix(".npz")
+        written = []
         if self.sidecar:
-            atomic_write(npz, deterministic_npz(self.sidecar))
+            atomic_write(npz, self.sidecar_bytes())
             written.append(npz)
-        return written
+        elif npz.is_file() and sidecar_problem(npz) is None:
+            try:
+                npz.unlink()
+            except OSError:
+                pass  # harmless: the module has no sidecar to confuse it with
+        atomic_write(path, self.source.encode())
+        return [path] + written
+
+    def sidecar_bytes(self) -> bytes:
+        """The sidecar .npz: the arrays and the ownership key holding their digest (the module's
+        SIDECAR_DIGEST)."""
+        return deterministic_npz(self.sidecar, owner=f"bondgraph {__version__}")
 
 
 def atomic_write(path: Path, data: bytes) -> None:
-    """Write to a temporary file in the same folder, then rename over the target."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    """Write to a temporary file in the same folder, then rename over the target. Any failure (no such
+    folder, no permission, a folder in the way, a full disk) is an OutputError naming ``path``, and leaves
+    the target as it was."""
+    path = Path(path)
+    tmp = None
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a written file should look like any other
         os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
+        tmp = None
+    except OSError as exc:
+        where = f" ('{exc.filename}')" if exc.filename and str(exc.filename) not in (str(path), str(tmp)) else ""
+        raise OutputError(f"cannot write '{path}': {exc.strerror or exc}{where}") from None
+    finally:
+        if tmp is not None and os.path.exists(tmp):
             os.unlink(tmp)
-        raise
 
 
-def deterministic_npz(arrays: dict[str, np.ndarray]) -> bytes:
-    """An .npz (numpy.load reads it) whose bytes depend only on the arrays: fixed timestamps, sorted names."""
+def deterministic_npz(arrays: dict[str, np.ndarray], owner: str | None = None) -> bytes:
+    """An .npz (numpy.load reads it) whose bytes depend only on the arrays: fixed timestamps, sorted names.
+    With ``owner`` (the generator's name and version) it also holds the ownership key ``bondgraph.sidecar``
+    with the digest of the other arrays (see codegen.ownership)."""
+    members = npy_members(arrays)
+    if owner is not None:
+        members[SIDECAR_KEY + ".npy"] = key_member(members_digest(members), owner)
     buffer = io.BytesIO()
     with zipfile.ZipFile(buffer, "w", compression=zipfile.ZIP_DEFLATED) as archive:
-        for name in sorted(arrays):
-            info = zipfile.ZipInfo(name + ".npy", date_time=(1980, 1, 1, 0, 0, 0))
+        for name in sorted(members):
+            info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
             info.compress_type = zipfile.ZIP_DEFLATED
-            payload = io.BytesIO()
-            np.lib.format.write_array(payload, np.ascontiguousarray(arrays[name]), allow_pickle=False)
-            archive.writestr(info, payload.getvalue())
+            archive.writestr(info, members[name])
     return buffer.getvalue()
 
 
@@ -504,7 +530,7 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
     state_layout = [(b.element, b.letter, b.offset, b.size) for b in system.states]
     constraints = [(ctx.print(c.expr), c.relation, c.message) for c in system.constraints]
     template = _ENV.get_template("model.py.j2")
-    source = template.render(
+    context = dict(
         version=__version__,
         name=system.name,
         source_name=source_name,
@@ -553,6 +579,8 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
         runtime=runtime_source(),
         block_level=system.is_block_level,
     )
+    sidecar = sidecar_digest(ctx.sidecar) if ctx.sidecar else None  # every array is in by now
+    source = sign_module(template.render(**context, sidecar_digest=sidecar))
     return GeneratedModule(system.name, source, ctx.sidecar)
 
 
