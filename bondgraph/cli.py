@@ -183,7 +183,10 @@ def cmd_equations(args) -> int:
     from .report import FORMATS
 
     if args.output:
+        from .outputs import distinct
+
         check_file(args.output, "-o")
+        distinct([("-o", args.output)], [("the model", args.model)])
     model = _load(args)
     text = FORMATS[args.format](derive(model.graph))
     if args.output:
@@ -419,6 +422,7 @@ def _check_sweep_outputs(args) -> None:
 def _sweep_interrupted(args, result) -> int:
     """Ctrl-C stopped the sweep: write the partial table (the points not run marked so) and exit 130."""
     from . import sweep
+    from .outputs import writing
 
     n_done = len(result.rows) - result.not_run
     counts = (f"after {n_done} of {len(result.rows)} points ({result.failed - result.not_run} of them failed; "

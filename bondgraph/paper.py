@@ -116,16 +116,31 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default=str(ROOT / "docs" / "figures"))
     parser.add_argument("--t-end", type=float, default=None, help="override the scene's horizon (s)")
     args = parser.parse_args(argv)
+    from .errors import BondGraphError
+
+    try:
+        return _main(args)
+    except BondGraphError as exc:  # an unwritable --out: one line, not a traceback after a long run
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _main(args) -> int:
+    from codegen import atomic_write
+
+    from .outputs import check_folder, writing
+
     cases = [1, 2] if args.case == "both" else [int(args.case)]
-    out = Path(args.out)
+    out = check_folder(args.out, "--out")  # before minutes of simulation
     for case in cases:
         print(f"case {case} ({CASES[case]}): compiling and simulating ...", file=sys.stderr, flush=True)
         model, result = run_case(case, args.t_end)
         numbers = measure(case, model, result)
-        for path in figures(case, model, result, out):
-            print(f"wrote {path}")
-        summary = out / f"case{case}.json"
-        summary.write_text(json.dumps(numbers, indent=2) + "\n")
+        with writing("--out", out):
+            for path in figures(case, model, result, out):
+                print(f"wrote {path}")
+            summary = out / f"case{case}.json"
+            atomic_write(summary, (json.dumps(numbers, indent=2) + "\n").encode())
         print(f"wrote {summary}")
         for key, value in numbers.items():
             if not isinstance(value, list):

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 DIGEST_PREFIX = "# bondgraph sha256:"
-DIGEST_NOTE = " (of the lines below; edited, the file is yours)"
+DIGEST_NOTE = " (of the lines below)"
 SIDECAR_KEY = "bondgraph.sidecar"
 SIDECAR_FORMAT = 1
 

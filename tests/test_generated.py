@@ -12,7 +12,6 @@ import pytest
 
 from bondgraph.loader import load_model
 from codegen import compile_loaded
-from codegen.generator import deterministic_npz
 
 from .conftest import GENERATED, MODEL_NAMES, MODELS, ROOT
 
@@ -24,7 +23,7 @@ def test_golden_generated_files_are_current(name):
     assert (GENERATED / f"{name}.py").read_text() == module.source
     npz = GENERATED / f"{name}.npz"
     if module.sidecar:
-        assert npz.read_bytes() == deterministic_npz(module.sidecar)
+        assert npz.read_bytes() == module.sidecar_bytes()
     else:
         assert not npz.exists()
 
@@ -50,7 +49,8 @@ def test_generated_module_is_standalone(name):
             imported |= {alias.name.split(".")[0] for alias in node.names}
         elif isinstance(node, ast.ImportFrom):
             imported.add((node.module or "").split(".")[0])
-    assert imported <= {"inspect", "math", "os", "sys", "time", "warnings", "numpy", "scipy"}, imported
+    stdlib = {"hashlib", "inspect", "io", "json", "math", "os", "sys", "time", "warnings", "zipfile"}
+    assert imported <= stdlib | {"numpy", "scipy"}, imported
 
 
 def test_generated_module_runs_without_the_compiler(tmp_path):
