@@ -21,6 +21,7 @@ model has no outputs. The generated module is used through its public API only (
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import io
 import itertools
@@ -376,9 +377,29 @@ def _client(scheduler: str | None, workers: int):
             return Client(scheduler, timeout="10s"), None
         except (OSError, TimeoutError, ValueError) as exc:
             raise SweepError(f"--scheduler {scheduler}: cannot connect ({type(exc).__name__}: {exc})") from None
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                           silence_logs=logging.ERROR)
+    with _workers_ignore_ctrl_c():
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                               silence_logs=logging.ERROR)
     return Client(cluster), cluster
+
+
+@contextlib.contextmanager
+def _workers_ignore_ctrl_c():
+    """Start the local cluster's worker processes with SIGINT ignored (an ignored signal stays ignored in a
+    spawned child): a Ctrl-C at the terminal reaches the whole process group, and only this driver should
+    act on it (cancel the points, write the partial table), not every worker with a traceback of its own.
+    A Ctrl-C during the cluster's start (a second or two) is ignored as well."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def run_sweep(plan_: Plan, specs: list[Collect] | None, options_fn: Callable[[Any], dict[str, Any]], *,

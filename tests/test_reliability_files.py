@@ -469,3 +469,25 @@ def _has_pyarrow() -> bool:
     except ImportError:
         return False
     return True
+
+
+@pytest.mark.slow
+def test_a_terminal_ctrl_c_stops_a_local_cluster_sweep_with_one_line(tmp_path):
+    """Ctrl-C at a terminal signals the whole process group, the cluster's workers too: only the driver acts
+    on it (no worker tracebacks), the pending points are cancelled and the partial table is written."""
+    distributed = pytest.importorskip("distributed")  # noqa: F841
+    out = tmp_path / "table.csv"
+    proc = subprocess.Popen([sys.executable, "-m", "bondgraph.cli", "sweep", str(GENERATED / "mass_spring_damper.py"),
+                             "--grid", "k=1:6:6", "--t-end", "8000", "--rtol", "1e-10", "--atol", "1e-12",
+                             "--workers", "2", "--out", str(out)],
+                            cwd=ROOT, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    for line in proc.stderr:
+        if "1/6 points done" in line:
+            os.killpg(proc.pid, signal.SIGINT)
+            break
+    rest = proc.communicate(timeout=60)[1]
+    assert proc.returncode == 130, rest
+    assert "Traceback" not in rest and "KeyboardInterrupt" not in rest, rest
+    assert [line for line in rest.splitlines() if line.startswith("error:")][0].startswith("error: interrupted")
+    assert [r["status"] for r in _rows(out)].count("not run") >= 3
