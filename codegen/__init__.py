@@ -31,5 +31,5 @@ def compile_file(model_path: str | Path, out_dir: str | Path, overrides: dict | 
     return import_generated(target)
 
 
-__all__ = ["GeneratedModule", "generate", "compile_loaded", "compile_file", "atomic_write", "deterministic_npz", "is_generated",
-           "module_problem", "sidecar_problem"]
+__all__ = ["GeneratedModule", "generate", "compile_loaded", "compile_file", "atomic_write", "deterministic_npz",
+           "is_generated", "module_problem", "sidecar_problem"]

@@ -32,7 +32,8 @@ from bondgraph.symbols import Broadcast, LaneMax, LaneMin, LaneSum, MatVec, Solv
 
 from .fusion import Fusion, fuse_products, prune_dead
 from .optimize import ConstantHoister, band_arrays, gather_arrays, matvec_code
-from .ownership import SIDECAR_KEY, key_member, members_digest, npy_members, sidecar_digest, sign_module
+from .ownership import (SIDECAR_KEY, key_member, members_digest, npy_members, sidecar_digest, sidecar_problem,
+                        sign_module)
 from .printer import CodePrinter
 from .structure import jacobian_structure, lane_sum_recipes, lane_term_patterns, statement_patterns
 
@@ -52,8 +53,6 @@ class GeneratedModule:
         """Write ``path`` (and ``path`` with suffix .npz when there are arrays) atomically, the sidecar first:
         a module never appears before its sidecar. A sidecar of this compiler's left beside a module that
         no longer needs one is removed (a file it cannot prove its own is left alone)."""
-        from .ownership import sidecar_problem
-
         path = Path(path)
         npz = path.with_suffix(".npz")
         written = []
