@@ -38,9 +38,12 @@ GENERATED_GLOBALS = frozenset("""
     LaneTerms RosenbrockW ColoredJacobian ShiftedSystem DenseOutput OdeSolver warnings
 """.split())
 
+#: The sidecar's own key prefixes: a matrix (whose keys start with its identifier) never takes one.
+SIDECAR_PREFIXES = frozenset({"param", "table", "jacobian", "x0", "bondgraph"})
+
 #: Names no user identifier may take: the generated module's own, Python's keywords and builtins.
-RESERVED = frozenset(GENERATED_GLOBALS | set(keyword.kwlist) | set(getattr(keyword, "softkwlist", []))
-                     | set(dir(builtins)))
+RESERVED = frozenset(GENERATED_GLOBALS | SIDECAR_PREFIXES | set(keyword.kwlist)
+                     | set(getattr(keyword, "softkwlist", [])) | set(dir(builtins)))
 
 _GREEK = re.compile(r"GREEK (SMALL|CAPITAL) LETTER (\w+)")
 

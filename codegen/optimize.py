@@ -159,14 +159,14 @@ def _gather_code(name: str, matrix: sps.csr_matrix, sidecar: dict[str, np.ndarra
     if per_row.max(initial=0) > 1:
         return None
     sidecar[f"{name}.gather.cols"] = matrix.indices.astype(np.int64)
-    x = f"x[self._{name}_cols]"
+    x = f"x[self._gather_{name}_cols]"
     if not np.all(matrix.data == 1.0):
         sidecar[f"{name}.gather.values"] = matrix.data.astype(float)
-        x = f"self._{name}_values * {x}"
+        x = f"self._gather_{name}_values * {x}"
     if per_row.min() == 1:
         return [f"return {x}"]
     sidecar[f"{name}.gather.rows"] = np.flatnonzero(per_row).astype(np.int64)
-    return [f"y = numpy.zeros({matrix.shape[0]}, dtype=x.dtype)", f"y[self._{name}_rows] = {x}", "return y"]
+    return [f"y = numpy.zeros({matrix.shape[0]}, dtype=x.dtype)", f"y[self._gather_{name}_rows] = {x}", "return y"]
 
 
 def _stored(prefix: str, sidecar: dict[str, np.ndarray]) -> list[str]:

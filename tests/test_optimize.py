@@ -21,7 +21,7 @@ def _product(name, matrix):
     if bands:
         setattr(holder, f"_band_{name}", {o: sidecar[f"{name}.band{o}"] for o in bands})
     for g in gather_arrays(name, sidecar):
-        setattr(holder, f"_{name}_{g}", sidecar[f"{name}.gather.{g}"])
+        setattr(holder, f"_gather_{name}_{g}", sidecar[f"{name}.gather.{g}"])
     namespace = {"numpy": np}
     exec("def product(self, x):\n" + "".join(f"    {line}\n" for line in lines), namespace)
     return (lambda x: namespace["product"](holder, x)), "\n".join(lines)
