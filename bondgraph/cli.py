@@ -11,6 +11,7 @@ import io
 import json
 import sys
 import tempfile
+import warnings
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -26,8 +27,16 @@ class UserError(BondGraphError):
     """Bad command-line input."""
 
 
+class _ArgumentParser(argparse.ArgumentParser):
+    """argparse with the CLI's error contract: a usage error is one line ``error: ...`` and exit 2 (argparse's
+    own prints the usage block first). Subcommand parsers are of this class too (add_subparsers uses it)."""
+
+    def error(self, message: str):
+        self.exit(EXIT_BAD_INPUT, f"error: {self.prog}: {message}\n")
+
+
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="bondgraph", description="Compile bond-graph model files into standalone "
+    p = _ArgumentParser(prog="bondgraph", description="Compile bond-graph model files into standalone "
                                 "numpy/scipy simulators, inspect their equations and run them.")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
@@ -145,15 +154,35 @@ def _integration_arguments(p: argparse.ArgumentParser) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    # Python warnings (numpy's RuntimeWarnings, a library's deprecation) are held back while the command runs:
+    # a failed command prints its one error line only, a successful one prints them after its output, one
+    # line each.
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        try:
+            code = {"compile": cmd_compile, "equations": cmd_equations, "run": cmd_run, "check": cmd_check,
+                    "draw": cmd_draw, "sweep": cmd_sweep}[args.command](args)
+        except BondGraphError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except KeyboardInterrupt:
+            print("error: interrupted", file=sys.stderr)
+            return 130
+    if code == 0:
+        for line in dict.fromkeys(f"warning: {w.category.__name__}: {w.message}" for w in caught):
+            print(line.splitlines()[0], file=sys.stderr)
+    return code
+
+
+def _check_integration_flags(args) -> None:
+    """--t-end, --rtol and --atol (those given) in range, before anything is compiled; simulate() checks the
+    same (codegen/runtime/settings.py) for values that come from the scene."""
+    from codegen.runtime.settings import SettingsError, check_integration_settings
+
     try:
-        return {"compile": cmd_compile, "equations": cmd_equations, "run": cmd_run, "check": cmd_check,
-                "draw": cmd_draw, "sweep": cmd_sweep}[args.command](args)
-    except BondGraphError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print("error: interrupted", file=sys.stderr)
-        return 130
+        check_integration_settings(t_end=args.t_end, rtol=args.rtol, atol=args.atol, flags=True)
+    except SettingsError as exc:
+        raise UserError(str(exc)) from None
 
 
 def _load(args):
@@ -241,6 +270,8 @@ def import_generated(path: Path):
 
 
 def _is_model_file(path: Path) -> bool:
+    if path.is_dir():
+        raise UserError(f"'{path}' is a directory; give a model file or a generated module")
     try:
         text = path.read_text(errors="replace")
     except OSError:
@@ -251,6 +282,7 @@ def _is_model_file(path: Path) -> bool:
 def cmd_run(args) -> int:
     from .loader import parse_assignments
 
+    _check_integration_flags(args)
     path = Path(args.model)
     with tempfile.TemporaryDirectory() as tmp:
         if _is_model_file(path):
@@ -336,6 +368,7 @@ def cmd_sweep(args) -> int:
         sweep.check_output(Path(args.out))
     if args.plot and not Path(args.plot).suffix:
         raise UserError(f"--plot {args.plot}: give a file name with a suffix, e.g. .png")
+    _check_integration_flags(args)
     specs = [sweep.parse_collect(text) for text in args.collect]
     grid = sweep.parse_grid(args.grid)
     plan = sweep.plan(Path(args.model), grid, progress=sys.stderr)

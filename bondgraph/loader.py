@@ -67,6 +67,8 @@ def convert(name: str, text: Any, default: Any) -> Any:
 
 
 def _import(path: Path):
+    if path.is_dir():
+        raise ModelError(f"model file '{path}' is a directory; give a model file (a .py that defines build())")
     if not path.is_file():
         raise ModelError(f"model file '{path}' not found")
     name = f"_bondgraph_model_{abs(hash(str(path.resolve())))}"

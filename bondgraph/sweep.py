@@ -321,10 +321,17 @@ def simulation_options(module, t_end=None, method=None, rtol=None, atol=None, sa
     """simulate() keywords: the command line over the module's SCENE, like ``bondgraph run``."""
     if time_limit is not None and not time_limit > 0:
         raise SweepError(f"--time-limit {time_limit:g}: must be positive seconds")
+    from codegen.runtime.settings import SettingsError, check_integration_settings
+
     scene = dict(getattr(module, "SCENE", {}) or {})
-    t_end = float(t_end if t_end is not None else scene.get("t_end", 1.0))
-    if not t_end > 0:
-        raise SweepError(f"--t-end {t_end:g}: must be positive")
+    t_end = t_end if t_end is not None else scene.get("t_end", 1.0)
+    rtol = rtol if rtol is not None else scene.get("rtol", 1e-6)
+    atol = atol if atol is not None else scene.get("atol", 1e-9)
+    try:  # the checks simulate() makes, here once for the whole grid rather than as a failure per point
+        checked = check_integration_settings(t_end=t_end, rtol=rtol, atol=atol, flags=True)
+    except SettingsError as exc:
+        raise SweepError(str(exc)) from None
+    t_end = checked["t_end"]
     late = [t for t in at_times if t > t_end]
     if late:
         raise SweepError(f"--collect ...:at={late[0]:g} is after --t-end {t_end:g}")
@@ -333,8 +340,7 @@ def simulation_options(module, t_end=None, method=None, rtol=None, atol=None, sa
         raise SweepError(f"--samples {n}: need at least 2")
     t_eval = np.union1d(np.linspace(0.0, t_end, n), np.asarray(at_times, dtype=float))
     options = {"t_end": t_end, "method": method or scene.get("method", "RK45"),
-               "rtol": rtol if rtol is not None else scene.get("rtol", 1e-6),
-               "atol": atol if atol is not None else scene.get("atol", 1e-9), "t_eval": t_eval}
+               "rtol": rtol, "atol": atol, "t_eval": t_eval}
     if "max_step" in scene:
         options["max_step"] = scene["max_step"]
     if time_limit is not None:

@@ -100,7 +100,7 @@ _ENV = jinja2.Environment(loader=jinja2.PackageLoader("codegen", "templates"), k
 _ENV.filters["repr"] = repr
 
 
-RUNTIME_FILES = ("linear.py", "colored.py", "rosenbrock.py")  # in dependency order
+RUNTIME_FILES = ("settings.py", "linear.py", "colored.py", "rosenbrock.py")  # in dependency order
 
 
 def runtime_source() -> str:

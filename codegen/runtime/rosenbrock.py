@@ -176,7 +176,10 @@ class RosenbrockW(OdeSolver):
             y_new = y + hs * (_M @ u)
             error = self._error_norm(hs * (_M_ERROR @ u), y_new)
             if error <= 1.0 and numpy.all(numpy.isfinite(y_new)):
-                break
+                f_new = self.fun(t + hs, y_new)  # the next step's first stage, and the interpolant's end slope
+                if numpy.isfinite(f_new.sum()) or numpy.all(numpy.isfinite(f_new)):
+                    break
+                error = numpy.inf  # rhs fails at the new state (e.g. outside its domain): reject the step
             self.n_rejected += 1
             self._failures += 1
             if self._stale():
@@ -198,7 +201,7 @@ class RosenbrockW(OdeSolver):
         self.h = proposed
         self._ends = (y, f0)
         self.t, self.y = t + hs, y_new
-        self.f = self.fun(self.t, self.y)  # the next step's first stage, and the interpolant's end slope
+        self.f = f_new
         return True, None
 
     def _stale(self) -> bool:
