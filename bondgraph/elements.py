@@ -155,6 +155,45 @@ def dot(a: sp.Matrix, b: sp.Matrix) -> sp.Expr:
     return _lane_total([ai * bi for ai, bi in zip(a, b)])
 
 
+_NON_FINITE = (sp.oo, sp.S.NegativeInfinity, sp.zoo, sp.nan)
+
+
+def check_finite_law(kind: str, name: str, word: str, value: Any) -> None:
+    """Refuse a law coefficient that is (or contains) inf or NaN: ``C('spring', stiffness=inf)`` would compile
+    into a simulator of garbage. Symbolic coefficients (parameters, states, time) are checked where they are
+    bound; a numeric matrix is checked when it is registered (BondGraph.matrix)."""
+    if value is None or isinstance(value, Modulus) or is_numeric_matrix(value) or callable(value) \
+            and not isinstance(value, sp.Basic):
+        return
+    if isinstance(value, np.ndarray) and value.dtype.kind in "biuf":
+        entries = list(value.ravel())
+    elif isinstance(value, (list, tuple, sp.MatrixBase, np.ndarray)):
+        entries = list(np.asarray(value, dtype=object).ravel()) if not isinstance(value, sp.MatrixBase) \
+            else list(value)
+    else:
+        entries = [value]
+    for entry in entries:
+        if isinstance(entry, (bool, np.bool_)):
+            continue
+        if isinstance(entry, (int, float, np.integer, np.floating)):
+            bad = not np.isfinite(float(entry))
+        else:
+            try:
+                expr = sp.sympify(entry)
+            except (sp.SympifyError, TypeError):
+                continue  # not a number: the law's own checks report it
+            bad = bool(expr.has(*_NON_FINITE)) if isinstance(expr, sp.Basic) else False
+        if bad:
+            raise ModelError(f"{kind} '{name}': {word} = {entry} is not finite (give a finite number)")
+
+
+def _check_size(kind: str, name: Any, size: Any, lanes: Any) -> None:
+    if size is not None and (isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 1):
+        raise ModelError(f"{kind} '{name}': size must be a positive integer (components per bond), got {size!r}")
+    if isinstance(lanes, bool) or not isinstance(lanes, (int, np.integer)) or lanes < 1:
+        raise ModelError(f"{kind} '{name}': lanes must be a positive integer, got {lanes!r}")
+
+
 class Element:
     """Base of every element. ``size`` is the number of components per lane of its bonds (None: inferred);
     ``lanes`` is the number of instances for an array of components (1 for a single element)."""
@@ -165,6 +204,10 @@ class Element:
     description: ClassVar[str] = ""
 
     def __init__(self, name: str, size: int | None = None, lanes: int = 1):
+        if not isinstance(name, str):
+            raise ModelError(f"an element name must be a string, got {type(name).__name__} {name!r} "
+                             f"({type(self).kind} element)")
+        _check_size(type(self).kind, name, size, lanes)
         self.name, self.size, self.lanes = name, size, lanes
 
     def __repr__(self) -> str:
@@ -195,6 +238,7 @@ class Se(Element):
 
     def __init__(self, name: str, effort: Any = 0, size: int | None = None, lanes: int = 1):
         super().__init__(name, size, lanes)
+        check_finite_law("Se", name, "effort", effort)
         self.effort = effort
 
     def prepare(self, register_matrix):
@@ -215,6 +259,7 @@ class Sf(Element):
 
     def __init__(self, name: str, flow: Any = 0, size: int | None = None, lanes: int = 1):
         super().__init__(name, size, lanes)
+        check_finite_law("Sf", name, "flow", flow)
         self.flow = flow
 
     def prepare(self, register_matrix):
@@ -316,6 +361,8 @@ class C(_Storage):
                  energy: Law | None = None, size: int | None = None, lanes: int = 1):
         if stiffness is not None and compliance is not None:
             raise ModelError(f"C '{name}': give stiffness or compliance, not both")
+        check_finite_law("C", name, "stiffness", stiffness)
+        check_finite_law("C", name, "compliance", compliance)
         if compliance is not None:
             c = sp.sympify(compliance)
             if c.is_number and c == 0:
@@ -347,6 +394,12 @@ class I(_Storage):
 
     def __init__(self, name: str, mass=None, flow: Law | None = None, energy: Law | None = None,
                  size: int | None = None, lanes: int = 1):
+        check_finite_law("I", name, "mass", mass)
+        if mass is not None and not isinstance(mass, (list, tuple, sp.MatrixBase, np.ndarray, Modulus)) \
+                and not sps.issparse(mass):
+            m = sp.sympify(mass)
+            if m.is_number and m == 0:
+                raise ModelError(f"I '{name}': mass is zero (it is inverted: f = p / mass)")
         super().__init__(name, size, lanes, linear=mass, law_fn=flow, energy_fn=energy)
 
     def _linear_output(self, p):
@@ -371,6 +424,7 @@ class R(Element):
     def __init__(self, name: str, r=None, effort: Law | None = None, flow: Law | None = None,
                  size: int | None = None, lanes: int = 1):
         super().__init__(name, size, lanes)
+        check_finite_law("R", name, "resistance r", r)
         self.r, self.effort_fn, self.flow_fn, self.modulus = r, effort, flow, None
 
     def prepare(self, register_matrix):
@@ -426,6 +480,7 @@ class _TwoPort(Element):
 
     def __init__(self, name: str, modulus=1, size: int | None = None, lanes: int = 1):
         super().__init__(name, size, lanes)
+        check_finite_law(type(self).kind, name, "modulus", modulus)
         self.modulus_value, self.modulus = modulus, None
 
     def prepare(self, register_matrix):

@@ -614,8 +614,34 @@ def _eliminate_dependent(d, assignments, derivatives, full_derivatives, full, st
             dependent.append(Assignment(a.target, expr, a.element, a.kind, "dependent"))
         else:
             kept.append(a)
+    _check_differentiable(d, [e for _, e, _ in new_derivs] + [a.expr for a in dependent])
     # state derivatives no longer reference dependent variables: they are explicit in states
     return kept + dependent, [(s, e, n) for s, e, n in new_derivs], new_full
+
+
+#: What a time derivative may leave that is no function to evaluate: a step's derivative (a Dirac delta), an
+#: undefined function's derivative, an unexpanded Ddt.
+_NOT_A_FUNCTION = (sp.DiracDelta, sp.Derivative, sp.Subs, Ddt)
+
+
+def _check_differentiable(d, exprs) -> None:
+    """Storage in derivative causality takes the time derivative of what imposes its co-energy variable (an Se
+    on a C: the C's flow is its capacitance times d/dt of the source's effort). Refuse, naming the storage
+    and the sources, when that derivative is not a function (a step source's is a Dirac delta)."""
+    if not any(sp.sympify(e).has(*_NOT_A_FUNCTION) for e in exprs):
+        return
+    storage = ", ".join(f"{d.g.element(n).kind} '{n}'" for n in d.c.derivative)
+    culprits = []
+    for el in d.g.elements:
+        if isinstance(el, (Se, Sf)):
+            law = el.law(d.g.bonds_of(el.name)[0].size)
+            if any(sp.diff(x, t).has(*_NOT_A_FUNCTION) for x in law):
+                culprits.append(f"{el.kind} '{el.name}' ({'effort' if isinstance(el, Se) else 'flow'} "
+                                f"{law[0] if law.rows == 1 else list(law)})")
+    sources = (" of " + ", ".join(culprits)) if culprits else ""
+    raise CausalityError(f"{storage} in derivative causality needs the time derivative{sources}, which is not a "
+                         f"function (a step's derivative is a Dirac delta); smooth the source or put a "
+                         f"resistance between it and the storage")
 
 
 def _chain_rule(expr: sp.Expr, xdot: dict[sp.Symbol, sp.Symbol]) -> sp.Expr:

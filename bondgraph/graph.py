@@ -154,11 +154,14 @@ class BondGraph:
         """Add an element (inside :meth:`array` it becomes one array of components)."""
         if not isinstance(element, Element) or type(element).kind not in KINDS:
             raise ModelError(f"unknown element kind {type(element).__name__!r} for {element!r}")
+        if not isinstance(element.name, str):
+            raise ModelError(f"an element name must be a string, got {type(element.name).__name__} "
+                             f"{element.name!r} ({element.kind} element)")
         if self._prefix:
             element.name = ".".join(self._prefix + [element.name])
             element.lanes = self._lanes[-1]
-        if not element.name or not isinstance(element.name, str):
-            raise ModelError("an element needs a non-empty name")
+        if not element.name:
+            raise ModelError(f"an element needs a non-empty name ({element.kind} element)")
         if element.name in self.nx:
             raise ModelError(f"duplicate element name '{element.name}'")
         element.prepare(self.matrix)
@@ -176,6 +179,8 @@ class BondGraph:
         """Add a bond from ``src`` to ``dst`` (power positive that way)."""
         src_name = self._resolve(src)
         dst_name = self._resolve(dst)
+        if size is not None and (isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 1):
+            raise ModelError(f"bond {src_name} -> {dst_name}: size must be a positive integer, got {size!r}")
         for end in (src_name, dst_name):
             if end not in self.nx:
                 raise ModelError(f"bond {src_name} -> {dst_name}: no element named '{end}'")
@@ -233,9 +238,31 @@ class BondGraph:
             raise ModelError(f"kinematic state '{name}': {init.size} initial values for {len(rate)} rates")
         self.kinematic[name] = (init, [sp.sympify(r) for r in rate])
 
-    def set_initial(self, element: str, value: Any) -> None:
-        """Initial state of a storage element (default zero)."""
-        self.initial[element] = value
+    def set_initial(self, element: str | Element, value: Any) -> None:
+        """Initial state of a storage element (default zero). An element added later is checked by
+        :meth:`validate`; one that exists is checked now."""
+        name = self._resolve(element)
+        if not isinstance(name, str):
+            raise ModelError(f"set_initial: an element name must be a string, got {type(name).__name__} {name!r}")
+        try:
+            arr = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise ParameterError(f"set_initial('{name}'): initial value {value!r} is not numeric") from None
+        if not np.all(np.isfinite(arr)):
+            raise ParameterError(f"set_initial('{name}'): initial value {value!r} is not finite")
+        if name in self.nx:
+            self._check_initial(name)
+        self.initial[name] = value
+
+    def _check_initial(self, name: str) -> None:
+        from .elements import STORAGE
+
+        if name not in self.nx:
+            hint = " (a kinematic state takes its initial value in kinematic_state)" if name in self.kinematic else ""
+            raise ModelError(f"set_initial('{name}'): no element named '{name}'{hint}")
+        el = self.element(name)
+        if not isinstance(el, STORAGE):
+            raise ModelError(f"set_initial('{name}'): {el.kind} '{name}' has no state (only C and I elements do)")
 
     def output(self, name: str, expr: Any) -> None:
         """A named output computed alongside the simulation: a sympy expression (or list of them) of states,
@@ -292,6 +319,8 @@ class BondGraph:
                 if len(ins) != 1:
                     raise ModelError(f"{el.kind} '{el.name}' needs one bond in (port 1) and one out (port 2); "
                                      f"it has {len(ins)} in")
+        for name in self.initial:
+            self._check_initial(name)
         self._infer_sizes()
         self._check_symbols()
 

@@ -80,11 +80,32 @@ class SoftBody:
                 "z": self.mesh.nodes[node, 2], "direction": self.dofmap.free % 3}
 
 
+def _require(graph: BondGraph, body: str, word: str, value: sp.Expr, relation: str) -> None:
+    """A material constant > 0 (or >= 0): a number is checked now; an expression of run-time parameters becomes
+    a requirement, checked at compile time and by the generated Model(...) for an overridden value."""
+    message = f"soft body '{body}': {word} must be {relation} 0"
+    if value.free_symbols:
+        graph.require(value, relation, message)
+        return
+    if not value.is_number or value.has(sp.oo, sp.S.NegativeInfinity, sp.zoo, sp.nan):
+        raise ModelError(f"{message} and finite, got {value}")
+    if not (value > 0 if relation == ">" else value >= 0):
+        raise ModelError(f"{message}, got {value}")
+
+
 def add_soft_body(graph: BondGraph, name: str, mesh: HexMesh, *, E, rho, nu: float, alpha=0, beta=0,
                   node_damping=0, gravity=(0.0, 0.0, -9.81), fixed_faces=("zmin",), lumped: bool = False
                   ) -> SoftBody:
     """Add an FEM soft body. ``E``, ``rho``, ``alpha``, ``beta``, ``node_damping`` may be parameter symbols;
     ``gravity`` is an acceleration 3-vector (entries may be symbols); ``nu`` and the mesh are structural."""
+    E, rho, alpha, beta, c_node = (sp.sympify(v) for v in (E, rho, alpha, beta, node_damping))
+    for word, value, relation in (("E (Young's modulus)", E, ">"), ("rho (density)", rho, ">"),
+                                  ("alpha (mass-proportional damping)", alpha, ">="),
+                                  ("beta (stiffness-proportional damping)", beta, ">="),
+                                  ("node_damping", c_node, ">=")):
+        _require(graph, name, word, value, relation)
+    if not (isinstance(nu, (int, float, np.integer, np.floating)) and -1.0 < nu < 0.5):
+        raise ModelError(f"soft body '{name}': Poisson's ratio nu = {nu} must be a number in (-1, 0.5)")
     if nu >= LOCKING_NU:
         # measured on the paper's block (0.2 x 0.04 x 0.03 m, bottom fixed) under its own weight, against a
         # 4x finer mesh: the 8 x 2 x 2 sag is 61 % of it at nu = 0.49, 90 % at 0.45 (tests/test_hard_cases.py)
@@ -98,7 +119,6 @@ def add_soft_body(graph: BondGraph, name: str, mesh: HexMesh, *, E, rho, nu: flo
     M1_full = mass(mesh, 1.0, lumped=lumped)
     M1 = dofmap.reduce(M1_full)
     n = dofmap.n_free
-    E, rho, alpha, beta, c_node = (sp.sympify(v) for v in (E, rho, alpha, beta, node_damping))
 
     K = graph.matrix(f"{name}_K1", K1, symmetric=True)
     v = f"{name}.v"

@@ -41,11 +41,13 @@ class HexMesh:
 
 def box_mesh(lengths=(1.0, 1.0, 1.0), divisions=(1, 1, 1), origin=(0.0, 0.0, 0.0)) -> HexMesh:
     """A box [origin, origin + lengths] split into nx x ny x nz bricks; faces xmin, xmax, ..., zmax."""
+    if len(divisions) != 3 or any(isinstance(d, bool) or not float(d).is_integer() or d < 1 for d in divisions):
+        raise ModelError(f"box_mesh: divisions must be 3 positive integers, got {tuple(divisions)}")
     nx, ny, nz = (int(d) for d in divisions)
-    if min(nx, ny, nz) < 1:
-        raise ModelError(f"box_mesh: divisions must be positive integers, got {divisions}")
-    if min(lengths) <= 0:
-        raise ModelError(f"box_mesh: lengths must be positive, got {lengths}")
+    if len(lengths) != 3 or not all(np.isfinite(a) and a > 0 for a in lengths):
+        raise ModelError(f"box_mesh: lengths must be 3 finite numbers > 0, got {tuple(lengths)}")
+    if not all(np.isfinite(o) for o in origin):
+        raise ModelError(f"box_mesh: origin must be finite, got {tuple(origin)}")
     axes = [origin[a] + np.linspace(0.0, lengths[a], n + 1) for a, n in enumerate((nx, ny, nz))]
     z, y, x = np.meshgrid(axes[2], axes[1], axes[0], indexing="ij")
     nodes = np.column_stack([x.ravel(), y.ravel(), z.ravel()])  # index = i + (nx+1) * (j + (ny+1) * k)
