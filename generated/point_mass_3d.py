@@ -288,15 +288,22 @@ class Model:
         progress(t, t_end) called after each step. outputs: None (all), or a list of output names (only those
         are computed; [] computes none). time_limit: None, or wall seconds after which the run stops at the
         end of its current step (stats["stopped_by"] "time_limit"; a Ctrl-C gives "interrupt")."""
-        if not (t_end > 0):
-            raise SimulationError(f"t_end must be positive, got {t_end!r}")
+        try:
+            _settings = check_integration_settings(t_end=t_end, rtol=rtol, atol=atol, max_step=max_step,
+                                                   n_states=N_STATES)
+        except SettingsError as exc:
+            raise SimulationError(str(exc)) from None
         if time_limit is not None and not (time_limit > 0):
             raise SimulationError(f"time_limit must be positive seconds or None, got {time_limit!r}")
-        t_end = float(t_end)
+        t_end, rtol, atol = _settings["t_end"], _settings["rtol"], _settings["atol"]
         solver_class, name = _solver_class(method)
         wanted = _wanted_outputs(outputs)
         state = self.x0 if x0 is None else numpy.array(x0, dtype=float)
-        options = {"rtol": rtol, "atol": atol, "max_step": max_step}
+        if state.shape != (N_STATES,) or not numpy.all(numpy.isfinite(state)):
+            raise SimulationError(f"x0 must be {N_STATES} finite numbers, got shape {state.shape}"
+                                  + ("" if state.shape != (N_STATES,) else " with non-finite entries"))
+        guard = _RhsGuard(self)
+        options = {"rtol": rtol, "atol": atol, "max_step": _settings["max_step"]}
         if first_step is not None:
             options["first_step"] = first_step
         if "jac" in inspect.signature(solver_class).parameters:
@@ -318,12 +325,24 @@ class Model:
         solver = None
         started = time.perf_counter()
         try:
-            with numpy.errstate(over="ignore", invalid="ignore"):
-                solver = solver_class(self.rhs, 0.0, state, t_end, **options)
+            with numpy.errstate(over="ignore", invalid="ignore", divide="ignore"):
+                try:
+                    solver = solver_class(guard, 0.0, state, t_end, **options)
+                except SimulationError:
+                    raise
+                except (ArithmeticError, ValueError) as exc:  # the solver refused its settings or first rhs
+                    raise SimulationError(f"{name} cannot start: {type(exc).__name__}: {exc}") from None
                 while solver.status == "running":
-                    message = solver.step()
+                    try:
+                        message = solver.step()
+                    except SimulationError:
+                        raise
+                    except (ArithmeticError, ValueError) as exc:  # e.g. a math error in the Jacobian
+                        raise SimulationError(f"{name} failed at t = {solver.t:.6g}: {type(exc).__name__}: "
+                                              f"{exc}{guard.diagnose(solver.t, solver.y)}") from None
                     if solver.status == "failed":
-                        raise SimulationError(f"{name} failed at t = {solver.t:.6g}: {message}")
+                        raise SimulationError(f"{name} failed at t = {solver.t:.6g}: {message}"
+                                              f"{guard.suffix() or guard.limiting(solver.t, solver.y, rtol, atol)}")
                     if t_eval is None:
                         chunks.append((numpy.array([solver.t]), solver.y.copy()[:, None]))
                     else:
@@ -331,8 +350,9 @@ class Model:
                         if stop > index:
                             chunks.append((t_eval[index:stop], solver.dense_output()(t_eval[index:stop])))
                             index = stop
-                            self._check_finite(*chunks[-1])
-                    self._check_finite(numpy.array([solver.t]), solver.y[:, None])
+                            self._check_finite(*chunks[-1], guard)
+                    self._check_finite(numpy.array([solver.t]), solver.y[:, None], guard)
+                    guard.failure = None  # a step was accepted: earlier failed evaluations were rejections
                     reached = solver.t
                     steps += 1
                     if report is not None:
@@ -349,7 +369,7 @@ class Model:
         wall = time.perf_counter() - started
         t = numpy.concatenate([c[0] for c in chunks]) if chunks else numpy.zeros(0)
         y = numpy.hstack([c[1] for c in chunks]) if chunks else numpy.zeros((state.size, 0))
-        stats = {"method": name, "rtol": rtol, "atol": atol}
+        stats = {"method": name, "rtol": rtol, "atol": atol if isinstance(atol, float) else atol.tolist()}
         stats.update(_solver_counts(solver, options.get("jac")))
         stats.update({"n_steps": steps, "n_points": int(t.size), "wall_time": wall, "complete": stopped_by is None})
         if stopped_by is not None:
@@ -358,13 +378,17 @@ class Model:
             stats["interrupted_at"] = float(reached)
         return SimulationResult(t, y, self._sampled_outputs(t, y, wanted), stats, self.state_names)
 
-    def _check_finite(self, times, values):
+    def _check_finite(self, times, values, guard=None):
         """Stop at the first non-finite sample or step instead of integrating garbage to the end."""
+        if numpy.isfinite(values.sum()):
+            return
         bad = ~numpy.isfinite(values)
         if bad.any():
             row, col = numpy.argwhere(bad)[0]
-            raise SimulationError(f"state '{self.state_names[row]}' became non-finite at t = {times[col]:.6g} "
-                                  f"(the simulation blew up; try a smaller rtol or an implicit method)")
+            raise SimulationError(f"state {_describe_state(self.state_names, row)} became non-finite "
+                                  f"({values[row, col]}) at t = {times[col]:.6g} (the simulation blew up; "
+                                  f"try a smaller rtol or an implicit method)"
+                                  + (guard.suffix() if guard is not None else ""))
 
     def _sampled_outputs(self, t, y, wanted):
         """The wanted outputs at every sample; lane fields time-first, scalars and vectors time-last like y."""
@@ -379,6 +403,128 @@ class Model:
             if wanted is None or _key in wanted:
                 outputs[_key] = numpy.column_stack(list(self._tables[_key].values()))
         return outputs
+
+
+def _describe_state(state_names, row):
+    """'name' (element E, kind K) of state number ``row``, for messages."""
+    for element, letter, offset, size in STATE_LAYOUT:
+        if offset <= row < offset + size:
+            kind = ELEMENTS.get(element)
+            return f"'{state_names[row]}' (element '{element}'{', ' + kind if kind else ''})"
+    return f"'{state_names[row]}'"
+
+
+def _rhs_location(exc, code):
+    """Which element's lines of rhs raised ``exc``: the generated rhs is grouped by element (a '# element
+    (kind)' comment before each group, a '# d<state>/dt (element)' comment after each derivative), so the
+    line number of rhs's frame in the traceback names it. Read only when an evaluation failed."""
+    tb, lineno = exc.__traceback__, None
+    while tb is not None:
+        if tb.tb_frame.f_code is code:
+            lineno = tb.tb_lineno
+        tb = tb.tb_next
+    if lineno is None:
+        return "rhs"
+    try:
+        lines, first = inspect.getsourcelines(code)
+    except (OSError, TypeError):
+        return f"rhs line {lineno}"
+    index = lineno - first
+    if not 0 <= index < len(lines):
+        return f"rhs line {lineno}"
+    text = lines[index]
+    if text.lstrip().startswith("_dx[") and "  # " in text:
+        return "the derivative " + text.rsplit("  # ", 1)[1].strip()
+    for k in range(index - 1, 0, -1):
+        stripped = lines[k].strip()
+        if stripped.startswith("# "):
+            return "element " + stripped[2:]
+    return f"rhs line {lineno}"
+
+
+class _RhsGuard:
+    """Model.rhs as the integrators call it inside simulate(). A math error raised by a line of rhs (a math
+    domain error, a division by zero, an overflow) or a non-finite derivative is a failed evaluation: after
+    the first (strict) evaluation it returns NaN, which every integrator treats as a rejected step (it retries
+    with a smaller one); the last failure since the last accepted step is kept for the message should the
+    run fail. The hot path costs one sum and one finiteness test per call."""
+
+    def __init__(self, model):
+        self.rhs = model.rhs
+        self.code = type(model).rhs.__code__
+        self.names = model.state_names
+        self.signals = model.signals
+        self.strict = True
+        self.failure = None
+
+    def __call__(self, t, x):
+        strict, self.strict = self.strict, False  # the first evaluation (at x0) may not fail
+        try:
+            dx = self.rhs(t, x)
+        except (ArithmeticError, ValueError) as exc:
+            where = _rhs_location(exc, self.code)
+            return self._failed(f"{where} raised {type(exc).__name__} ({exc}) at t = {t:.6g}", x, strict)
+        if numpy.isfinite(dx.sum()):
+            return dx
+        bad = ~numpy.isfinite(dx)
+        if not bad.any():  # the sum overflowed, the entries are fine
+            return dx
+        row = int(numpy.argmax(bad))
+        if not numpy.isfinite(x).all():
+            return self._failed(f"rhs was evaluated at a non-finite state at t = {t:.6g}", x, strict)
+        return self._failed(f"the derivative of state {_describe_state(self.names, row)} is {dx[row]} at "
+                            f"t = {t:.6g}{self._first_bad_signal(t, x)}", x, strict)
+
+    def _first_bad_signal(self, t, x):
+        """The first effort or flow, in the order rhs computes them, that is not finite (the culprit)."""
+        try:
+            with numpy.errstate(all="ignore"):
+                values = self.signals(t, x)
+        except Exception:
+            return ""
+        for key, value in values.items():
+            try:
+                finite = bool(numpy.all(numpy.isfinite(value)))
+            except TypeError:
+                continue
+            if not finite:
+                return f" (first non-finite signal: {key})"
+        return ""
+
+    def _failed(self, message, x, strict):
+        if strict:
+            raise SimulationError(message)
+        if self.failure is None or numpy.isfinite(x).all():  # a stage after a failed one is no news
+            self.failure = message
+        return numpy.full(x.shape, numpy.nan)
+
+    def diagnose(self, t, x):
+        """The suffix for a failure raised outside rhs (e.g. by the Jacobian): what rhs says at (t, x)."""
+        if self.failure is None:
+            self.strict = False
+            self(t, x)
+        return self.suffix()
+
+    def limiting(self, t, x, rtol, atol):
+        """For a run whose step size collapsed with every value finite (a solution leaving for infinity in
+        finite time, a singularity): the state that limits the step, i.e. the largest |dx/dt| against its
+        error scale, with its value."""
+        try:
+            dx = numpy.abs(self.rhs(t, x))
+        except Exception:
+            return ""
+        with numpy.errstate(all="ignore"):
+            rate = dx / (atol + rtol * numpy.abs(x))
+        rate[~numpy.isfinite(rate)] = numpy.inf
+        if not rate.size:
+            return ""
+        row = int(numpy.argmax(rate))
+        return (f"; the step is limited by state {_describe_state(self.names, row)} = {x[row]:.6g}, "
+                f"d/dt = {dx[row]:.6g} at t = {t:.6g} (blowing up, or a singularity there)")
+
+    def suffix(self):
+        """'; last failed evaluation: ...' when an evaluation failed since the last accepted step."""
+        return f"; last failed evaluation: {self.failure}" if self.failure else ""
 
 
 def _solver_class(method):
@@ -470,6 +616,91 @@ class _ProgressBar:
         if self.shown:
             self.stream.write("\n")
             self.stream.flush()
+
+
+# ---- codegen/runtime/settings.py -------------------------------------------
+# Integration settings checked in one place: the command line (run, sweep) before it compiles anything, and
+# every generated module's ``Model.simulate`` (numpy only).
+#
+# Why refuse rather than clamp: a negative or NaN tolerance is a typo, and scipy's answers to one are a silent
+# clamp (rtol below 100 machine epsilons), an exception from deep inside the solver (a negative atol) or an
+# endless loop (a NaN rtol, an infinite horizon). A refused setting says which one and why, in one line.
+
+import math
+
+import numpy
+
+#: The smallest relative tolerance the integrators can honour: scipy raises a smaller one to this with a warning.
+RTOL_FLOOR = 100 * numpy.finfo(float).eps
+
+
+class SettingsError(ValueError):
+    """An integration setting is out of range; the message names it (as a keyword or as a CLI flag)."""
+
+
+def _label(name, flags):
+    return "--" + name.replace("_", "-") if flags else name
+
+
+def _real(name, value, flags):
+    label = _label(name, flags)
+    if isinstance(value, bool) or not isinstance(value, (int, float, numpy.integer, numpy.floating)):
+        raise SettingsError(f"{label} {value!r}: must be a number")
+    value = float(value)
+    if math.isnan(value):
+        raise SettingsError(f"{label} nan: must be a number, not NaN")
+    return label, value
+
+
+def check_integration_settings(t_end=None, rtol=None, atol=None, max_step=None, n_states=None, flags=False):
+    """Check the settings that are given (None: not checked) and return them as floats (atol: a float or a
+    1-D float array of ``n_states`` entries). ``flags``: name them as command-line options (``--rtol``)
+    rather than keywords (``rtol``). Raises SettingsError with a one-line message."""
+    checked = {}
+    if t_end is not None:
+        label, value = _real("t_end", t_end, flags)
+        if not (math.isfinite(value) and value > 0):
+            raise SettingsError(f"{label} {value:g}: the horizon must be a finite number of seconds > 0")
+        checked["t_end"] = value
+    if rtol is not None:
+        label, value = _real("rtol", rtol, flags)
+        if not (math.isfinite(value) and value > 0):
+            raise SettingsError(f"{label} {value:g}: the relative tolerance must be a finite number > 0")
+        if value < RTOL_FLOOR:
+            raise SettingsError(f"{label} {value:g}: below {RTOL_FLOOR:.3g} (100 machine epsilons), the smallest "
+                                f"relative tolerance the integrators can honour")
+        if value >= 1:
+            raise SettingsError(f"{label} {value:g}: a relative tolerance of 1 or more allows a 100% error; "
+                                f"give a number below 1")
+        checked["rtol"] = value
+    if atol is not None:
+        label = _label("atol", flags)
+        if isinstance(atol, (list, tuple, numpy.ndarray)):
+            try:
+                array = numpy.asarray(atol, dtype=float)
+            except (TypeError, ValueError):
+                raise SettingsError(f"{label}: must be a number or an array of numbers") from None
+            if array.ndim > 1:
+                raise SettingsError(f"{label}: must be a number or a 1-D array, got shape {array.shape}")
+            if array.ndim == 1 and n_states is not None and array.size != n_states:
+                raise SettingsError(f"{label}: {array.size} values given for {n_states} states")
+            bad = ~(numpy.isfinite(array) & (array >= 0))
+            if bad.any():
+                where = int(numpy.argmax(bad.ravel()))
+                raise SettingsError(f"{label}[{where}] = {array.ravel()[where]:g}: absolute tolerances must be "
+                                    f"finite numbers >= 0")
+            checked["atol"] = array if array.ndim == 1 else float(array)
+        else:
+            label, value = _real("atol", atol, flags)
+            if not (math.isfinite(value) and value >= 0):
+                raise SettingsError(f"{label} {value:g}: the absolute tolerance must be a finite number >= 0")
+            checked["atol"] = value
+    if max_step is not None:
+        label, value = _real("max_step", max_step, flags)
+        if not value > 0:
+            raise SettingsError(f"{label} {value:g}: the largest step must be > 0 (inf: no limit)")
+        checked["max_step"] = value
+    return checked
 
 
 # ---- codegen/runtime/linear.py ---------------------------------------------
@@ -1080,7 +1311,10 @@ class RosenbrockW(OdeSolver):
             y_new = y + hs * (_M @ u)
             error = self._error_norm(hs * (_M_ERROR @ u), y_new)
             if error <= 1.0 and numpy.all(numpy.isfinite(y_new)):
-                break
+                f_new = self.fun(t + hs, y_new)  # the next step's first stage, and the interpolant's end slope
+                if numpy.isfinite(f_new.sum()) or numpy.all(numpy.isfinite(f_new)):
+                    break
+                error = numpy.inf  # rhs fails at the new state (e.g. outside its domain): reject the step
             self.n_rejected += 1
             self._failures += 1
             if self._stale():
@@ -1102,7 +1336,7 @@ class RosenbrockW(OdeSolver):
         self.h = proposed
         self._ends = (y, f0)
         self.t, self.y = t + hs, y_new
-        self.f = self.fun(self.t, self.y)  # the next step's first stage, and the interpolant's end slope
+        self.f = f_new
         return True, None
 
     def _stale(self) -> bool:
