@@ -11,6 +11,7 @@ import io
 import json
 import sys
 import tempfile
+import warnings
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -27,8 +28,16 @@ class UserError(BondGraphError):
     """Bad command-line input."""
 
 
+class _ArgumentParser(argparse.ArgumentParser):
+    """argparse with the CLI's error contract: a usage error is one line ``error: ...`` and exit 2 (argparse's
+    own prints the usage block first). Subcommand parsers are of this class too (add_subparsers uses it)."""
+
+    def error(self, message: str):
+        self.exit(EXIT_BAD_INPUT, f"error: {self.prog}: {one_line(message)}\n")
+
+
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="bondgraph", description="Compile bond-graph model files into standalone "
+    p = _ArgumentParser(prog="bondgraph", description="Compile bond-graph model files into standalone "
                                 "numpy/scipy simulators, inspect their equations and run them.")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
@@ -148,15 +157,35 @@ def _integration_arguments(p: argparse.ArgumentParser) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    # Python warnings (numpy's RuntimeWarnings, a library's deprecation) are held back while the command runs:
+    # a failed command prints its one error line only, a successful one prints them after its output, one
+    # line each.
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        try:
+            code = {"compile": cmd_compile, "equations": cmd_equations, "run": cmd_run, "check": cmd_check,
+                    "draw": cmd_draw, "sweep": cmd_sweep}[args.command](args)
+        except BondGraphError as exc:
+            print(f"error: {one_line(exc)}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except KeyboardInterrupt:
+            print("error: interrupted", file=sys.stderr)
+            return 130
+    if code == 0:
+        for line in dict.fromkeys(f"warning: {w.category.__name__}: {w.message}" for w in caught):
+            print(one_line(line.splitlines()[0]), file=sys.stderr)
+    return code
+
+
+def _check_integration_flags(args) -> None:
+    """--t-end, --rtol and --atol (those given) in range, before anything is compiled; simulate() checks the
+    same (codegen/runtime/settings.py) for values that come from the scene."""
+    from codegen.runtime.settings import SettingsError, check_integration_settings
+
     try:
-        return {"compile": cmd_compile, "equations": cmd_equations, "run": cmd_run, "check": cmd_check,
-                "draw": cmd_draw, "sweep": cmd_sweep}[args.command](args)
-    except BondGraphError as exc:
-        print(f"error: {one_line(exc)}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print("error: interrupted", file=sys.stderr)
-        return 130
+        check_integration_settings(t_end=args.t_end, rtol=args.rtol, atol=args.atol, flags=True)
+    except SettingsError as exc:
+        raise UserError(str(exc)) from None
 
 
 def _load(args):
@@ -261,6 +290,8 @@ def import_generated(path: Path):
 
 
 def _is_model_file(path: Path) -> bool:
+    if path.is_dir():
+        raise UserError(f"'{path}' is a directory; give a model file or a generated module")
     try:
         text = path.read_text(errors="replace")
     except OSError:
@@ -294,6 +325,7 @@ def cmd_run(args) -> int:
     from .loader import parse_assignments
     from .outputs import writing
 
+    _check_integration_flags(args)
     path = Path(args.model)
     is_model = _is_model_file(path)
     _check_run_outputs(args, path, is_model)
@@ -379,6 +411,7 @@ def cmd_sweep(args) -> int:
     if args.workers and args.scheduler:
         raise UserError("--workers sizes the local cluster; it cannot be used with --scheduler")
     _check_sweep_outputs(args)
+    _check_integration_flags(args)
     specs = [sweep.parse_collect(text) for text in args.collect]
     grid = sweep.parse_grid(args.grid)
     plan = sweep.plan(Path(args.model), grid, progress=sys.stderr)
