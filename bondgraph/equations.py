@@ -30,6 +30,11 @@ class Ddt(sp.Function):
 
     nargs = 1
 
+    @classmethod
+    def eval(cls, arg):
+        if arg.is_number:  # a constant source on a storage: its flow is zero (and it is no alias to keep)
+            return sp.S.Zero
+
 
 @dataclass
 class StateBlock:

@@ -213,6 +213,25 @@ def test_se_step_on_a_c_is_refused_by_check_and_compile_alike(capsys, tmp_path):
         derive(_se_on_c(lambda V, w: V * step(0)))
 
 
+@pytest.mark.parametrize("effort", [2.0, "V"])
+def test_a_constant_se_directly_on_a_c_compiles(capsys, tmp_path, effort):
+    """The Ddt of a constant (a number, or a parameter) is zero: check and compile both succeed, the C holds
+    Cf V and the source delivers no power (the module has no state at all)."""
+    path = tmp_path / "const_on_c.py"
+    path.write_text(HEADER + "def build(V=2.0, Cf=0.5):\n    g = BondGraph('const_on_c')\n"
+                    "    V, Cf = g.parameters_from(V=V, Cf=Cf)\n"
+                    f"    g.add(Se('src', effort={effort}))\n"
+                    "    g.add(C('cap', compliance=Cf))\n    g.connect('src', 'cap')\n    return g\n")
+    assert main(["check", str(path)]) == 0
+    assert main(["compile", str(path), "-o", str(tmp_path / "out.py")]) == 0
+    capsys.readouterr()
+    from codegen import compile_file
+
+    model = compile_file(path, tmp_path / "again").Model()
+    assert model.x0.size == 0 and model.power(0.0, model.x0) == {"in": 0.0, "dissipated": 0.0}
+    assert model.energy(model.x0) == pytest.approx(0.5 * 0.5 * 2.0 ** 2)
+
+
 @pytest.mark.parametrize("method", ["RK45", "DOP853", "BDF", "Radau", "RosenbrockW"])
 def test_math_domain_error_inside_rhs_is_one_line_naming_the_element(capsys, tank, method):
     line = one_error(capsys, "run", str(tank), "--method", method, culprit=("outlet", "t = "))
