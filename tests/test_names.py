@@ -265,7 +265,9 @@ def test_an_initial_state_that_is_not_finite_is_refused():
     from bondgraph.errors import ParameterError
 
     g = _oscillator(PLAIN)
-    g.set_initial("mass", float("nan"))
+    with pytest.raises(ParameterError, match="'mass'.*not finite"):
+        g.set_initial("mass", float("nan"))
+    g.initial["mass"] = float("inf")  # past set_initial's check: derive refuses it too
     with pytest.raises(ParameterError, match="initial value of 'mass' is not finite"):
         derive(g)
 

@@ -34,10 +34,10 @@ def _selection(n_rows, n_cols, rows, cols, values=None):
 
 rng = np.random.default_rng(3)
 CASES = {
-    "selection": (_selection(6, 20, range(6), rng.permutation(20)[:6]), "x[self._S_cols]"),
+    "selection": (_selection(6, 20, range(6), rng.permutation(20)[:6]), "x[self._gather_S_cols]"),
     "weighted selection": (_selection(6, 20, range(6), rng.permutation(20)[:6], rng.standard_normal(6)),
-                           "self._S_values * x[self._S_cols]"),
-    "transposed selection": (_selection(20, 6, rng.permutation(20)[:6], range(6)), "y[self._S_rows] ="),
+                           "self._gather_S_values * x[self._gather_S_cols]"),
+    "transposed selection": (_selection(20, 6, rng.permutation(20)[:6], range(6)), "y[self._gather_S_rows] ="),
     "diagonal": (sps.diags(rng.standard_normal(20)).tocsr(), "self._band_S[0]"),
     "general": (sps.random(20, 20, density=0.4, random_state=4, format="csr"), "self._mat_S @ x"),
 }
