@@ -8,6 +8,7 @@ import tempfile
 import numpy as np
 
 from .common import ROOT, interleaved
+from .timing import interleaved_cpu
 from .sphere_reference import HandWrittenScene
 
 
@@ -23,15 +24,18 @@ def main(quick: bool = False) -> None:
     lines = ["# Sphere scene: generated rhs against hand-written numpy", "",
              "Regenerate with `./run.sh bench sphere`. Case 1 states from one simulation; the hand-written rhs is "
              "`benchmarks/sphere_reference.py` (same equations, derived on paper).", "",
-             "| t (s) | nodes touching | generated (ms) | hand-written (ms) | ratio | max relative difference |",
-             "|---|---|---|---|---|---|"]
+             "| t (s) | nodes touching | generated (ms) | hand-written (ms) | ratio | max relative difference "
+             "| guarded / plain rhs |", "|---|---|---|---|---|---|---|"]
+    guard = module._RhsGuard(model)  # rhs as simulate() calls it: with its finiteness test
+    guard(0.0, model.x0)  # the strict first call
     for k, when in enumerate(run.t):
         x = run.y[:, k]
         ours, theirs = model.rhs(0.0, x), reference.rhs(0.0, x)
         difference = np.abs(ours - theirs).max() / np.abs(theirs).max()
         t_ours, t_theirs = interleaved(lambda: model.rhs(0.0, x), lambda: reference.rhs(0.0, x))
+        guarded = interleaved_cpu([lambda: model.rhs(0.0, x), lambda: guard(0.0, x)])[1]["ratio"]
         lines.append(f"| {when:g} | {int((x[gaps] > 0).sum())} | {t_ours * 1e3:.3f} | {t_theirs * 1e3:.3f} | "
-                     f"{t_ours / t_theirs:.2f} | {difference:.1e} |")
+                     f"{t_ours / t_theirs:.2f} | {difference:.1e} | {guarded:.3f} |")
         print(lines[-1], flush=True)
     path = ROOT / "docs" / "benchmarks" / "sphere.md"
     path.write_text("\n".join(lines) + "\n")

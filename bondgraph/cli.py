@@ -373,7 +373,7 @@ def cmd_run(args) -> int:
           f"(rtol={rtol:g}, atol={atol:g}): {s['nfev']} rhs evaluations, {s['njev']} Jacobians, "
           f"{s['wall_time']:.3f} s wall")
     print(accuracy_note(scene, method, rtol, atol))
-    final = ", ".join(f"{n}={v:.6g}" for n, v in list(zip(result.state_names, result.y[:, -1]))[:8])
+    final = ", ".join(f"{one_line(n)}={v:.6g}" for n, v in list(zip(result.state_names, result.y[:, -1]))[:8])
     print(f"final state: {final}{' ...' if len(result.state_names) > 8 else ''}")
     if args.out:
         with writing("--out", args.out):

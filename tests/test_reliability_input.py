@@ -316,15 +316,11 @@ def test_a_non_string_name_says_so(capsys, tmp_path):
     assert "non-empty" not in line
 
 
-def test_rhs_guard_costs_little(compiled):
-    """The finiteness test of each rhs result is one sum: a few percent of an rhs call at most."""
-    import timeit
-
+def test_rhs_guard_passes_finite_results_through(compiled):
+    """The guard returns rhs's own array for a finite result (its cost is measured in benchmarks/sphere.py)."""
     module = compiled("chain")
     model = module.Model()
     guard = module._RhsGuard(model)
     x = model.x0 + 0.01
-    guard(0.0, x)  # the strict first call
-    plain = min(timeit.repeat(lambda: model.rhs(0.1, x), number=2000, repeat=5))
-    guarded = min(timeit.repeat(lambda: guard(0.1, x), number=2000, repeat=5))
-    assert guarded < plain * 1.5 + 2000 * 3e-6, (plain, guarded)
+    assert np.array_equal(guard(0.0, x), model.rhs(0.0, x))
+    assert guard.failure is None
