@@ -16,6 +16,7 @@ from typing import Any
 import networkx as nx
 import numpy as np
 import sympy as sp
+from sympy.core.function import AppliedUndef
 
 from .causality import CausalityResult, assign_causality
 from .elements import GY, R, Junction, Se, Sf, Zero, _Storage, _TwoPort, dot
@@ -579,6 +580,7 @@ def derive(graph: BondGraph, causality: CausalityResult | None = None) -> Equati
     outputs = {name: (sp.sympify(expr) if not isinstance(expr, (list, tuple, sp.MatrixBase))
                       else sp.Matrix(expr)).xreplace(d.placeholder_map).xreplace(alias)
                for name, expr in graph.outputs.items()}
+    _check_atoms(graph, d, assignments, derivatives, energy + power_in + dissipation, outputs)
     return EquationSystem(
         name=graph.name, states=d.states, assignments=assignments, derivatives=derivatives,
         full_derivatives=full_derivatives, parameters=graph.parameters, matrices=graph.matrices,
@@ -587,6 +589,31 @@ def derive(graph: BondGraph, causality: CausalityResult | None = None) -> Equati
         loops=[sorted({d.owner[v][0] for v in loop}) for loop in loops],
         element_kinds={el.name: el.kind for el in graph.elements}, components=d.components,
         tables=graph.tables, static_outputs=list(graph.static_outputs), signal_labels=d.labels)
+
+
+def _check_atoms(graph, d, assignments, derivatives, element_exprs, outputs) -> None:
+    """Every symbol left in the equations is a parameter, a matrix, time, a state or an assigned variable, and
+    every function is one the printers know: a model's own sympy object (a Dummy, an undefined function, an
+    IndexedBase) carries a name that would be pasted into code as it is."""
+    known = ({p.symbol for p in graph.parameters.values()} | {m.symbol for m in graph.matrices.values()} | {t}
+             | {s for b in d.states for s in b.symbols} | {a.target for a in assignments} | set(d.lanes))
+    who = ([(a.expr, f"{a.kind} '{a.element}'") for a in assignments]
+           + [(e, f"the state equation of '{n}'") for _, e, n in derivatives]
+           + [(e, f"'{n}'") for n, e in element_exprs]
+           + [(e, f"output '{n}'") for n, e in outputs.items()]
+           + [(c.expr, "a parameter requirement") for c in d.constraints])
+    for expr, user in who:
+        expr = sp.sympify(expr)
+        for f in expr.atoms(AppliedUndef):
+            raise ModelError(f"{user} uses the undefined function '{f.func}': laws and outputs may use "
+                             f"sympy's functions of parameters, states, signals and time only")
+        for a in expr.atoms(sp.Indexed, sp.IndexedBase, sp.Idx, sp.MatrixSymbol):
+            raise ModelError(f"{user} uses '{a}' ({type(a).__name__}), which the compiler cannot evaluate")
+        for s in expr.free_symbols:
+            if s not in known or type(s) is not sp.Symbol:
+                what = ("an unknown state or signal placeholder" if placeholder_element(s) or placeholder_signal(s)
+                        else f"a {type(s).__name__} that is no parameter, state or signal")
+                raise ModelError(f"{user} uses '{s}', {what}")
 
 
 def _eliminate_dependent(d, assignments, derivatives, full_derivatives, full, state_syms):

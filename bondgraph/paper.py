@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .names import one_line
+
 ROOT = Path(__file__).resolve().parent.parent
 CASES = {1: "sphere_drop", 2: "sphere_roll"}
 
@@ -121,7 +123,7 @@ def main(argv=None) -> int:
     try:
         return _main(args)
     except BondGraphError as exc:  # an unwritable --out: one line, not a traceback after a long run
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {one_line(exc)}", file=sys.stderr)
         return 2
 
 

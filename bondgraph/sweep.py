@@ -39,6 +39,7 @@ import numpy as np
 
 from . import _sweep_worker as worker
 from .errors import BondGraphError
+from .names import one_line
 
 REDUCERS = ("final", "initial", "min", "max", "mean", "argmin", "argmax", "at")
 MAX_EXPANDED = 16
@@ -440,7 +441,7 @@ def run_sweep(plan_: Plan, specs: list[Collect] | None, options_fn: Callable[[An
         n_failed = sum(r is not None and r["status"] != "ok" for r in rows)
         if stream is not None:
             if row["status"] != "ok":
-                print(f"sweep: point {i + 1} ({_describe(points[i])}) failed: {row['error']}", file=stream)
+                print(f"sweep: point {i + 1} ({_describe(points[i])}) failed: {one_line(row['error'])}", file=stream)
             print(f"sweep: {n_done}/{len(points)} points done, {n_failed} failed "
                   f"({time.perf_counter() - started:.1f} s)", file=stream, flush=True)
 

@@ -87,6 +87,12 @@ class _Common:
             raise ModelError(f"'{escape(expr.name)}' is not resolved to a variable of the model")
         return super()._print_Symbol(expr)
 
+    def _print_not_a_variable(self, expr):
+        # sympy prints these by pasting their names; the equations layer refuses them, this is the backstop
+        raise ModelError(f"'{escape(expr)}' ({type(expr).__name__}) is not a variable of the model")
+
+    _print_Dummy = _print_MatrixSymbol = _print_IndexedBase = _print_Indexed = _print_Idx = _print_not_a_variable
+
     def _print_Rational(self, expr):
         return f"{expr.p}/{expr.q}" if expr.q != 1 else str(expr.p)
 

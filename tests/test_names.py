@@ -18,12 +18,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import sympy as sp
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from bondgraph import C, I, BondGraph, One, R, Se, Zero
 from bondgraph.equations import derive
 from bondgraph.names import RESERVED, Namer, escape, identifier, label, literal, one_line, tex_text
+from bondgraph.symbols import t as t_sym
 from codegen import generate
 
 MARK = "_bondgraph_pwned"
@@ -385,3 +387,31 @@ def test_reserved_names_cover_every_global_of_a_generated_module():
         module = _import(path)
         public = {name for name in vars(module) if not name.startswith("_")}
         assert public <= RESERVED, (path.name, sorted(public - RESERVED))
+
+
+@pytest.mark.parametrize("atom", [lambda: sp.Dummy(f'{PAYLOAD} or 0#'), lambda: sp.MatrixSymbol(PAYLOAD, 1, 1)[0, 0],
+                                  lambda: sp.IndexedBase(PAYLOAD)[0], lambda: sp.Function(PAYLOAD)(t_sym)],
+                         ids=["Dummy", "MatrixSymbol", "IndexedBase", "undefined function"])
+@pytest.mark.parametrize("where", ["output", "law"])
+def test_foreign_sympy_objects_are_refused_by_derive(atom, where):
+    """sympy prints a Dummy, a MatrixSymbol, an IndexedBase or an undefined function by pasting its name:
+    derive (so check, equations, draw and compile alike) refuses them, naming the user."""
+    from bondgraph.errors import ModelError
+
+    g = _oscillator(PLAIN)
+    if where == "output":
+        g.output("o", atom())
+    else:
+        g.add(R("extra", effort=lambda f: f * atom()))
+        g.connect("j", "extra")
+    with pytest.raises(ModelError, match="output 'o'" if where == "output" else "R 'extra'"):
+        derive(g)
+
+
+def test_the_printer_refuses_foreign_atoms_too():
+    from bondgraph.errors import ModelError
+    from codegen.printer import CodePrinter
+
+    for atom in (sp.Dummy(PAYLOAD), sp.MatrixSymbol(PAYLOAD, 1, 1)[0, 0], sp.IndexedBase(PAYLOAD)[0]):
+        with pytest.raises(ModelError, match="not a variable"):
+            CodePrinter(set())(atom + 1)
