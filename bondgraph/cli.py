@@ -217,6 +217,7 @@ def cmd_equations(args) -> int:
 
         check_file(args.output, "-o")
         distinct([("-o", args.output)], [("the model", args.model)])
+        _not_generated([("-o", args.output)])
     model = _load(args)
     text = FORMATS[args.format](derive(model.graph))
     if args.output:
@@ -235,11 +236,12 @@ def cmd_draw(args) -> int:
     from .outputs import check_file, writing
 
     target = check_file(args.output, "-o", FORMATS)
+    _not_generated([("-o", target)])
     model = _load(args)
     with writing("-o", target):
         diagram = draw(model.graph, target, collapse=not args.expand)
     if diagram.causality_error:
-        print(f"warning: drawn without causal strokes: {diagram.causality_error}", file=sys.stderr)
+        print(f"warning: drawn without causal strokes: {one_line(diagram.causality_error)}", file=sys.stderr)
     print(f"wrote {target}")
     return 0
 
@@ -256,7 +258,10 @@ def cmd_compile(args) -> int:
     target = check_file(Path(args.output) if args.output else Path("generated") / f"{Path(args.model).stem}.py",
                         "-o", (".py",))
     npz = check_file(target.with_suffix(".npz"), "-o (its sidecar)")
-    if not args.force:
+
+    def check_ownership():
+        if args.force:
+            return
         why = module_problem(target) if target.exists() else None
         if why:
             raise UserError(f"-o '{target}' exists and is not the compiler's to replace: {why}; use --force "
@@ -265,8 +270,11 @@ def cmd_compile(args) -> int:
         if why:
             raise UserError(f"'{npz}' (the sidecar path of -o '{target}') exists and is not the compiler's to "
                             f"replace: {why}; use --force to overwrite it, or choose another -o")
+
+    check_ownership()
     model = _load(args)
     module = compile_loaded(model)
+    check_ownership()  # again: a file edited while the model compiled is the user's now
     with writing("-o", target):
         written = module.write(target)
     for path in written:
@@ -319,6 +327,18 @@ def _check_run_outputs(args, path: Path, is_model: bool) -> None:
         check_file(args.animate, "--animate")
     inputs = [("the model", path)] + ([] if is_model else [("the module's sidecar", path.with_suffix(".npz"))])
     distinct([("--out", args.out), ("--plot", args.plot), ("--animate", args.animate)], inputs)
+    _not_generated([("--out", args.out), ("--plot", args.plot), ("--animate", args.animate)])
+
+
+def _not_generated(outputs) -> None:
+    """A results file never replaces a module or a sidecar the compiler wrote (another model's, say)."""
+    from codegen import module_problem, sidecar_problem
+
+    for flag, path in outputs:
+        if path is None or not Path(path).is_file():
+            continue
+        if module_problem(Path(path)) is None or (Path(path).suffix == ".npz" and sidecar_problem(Path(path)) is None):
+            raise UserError(f"{flag} '{path}' is a module or sidecar that bondgraph generated; choose another path")
 
 
 def cmd_run(args) -> int:
@@ -451,6 +471,7 @@ def _check_sweep_outputs(args) -> None:
         check_file(args.out, "--out")
     if args.plot:
         check_file(args.plot, "--plot", PLOT_SUFFIXES)
+    _not_generated([("--out", args.out), ("--plot", args.plot)])
 
 
 def _sweep_interrupted(args, result) -> int:

@@ -16,10 +16,18 @@ def _pyplot():
     return plt
 
 
-def _save(fig, path: Path) -> Path:
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
+def _save(fig, path: Path, tight: bool = True) -> Path:
+    """Write the figure atomically (a figure interrupted half-way never replaces the previous one)."""
+    import io
+
+    from codegen import atomic_write
+
+    if tight:
+        fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format=Path(path).suffix.lstrip(".") or "png", dpi=120)
     _pyplot().close(fig)
+    atomic_write(Path(path), buffer.getvalue())
     return path
 
 
@@ -89,9 +97,7 @@ def contact_force_map(result, path: Path, instants: int = 4) -> Path:
         ax.set_aspect("equal")
     axes[0].set_ylabel("y (m)")
     fig.colorbar(image, ax=list(axes), label="normal force on node (N)")
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path, tight=False)
 
 
 def sphere_on_mesh(result, dofs: dict, path: Path, times=(0.0, 1.312), radius: float = 0.02) -> Path:
@@ -118,9 +124,7 @@ def sphere_on_mesh(result, dofs: dict, path: Path, times=(0.0, 1.312), radius: f
         ax.set_xlabel("x (m)")
         ax.tick_params(labelsize=7)
     fig.subplots_adjust(left=0, right=1, bottom=0.02, top=0.98, wspace=0.0)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path, tight=False)
 
 
 def _draw_top_face(ax, dofs, q) -> None:

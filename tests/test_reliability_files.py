@@ -491,3 +491,28 @@ def test_a_terminal_ctrl_c_stops_a_local_cluster_sweep_with_one_line(tmp_path):
     assert "Traceback" not in rest and "KeyboardInterrupt" not in rest, rest
     assert [line for line in rest.splitlines() if line.startswith("error:")][0].startswith("error: interrupted")
     assert [r["status"] for r in _rows(out)].count("not run") >= 3
+
+
+@pytest.mark.parametrize("command", ["run", "equations", "sweep"])
+def test_results_never_replace_a_generated_module_or_sidecar(capsys, tmp_path, command):
+    """--out/-o naming another model's generated module or sidecar is refused before any work."""
+    from bondgraph.cli import main
+
+    out = tmp_path / "soft_block.npz" if command != "equations" else tmp_path / "soft_block.py"
+    assert main(["compile", str(ROOT / "models" / "soft_block.py"), "-o", str(tmp_path / "soft_block.py"),
+                 "--set", "nx=2", "--set", "ny=1", "--set", "nz=1"]) == 0
+    capsys.readouterr()
+    before = out.read_bytes()
+    model = str(ROOT / "models" / "mass_spring_damper.py")
+    argv = {"run": ["run", model, "--t-end", "0.1", "--out", str(out)],
+            "equations": ["equations", model, "-o", str(out)],
+            "sweep": ["sweep", model, "--grid", "m=1,2", "--workers", "0", "--t-end", "0.1",
+                      "--out", str(out.with_suffix(".csv"))]}[command]
+    if command == "sweep":  # a sweep table is .csv or .parquet: put a generated module's bytes there
+        out = out.with_suffix(".csv")
+        out.write_bytes((tmp_path / "soft_block.py").read_bytes())
+        before = out.read_bytes()
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "bondgraph generated" in err and str(out) in err
+    assert out.read_bytes() == before
