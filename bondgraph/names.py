@@ -36,7 +36,8 @@ GENERATED_GLOBALS = frozenset("""
     SidecarError PARAMETERS LANE_PARAMETERS STRUCTURAL_PARAMETERS SCENE TABLES ELEMENTS STATE_LAYOUT N_STATES
     GENERATOR_VERSION SOURCE_HASH SIDECAR_DIGEST LANE_OUTPUTS STATIC_OUTPUTS OUTPUT_NAMES METHODS RUNTIME_VERSION
     LaneTerms RosenbrockW ColoredJacobian ShiftedSystem DenseOutput OdeSolver warnings RTOL_FLOOR SettingsError
-    check_integration_settings
+    check_integration_settings load_sidecar read_members members_digest claimed_digest SIDECAR_KEY hashlib io json
+    zipfile
 """.split())
 
 #: The sidecar's own key prefixes: a matrix (whose keys start with its identifier) never takes one.

@@ -141,7 +141,7 @@ _ENV.filters["repr"] = literal  # plain data as a Python literal; nan and inf in
 _ENV.filters["text"] = escape  # user text inside a docstring or comment
 
 
-RUNTIME_FILES = ("settings.py", "linear.py", "colored.py", "rosenbrock.py")  # in dependency order
+RUNTIME_FILES = ("settings.py", "sidecar.py", "linear.py", "colored.py", "rosenbrock.py")  # in dependency order
 
 
 def runtime_source() -> str:

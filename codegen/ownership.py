@@ -19,9 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
+from .runtime.sidecar import SIDECAR_KEY, claimed_digest, members_digest, read_members
+
 DIGEST_PREFIX = "# bondgraph sha256:"
 DIGEST_NOTE = " (of the lines below)"
-SIDECAR_KEY = "bondgraph.sidecar"
 SIDECAR_FORMAT = 1
 
 
@@ -72,15 +73,6 @@ def npy_members(arrays: dict[str, np.ndarray]) -> dict[str, bytes]:
     return members
 
 
-def members_digest(members: dict[str, bytes]) -> str:
-    """sha256 over the members (name and content) other than the ownership key, in name order."""
-    digest = hashlib.sha256()
-    for name in sorted(members):
-        if name != SIDECAR_KEY + ".npy":
-            digest.update(name.encode() + b"\0" + hashlib.sha256(members[name]).digest())
-    return digest.hexdigest()
-
-
 def sidecar_digest(arrays: dict[str, np.ndarray]) -> str:
     """The digest a sidecar of ``arrays`` carries (and its module's SIDECAR_DIGEST)."""
     return members_digest(npy_members(arrays))
@@ -94,12 +86,6 @@ def key_member(digest: str, generator: str) -> bytes:
     return payload.getvalue()
 
 
-def read_members(path: Path) -> dict[str, bytes]:
-    """Every member of the zip archive at ``path`` (a corrupt member raises zipfile.BadZipFile)."""
-    with zipfile.ZipFile(path) as archive:
-        return {info.filename: archive.read(info) for info in archive.infolist()}
-
-
 def sidecar_problem(path: Path) -> str | None:
     """None when ``path`` is a sidecar this compiler wrote and nobody changed since; otherwise why not."""
     try:
@@ -108,13 +94,11 @@ def sidecar_problem(path: Path) -> str | None:
         return f"it cannot be read ({exc.strerror or exc})"
     except (zipfile.BadZipFile, zipfile.LargeZipFile, ValueError, EOFError):
         return "it is not a bondgraph sidecar (not a readable .npz archive)"
-    key = members.get(SIDECAR_KEY + ".npy")
-    if key is None:
-        return f"it is not a bondgraph sidecar (no '{SIDECAR_KEY}' array in it)"
     try:
-        record = json.loads(str(np.lib.format.read_array(io.BytesIO(key), allow_pickle=False)[()]))
-        claimed = record["digest"]
-    except (ValueError, TypeError, KeyError, IndexError, json.JSONDecodeError):
+        claimed = claimed_digest(members)
+    except KeyError:
+        return f"it is not a bondgraph sidecar (no '{SIDECAR_KEY}' array in it)"
+    except ValueError:
         return f"it is not a bondgraph sidecar (its '{SIDECAR_KEY}' array is malformed)"
     if claimed != members_digest(members):
         return "it was changed since bondgraph wrote it (its arrays do not match its digest)"
