@@ -303,6 +303,8 @@ def test_svg_channel(tmp_path, hostile):
     root = ET.fromstring(text)  # well-formed XML: no control character, no unescaped markup
     assert not any(el.tag.endswith("script") for el in root.iter())
     assert all(ch.isprintable() or ch in "\n\t" for ch in text)
+    if hostile == "$x^2$":  # drawn as the name, not as mathtext
+        assert "I:$x^2$" in text
 
 
 @pytest.mark.parametrize("hostile", HOSTILE + ["\x1b[2J\x1b[31mred"])

@@ -322,5 +322,8 @@ def test_rhs_guard_passes_finite_results_through(compiled):
     model = module.Model()
     guard = module._RhsGuard(model)
     x = model.x0 + 0.01
-    assert np.array_equal(guard(0.0, x), model.rhs(0.0, x))
+    dx = guard(0.0, x)
+    assert np.array_equal(dx, model.rhs(0.0, x))
+    model.rhs = lambda t, x, _dx=dx: _dx  # the very array rhs returned comes back, not a copy
+    assert module._RhsGuard(model)(0.0, x) is dx
     assert guard.failure is None
