@@ -311,6 +311,10 @@ def _check_run_outputs(args, path: Path, is_model: bool) -> None:
     """Every output of ``run``, checked before the model is compiled or simulated."""
     from .outputs import PLOT_SUFFIXES, check_file, check_folder, distinct
 
+    if args.vtk_every != 1 and not args.vtk:
+        raise UserError("--vtk-every goes with --vtk")
+    if args.vtk_every < 1:
+        raise UserError(f"--vtk-every {args.vtk_every}: must be a positive integer")
     if args.out:
         check_file(args.out, "--out", (".npz",))
     if args.plot:
@@ -337,8 +341,10 @@ def _not_generated(outputs) -> None:
     for flag, path in outputs:
         if path is None or not Path(path).is_file():
             continue
-        if module_problem(Path(path)) is None or (Path(path).suffix == ".npz" and sidecar_problem(Path(path)) is None):
-            raise UserError(f"{flag} '{path}' is a module or sidecar that bondgraph generated; choose another path")
+        path = Path(path)
+        if module_problem(path) is None or (path.suffix == ".npz" and sidecar_problem(path) is None):
+            raise UserError(f"{flag} '{path}' is a module or sidecar that bondgraph generated; choose another "
+                            f"path")
 
 
 def cmd_run(args) -> int:
@@ -495,13 +501,9 @@ def _sweep_interrupted(args, result) -> int:
 
 
 def _exporters(args, module, sim) -> list:
-    """(flag, target, writer) for --vtk and --animate, each checked against the module and its target now,
-    before a long run rather than after it."""
+    """(flag, target, writer) for --vtk and --animate, each checked against the module now, before a long run
+    rather than after it (their targets were checked by _check_run_outputs)."""
     exporters = []
-    if args.vtk_every != 1 and not args.vtk:
-        raise UserError("--vtk-every goes with --vtk")
-    if args.vtk_every < 1:
-        raise UserError(f"--vtk-every {args.vtk_every}: must be a positive integer")
     if args.vtk or args.animate:
         from .meshdata import FieldError, field_of
 
@@ -513,19 +515,14 @@ def _exporters(args, module, sim) -> list:
             from .vtk import write_series
 
             directory = Path(args.vtk)
-            if directory.exists() and not directory.is_dir():
-                raise UserError(f"--vtk: '{directory}' exists and is not a directory")
             stem = module.__name__.removeprefix("_bondgraph_generated_")
             every = args.vtk_every
-            exporters.append(("--vtk", directory, lambda result: write_series(directory, field, result, stem, every)))
+            exporters.append(("--vtk", directory,
+                              lambda result: write_series(directory, field, result, stem, every)))
         if args.animate:
-            from .animate import AnimationError, animate, check_target
+            from .animate import animate
 
             target = Path(args.animate)
-            try:
-                check_target(target)
-            except AnimationError as exc:
-                raise UserError(f"--animate: {exc}") from None
             exporters.append(("--animate", target, lambda result: [animate(target, field, result)]))
     return exporters
 
