@@ -187,10 +187,15 @@ def check_finite_law(kind: str, name: str, word: str, value: Any) -> None:
             raise ModelError(f"{kind} '{name}': {word} = {entry} is not finite (give a finite number)")
 
 
+def is_positive_int(value: Any) -> bool:
+    """An int (not a bool) of at least 1: a size or a lane count."""
+    return not isinstance(value, bool) and isinstance(value, (int, np.integer)) and value >= 1
+
+
 def _check_size(kind: str, name: Any, size: Any, lanes: Any) -> None:
-    if size is not None and (isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 1):
+    if size is not None and not is_positive_int(size):
         raise ModelError(f"{kind} '{name}': size must be a positive integer (components per bond), got {size!r}")
-    if isinstance(lanes, bool) or not isinstance(lanes, (int, np.integer)) or lanes < 1:
+    if not is_positive_int(lanes):
         raise ModelError(f"{kind} '{name}': lanes must be a positive integer, got {lanes!r}")
 
 

@@ -21,7 +21,7 @@ from sympy.core.function import AppliedUndef
 from .causality import CausalityResult, assign_causality
 from .elements import GY, R, Junction, Se, Sf, Zero, _Storage, _TwoPort, dot
 from .errors import CausalityError, ModelError, ParameterError
-from .graph import Bond, BondGraph, NumericMatrix, Parameter
+from .graph import Bond, BondGraph, NumericMatrix, Parameter, initial_array
 from .names import Namer
 from .symbols import block_simplify, placeholder_element, placeholder_signal, t
 
@@ -393,12 +393,7 @@ class _Deriver:
 
 
 def _initial_value(value: Any, bond: Bond, name: str) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ParameterError(f"initial value of '{name}' is not numeric: {value!r}") from None
-    if not np.all(np.isfinite(arr)):
-        raise ParameterError(f"initial value of '{name}' is not finite: {value!r}")
+    arr = initial_array(name, value)  # a direct write to graph.initial skips set_initial's check
     n, L = bond.size, bond.lanes
     if arr.ndim == 0:
         return np.full(n * L, float(arr))

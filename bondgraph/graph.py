@@ -16,7 +16,7 @@ import numpy as np
 import scipy.sparse as sps
 import sympy as sp
 
-from .elements import KINDS, Element, Junction, Modulus, _TwoPort
+from .elements import KINDS, Element, Junction, Modulus, _TwoPort, is_positive_int
 from .errors import ModelError, ParameterError
 from .names import Namer
 from .symbols import placeholder_element, t
@@ -29,6 +29,17 @@ def check_name(name: Any, what: str) -> str:
     if not name:
         raise ParameterError(f"a {what} name must not be empty")
     return name
+
+
+def initial_array(name: str, value: Any) -> np.ndarray:
+    """An initial state as a float array: numeric and finite, or refused naming the element."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"initial value of '{name}' is not numeric: {value!r}") from None
+    if not np.all(np.isfinite(arr)):
+        raise ParameterError(f"initial value of '{name}' is not finite: {value!r}")
+    return arr
 
 
 @dataclass
@@ -170,7 +181,7 @@ class BondGraph:
         """Add a bond from ``src`` to ``dst`` (power positive that way)."""
         src_name = self._resolve(src)
         dst_name = self._resolve(dst)
-        if size is not None and (isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 1):
+        if size is not None and not is_positive_int(size):
             raise ModelError(f"bond {src_name} -> {dst_name}: size must be a positive integer, got {size!r}")
         for end in (src_name, dst_name):
             if end not in self.nx:
@@ -235,12 +246,7 @@ class BondGraph:
         name = self._resolve(element)
         if not isinstance(name, str):
             raise ModelError(f"set_initial: an element name must be a string, got {type(name).__name__} {name!r}")
-        try:
-            arr = np.asarray(value, dtype=float)
-        except (TypeError, ValueError):
-            raise ParameterError(f"set_initial('{name}'): initial value {value!r} is not numeric") from None
-        if not np.all(np.isfinite(arr)):
-            raise ParameterError(f"set_initial('{name}'): initial value {value!r} is not finite")
+        initial_array(name, value)
         if name in self.nx:
             self._check_initial(name)
         self.initial[name] = value

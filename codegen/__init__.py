@@ -14,7 +14,8 @@ from .ownership import is_generated, module_problem, sidecar_problem
 def compile_loaded(model: LoadedModel, system: EquationSystem | None = None) -> GeneratedModule:
     """Derive (unless given) and generate the simulator for a loaded model file."""
     system = system or derive(model.graph)
-    return generate(system, source_name=f"{model.path.resolve().parent.name}/{model.path.name}", source_bytes=model.source,
+    source_name = f"{model.path.resolve().parent.name}/{model.path.name}"  # the folder's name, never a path
+    return generate(system, source_name=source_name, source_bytes=model.source,
                     overrides=model.overrides, structural=model.structural, scene=model.scene,
                     exact_jacobian=bool(model.scene.get("jacobian", True)))
 

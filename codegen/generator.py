@@ -33,8 +33,7 @@ from bondgraph.symbols import Broadcast, LaneMax, LaneMin, LaneSum, MatVec, Solv
 
 from .fusion import Fusion, fuse_products, prune_dead
 from .optimize import ConstantHoister, band_arrays, gather_arrays, matvec_code
-from .ownership import (SIDECAR_KEY, key_member, members_digest, npy_members, sidecar_digest, sidecar_problem,
-                        sign_module)
+from .ownership import SIDECAR_KEY, key_member, members_digest, npy_members, sidecar_problem, sign_module
 from .printer import CodePrinter
 from .structure import jacobian_structure, lane_sum_recipes, lane_term_patterns, statement_patterns
 
@@ -49,6 +48,7 @@ class GeneratedModule:
     name: str
     source: str
     sidecar: dict[str, np.ndarray] = field(default_factory=dict)
+    members: dict[str, bytes] | None = None  # the sidecar's arrays as .npy bytes, when generate made them already
 
     def write(self, path: str | Path) -> list[Path]:
         """Write ``path`` (and ``path`` with suffix .npz when there are arrays) atomically, the sidecar first:
@@ -71,7 +71,9 @@ class GeneratedModule:
     def sidecar_bytes(self) -> bytes:
         """The sidecar .npz: the arrays and the ownership key holding their digest (the module's
         SIDECAR_DIGEST)."""
-        return deterministic_npz(self.sidecar, owner=f"bondgraph {__version__}")
+        members = dict(self.members) if self.members is not None else npy_members(self.sidecar)
+        members[SIDECAR_KEY + ".npy"] = key_member(members_digest(members), f"bondgraph {__version__}")
+        return _zip(members)
 
 
 def atomic_write(path: Path, data: bytes) -> None:
@@ -98,13 +100,13 @@ def atomic_write(path: Path, data: bytes) -> None:
             os.unlink(tmp)
 
 
-def deterministic_npz(arrays: dict[str, np.ndarray], owner: str | None = None) -> bytes:
-    """An .npz (numpy.load reads it) whose bytes depend only on the arrays: fixed timestamps, sorted names.
-    With ``owner`` (the generator's name and version) it also holds the ownership key ``bondgraph.sidecar``
-    with the digest of the other arrays (see codegen.ownership)."""
-    members = npy_members(arrays)
-    if owner is not None:
-        members[SIDECAR_KEY + ".npy"] = key_member(members_digest(members), owner)
+def deterministic_npz(arrays: dict[str, np.ndarray]) -> bytes:
+    """An .npz (numpy.load reads it) whose bytes depend only on the arrays: fixed timestamps, sorted names."""
+    return _zip(npy_members(arrays))
+
+
+def _zip(members: dict[str, bytes]) -> bytes:
+    """A zip archive of ``members`` with fixed timestamps, in name order."""
     buffer = io.BytesIO()
     with zipfile.ZipFile(buffer, "w", compression=zipfile.ZIP_DEFLATED) as archive:
         for name in sorted(members):
@@ -598,9 +600,10 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
         runtime=runtime_source(),
         block_level=system.is_block_level,
     )
-    sidecar = sidecar_digest(ctx.sidecar) if ctx.sidecar else None  # every array is in by now
-    source = sign_module(template.render(**context, sidecar_digest=sidecar))
-    return GeneratedModule(system.name, source, ctx.sidecar)
+    members = npy_members(ctx.sidecar)  # every array is in by now; serialised once, for the digest and the file
+    digest = members_digest(members) if ctx.sidecar else None
+    source = sign_module(template.render(**context, sidecar_digest=digest))
+    return GeneratedModule(system.name, source, ctx.sidecar, members)
 
 
 def _lane_terms(system: EquationSystem, ctx: _Context, every: dict) -> list[str]:

@@ -3,8 +3,9 @@
 * A generated module starts with a digest line: the sha256 of every byte after that line. A file is the
   compiler's only if that line is there and verifies; a generated module the user edited is theirs.
 * A sidecar ``.npz`` holds one more array, ``bondgraph.sidecar``: JSON with the sha256 of its other arrays
-  (:func:`sidecar_digest`). The module records the same digest as ``SIDECAR_DIGEST``, so a module can tell
-  its own sidecar from a stale one (the generated ``_load_sidecar`` repeats this check with numpy only).
+  (:func:`members_digest`). The module records the same digest as ``SIDECAR_DIGEST``, so a module can tell
+  its own sidecar from a stale one (the digest and the loader are codegen/runtime/sidecar.py, which every
+  module embeds).
 
 Both are deterministic: the same model gives the same bytes.
 """
@@ -71,11 +72,6 @@ def npy_members(arrays: dict[str, np.ndarray]) -> dict[str, bytes]:
         np.lib.format.write_array(payload, np.ascontiguousarray(arrays[name]), allow_pickle=False)
         members[name + ".npy"] = payload.getvalue()
     return members
-
-
-def sidecar_digest(arrays: dict[str, np.ndarray]) -> str:
-    """The digest a sidecar of ``arrays`` carries (and its module's SIDECAR_DIGEST)."""
-    return members_digest(npy_members(arrays))
 
 
 def key_member(digest: str, generator: str) -> bytes:
