@@ -47,6 +47,8 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("-o", "--output", metavar="OUT.py", help="output module (default generated/<name>.py)")
     c.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a parameter of build()")
     c.add_argument("--force", action="store_true", help="overwrite OUT.py even if this compiler did not write it")
+    c.add_argument("--standalone", action="store_true",
+                   help="inline the runtime package: a one-file module that needs only numpy and scipy")
 
     e = sub.add_parser("equations", help="print the derived state equations and causality summary",
                        description="Print the causal assignments and state equations of MODEL.py. "
@@ -180,7 +182,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _check_integration_flags(args) -> None:
     """--t-end, --rtol and --atol (those given) in range, before anything is compiled; simulate() checks the
     same (codegen/runtime/settings.py) for values that come from the scene."""
-    from codegen.runtime.settings import SettingsError, check_integration_settings
+    from bondgraph_runtime.settings import SettingsError, check_integration_settings
 
     try:
         check_integration_settings(t_end=args.t_end, rtol=args.rtol, atol=args.atol, flags=True)
@@ -274,6 +276,8 @@ def cmd_compile(args) -> int:
     check_ownership()
     model = _load(args)
     module = compile_loaded(model)
+    if args.standalone:
+        module = module.standalone()
     check_ownership()  # again: a file edited while the model compiled is the user's now
     with writing("-o", target):
         written = module.write(target)
@@ -283,18 +287,13 @@ def cmd_compile(args) -> int:
 
 
 def import_generated(path: Path):
-    """Import a generated module from its file (it is standalone: numpy and scipy only)."""
-    spec = importlib.util.spec_from_file_location(f"_bondgraph_generated_{path.stem}", path)
-    if spec is None or spec.loader is None:
-        raise UserError(f"'{path}' is not a Python module")
-    module = importlib.util.module_from_spec(spec)
+    """Import a generated module from its file."""
+    from bondgraph_runtime import ModuleLoadError, load_module
+
     try:
-        spec.loader.exec_module(module)
-    except Exception as exc:
-        raise UserError(f"cannot import generated module '{path}': {type(exc).__name__}: {exc}") from None
-    if not hasattr(module, "Model"):
-        raise UserError(f"'{path}' is neither a model file (no build()) nor a generated module (no Model)")
-    return module
+        return load_module(path)
+    except ModuleLoadError as exc:
+        raise UserError(str(exc)) from None
 
 
 def _is_model_file(path: Path) -> bool:

@@ -29,16 +29,14 @@ import re
 import unicodedata
 from typing import Any, Iterable
 
-#: Module-level names of a generated module (and the modules it imports): a user's identifier never
-#: shadows one of them inside the module's methods.
+from bondgraph_runtime.source import runtime_globals
+
+#: Module-level names of a generated module, its inlined runtime's included (``compile --standalone``): a
+#: user's identifier never shadows one of them inside the module's methods.
 GENERATED_GLOBALS = frozenset("""
-    t x self math os sys time inspect numpy scipy Model ParameterError SimulationError SimulationResult
-    SidecarError PARAMETERS LANE_PARAMETERS STRUCTURAL_PARAMETERS SCENE TABLES ELEMENTS STATE_LAYOUT N_STATES
-    GENERATOR_VERSION SOURCE_HASH SIDECAR_DIGEST LANE_OUTPUTS STATIC_OUTPUTS OUTPUT_NAMES METHODS RUNTIME_VERSION
-    LaneTerms RosenbrockW ColoredJacobian ShiftedSystem DenseOutput OdeSolver warnings RTOL_FLOOR SettingsError
-    check_integration_settings load_sidecar read_members members_digest claimed_digest SIDECAR_KEY hashlib io json
-    zipfile
-""".split())
+    t x self numpy scipy Model PARAMETERS LANE_PARAMETERS STRUCTURAL_PARAMETERS SCENE TABLES ELEMENTS STATE_LAYOUT
+    N_STATES GENERATOR_VERSION RUNTIME_VERSION SOURCE_HASH SIDECAR_DIGEST LANE_OUTPUTS STATIC_OUTPUTS OUTPUT_NAMES
+""".split()) | runtime_globals()
 
 #: The sidecar's own key prefixes: a matrix (whose keys start with its identifier) never takes one.
 SIDECAR_PREFIXES = frozenset({"param", "table", "jacobian", "x0", "bondgraph"})

@@ -141,6 +141,14 @@ class Compiled:
 
 
 def _payload(stem: str, source: str, sidecar: bytes | None) -> dict[str, Any]:
+    """What a worker gets: the module with the runtime inlined (a remote worker needs numpy, scipy and dask
+    only, not this project), its sidecar, and a key naming both."""
+    from codegen import StandaloneError, inline_runtime
+
+    try:
+        source = inline_runtime(source)
+    except StandaloneError:
+        pass  # standalone already, or not a module of ours: shipped as it is (the client imported it already)
     digest = hashlib.sha256(source.encode() + (sidecar or b"")).hexdigest()[:16]
     return {"stem": stem, "source": source, "sidecar": sidecar, "key": digest}
 
@@ -338,7 +346,7 @@ def simulation_options(module, t_end=None, method=None, rtol=None, atol=None, sa
     """simulate() keywords: the command line over the module's SCENE, like ``bondgraph run``."""
     if time_limit is not None and not time_limit > 0:
         raise SweepError(f"--time-limit {time_limit:g}: must be positive seconds")
-    from codegen.runtime.settings import SettingsError, check_integration_settings
+    from bondgraph_runtime.settings import SettingsError, check_integration_settings
 
     scene = dict(getattr(module, "SCENE", {}) or {})
     t_end = t_end if t_end is not None else scene.get("t_end", 1.0)

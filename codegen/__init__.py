@@ -9,6 +9,7 @@ from bondgraph.loader import LoadedModel
 
 from .generator import GeneratedModule, atomic_write, deterministic_npz, generate
 from .ownership import is_generated, module_problem, sidecar_problem
+from .standalone import StandaloneError, inline_runtime
 
 
 def compile_loaded(model: LoadedModel, system: EquationSystem | None = None) -> GeneratedModule:
@@ -23,14 +24,14 @@ def compile_loaded(model: LoadedModel, system: EquationSystem | None = None) -> 
 def compile_file(model_path: str | Path, out_dir: str | Path, overrides: dict | None = None):
     """Load a model file (with ``--set``-style overrides), compile it into ``out_dir`` and import the
     generated module: what tests, benchmarks and the paper driver need in one call."""
-    from bondgraph.cli import import_generated
     from bondgraph.loader import load_model
+    from bondgraph_runtime import load_module
 
     model = load_model(model_path, {k: str(v) for k, v in (overrides or {}).items()})
     target = Path(out_dir) / f"{model.stem}.py"
     compile_loaded(model).write(target)
-    return import_generated(target)
+    return load_module(target)
 
 
 __all__ = ["GeneratedModule", "generate", "compile_loaded", "compile_file", "atomic_write", "deterministic_npz",
-           "is_generated", "module_problem", "sidecar_problem"]
+           "is_generated", "module_problem", "sidecar_problem", "inline_runtime", "StandaloneError"]

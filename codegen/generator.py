@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import bondgraph_runtime
 import jinja2
 import numpy as np
 import scipy.sparse as sps
@@ -67,6 +68,12 @@ class GeneratedModule:
                 pass  # harmless: the module has no sidecar to confuse it with
         atomic_write(path, self.source.encode())
         return [path] + written
+
+    def standalone(self) -> "GeneratedModule":
+        """The same module with the runtime package inlined (numpy and scipy only)."""
+        from .standalone import inline_runtime
+
+        return GeneratedModule(self.name, inline_runtime(self.source), self.sidecar, self.members)
 
     def sidecar_bytes(self) -> bytes:
         """The sidecar .npz: the arrays and the ownership key holding their digest (the module's
@@ -123,14 +130,10 @@ def source_hash(text: bytes, overrides: dict[str, Any]) -> str:
     return digest.hexdigest()[:16]
 
 
-class _Block(str):
-    """Text of several lines that the generator wrote itself (the embedded runtime)."""
-
-
 def _single_line(value: Any) -> Any:
     """jinja2's finalize: every value put into the module is one printable line (user text went through
-    bondgraph.names), or a block the generator wrote itself. A line break here would be an injection."""
-    if isinstance(value, str) and not isinstance(value, _Block) and not value.isprintable():
+    bondgraph.names). A line break here would be an injection."""
+    if isinstance(value, str) and not value.isprintable():
         raise RuntimeError(f"internal error: unescaped text would reach the generated module: {escape(value)[:200]}")
     return value
 
@@ -138,28 +141,12 @@ def _single_line(value: Any) -> Any:
 _ENV = jinja2.Environment(loader=jinja2.PackageLoader("codegen", "templates"), keep_trailing_newline=True,
                           trim_blocks=True, lstrip_blocks=True, undefined=jinja2.StrictUndefined,
                           finalize=_single_line)
-_ENV.filters["block"] = _Block
 _ENV.filters["repr"] = literal  # plain data as a Python literal; nan and inf included
 _ENV.filters["text"] = escape  # user text inside a docstring or comment
 
 
-RUNTIME_FILES = ("settings.py", "sidecar.py", "linear.py", "colored.py", "rosenbrock.py")  # in dependency order
-
-
-def runtime_source() -> str:
-    """The integrator runtime (codegen/runtime), embedded in every generated module so that it stays standalone:
-    each file's docstring becomes a comment and its intra-package imports are dropped."""
-    folder = Path(__file__).parent / "runtime"
-    parts = []
-    for name in RUNTIME_FILES:
-        text = (folder / name).read_text()
-        docstring = re.match(r'\s*"""(.*?)"""\n', text, re.S)
-        if docstring:
-            comment = "\n".join(("# " + line).rstrip() for line in docstring.group(1).strip().splitlines())
-            text = comment + "\n" + text[docstring.end():]
-        lines = [line for line in text.splitlines() if not line.startswith("from .")]
-        parts.append(f"# ---- codegen/runtime/{name} " + "-" * (80 - 26 - len(name)) + "\n" + "\n".join(lines).strip())
-    return "\n\n\n".join(parts) + "\n"
+#: The runtime a generated module is compiled for ("major.minor" of bondgraph_runtime.VERSION).
+RUNTIME_API = ".".join(bondgraph_runtime.VERSION.split(".")[:2])
 
 
 def _block_slice(offset: int, size: int) -> str:
@@ -549,6 +536,11 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
                    if system.n_states <= 200 else None)  # large models name their states at run time
     state_layout = [(b.element, b.letter, b.offset, b.size) for b in system.states]
     constraints = [(ctx.print(c.expr), c.relation, c.message) for c in system.constraints]
+    # what rhs, jac, energy, power and outputs unpack first: parameters, their constants, [matrices,] states
+    bound = [line for line in (_unpack([p.symbol.name for p in system.parameters.values()], "self._p"),
+                               _unpack(ctx.constant_names(), "self._k")) if line]
+    matrix_unpack = [_unpack(matrices, "self._m")] if matrices else []
+    state_unpack = ctx.state_unpack()
     template = _ENV.get_template("model.py.j2")
     context = dict(
         version=__version__,
@@ -559,13 +551,13 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
         parameters=[(p.name, p.value) for p in system.parameters.values() if p.lanes == 1],
         lane_parameters=lane_params,
         param_names=[(p.symbol.name, p.name) for p in system.parameters.values()],
-        param_unpack=_unpack([p.symbol.name for p in system.parameters.values()], "self._p"),
         param_tuple=_tuple([p.symbol.name for p in system.parameters.values()]),
-        matrix_unpack=_unpack(matrices, "self._m"),
         matrix_tuple=_tuple(matrices),
+        preamble=bound + state_unpack,
+        preamble_with_matrices=bound + matrix_unpack + state_unpack,
+        constant_preamble=bound + matrix_unpack,
         matvecs=matvecs,
         constant_lines=ctx.constant_lines(),
-        constant_unpack=_unpack(ctx.constant_names(), "self._k"),
         constant_tuple=_tuple(ctx.constant_names()),
         structural=sorted((structural or {}).items()),
         matrices=matrices,
@@ -575,8 +567,7 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
         state_layout=state_layout,
         n_states=system.n_states,
         x0=x0_literal,
-        unpack=ctx.state_unpack(),
-        blocks=ctx.assignment_blocks(),
+        assignments=[line for _, lines in ctx.assignment_blocks() for line in lines],
         rhs_blocks=ctx.assignment_blocks(fusion=ctx.rhs_fusion(lane_terms)),
         derivatives=ctx.derivative_lines(),
         jac=ctx.jacobian_code(),
@@ -597,7 +588,8 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
         has_sidecar=bool(ctx.sidecar),
         has_structure="jacobian.rows" in ctx.sidecar,
         lane_terms=lane_terms,
-        runtime=runtime_source(),
+        runtime_version=RUNTIME_API,
+        runtime_imports=bondgraph_runtime.MODULE_IMPORTS,
         block_level=system.is_block_level,
     )
     members = npy_members(ctx.sidecar)  # every array is in by now; serialised once, for the digest and the file

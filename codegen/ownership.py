@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .runtime.sidecar import SIDECAR_KEY, claimed_digest, members_digest, read_members
+from bondgraph_runtime.sidecar import SIDECAR_KEY, claimed_digest, members_digest, read_members
 
 DIGEST_PREFIX = "# bondgraph sha256:"
 DIGEST_NOTE = " (of the lines below)"

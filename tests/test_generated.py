@@ -1,8 +1,7 @@
-"""Generated modules: golden files, deterministic bytes, standalone imports, and the Model contract."""
+"""Generated modules: golden files, deterministic bytes and the Model contract."""
 
 from __future__ import annotations
 
-import ast
 import os
 import subprocess
 import sys
@@ -38,34 +37,6 @@ def test_same_model_same_bytes_across_hash_seeds(tmp_path):
         assert proc.returncode == 0, proc.stderr
         outputs.append(out.read_bytes())
     assert outputs[0] == outputs[1]
-
-
-@pytest.mark.parametrize("name", MODEL_NAMES)
-def test_generated_module_is_standalone(name):
-    tree = ast.parse((GENERATED / f"{name}.py").read_text())
-    imported = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            imported |= {alias.name.split(".")[0] for alias in node.names}
-        elif isinstance(node, ast.ImportFrom):
-            imported.add((node.module or "").split(".")[0])
-    stdlib = {"hashlib", "inspect", "io", "json", "math", "os", "sys", "time", "warnings", "zipfile"}
-    assert imported <= stdlib | {"numpy", "scipy"}, imported
-
-
-def test_generated_module_runs_without_the_compiler(tmp_path):
-    """Import a generated module in a fresh interpreter where bondgraph and codegen cannot be imported."""
-    script = (
-        "import sys, importlib.util\n"
-        "sys.modules['bondgraph'] = None; sys.modules['codegen'] = None; sys.modules['sympy'] = None\n"
-        f"spec = importlib.util.spec_from_file_location('chain', {str(GENERATED / 'chain.py')!r})\n"
-        "mod = importlib.util.module_from_spec(spec); spec.loader.exec_module(mod)\n"
-        "r = mod.Model().simulate(1.0, method='Radau')\n"
-        "print(r.y.shape[0])\n"
-    )
-    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=tmp_path)
-    assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip() == "20"
 
 
 def test_model_contract(compiled):

@@ -9,8 +9,8 @@ import pytest
 import scipy.sparse
 from scipy.integrate import solve_ivp
 
-from codegen.runtime.linear import ShiftedSystem
-from codegen.runtime.rosenbrock import _ALPHA, _B, _G, _GAMMA, _KAPPA, RosenbrockW
+from bondgraph_runtime.linear import ShiftedSystem
+from bondgraph_runtime.rosenbrock import _ALPHA, _B, _G, _GAMMA, _KAPPA, RosenbrockW
 
 
 def _van_der_pol(mu):
@@ -116,7 +116,7 @@ def _kinked_jac(t, y):
 
 def _run_recording(monkeypatch, kept=None):
     """Integrate the kinked oscillator, recording every (step, factorization rung) pair a stage solve used."""
-    import codegen.runtime.rosenbrock as rosenbrock
+    import bondgraph_runtime.rosenbrock as rosenbrock
 
     if kept is not None:
         monkeypatch.setattr(rosenbrock, "_KEPT", kept)

@@ -71,7 +71,7 @@ def test_forward_differences_recover_the_summed_rows_too(coarse):
 
 def test_without_lane_terms_the_summed_rows_are_left_out_and_the_rest_is_exact(coarse):
     """The fallback for a dense row with no recipe: its entries outside the body's columns are dropped."""
-    from codegen.runtime.colored import ColoredJacobian
+    from bondgraph_runtime.colored import ColoredJacobian
 
     model = coarse.Model()
     rows, cols, varying = model._structure
@@ -118,7 +118,7 @@ def test_lane_sum_recipes_take_constant_weighted_lane_sums_only(monkeypatch):
 
 def _coloured(fun, n=6):
     """A ColoredJacobian of a tridiagonal fun, every entry varying."""
-    from codegen.runtime.colored import ColoredJacobian
+    from bondgraph_runtime.colored import ColoredJacobian
 
     rows = np.concatenate([np.arange(n), np.arange(1, n), np.arange(n - 1)])
     cols = np.concatenate([np.arange(n), np.arange(n - 1), np.arange(1, n)])
@@ -196,7 +196,7 @@ def test_constant_entries_come_from_complex_steps_not_the_exact_program(coarse):
 
 
 def test_a_rhs_without_complex_steps_takes_the_constants_from_the_exact_program(coarse):
-    from codegen.runtime.colored import ColoredJacobian
+    from bondgraph_runtime.colored import ColoredJacobian
 
     model = coarse.Model()
     rows, cols, varying = model._structure
@@ -220,7 +220,7 @@ def test_a_rhs_without_complex_steps_takes_the_constants_from_the_exact_program(
 def test_a_summed_row_that_also_reads_a_scalar_state_is_exact_in_that_column():
     """p' = -sum(a^2) + s^2 with 100 lanes a: the row is dense and recovered from the lanes; its entry in the
     scalar state s comes from s's own group (LaneTerms.rest_cols), not from the lanes, which do not read s."""
-    from codegen.runtime.colored import ColoredJacobian, LaneTerms
+    from bondgraph_runtime.colored import ColoredJacobian, LaneTerms
 
     lanes = 100
     n = lanes + 2  # a (lanes), p, s

@@ -224,8 +224,9 @@ def test_unknown_grid_name_of_a_model_file_and_structural_name_of_a_module(tmp_p
 
 
 def test_worker_code_ships_by_value(tmp_path):
-    """A remote worker needs no copy of this project: the point runner is pickled by value and runs where
-    bondgraph and codegen cannot be imported."""
+    """A remote worker needs no copy of this project: the point runner is pickled by value, the module is
+    shipped with the runtime inlined, and both run where bondgraph, codegen and bondgraph_runtime cannot be
+    imported."""
     import subprocess
     import sys
 
@@ -237,7 +238,8 @@ def test_worker_code_ships_by_value(tmp_path):
     task = (sweep.worker.run_point, compiled.payload, {"k": 50.0}, {"t_end": 1.0}, specs)
     (tmp_path / "task.pkl").write_bytes(cloudpickle.dumps(task))
     script = ("import sys, pickle\n"
-              "sys.modules['bondgraph'] = None; sys.modules['codegen'] = None; sys.modules['sympy'] = None\n"
+              "for name in ('bondgraph', 'codegen', 'bondgraph_runtime', 'sympy', 'networkx', 'jinja2'):\n"
+              "    sys.modules[name] = None\n"
               "f, *args = pickle.load(open('task.pkl', 'rb'))\n"
               "row = f(*args); print(row['status'], row['spring.q:max'] > 0)\n")
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=tmp_path)

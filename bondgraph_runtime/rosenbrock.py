@@ -14,7 +14,7 @@ ladder of powers of two and a few are kept per Jacobian; each serves steps withi
 (see ``_solver``). Errors are measured in the max norm (see ``_error_norm``), and a step right after a
 rejection does not grow.
 
-This file is embedded verbatim in every generated module; it is also importable for tests.
+`compile --standalone` inlines this file into the module.
 """
 
 import numpy
@@ -22,7 +22,7 @@ import scipy.linalg
 import scipy.sparse
 from scipy.integrate import DenseOutput, OdeSolver
 
-from .linear import ShiftedSystem  # in a generated module, the same code sits above this one
+from .linear import ShiftedSystem
 
 # ROS34PW2 (Rang and Angermann, 2005): four stages, order 3 with an embedded order-2 solution, both for
 # any matrix A (a W-method), stiffly accurate and L-stable. Standard form:

@@ -1,0 +1,210 @@
+"""The simulate loop of every generated module: scipy's steps and samples, one step at a time, so that a run
+reports progress and a Ctrl-C or a time limit ends it with what it has computed."""
+
+import inspect
+import time
+
+import numpy
+import scipy.integrate
+import scipy.sparse
+
+from .errors import SimulationError
+from .guard import RhsGuard, describe_state
+from .progress import ProgressBar
+from .rosenbrock import RosenbrockW
+from .settings import SettingsError, check_integration_settings
+
+#: Integrators beyond scipy's, for simulate(method=name): name -> scipy.integrate.OdeSolver subclass, built
+#: as cls(rhs, t0, x0, t_end, rtol=, atol=, max_step=[, first_step=]) plus jac=jacobian_approximation().
+METHODS = {"RosenbrockW": RosenbrockW}
+SCIPY_METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
+
+
+class SimulationResult:
+    """Result of Model.simulate: t (n_t,), y (n_states, n_t), outputs {name: array}, stats {name: value}."""
+
+    def __init__(self, t, y, outputs, stats, state_names):
+        self.t = t
+        self.y = y
+        self.outputs = outputs
+        self.stats = stats
+        self.state_names = state_names
+
+    def state(self, name):
+        """Trajectory of one state by name."""
+        return self.y[self.state_names.index(name)]
+
+
+def simulate(model, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=None, max_step=numpy.inf,
+             first_step=None, progress=None, outputs=None, time_limit=None):
+    """Integrate ``model`` from t = 0 to t_end (see CompiledModel.simulate for the arguments)."""
+    n_states = len(model.state_names)
+    try:
+        settings = check_integration_settings(t_end=t_end, rtol=rtol, atol=atol, max_step=max_step,
+                                              n_states=n_states)
+    except SettingsError as exc:
+        raise SimulationError(str(exc)) from None
+    if time_limit is not None and not (time_limit > 0):
+        raise SimulationError(f"time_limit must be positive seconds or None, got {time_limit!r}")
+    t_end, rtol, atol = settings["t_end"], settings["rtol"], settings["atol"]
+    solver_class, name = solver_class_of(method)
+    wanted = wanted_outputs(model, outputs)
+    state = model.x0 if x0 is None else numpy.array(x0, dtype=float)
+    if state.shape != (n_states,) or not numpy.all(numpy.isfinite(state)):
+        raise SimulationError(f"x0 must be {n_states} finite numbers, got shape {state.shape}"
+                              + ("" if state.shape != (n_states,) else " with non-finite entries"))
+    guard = RhsGuard(model)
+    options = {"rtol": rtol, "atol": atol, "max_step": settings["max_step"]}
+    if first_step is not None:
+        options["first_step"] = first_step
+    if "jac" in inspect.signature(solver_class).parameters:
+        if not model.exact_jacobian:
+            raise SimulationError(f"{name} needs the exact Jacobian, which this module was compiled without")
+        # the project's integrators (METHODS) take the structured approximation, scipy's the exact one
+        options["jac"] = model.jacobian_approximation() if name in METHODS else model.jac
+        if name == "LSODA":  # LSODA takes a dense Jacobian only
+            options["jac"] = lambda t, x: dense(model.jac(t, x))
+    if t_eval is not None:
+        t_eval = checked_t_eval(t_eval, t_end)
+    report = ProgressBar() if progress is True else (progress or None)
+    if report is not None and not callable(report):
+        raise SimulationError(f"progress must be None, True, False or a callable, got {progress!r}")
+    # each step appends one (times, states) pair in a single operation, so an interrupt never splits one
+    chunks = [] if t_eval is not None else [(numpy.zeros(1), state.copy()[:, None])]
+    index = 0  # next sample of t_eval
+    reached = 0.0
+    steps = 0
+    stopped_by = None
+    solver = None
+    started = time.perf_counter()
+    try:
+        with numpy.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            try:
+                solver = solver_class(guard, 0.0, state, t_end, **options)
+            except SimulationError:
+                raise
+            except (ArithmeticError, ValueError) as exc:  # the solver refused its settings or first rhs
+                raise SimulationError(f"{name} cannot start: {type(exc).__name__}: {exc}") from None
+            while solver.status == "running":
+                try:
+                    message = solver.step()
+                except SimulationError:
+                    raise
+                except (ArithmeticError, ValueError) as exc:  # e.g. a math error in the Jacobian
+                    raise SimulationError(f"{name} failed at t = {solver.t:.6g}: {type(exc).__name__}: "
+                                          f"{exc}{guard.diagnose(solver.t, solver.y)}") from None
+                if solver.status == "failed":
+                    raise SimulationError(f"{name} failed at t = {solver.t:.6g}: {message}"
+                                          f"{guard.suffix() or guard.limiting(solver.t, solver.y, rtol, atol)}")
+                if t_eval is None:
+                    chunks.append((numpy.array([solver.t]), solver.y.copy()[:, None]))
+                else:
+                    stop = int(numpy.searchsorted(t_eval, solver.t, side="right"))
+                    if stop > index:
+                        chunks.append((t_eval[index:stop], solver.dense_output()(t_eval[index:stop])))
+                        index = stop
+                        check_finite(model, *chunks[-1], guard)
+                check_finite(model, numpy.array([solver.t]), solver.y[:, None], guard)
+                guard.failure = None  # a step was accepted: earlier failed evaluations were rejections
+                reached = solver.t
+                steps += 1
+                if report is not None:
+                    report(solver.t, t_end)
+                if time_limit is not None and solver.status == "running" \
+                        and time.perf_counter() - started > time_limit:
+                    stopped_by = "time_limit"
+                    break
+    except KeyboardInterrupt:
+        stopped_by = "interrupt"
+    finally:
+        if isinstance(report, ProgressBar):
+            report.close()
+    wall = time.perf_counter() - started
+    t = numpy.concatenate([c[0] for c in chunks]) if chunks else numpy.zeros(0)
+    y = numpy.hstack([c[1] for c in chunks]) if chunks else numpy.zeros((state.size, 0))
+    stats = {"method": name, "rtol": rtol, "atol": atol if isinstance(atol, float) else atol.tolist()}
+    stats.update(solver_counts(solver, options.get("jac")))
+    stats.update({"n_steps": steps, "n_points": int(t.size), "wall_time": wall, "complete": stopped_by is None})
+    if stopped_by is not None:
+        stats.update({"stopped_at": float(reached), "stopped_by": stopped_by})
+    if stopped_by == "interrupt":
+        stats["interrupted_at"] = float(reached)
+    return SimulationResult(t, y, sampled_outputs(model, t, y, wanted), stats, model.state_names)
+
+
+def check_finite(model, times, values, guard=None):
+    """Stop at the first non-finite sample or step instead of integrating garbage to the end."""
+    if numpy.isfinite(values.sum()):
+        return
+    bad = ~numpy.isfinite(values)
+    if bad.any():
+        row, col = numpy.argwhere(bad)[0]
+        raise SimulationError(f"state {describe_state(model, row)} became non-finite "
+                              f"({values[row, col]}) at t = {times[col]:.6g} (the simulation blew up; "
+                              f"try a smaller rtol or an implicit method)"
+                              + (guard.suffix() if guard is not None else ""))
+
+
+def sampled_outputs(model, t, y, wanted):
+    """The wanted outputs at every sample; lane fields time-first, scalars and vectors time-last like y."""
+    outputs = {}
+    names = [key for key in model.output_names if wanted is None or key in wanted]
+    if names and t.size:
+        samples = [model.outputs(tk, y[:, k], names) for k, tk in enumerate(t)]
+        for key in names:
+            stacked = numpy.array([sample[key] for sample in samples])
+            outputs[key] = stacked if key in model.lane_outputs else stacked.T
+    for key in model.static_outputs:
+        if wanted is None or key in wanted:
+            outputs[key] = numpy.column_stack(list(model.table(key).values()))
+    return outputs
+
+
+def solver_class_of(method):
+    """(OdeSolver class, its name) for a scipy.integrate solver name, a name in METHODS or an OdeSolver subclass."""
+    if isinstance(method, type) and issubclass(method, scipy.integrate.OdeSolver):
+        return method, method.__name__
+    if isinstance(method, str) and method in METHODS:
+        return METHODS[method], method
+    if isinstance(method, str) and method in SCIPY_METHODS:
+        return getattr(scipy.integrate, method), method
+    known = ", ".join(list(SCIPY_METHODS) + sorted(METHODS))
+    raise SimulationError(f"unknown method {method!r} (known: {known}, or an OdeSolver subclass)")
+
+
+def dense(matrix):
+    return matrix.toarray() if scipy.sparse.issparse(matrix) else matrix
+
+
+def solver_counts(solver, jac=None):
+    """Work counters of a solver (zero if it was never built), with the rejected steps of the project's
+    integrators and the rhs calls a coloured-difference Jacobian made (not in nfev)."""
+    counts = {key: int(getattr(solver, key, 0)) for key in ("nfev", "njev", "nlu")}
+    if hasattr(solver, "n_rejected"):
+        counts["n_rejected"] = int(solver.n_rejected)
+    if hasattr(jac, "evaluations"):
+        counts["nfev_jacobian"] = int(jac.evaluations)
+    return counts
+
+
+def wanted_outputs(model, outputs):
+    """None (every output) or the set of requested names, each checked."""
+    if outputs is None:
+        return None
+    known = list(model.output_names) + list(model.static_outputs)
+    for key in outputs:
+        if key not in known:
+            raise SimulationError(f"unknown output '{key}' (known: {', '.join(known) or 'none'})")
+    return set(outputs)
+
+
+def checked_t_eval(t_eval, t_end):
+    """t_eval as a sorted 1-D float array inside [0, t_end]."""
+    t_eval = numpy.asarray(t_eval, dtype=float)
+    if t_eval.ndim != 1:
+        raise SimulationError(f"t_eval must be 1-D, got shape {t_eval.shape}")
+    if t_eval.size and (t_eval.min() < 0.0 or t_eval.max() > t_end):
+        raise SimulationError(f"t_eval must lie in [0, t_end = {t_end:g}]")
+    if numpy.any(numpy.diff(t_eval) <= 0):
+        raise SimulationError("t_eval must be strictly increasing")
+    return t_eval
