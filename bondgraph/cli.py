@@ -18,6 +18,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from .errors import BondGraphError
+from .files import atomic_write
 from .names import one_line
 
 EXIT_BAD_INPUT = 2
@@ -223,8 +224,6 @@ def cmd_equations(args) -> int:
     model = _load(args)
     text = FORMATS[args.format](derive(model.graph))
     if args.output:
-        from codegen import atomic_write
-
         with writing("-o", args.output):
             atomic_write(Path(args.output), text.encode())
         print(f"wrote {args.output}")
@@ -547,8 +546,6 @@ def _stopped(args, result) -> int:
 
 def write_results(path: Path, result) -> None:
     """Results as .npz, written atomically: t, y, state_names, out.<name>, stats (JSON)."""
-    from codegen import atomic_write
-
     arrays = {"t": result.t, "y": result.y, "state_names": np.array(result.state_names),
               "stats": np.array(json.dumps(result.stats))}
     for key, value in result.outputs.items():
@@ -564,8 +561,6 @@ def plot_results(path: Path, result, names: list[str] | None, title: str) -> Non
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from codegen import atomic_write
 
     names = names or result.state_names[:6]
     missing = [n for n in names if n not in result.state_names]

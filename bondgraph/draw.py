@@ -21,6 +21,7 @@ import networkx as nx
 import numpy as np
 
 from .errors import BondGraphError, CausalityError
+from .files import atomic_write
 from .graph import BondGraph
 from .names import label, one_line
 
@@ -404,8 +405,6 @@ def figure_bytes(fig, fmt: str) -> bytes:
 
 def write_figure(fig, path: str | Path) -> None:
     """Write a figure to ``path`` (.svg, .png or .pdf), atomically."""
-    from codegen import atomic_write
-
     path = Path(path)
     fmt = FORMATS.get(path.suffix.lower())
     if fmt is None:

@@ -19,6 +19,7 @@ import sympy as sp
 from sympy.core.function import AppliedUndef
 
 from .causality import CausalityResult, assign_causality
+from .display import latex_of
 from .elements import GY, R, Junction, Se, Sf, Zero, _Storage, _TwoPort, dot
 from .errors import CausalityError, ModelError, ParameterError
 from .graph import Bond, BondGraph, NumericMatrix, Parameter, initial_array
@@ -123,11 +124,9 @@ class EquationSystem:
     def is_block_level(self) -> bool:
         return any(b.lanes > 1 for b in self.states)
 
-    def _repr_latex_(self) -> str:
+    def _repr_latex_(self) -> str | None:
         """Jupyter shows the state equations (in the states when short, else with the causal assignments)."""
-        from .latex import equations_latex
-
-        return equations_latex(self)
+        return latex_of(self)
 
 
 class _Deriver:

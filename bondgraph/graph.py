@@ -16,6 +16,7 @@ import numpy as np
 import scipy.sparse as sps
 import sympy as sp
 
+from .display import latex_of
 from .elements import KINDS, Element, Junction, Modulus, _TwoPort, is_positive_int
 from .errors import ModelError, ParameterError
 from .names import Namer
@@ -410,8 +411,6 @@ class BondGraph:
     def __repr__(self) -> str:
         return f"<{self.summary()}>"
 
-    def _repr_latex_(self) -> str:
+    def _repr_latex_(self) -> str | None:
         """Jupyter shows a graph as a table of its elements, their sizes and bonds, and its parameters."""
-        from .latex import graph_latex
-
-        return graph_latex(self)
+        return latex_of(self)

@@ -11,17 +11,17 @@ sphere scene's contact law stays legible.
 from __future__ import annotations
 
 import re
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import sympy as sp
 from sympy.printing.latex import LatexPrinter
 from sympy.printing.precedence import PRECEDENCE
 
+from .display import register_latex
+from .equations import EquationSystem
+from .graph import BondGraph
 from .names import tex_text
-
-if TYPE_CHECKING:
-    from .equations import EquationSystem
-    from .graph import BondGraph
+from .rows import element_groups, vector_rows
 
 LONG = 85  # printed width (about one glyph per unit) above which an expression is cut into auxiliaries
 LINE = 75  # printed width per line of a broken sum
@@ -294,12 +294,10 @@ class _Rows:
 
 
 def _assignment_rows(system: EquationSystem, p: Printer) -> _Rows:
-    from .report import _groups, _vectorize
-
     rows = _Rows(p)
     entries = []
-    for element, kind, items in _groups(system.assignments):
-        for target, expr, form in _vectorize(system, [a.target for a in items], [a.expr for a in items]):
+    for element, kind, items in element_groups(system.assignments):
+        for target, expr, form in vector_rows(system, [a.target for a in items], [a.expr for a in items]):
             entries.append((target, expr, form, f"{element} ({kind})"))
     exprs = rows.prepare([e for _, e, _, _ in entries])
     for (target, _, _, note), expr in zip(entries, exprs):
@@ -308,12 +306,10 @@ def _assignment_rows(system: EquationSystem, p: Printer) -> _Rows:
 
 
 def _derivative_rows(system: EquationSystem, p: Printer, substituted: bool) -> _Rows:
-    from .report import _vectorize
-
     rows = _Rows(p)
     syms = [s for s, _, _ in system.derivatives]
     exprs = [system.full_derivatives[s] if substituted else e for s, e, _ in system.derivatives]
-    entries = _vectorize(system, syms, exprs)
+    entries = vector_rows(system, syms, exprs)
     prepared = rows.prepare([e for _, e, _ in entries])
     for (target, _, _), expr in zip(entries, prepared):
         parts = _parts(system, p, target)
@@ -447,3 +443,7 @@ def _size(bonds) -> str:
         if text not in sizes:
             sizes.append(text)
     return r",\ ".join(sizes) or "-"
+
+
+register_latex(BondGraph, graph_latex)
+register_latex(EquationSystem, equations_latex)

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .files import atomic_write
 from .names import one_line
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -128,8 +129,6 @@ def main(argv=None) -> int:
 
 
 def _main(args) -> int:
-    from codegen import atomic_write
-
     from .outputs import check_folder, writing
 
     cases = [1, 2] if args.case == "both" else [int(args.case)]

@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .files import atomic_write
+
 
 def _pyplot():
     import matplotlib
@@ -19,8 +21,6 @@ def _pyplot():
 def _save(fig, path: Path, tight: bool = True) -> Path:
     """Write the figure atomically (a figure interrupted half-way never replaces the previous one)."""
     import io
-
-    from codegen import atomic_write
 
     if tight:
         fig.tight_layout()

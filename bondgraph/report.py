@@ -7,43 +7,12 @@ Components of a small vector bond are printed together as one vector equation wh
 from __future__ import annotations
 
 import json
-from typing import Any
-
 import sympy as sp
 
-from .equations import Assignment, EquationSystem
+from .equations import EquationSystem
+from .latex import document, equations_latex
 from .names import one_line
-
-
-def _vectorize(system: EquationSystem, targets: list[sp.Symbol], exprs: list[sp.Expr]):
-    """Group consecutive components of one vector into (vector symbol, expression, is_vector) rows."""
-    comps = system.components
-    rows: list[tuple[Any, Any, str]] = []
-    i = 0
-    while i < len(targets):
-        info = comps.get(targets[i])
-        if info is None or info[1] != 0 or i + info[2] > len(targets):
-            rows.append((targets[i], exprs[i], ""))
-            i += 1
-            continue
-        name, _, n = info
-        group_t, group_e = targets[i:i + n], exprs[i:i + n]
-        if [comps.get(s, (None,))[0] for s in group_t] != [name] * n:
-            rows.append((targets[i], exprs[i], ""))
-            i += 1
-            continue
-        vector = sp.Symbol(name)
-        generic = []
-        for k, e in enumerate(group_e):  # replace k-th components by their vector symbols
-            swap = {s: sp.Symbol(comps[s][0]) for s in e.free_symbols if s in comps and comps[s][1] == k}
-            generic.append(e.xreplace(swap))
-        if all(g == generic[0] for g in generic) and generic[0].free_symbols & {sp.Symbol(v) for v, _, _ in
-                                                                                 comps.values()}:
-            rows.append((vector, generic[0], "vector"))
-        else:
-            rows.append((vector, sp.Matrix(group_e), "components"))
-        i += n
-    return rows
+from .rows import element_groups, vector_rows
 
 
 def _lane_note(system: EquationSystem, sym: sp.Symbol) -> str:
@@ -75,18 +44,18 @@ def to_text(system: EquationSystem) -> str:
     lines.append("")
     lines.append("Causal assignments:")
     current = None
-    groups = _groups(system.assignments)
+    groups = element_groups(system.assignments)
     for element, kind, items in groups:
         if element != current:
             lines.append(f"  # {name(element)} ({kind})")
             current = element
-        for target, expr, _ in _vectorize(system, [a.target for a in items], [a.expr for a in items]):
+        for target, expr, _ in vector_rows(system, [a.target for a in items], [a.expr for a in items]):
             lines.append(f"  {target} = {_str(expr)}{_lane_note(system, target)}")
     lines.append("")
     lines.append("State equations:")
     syms = [s for s, _, _ in system.derivatives]
     exprs = [e for _, e, _ in system.derivatives]
-    for target, expr, _ in _vectorize(system, syms, exprs):
+    for target, expr, _ in vector_rows(system, syms, exprs):
         lines.append(f"  d{target}/dt = {_str(expr)}")
     return "\n".join(lines) + "\n"
 
@@ -97,27 +66,15 @@ def _str(expr) -> str:
     return str(expr)
 
 
-def _groups(assignments: list[Assignment]):
-    out: list[tuple[str, str, list[Assignment]]] = []
-    for a in assignments:
-        if out and out[-1][0] == a.element:
-            out[-1][2].append(a)
-        else:
-            out.append((a.element, a.kind, [a]))
-    return out
-
-
 def to_latex(system: EquationSystem, standalone: bool = True) -> str:
     """The equations as a standalone LaTeX document, or (``standalone=False``) as one math-mode block."""
-    from .latex import document, equations_latex
-
     return document(system) if standalone else equations_latex(system)
 
 
 def to_json(system: EquationSystem) -> str:
     def rows(targets, exprs):
         return [{"target": str(t), "expr": _str(e), "form": form or "scalar"}
-                for t, e, form in _vectorize(system, targets, exprs)]
+                for t, e, form in vector_rows(system, targets, exprs)]
 
     data = {
         "name": system.name,
@@ -133,7 +90,7 @@ def to_json(system: EquationSystem) -> str:
         "loops": system.loops,
         "assignments": [{"element": el, "kind": kind, "equations": rows([a.target for a in items],
                                                                          [a.expr for a in items])}
-                        for el, kind, items in _groups(system.assignments)],
+                        for el, kind, items in element_groups(system.assignments)],
         "state_equations": rows([s for s, _, _ in system.derivatives], [e for _, e, _ in system.derivatives]),
     }
     return json.dumps(data, indent=2, sort_keys=False, default=str) + "\n"

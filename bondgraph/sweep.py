@@ -37,8 +37,11 @@ from typing import Any, Callable, TextIO
 
 import numpy as np
 
+from bondgraph_runtime import ModuleLoadError, load_module
+
 from . import _sweep_worker as worker
 from .errors import BondGraphError
+from .files import atomic_write
 from .names import one_line
 
 REDUCERS = ("final", "initial", "min", "max", "mean", "argmin", "argmax", "at")
@@ -154,11 +157,13 @@ def _payload(stem: str, source: str, sidecar: bytes | None) -> dict[str, Any]:
 
 
 def _from_files(path: Path) -> Compiled:
-    from .cli import import_generated
-
+    try:
+        module = load_module(path)
+    except ModuleLoadError as exc:
+        raise SweepError(str(exc)) from None
     npz = path.with_suffix(".npz")
     payload = _payload(path.stem, path.read_text(), npz.read_bytes() if npz.exists() else None)
-    return Compiled(payload, import_generated(path))
+    return Compiled(payload, module)
 
 
 def _compile(loaded) -> Compiled:
@@ -563,8 +568,6 @@ def check_output(path: Path) -> None:
 
 def write_table(path: Path, result: SweepResult) -> None:
     """CSV or Parquet by the suffix, written atomically."""
-    from codegen import atomic_write
-
     check_output(path)
     if path.suffix.lower() == ".csv":
         atomic_write(path, table_csv(result).encode())
@@ -594,8 +597,6 @@ def plot_sweep(path: Path, result: SweepResult, title: str = "") -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from codegen import atomic_write
 
     x_name, others = result.grid[0], result.grid[1:]
     series: dict[tuple, list[dict[str, Any]]] = {}

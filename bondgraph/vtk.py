@@ -17,6 +17,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
+from .files import atomic_write
 from .meshdata import FemField
 
 
@@ -43,8 +44,6 @@ def sphere_surface(n_lon: int = 24, n_lat: int = 12) -> tuple[np.ndarray, np.nda
 def write_atomically(path: Path, write) -> None:
     """Call ``write(filename)`` on a scratch file (for writers that need a name, such as meshio's and
     matplotlib's), then put its bytes in place atomically."""
-    from codegen import atomic_write
-
     with tempfile.TemporaryDirectory(dir=path.parent, prefix=f".{path.name}.") as scratch:
         target = Path(scratch) / path.name
         write(str(target))
@@ -62,8 +61,6 @@ def write_series(directory: Path, field: FemField, result, stem: str, every: int
     and at its last; return the ``.pvd`` path. Files are numbered by sample, so a thinned series keeps its
     times."""
     import meshio
-
-    from codegen import atomic_write
 
     directory.mkdir(parents=True, exist_ok=True)
     data = field.point_data(result)

@@ -7,7 +7,7 @@ from pathlib import Path
 from bondgraph.equations import EquationSystem, derive
 from bondgraph.loader import LoadedModel
 
-from .generator import GeneratedModule, atomic_write, deterministic_npz, generate
+from .generator import GeneratedModule, generate
 from .ownership import is_generated, module_problem, sidecar_problem
 from .standalone import StandaloneError, inline_runtime
 
@@ -33,5 +33,5 @@ def compile_file(model_path: str | Path, out_dir: str | Path, overrides: dict | 
     return load_module(target)
 
 
-__all__ = ["GeneratedModule", "generate", "compile_loaded", "compile_file", "atomic_write", "deterministic_npz",
-           "is_generated", "module_problem", "sidecar_problem", "inline_runtime", "StandaloneError"]
+__all__ = ["GeneratedModule", "generate", "compile_loaded", "compile_file", "is_generated", "module_problem",
+           "sidecar_problem", "inline_runtime", "StandaloneError"]

@@ -9,10 +9,6 @@ from __future__ import annotations
 
 import hashlib
 import re
-import io
-import os
-import tempfile
-import zipfile
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,9 +20,9 @@ import numpy as np
 import scipy.sparse as sps
 import sympy as sp
 
-from bondgraph import __version__
+from bondgraph.version import VERSION
 from bondgraph.equations import EquationSystem
-from bondgraph.errors import OutputError
+from bondgraph.files import atomic_write, npy_members, zip_members
 from bondgraph.names import escape, literal
 from bondgraph.jacobian import (Col, Compose, DerivativeProgram, Diag, JacobianSpec, Row, SumOp, derivative_program,
                                 is_large, jacobian, state_offsets)
@@ -34,7 +30,7 @@ from bondgraph.symbols import Broadcast, LaneMax, LaneMin, LaneSum, MatVec, Solv
 
 from .fusion import Fusion, fuse_products, prune_dead
 from .optimize import ConstantHoister, band_arrays, gather_arrays, matvec_code
-from .ownership import SIDECAR_KEY, key_member, members_digest, npy_members, sidecar_problem, sign_module
+from .ownership import SIDECAR_KEY, key_member, members_digest, sidecar_problem, sign_module
 from .printer import CodePrinter
 from .structure import jacobian_structure, lane_sum_recipes, lane_term_patterns, statement_patterns
 
@@ -79,48 +75,8 @@ class GeneratedModule:
         """The sidecar .npz: the arrays and the ownership key holding their digest (the module's
         SIDECAR_DIGEST)."""
         members = dict(self.members) if self.members is not None else npy_members(self.sidecar)
-        members[SIDECAR_KEY + ".npy"] = key_member(members_digest(members), f"bondgraph {__version__}")
-        return _zip(members)
-
-
-def atomic_write(path: Path, data: bytes) -> None:
-    """Write to a temporary file in the same folder, then rename over the target. Any failure (no such
-    folder, no permission, a folder in the way, a full disk) is an OutputError naming ``path``, and leaves
-    the target as it was."""
-    path = Path(path)
-    tmp = None
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a written file should look like any other
-        os.replace(tmp, path)
-        tmp = None
-    except OSError as exc:
-        where = f" ('{exc.filename}')" if exc.filename and str(exc.filename) not in (str(path), str(tmp)) else ""
-        raise OutputError(f"cannot write '{path}': {exc.strerror or exc}{where}") from None
-    finally:
-        if tmp is not None and os.path.exists(tmp):
-            os.unlink(tmp)
-
-
-def deterministic_npz(arrays: dict[str, np.ndarray]) -> bytes:
-    """An .npz (numpy.load reads it) whose bytes depend only on the arrays: fixed timestamps, sorted names."""
-    return _zip(npy_members(arrays))
-
-
-def _zip(members: dict[str, bytes]) -> bytes:
-    """A zip archive of ``members`` with fixed timestamps, in name order."""
-    buffer = io.BytesIO()
-    with zipfile.ZipFile(buffer, "w", compression=zipfile.ZIP_DEFLATED) as archive:
-        for name in sorted(members):
-            info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
-            info.compress_type = zipfile.ZIP_DEFLATED
-            archive.writestr(info, members[name])
-    return buffer.getvalue()
+        members[SIDECAR_KEY + ".npy"] = key_member(members_digest(members), f"bondgraph {VERSION}")
+        return zip_members(members)
 
 
 def source_hash(text: bytes, overrides: dict[str, Any]) -> str:
@@ -543,7 +499,7 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
     state_unpack = ctx.state_unpack()
     template = _ENV.get_template("model.py.j2")
     context = dict(
-        version=__version__,
+        version=VERSION,
         name=system.name,
         source_name=source_name,
         source_hash=source_hash(source_bytes, overrides),

@@ -64,16 +64,6 @@ def is_generated(path: Path) -> bool:
 
 
 # ------------------------------------------------------------------------------------------------ sidecar
-def npy_members(arrays: dict[str, np.ndarray]) -> dict[str, bytes]:
-    """Each array as the bytes of its ``<name>.npy`` member, in name order."""
-    members = {}
-    for name in sorted(arrays):
-        payload = io.BytesIO()
-        np.lib.format.write_array(payload, np.ascontiguousarray(arrays[name]), allow_pickle=False)
-        members[name + ".npy"] = payload.getvalue()
-    return members
-
-
 def key_member(digest: str, generator: str) -> bytes:
     """The ``bondgraph.sidecar.npy`` member: a 0-d string array holding JSON."""
     text = json.dumps({"format": SIDECAR_FORMAT, "generator": generator, "digest": digest}, sort_keys=True)
