@@ -7,6 +7,8 @@ import tempfile
 
 import numpy as np
 
+from bondgraph_runtime import RhsGuard
+
 from .common import ROOT, interleaved
 from .timing import interleaved_cpu
 from .sphere_reference import HandWrittenScene
@@ -26,7 +28,7 @@ def main(quick: bool = False) -> None:
              "`benchmarks/sphere_reference.py` (same equations, derived on paper).", "",
              "| t (s) | nodes touching | generated (ms) | hand-written (ms) | ratio | max relative difference "
              "| guarded / plain rhs |", "|---|---|---|---|---|---|---|"]
-    guard = module._RhsGuard(model)  # rhs as simulate() calls it: with its finiteness test
+    guard = RhsGuard(model)  # rhs as simulate() calls it: with its finiteness test
     guard(0.0, model.x0)  # the strict first call
     for k, when in enumerate(run.t):
         x = run.y[:, k]

@@ -16,6 +16,7 @@ from bondgraph import C, I, BondGraph, One, R, Se, Zero, step, t
 from bondgraph.cli import main
 from bondgraph.equations import derive
 from bondgraph.errors import BondGraphError, CausalityError
+from bondgraph_runtime import RhsGuard
 
 from .conftest import MODELS, compile_graph, run_cli
 
@@ -320,10 +321,10 @@ def test_rhs_guard_passes_finite_results_through(compiled):
     """The guard returns rhs's own array for a finite result (its cost is measured in benchmarks/sphere.py)."""
     module = compiled("chain")
     model = module.Model()
-    guard = module._RhsGuard(model)
+    guard = RhsGuard(model)
     x = model.x0 + 0.01
     dx = guard(0.0, x)
     assert np.array_equal(dx, model.rhs(0.0, x))
     model.rhs = lambda t, x, _dx=dx: _dx  # the very array rhs returned comes back, not a copy
-    assert module._RhsGuard(model)(0.0, x) is dx
+    assert RhsGuard(model)(0.0, x) is dx
     assert guard.failure is None
