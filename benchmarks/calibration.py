@@ -22,6 +22,35 @@ from .common import ROOT
 RADIUS, MASS, G = 0.02, 2.0, 9.81
 FALL = 0.08 - (0.03 + RADIUS)  # CM drop to touching
 
+# Measured once, when each value was chosen; main() writes them back unchanged.
+BY_HAND = [
+    "## 4. Other choices, measured by hand when they were made (not rerun by this command)", "",
+    "Case 1 unless said otherwise.", "",
+    "- Mass matrix: over the first 0.15 s the consistent mass gives the same first impact as the lumped one "
+    "(7.706 mm with either) at 4.5x the rhs calls (85 700 against 19 200: its lighter surface nodes make the "
+    "ODE stiffer) and 5.6x the wall time; the block's lowest frequency differs by 2.8 % (tests/test_fem.py).",
+    "- Why not the paper's linear spring-damper: with the FEM block in series, a law whose rest is at 2.42 mm "
+    "stores only about 0.5 J of elastic work at 7.7 mm (table 1) while the fall releases m g (0.03 + 0.0077) "
+    "= 0.74 J, and a parallel damper strong enough to dissipate the rest makes the ODE stiff: c = 4e6 reaches "
+    "7.8 mm at 60 000 rhs calls per 0.1 s, 3.5x those of the chosen law.",
+    "- The Maxwell branch's damper k_m tau_m has a rate bounded by 1 / tau_m, so it cannot make the ODE stiff. "
+    "With tau_m = 1 ms a slow roll (each node loaded over about 0.2 s) meets little of it: rolling loses about "
+    "0.1 m/s^2, against 0.16 m/s^2 with tau_m = 10 ms.",
+    "- k_n = 1.87e5 N/m^1.5 puts the dynamic drop's rest at the paper's 2.42 mm: friction locks a little "
+    "tangential stress in, so the quasi-static 2.009e5 lands 0.05 mm short. k_m = 4.8e4 N/m puts the first "
+    "impact at the paper's 7.7 mm (table 2); c_n = 2e5 N s/m^2.5. The bounces then decay with a restitution "
+    "of about 0.7.",
+    "- Material damping alpha M + beta K (the paper's R-field is a constant times the identity): alpha = 100 1/s, "
+    "and beta = 1e-4 s is 3 % of critical at 300 Hz; alpha = 3000 1/s or beta = 3e-4 s move the first impact "
+    "by less than 0.1 mm.",
+    "- Friction acts on each node's whole normal force (spring, damper and Maxwell branch), with a stick spring "
+    "k_t = 2e4 N/m per node and a slip viscosity eta = 1 N s/m; no tangential damper (c_t = 0): beside the "
+    "stick spring it would act outside the Coulomb limit. Without friction the sphere resting on the "
+    "y = 0.02 m row of nodes is a ball on a ridge.",
+    "- Case 2: the PD controllers bring the sphere to rest about 0.5-1 s after they engage (the paper: by "
+    "about 2.5 s).",
+]
+
 
 def force_indentation(k: float, e: float, depths, E=1.75971e6, nu=0.45, divisions=(35, 4, 3),
                       centre=(0.1, 0.02)) -> list[tuple[float, float, int]]:
@@ -130,6 +159,7 @@ def main(quick: bool = False) -> None:
     if not quick:
         text += ["", "## 3. Case 2, rolled distance at 1.5 s against the push's duration (5 N)", ""]
         text += roll_table()
+    text += ["", *BY_HAND]
     path = ROOT / "docs" / "calibration.md"
     path.write_text("\n".join(text) + "\n")
     print(f"wrote {path}")

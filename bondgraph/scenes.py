@@ -113,12 +113,14 @@ def _check_mirror(divisions, size, start, velocity, marker, push, contact_nodes)
 
 def sphere_on_block(name: str, *, divisions=(35, 4, 3), size=(0.2, 0.04, 0.03), E=1.75971e6, rho=1148.0,
                     nu=0.45, alpha=0.0, beta=0.0, lumped=True, radius=0.02, mass=2.0, start=(0.1, 0.02, 0.08),
-                    velocity=(0.0, 0.0, 0.0), g_acc=9.81, contact_stiffness=2e4, contact_damping=5.0,
-                    contact_exponent=1.0, relaxation_stiffness=None, relaxation_time=0.01, friction=None,
-                    stick_stiffness=None, stick_damping=0.0, slip_viscosity=1.0, push: Push | None = None,
+                    velocity=(0.0, 0.0, 0.0), g_acc=9.81, k_n=2e4, c_n=5.0, contact_exponent=1.0, k_m=None,
+                    tau_m=0.01, mu=None, k_t=None, c_t=0.0, eta=1.0, push: Push | None = None,
                     controllers: Controllers | None = None, marker=(1.0, 0.0, 0.0),
                     contact_nodes: str = "top", mirror: bool = False) -> BondGraph:
-    """The sphere-on-block graph; every number that a run may change is a run-time parameter.
+    """The sphere-on-block graph; every number that a run may change is a run-time parameter of the same name:
+    the normal spring k_n g^e (e = ``contact_exponent``) and damper c_n, a Maxwell branch k_m, tau_m (None: none),
+    friction mu (None: none) with stick spring k_t, tangential damper c_t and slip viscosity eta (the laws:
+    :func:`bondgraph.components.add_sphere_contact`).
     ``contact_nodes`` is "top" (the scenes: only the top face can be touched) or "boundary" (every surface node
     a contact candidate, for comparison); ``mirror`` models half of a scene symmetric about y = width / 2."""
     if contact_nodes not in ("top", "boundary"):
@@ -127,12 +129,11 @@ def sphere_on_block(name: str, *, divisions=(35, 4, 3), size=(0.2, 0.04, 0.03), 
         _check_mirror(divisions, size, start, velocity, marker, push, contact_nodes)
         size, divisions = (size[0], size[1] / 2, size[2]), (divisions[0], divisions[1] // 2, divisions[2])
     g = BondGraph(name)
-    params = dict(E=E, rho=rho, alpha=alpha, beta=beta, g_acc=g_acc, radius=radius, mass=mass,
-                  k_n=contact_stiffness, c_n=contact_damping)
-    if relaxation_stiffness is not None:
-        params.update(k_m=relaxation_stiffness, tau_m=relaxation_time)
-    if friction is not None:
-        params.update(mu=friction, k_t=stick_stiffness, c_t=stick_damping, eta=slip_viscosity)
+    params = dict(E=E, rho=rho, alpha=alpha, beta=beta, g_acc=g_acc, radius=radius, mass=mass, k_n=k_n, c_n=c_n)
+    if k_m is not None:
+        params.update(k_m=k_m, tau_m=tau_m)
+    if mu is not None:
+        params.update(mu=mu, k_t=k_t, c_t=c_t, eta=eta)
     symbols = dict(zip(params, g.parameters_from(**params)))
     E, rho, alpha, beta, g_acc = (symbols[k] for k in ("E", "rho", "alpha", "beta", "g_acc"))
     R, m = symbols["radius"], symbols["mass"]
@@ -155,13 +156,13 @@ def sphere_on_block(name: str, *, divisions=(35, 4, 3), size=(0.2, 0.04, 0.03), 
                             gravity=(0, 0, -g_acc), position=start, velocity=velocity,
                             **(dict(translations="xz", rotations="y") if mirror else {}))
     friction_args = {}
-    if friction is not None:
+    if mu is not None:
         friction_args = dict(friction=symbols["mu"], stick_stiffness=symbols["k_t"],
                              stick_damping=symbols["c_t"], slip_viscosity=symbols["eta"])
     contact = add_sphere_contact(g, "contact", sphere, R, block, top, stiffness=symbols["k_n"],
                                  damping=symbols["c_n"], exponent=contact_exponent,
                                  relaxation_stiffness=symbols.get("k_m"),
-                                 relaxation_time=symbols.get("tau_m", relaxation_time), share=share,
+                                 relaxation_time=symbols.get("tau_m", tau_m), share=share,
                                  **friction_args)
 
     velocity_cm = sphere.momentum() / m_body

@@ -82,9 +82,8 @@ def fd_jacobian(model, x, t=0.0, h=1e-6):
 
 
 # The paper's scene on a coarse 8 x 2 x 2 block, shared by the scene and the Jacobian-structure tests.
-COARSE = dict(divisions=(8, 2, 2), contact_stiffness=2.0e5, contact_exponent=1.5, contact_damping=2.0e5,
-              relaxation_stiffness=2.3e4, relaxation_time=0.01, alpha=100.0, friction=0.5, stick_stiffness=2e4,
-              slip_viscosity=1.0)
+COARSE = dict(divisions=(8, 2, 2), k_n=2.0e5, contact_exponent=1.5, c_n=2.0e5, k_m=2.3e4, tau_m=0.01,
+              alpha=100.0, mu=0.5, k_t=2e4, eta=1.0)
 
 
 @pytest.fixture(scope="session")

@@ -167,7 +167,7 @@ def test_nu_049_scene_integrates_accurately(tmp_path):
 def stiff_contact_table(coarse, factor: int, methods) -> list[list]:
     """Each method on the coarse drop with k_n scaled by ``factor`` over the first impact (25 ms), against
     DOP853 at 1e-10; rows of (method, rhs calls, wall, error of the CM height or 'over budget')."""
-    model = coarse.Model(k_n=COARSE["contact_stiffness"] * factor)
+    model = coarse.Model(k_n=COARSE["k_n"] * factor)
     z = model.state_names.index("ball.position.x[2]")
     t = np.linspace(0.0, 0.025, 51)
     reference, ref_calls, ref_wall = run(model, 0.025, "DOP853", 30000, rtol=1e-10, atol=1e-13, t_eval=t)
@@ -207,8 +207,7 @@ def test_contact_stiffness_x100_every_method_is_bounded(coarse):
 
 # -- 3. no damping anywhere: 50 bounces ----------------------------------------------------------------------
 
-FREE = dict(COARSE, alpha=0.0, beta=0.0, contact_damping=0.0, relaxation_stiffness=None, friction=None,
-            stick_stiffness=None)
+FREE = dict(COARSE, alpha=0.0, beta=0.0, c_n=0.0, k_m=None, mu=None, k_t=None)
 LIGHT, DROP = 0.005, 1e-5  # a 5 g sphere dropped 10 um: about 11.5 ms a bounce (contact about 8.6 ms)
 BOUNCE_TIME = 0.57  # the 50th contact begins at 0.5673 s
 
@@ -340,7 +339,7 @@ def test_grazing_contact_is_finite_and_small(coarse, offset):
         change = np.abs(p - p[:, :1]).max() / (MASS * speed)
         rows.append([method, n, wall, normal, tangential, change])
         assert normal < 0.03
-        assert tangential <= COARSE["friction"] * normal + COARSE["slip_viscosity"] * speed * 1.01
+        assert tangential <= COARSE["mu"] * normal + COARSE["eta"] * speed * 1.01
         assert change < 1e-3
         if offset < 0:
             assert normal > 0  # the 1 um touch is seen (RK45 without the scenes' max_step steps over it)

@@ -209,9 +209,9 @@ def test_generated_rhs_equals_a_hand_written_one(coarse, stretch):
     from benchmarks.sphere_reference import HandWrittenScene
 
     model = coarse.Model(beta=1e-4)
-    reference = HandWrittenScene(coarse.STATE_LAYOUT, divisions=COARSE["divisions"], k_n=COARSE["contact_stiffness"],
-                                 c_n=COARSE["contact_damping"], k_m=COARSE["relaxation_stiffness"],
-                                 tau_m=COARSE["relaxation_time"], alpha=COARSE["alpha"], beta=1e-4)
+    reference = HandWrittenScene(coarse.STATE_LAYOUT, divisions=COARSE["divisions"], k_n=COARSE["k_n"],
+                                 c_n=COARSE["c_n"], k_m=COARSE["k_m"], tau_m=COARSE["tau_m"],
+                                 alpha=COARSE["alpha"], beta=1e-4)
     x = pressed(model, 0.0015, np.random.default_rng(8), stretch=stretch, velocity=1e-2)
     ours, theirs = model.rhs(0.0, x), reference.rhs(0.0, x)
     assert np.abs(ours - theirs).max() <= 1e-12 * np.abs(theirs).max()
