@@ -5,8 +5,8 @@ its mass an I-field (consistent by default, `lumped=True` for the diagonal one),
 alpha * M (mass proportional: every mode decays at the rate alpha / 2). The block starts undeformed and at
 rest and settles to the static sag K u = f_gravity. Refine with `--set nx=70 ny=8 nz=6`.
 
-Poisson's ratio is not given in the paper: 0.45 is a typical value for silicone rubber (nearly
-incompressible; 0.49 is a hard case for later). alpha = 400 1/s damps the block to rest within about 0.1 s.
+The paper gives no Poisson's ratio: nu = 0.45, nearly incompressible rubber without hex8 locking. alpha =
+400 1/s settles the block within the 0.1 s horizon.
 """
 
 from bondgraph import BondGraph
