@@ -132,5 +132,6 @@ def load_model(path: str | Path, overrides: dict[str, Any] | None = None) -> Loa
     scene = dict(getattr(module, "SCENE", {}) or {})
     graph.scene = scene
     params = {**defaults, **values}
+    # a keyword is the run-time parameter of its name or it changes the graph (tests/test_build_keywords.py)
     structural = {k: v for k, v in params.items() if k not in graph.parameters}
     return LoadedModel(path, graph, scene, defaults, values, path.read_bytes(), structural)
