@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
 # One entry point for a fresh machine: creates .venv on first use, installs the project, then
-#   ./run.sh          compile and run the paper's Case 1 (sphere drop), writing its figures to docs/figures/
-#   ./run.sh paper    both of the paper's cases
-#   ./run.sh test     run the test suite (what CI runs)
-#   ./run.sh bench    run the benchmarks, writing docs/benchmarks/
+#   ./run.sh                compile and run the paper's Case 1 (sphere drop), writing its figures to out/figures/
+#   ./run.sh paper          both of the paper's cases, into out/figures/
+#   ./run.sh test           run the test suite (what CI runs)
+#   ./run.sh bench [NAME]   run the benchmarks, writing out/benchmarks/
+#   ./run.sh docs           regenerate the tracked docs/figures/ and docs/benchmarks/ (chain, fem, sphere)
+# out/ is git-ignored; only `docs` (or --docs) rewrites tracked files.
 set -euo pipefail
 cd "$(dirname "$0")"
 PY=${PYTHON:-python3}
@@ -18,12 +20,14 @@ fi
 export MPLBACKEND=Agg
 case "${1:-demo}" in
   demo)
-    # the paper's Case 1: compile models/sphere_drop.py, simulate 3 s, write docs/figures/ (Fig. 4, force map)
-    .venv/bin/python -m bondgraph.paper --case 1
+    # the paper's Case 1: compile models/sphere_drop.py, simulate 3 s, write out/figures/ (Fig. 4, force map)
+    shift || true
+    .venv/bin/python -m bondgraph.paper --case 1 "$@"
     ;;
   paper)
     # both of the paper's cases (Figs. 4-7 and the contact-force maps)
-    .venv/bin/python -m bondgraph.paper --case both
+    shift
+    .venv/bin/python -m bondgraph.paper --case both "$@"
     ;;
   test)
     shift
@@ -33,8 +37,13 @@ case "${1:-demo}" in
     shift
     .venv/bin/python -m benchmarks "$@"
     ;;
+  docs)
+    # the measured numbers and figures the docs show, from this machine: about ten minutes
+    .venv/bin/python -m bondgraph.paper --case both --docs
+    .venv/bin/python -m benchmarks --docs
+    ;;
   *)
-    echo "usage: ./run.sh [demo|paper|test|bench]" >&2
+    echo "usage: ./run.sh [demo|paper|test|bench|docs]" >&2
     exit 2
     ;;
 esac

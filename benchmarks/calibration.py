@@ -1,4 +1,4 @@
-"""How the sphere scenes' contact parameters were found (writes docs/calibration.md).
+"""How the sphere scenes' contact parameters were found (writes calibration.md beside the other reports).
 
 1. Quasi-static force against indentation of the sphere pressed into the FEM block (Newton on
    K u = f_contact(u), no dynamics), for node laws k g^e: what rest at 2.42 mm leaves for the first impact.
@@ -17,7 +17,7 @@ import scipy.sparse.linalg as spla
 
 from bondgraph.fem import box_mesh, constrain, stiffness
 
-from .common import ROOT
+from .common import ROOT, out_dir, shown, write_atomically
 
 RADIUS, MASS, G = 0.02, 2.0, 9.81
 FALL = 0.08 - (0.03 + RADIUS)  # CM drop to touching
@@ -120,7 +120,7 @@ def roll_table(values=(0.107, 0.111, 0.12)) -> list[str]:
 
 def main(quick: bool = False) -> None:
     text = ["# Calibration of the sphere scenes", "",
-            "Regenerate with `./run.sh bench calibration` (`--quick` skips the Case 2 runs).", "",
+            "Regenerate with `./run.sh bench calibration --docs` (`--quick` skips the Case 2 runs).", "",
             "## 1. Quasi-static force against indentation (35 x 4 x 3 block, E = 1.76 MPa, nu = 0.45)", "",
             "k is fitted so that the rest (m g = 19.62 N) is at 2.42 mm; the fall from 0.08 m to 7.7 mm "
             "releases the 'needed' energy. No elastic law reaches it, so the first impact must dissipate.", ""]
@@ -130,6 +130,6 @@ def main(quick: bool = False) -> None:
     if not quick:
         text += ["", "## 3. Case 2, rolled distance at 1.5 s against the push's duration (5 N)", ""]
         text += roll_table()
-    path = ROOT / "docs" / "calibration.md"
-    path.write_text("\n".join(text) + "\n")
-    print(f"wrote {path}")
+    path = out_dir() / "calibration.md"
+    write_atomically(path, "\n".join(text) + "\n")
+    print(f"wrote {shown(path)}")

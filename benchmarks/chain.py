@@ -75,7 +75,7 @@ def run(quick: bool = False) -> str:
                             "ratio"], rows)
     text = (
         "# Chain benchmark\n\n"
-        "Regenerate with `./run.sh bench` (or `python -m benchmarks chain`). Compile time is load + derive + "
+        "Regenerate with `./run.sh docs` (or `./run.sh bench chain --docs`). Compile time is load + derive + "
         "generate + write, in process, with sympy's cache cleared. The rhs ratio is generated / hand-written "
         "vectorized numpy (`benchmarks/chain.py`), best of interleaved repeats in one process.\n\n"
         f"Machine: {platform.machine()}, Python {platform.python_version()}, numpy {np.__version__}.\n\n"

@@ -12,7 +12,19 @@ from typing import Callable
 from sympy.core.cache import clear_cache
 
 ROOT = Path(__file__).resolve().parents[1]
-OUT = ROOT / "docs" / "benchmarks"
+DOCS = ROOT / "docs" / "benchmarks"  # the tracked reports: rewritten only on request (--docs)
+DEFAULT_OUT = ROOT / "out" / "benchmarks"  # git-ignored: where every other run writes
+_out = DEFAULT_OUT
+
+
+def out_dir() -> Path:
+    """The folder this run's reports go to (``python -m benchmarks`` sets it from --docs or --out)."""
+    return _out
+
+
+def set_out_dir(path: Path) -> None:
+    global _out
+    _out = Path(path).resolve()
 
 
 def best_time(fn: Callable[[], object], min_total: float = 0.2, repeats: int = 5) -> float:
@@ -80,10 +92,15 @@ def write_atomically(path: Path, text: str) -> None:
 
 
 def write_report(name: str, text: str) -> None:
-    """Write docs/benchmarks/<name>.md."""
-    out = OUT / f"{name}.md"
+    """Write <out>/<name>.md."""
+    out = out_dir() / f"{name}.md"
     write_atomically(out, text)
-    print(f"wrote {out.relative_to(ROOT)}")
+    print(f"wrote {shown(out)}")
+
+
+def shown(path: Path) -> str:
+    """A written path as the user reads it: relative to the repository when inside it."""
+    return str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path)
 
 
 def markdown_table(header: list[str], rows: list[list[str]]) -> str:

@@ -118,7 +118,7 @@ def run(quick: bool = False) -> str:
                f"- assembly of the largest mesh: {rows[-1][2]} s (target < 5 s)")
     print("  " + summary.replace("\n", "\n  "))
     return ("# FEM benchmark (soft_block, consistent mass)\n\n"
-            "Regenerate with `./run.sh bench fem`. assembly = box mesh + stiffness + consistent mass; "
+            "Regenerate with `./run.sh bench fem --docs`. assembly = box mesh + stiffness + consistent mass; "
             "build() = the model file (assembly, constraints, graph); compile = derive + generate the module "
             "source; Model() = loading the sidecar and factorising the mass. The rhs ratio is generated / "
             "hand-written (`benchmarks/fem.py`), interleaved best-of in one process.\n\n"

@@ -10,7 +10,7 @@ accuracy. Three measurements, all with the reference's own settings (DOP853 at r
 * the energy of that push's growth: the extra kinetic energy of the sphere against the extra work of gravity
   and the extra dissipation, so the roll is shown to be fed by the potential energy, not by the integrator.
 
-Writes docs/benchmarks/rest_stability.md and .json (``./run.sh bench rest_stability``, about 10 CPU minutes).
+Writes rest_stability.md and .json (``./run.sh bench rest_stability [--docs]``, about 10 CPU minutes).
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ import json
 
 import numpy as np
 
-from .common import OUT, compile_model, scratch_dir, write_atomically
+from .common import compile_model, out_dir, scratch_dir, shown, write_atomically
 
 REFERENCE = {"method": "DOP853", "rtol": 1e-9, "atol": 1e-12, "max_step": 2e-4}  # the report's reference
 OFFSETS = (1e-9, 1e-6)  # m, sideways, of the drop point
@@ -112,7 +112,8 @@ def write(result: dict) -> None:
              "unstable to rolling sideways, so the symmetric 3 s trajectory that the work-precision report "
              "measures Case 1 against is one that a perturbation far below any physical tolerance leaves. "
              f"All runs: {ref['method']} at rtol {ref['rtol']:g}, atol {ref['atol']:g}, max_step "
-             f"{ref['max_step']:g} (the report's reference). Regenerate with `./run.sh bench rest_stability`.", "",
+             f"{ref['max_step']:g} (the report's reference). "
+             "Regenerate with `./run.sh bench rest_stability --docs`.", "",
              "## Drops moved sideways", "",
              "The largest difference from the reference up to each time (mm), and the first time the CM height "
              f"differs by a tenth of the 0.1 mm bound ({TENTH_OF_BOUND:g} mm).", "",
@@ -143,10 +144,10 @@ def write(result: dict) -> None:
                   f"rest of the stored energy (block and contacts) changed by {extra['stored_change'] - extra['ball_kinetic_end']:.3g} J; the "
                   f"dissipated power is at least {energy['pushed']['least_dissipated_power']:.3g} W throughout, so "
                   f"{paid}. The balance column is the trapezoidal rule's error on {push['span']:g} s.", ""]
-    write_atomically(OUT / "rest_stability.md", "\n".join(lines))
-    write_atomically(OUT / "rest_stability.json", json.dumps(result, indent=1) + "\n")
+    write_atomically(out_dir() / "rest_stability.md", "\n".join(lines))
+    write_atomically(out_dir() / "rest_stability.json", json.dumps(result, indent=1) + "\n")
 
 
 def main(quick: bool = False) -> None:
     write(measure(t_end=1.2 if quick else 3.0))
-    print(f"wrote {OUT / 'rest_stability.md'}")
+    print(f"wrote {shown(out_dir() / 'rest_stability.md')}")

@@ -3,9 +3,10 @@ and jac time, simulation cost over the first milliseconds of the impact, peak me
 
 Each mesh is measured in its own subprocess (``--child``), so peak memory (the process's maxrss) and caches
 of one mesh do not pollute the next. Costs that would not finish in a budget are cut short and the report
-says how far they got. Writes docs/benchmarks/scaling.md (and the raw figures to scaling.json).
+says how far they got. Writes scaling.md (and the raw figures to scaling.json) into out/benchmarks/, or with
+--docs into docs/benchmarks/.
 
-    python -m benchmarks scaling                       # the default meshes with RK45
+    python -m benchmarks scaling [--docs]              # the default meshes with RK45
     python -m benchmarks.scaling --method DOP853       # any name the generated module's simulate() accepts
     python -m benchmarks.scaling --meshes 8x2x2 16x4x4 --no-write   # a smoke run
 """
@@ -25,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import ROOT, markdown_table, write_report
+from .common import DOCS, ROOT, markdown_table, out_dir, set_out_dir, write_atomically, write_report
 from .timing import median_cpu
 
 MESHES = ((35, 4, 3), (70, 8, 6), (140, 16, 12))
@@ -314,8 +315,8 @@ def report(results: list[dict], method: str, window: float) -> str:
     text = [
         "# Scaling of Case 1 with the mesh",
         "",
-        "Regenerate with `python -m benchmarks scaling` (or `python -m benchmarks.scaling --method NAME` for "
-        "another integrator; `--from-json docs/benchmarks/scaling.json` re-renders this page). Each mesh is "
+        "Regenerate with `./run.sh bench scaling --docs` (or `python -m benchmarks.scaling --docs --method NAME` "
+        "for another integrator; `--from-json docs/benchmarks/scaling.json` re-renders this page). Each mesh is "
         "measured in its own subprocess. The timings were taken on a shared, loaded 2-core machine, so the "
         "costs are CPU times of the measuring thread (everything here runs in one thread), which waiting for "
         "a core does not inflate; wall times are given beside them where they differ. Steps and rhs calls do "
@@ -392,7 +393,7 @@ def main(quick: bool = False, method: str = "RK45") -> None:
     if quick:
         print(text)
         return
-    (ROOT / "docs" / "benchmarks" / "scaling.json").write_text(json.dumps(results, indent=1) + "\n")
+    write_atomically(out_dir() / "scaling.json", json.dumps(results, indent=1) + "\n")
     write_report("scaling", text)
 
 
@@ -408,10 +409,13 @@ def cli(argv: list[str] | None = None) -> None:
     parser.add_argument("--window-ms", type=float, default=WINDOW * 1e3)
     parser.add_argument("--sim-budget", type=float, default=SIM_BUDGET, help="wall seconds per mesh")
     parser.add_argument("--no-write", action="store_true", help="print the report instead of writing it")
+    parser.add_argument("--docs", action="store_true", help="write into docs/benchmarks/ (default: out/benchmarks/)")
     parser.add_argument("--from-json", type=Path, help="re-render the report from a saved scaling.json")
     parser.add_argument("--child", type=_mesh, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     window = args.window_ms * 1e-3
+    if args.docs:
+        set_out_dir(DOCS)
     if args.from_json:
         results = json.loads(args.from_json.read_text())
         write_report("scaling", report(results, results[0]["method"], window))
@@ -424,7 +428,7 @@ def cli(argv: list[str] | None = None) -> None:
     if args.no_write:
         print(text)
     else:
-        (ROOT / "docs" / "benchmarks" / "scaling.json").write_text(json.dumps(results, indent=1) + "\n")
+        write_atomically(out_dir() / "scaling.json", json.dumps(results, indent=1) + "\n")
         write_report("scaling", text)
 
 

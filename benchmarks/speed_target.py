@@ -1,8 +1,8 @@
 """Case 1's speed target: the generated simulator against the best scipy method on a hand-written rhs of the
 same equations (benchmarks/sphere_reference.py), over the first impact and over the whole 3 s.
 
-Costs are CPU seconds of this process, one run after another. Writes docs/benchmarks/speed_target.md
-(``./run.sh bench speed_target``, about 25 minutes).
+Costs are CPU seconds of this process, one run after another. Writes speed_target.md
+(``./run.sh bench speed_target [--docs]``, about 25 minutes).
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 
-from .common import OUT, compile_model, scratch_dir, write_atomically
+from .common import compile_model, out_dir, scratch_dir, shown, write_atomically
 from .work_precision import _OverBudget, simulate
 
 
@@ -121,7 +121,7 @@ def write_speed_target(result: dict) -> None:
              f"reference (DOP853 at rtol 1e-10; refining it from 1e-9 changed the CM by "
              f"{result['reference_refinement_mm']:.2g} mm). Scipy methods run on the hand-written rhs "
              "(`benchmarks/sphere_reference.py`), BDF and Radau given the Jacobian's sparsity; ours is the "
-             "generated module's RosenbrockW. Regenerate with `./run.sh bench speed_target`.", "",
+             "generated module's RosenbrockW. Regenerate with `./run.sh bench speed_target --docs`.", "",
              "| side | method | rtol | status | CPU (s) | rhs | CM error (mm) |", "|---|---|---|---|---|---|---|"]
     for r in result["runs"]:
         lines.append(f"| {r['side']} | {r['method']} | {r['rtol']:g} | {r['status']} | {r['cpu']:.1f} | "
@@ -149,9 +149,9 @@ def write_speed_target(result: dict) -> None:
     lines += ["", f"Fastest within 0.1 mm over {h['horizon']:g} s: the {o['model']} with RosenbrockW at "
                   f"{o['rtol']:g} ({o['cpu']:.1f} s): **{h['ratio']:.1f}x** the scaled baseline."
               if o and h["ratio"] else f"No run within 0.1 mm over {h['horizon']:g} s."]
-    write_atomically(OUT / "speed_target.md", "\n".join(lines) + "\n")
+    write_atomically(out_dir() / "speed_target.md", "\n".join(lines) + "\n")
 
 
 def main(quick: bool = False) -> None:
     write_speed_target(speed_target(window=0.1, horizon=0.3) if quick else speed_target())
-    print(f"wrote {OUT / 'speed_target.md'}")
+    print(f"wrote {shown(out_dir() / 'speed_target.md')}")

@@ -1,5 +1,5 @@
 """The sphere scene's generated rhs against the hand-written one (benchmarks/sphere_reference.py), in one
-process, at states of Case 1: free fall, the first impact and rest. Writes docs/benchmarks/sphere.md."""
+process, at states of Case 1: free fall, the first impact and rest. Writes sphere.md."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import tempfile
 
 import numpy as np
 
-from .common import ROOT, interleaved
+from .common import ROOT, interleaved, out_dir, shown, write_atomically
 from .timing import interleaved_cpu
 from .sphere_reference import HandWrittenScene
 
@@ -22,8 +22,8 @@ def main(quick: bool = False) -> None:
     run = model.simulate(max(instants), rtol=1e-5, atol=1e-8, max_step=2e-4, t_eval=list(instants))
     gaps = [i for i, n in enumerate(model.state_names) if n.startswith("contact.gap")]
     lines = ["# Sphere scene: generated rhs against hand-written numpy", "",
-             "Regenerate with `./run.sh bench sphere`. Case 1 states from one simulation; the hand-written rhs is "
-             "`benchmarks/sphere_reference.py` (same equations, derived on paper).", "",
+             "Regenerate with `./run.sh bench sphere --docs`. Case 1 states from one simulation; the hand-written "
+             "rhs is `benchmarks/sphere_reference.py` (same equations, derived on paper).", "",
              "| t (s) | nodes touching | generated (ms) | hand-written (ms) | ratio | max relative difference "
              "| guarded / plain rhs |", "|---|---|---|---|---|---|---|"]
     guard = module._RhsGuard(model)  # rhs as simulate() calls it: with its finiteness test
@@ -37,6 +37,6 @@ def main(quick: bool = False) -> None:
         lines.append(f"| {when:g} | {int((x[gaps] > 0).sum())} | {t_ours * 1e3:.3f} | {t_theirs * 1e3:.3f} | "
                      f"{t_ours / t_theirs:.2f} | {difference:.1e} | {guarded:.3f} |")
         print(lines[-1], flush=True)
-    path = ROOT / "docs" / "benchmarks" / "sphere.md"
-    path.write_text("\n".join(lines) + "\n")
-    print(f"wrote {path}")
+    path = out_dir() / "sphere.md"
+    write_atomically(path, "\n".join(lines) + "\n")
+    print(f"wrote {shown(path)}")

@@ -2,7 +2,7 @@
 need (untrimmed): a zero push and zero-gain PD controllers, and contact candidates on every boundary node of
 the block instead of the top face only. Both run the same physics, so they must give the same rhs on the
 states they share; the report is what the extra elements cost, as ratios measured in one process, and what
-outputs cost per sample. Writes docs/benchmarks/trimming.md.
+outputs cost per sample. Writes trimming.md.
 """
 
 from __future__ import annotations
@@ -236,7 +236,7 @@ def run(quick: bool = False) -> str:
     text = [
         "# Trimming: Case 1 as compiled against the same scene with what it does not need",
         "",
-        "Regenerate with `python -m benchmarks trimming`. Timings were taken on a shared, loaded 2-core "
+        "Regenerate with `./run.sh bench trimming --docs`. Timings were taken on a shared, loaded 2-core "
         "machine, so they are CPU times of the measuring thread (batches interleaved between the variants, "
         "`benchmarks/timing.py`), and every ratio is measured in one process.",
         "",

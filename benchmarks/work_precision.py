@@ -3,8 +3,8 @@
 For each scene a reference solution comes from the tightest run, confirmed by a refinement; every other
 run is measured against it (errors named per scene: the sphere's CM for the paper's scenes) and costed
 (CPU time, rhs and Jacobian evaluations, factorizations). The fastest run within the scene's bound is its
-recommended default. Writes docs/benchmarks/work_precision.md, work_precision.json and one log-log plot per
-scene. Costs are CPU seconds of this process, one run after another.
+recommended default. Writes work_precision.md, work_precision.json and one log-log plot per scene (into
+out/benchmarks/, or docs/benchmarks/ with --docs). Costs are CPU seconds of this process, one run after another.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from typing import Callable
 
 import numpy as np
 
-from .common import OUT, compile_model, scratch_dir, write_atomically
+from .common import DOCS, compile_model, out_dir, scratch_dir, shown, write_atomically
 from .rest_stability import push_growth
 
 
@@ -206,9 +206,9 @@ def _options(scene: Scene, method: str) -> dict:
 
 
 def write_report(results: list[dict]) -> None:
-    OUT.mkdir(parents=True, exist_ok=True)
+    out_dir().mkdir(parents=True, exist_ok=True)
     lines = ["# Work-precision: error against cost", "",
-             "Regenerate with `./run.sh bench work_precision` (about an hour on this 2-core machine; "
+             "Regenerate with `./run.sh bench work_precision --docs` (about an hour on this 2-core machine; "
              "`--quick` for a smoke run on a tenth of each horizon). Every run is measured against a reference "
              "from the tightest run, refined at a tenth of its tolerance; atol = rtol x the scene's ratio. "
              "Runs over their budget are stopped and reported. Costs are CPU seconds of one process on this "
@@ -244,8 +244,8 @@ def write_report(results: list[dict]) -> None:
                        if d else f"No run kept {res['headline']} within {res['bound']:g}."),
                   f"![{res['scene']}](work_precision_{res['scene']}.png)", ""]
         _plot(res)
-    write_atomically(OUT / "work_precision.md", "\n".join(lines) + "\n")
-    write_atomically(OUT / "work_precision.json", json.dumps(results, indent=1, default=float) + "\n")
+    write_atomically(out_dir() / "work_precision.md", "\n".join(lines) + "\n")
+    write_atomically(out_dir() / "work_precision.json", json.dumps(results, indent=1, default=float) + "\n")
 
 
 def _plot(res: dict) -> None:
@@ -268,7 +268,7 @@ def _plot(res: dict) -> None:
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(OUT / f"work_precision_{res['scene']}.png", dpi=110)
+    fig.savefig(out_dir() / f"work_precision_{res['scene']}.png", dpi=110)
     plt.close(fig)
 
 
@@ -286,9 +286,12 @@ def main(quick: bool = False, scenes: list[str] | None = None) -> None:
         kept = {} if quick else {r["scene"]: r for r in _previous_results()}
         kept.update(measured)
         write_report([kept[n] for n in SCENES if n in kept])
-    print(f"wrote {OUT / 'work_precision.md'}")
+    print(f"wrote {shown(out_dir() / 'work_precision.md')}")
 
 
 def _previous_results() -> list[dict]:
-    path = OUT / "work_precision.json"
-    return json.loads(path.read_text()) if path.exists() else []
+    """The last report's results: this run's folder's, else the tracked one's."""
+    for path in (out_dir() / "work_precision.json", DOCS / "work_precision.json"):
+        if path.exists():
+            return json.loads(path.read_text())
+    return []

@@ -1,9 +1,10 @@
 """Reproduce the paper's scenes: compile and run Case 1 (drop) and Case 2 (roll), write Figs. 4-7, the
 contact-force map and the measured figures.
 
-    python -m bondgraph.paper [--case 1|2|both] [--out docs/figures] [--t-end T]
+    python -m bondgraph.paper [--case 1|2|both] [--docs | --out DIR] [--t-end T]
 
-Each run's measured numbers go to ``<out>/case<N>.json``; the figures are PNGs beside them.
+Each run's measured numbers go to ``<out>/case<N>.json``; the figures are PNGs beside them. The folder is
+out/figures/ (git-ignored) unless --docs asks for the tracked docs/figures/.
 """
 
 from __future__ import annotations
@@ -21,6 +22,8 @@ from .names import one_line
 
 ROOT = Path(__file__).resolve().parent.parent
 CASES = {1: "sphere_drop", 2: "sphere_roll"}
+OUT = ROOT / "out" / "figures"  # git-ignored: a default run leaves the checkout clean
+DOCS = ROOT / "docs" / "figures"  # the tracked figures, rewritten only with --docs
 
 
 def run_case(case: int, t_end: float | None = None, n_eval_per_s: int = 2000):
@@ -115,7 +118,9 @@ def figures(case: int, model, result, out: Path) -> list[Path]:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m bondgraph.paper", description=__doc__.splitlines()[0])
     parser.add_argument("--case", choices=["1", "2", "both"], default="1")
-    parser.add_argument("--out", default=str(ROOT / "docs" / "figures"))
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--out", default=str(OUT), help="folder for the figures and case<N>.json (default: out/figures)")
+    where.add_argument("--docs", action="store_true", help="write into the tracked docs/figures/ instead")
     parser.add_argument("--t-end", type=float, default=None, help="override the scene's horizon (s)")
     args = parser.parse_args(argv)
     from .errors import BondGraphError
@@ -130,10 +135,13 @@ def main(argv=None) -> int:
 def _main(args) -> int:
     from codegen import atomic_write
 
+    from .errors import BondGraphError
     from .outputs import check_folder, writing
 
     cases = [1, 2] if args.case == "both" else [int(args.case)]
-    out = check_folder(args.out, "--out")  # before minutes of simulation
+    if args.docs and args.t_end is not None:
+        raise BondGraphError("--docs keeps the scenes' own horizons: it does not go with --t-end")
+    out = check_folder(DOCS if args.docs else args.out, "--out")  # before minutes of simulation
     for case in cases:
         print(f"case {case} ({CASES[case]}): compiling and simulating ...", file=sys.stderr, flush=True)
         model, result = run_case(case, args.t_end)
