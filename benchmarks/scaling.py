@@ -98,7 +98,7 @@ def _compile(divisions: tuple[int, int, int], out_dir: Path) -> tuple[object, ob
     from sympy.core.cache import clear_cache
 
     from bondgraph.cli import import_generated
-    from bondgraph.equations import derive
+    from bondgraph.passes import derive
     from bondgraph.loader import load_model
     from codegen import compile_loaded
 

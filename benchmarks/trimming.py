@@ -56,7 +56,7 @@ def compile_graph(graph, out_dir: Path, tag: str):
     from sympy.core.cache import clear_cache
 
     from bondgraph.cli import import_generated
-    from bondgraph.equations import derive
+    from bondgraph.passes import derive
     from codegen import generate
 
     clear_cache()

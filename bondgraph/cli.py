@@ -198,8 +198,8 @@ def _load(args):
 
 
 def cmd_check(args) -> int:
-    from .causality import assign_causality
-    from .equations import derive
+    from .passes.causality import assign_causality
+    from .passes import derive
 
     model = _load(args)
     model.graph.validate()
@@ -211,7 +211,7 @@ def cmd_check(args) -> int:
 
 
 def cmd_equations(args) -> int:
-    from .equations import derive
+    from .passes import derive
     from .outputs import check_file, writing
     from .report import FORMATS
 

@@ -123,7 +123,7 @@ def _element_label(element, lanes_of_bond: int) -> str:
 def diagram(graph: BondGraph, *, collapse: bool = True) -> Diagram:
     """Validate ``graph``, assign causality and build the nodes and edges to draw. A causal conflict does not
     stop the drawing (it is where a picture helps most): the strokes are left out and the error is kept."""
-    from .causality import assign_causality
+    from .passes.causality import assign_causality
 
     graph.validate()
     try:

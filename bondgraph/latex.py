@@ -18,7 +18,7 @@ from sympy.printing.latex import LatexPrinter
 from sympy.printing.precedence import PRECEDENCE
 
 from .display import register_latex
-from .equations import EquationSystem
+from .passes import EquationSystem
 from .graph import BondGraph
 from .names import tex_text
 from .rows import element_groups, vector_rows

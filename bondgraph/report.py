@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 import sympy as sp
 
-from .equations import EquationSystem
+from .passes import EquationSystem
 from .latex import document, equations_latex
 from .names import one_line
 from .rows import element_groups, vector_rows

@@ -8,7 +8,7 @@ from typing import Any
 
 import sympy as sp
 
-from .equations import Assignment, EquationSystem
+from .passes import Assignment, EquationSystem
 
 
 def element_groups(assignments: list[Assignment]):

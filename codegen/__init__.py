@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from bondgraph.equations import EquationSystem, derive
+from bondgraph.passes import EquationSystem, derive
 from bondgraph.loader import LoadedModel
 
 from .generator import GeneratedModule, generate

@@ -20,13 +20,13 @@ import numpy as np
 import scipy.sparse as sps
 import sympy as sp
 
-from bondgraph.version import VERSION
-from bondgraph.equations import EquationSystem
 from bondgraph.files import atomic_write, npy_members, zip_members
 from bondgraph.names import escape, literal
-from bondgraph.jacobian import (Col, Compose, DerivativeProgram, Diag, JacobianSpec, Row, SumOp, derivative_program,
-                                is_large, jacobian, state_offsets)
+from bondgraph.passes import EquationSystem
+from bondgraph.passes.jacobian import (Col, Compose, DerivativeProgram, Diag, JacobianSpec, Row, SumOp,
+                                       derivative_program, is_large, jacobian)
 from bondgraph.symbols import Broadcast, LaneMax, LaneMin, LaneSum, MatVec, Solve
+from bondgraph.version import VERSION
 
 from .fusion import Fusion, fuse_products, prune_dead
 from .optimize import ConstantHoister, band_arrays, gather_arrays, matvec_code
@@ -208,7 +208,7 @@ class _Context:
     # ---------------------------------------------------------------- bindings
     def state_unpack(self) -> list[str]:
         lines = []
-        offsets = state_offsets(self.s)
+        offsets = self.s.offsets
         for block in self.s.states:
             for sym in block.symbols:
                 lines.append(f"{sym.name} = x[{_block_slice(offsets[sym], block.lanes)}]")
@@ -261,7 +261,7 @@ class _Context:
         return prune_dead(fusion, plain, self.temporaries, roots, kept)
 
     def derivative_lines(self) -> list[str]:
-        offsets = state_offsets(self.s)
+        offsets = self.s.offsets
         lanes = {s: b.lanes for b in self.s.states for s in b.symbols}
         lines = []
         start = len(self.assignments)
@@ -349,7 +349,7 @@ class _Context:
     def _block_jacobian(self, spec: JacobianSpec, states: set) -> dict[str, Any]:
         syms = self.s.state_symbols
         lanes = {s: b.lanes for b in self.s.states for s in b.symbols}
-        offsets = state_offsets(self.s)
+        offsets = self.s.offsets
         index = {s: i for i, s in enumerate(syms)}
         blocks = dict(spec.blocks)
         grid_const: dict[tuple[int, int], str] = {}

@@ -16,7 +16,7 @@ from sympy.printing.pycode import PythonCodePrinter
 
 from bondgraph.errors import ModelError
 from bondgraph.names import escape, literal
-from bondgraph.jacobian import Col, Compose, Diag, InvMat, Mat, Op, Row, SumOp
+from bondgraph.passes.jacobian import Col, Compose, Diag, InvMat, Mat, Op, Row, SumOp
 from bondgraph.symbols import Broadcast, LaneMax, LaneMin, LaneSum, MatVec, Solve
 
 

@@ -15,10 +15,9 @@ import numpy as np
 import scipy.sparse as sps
 import sympy as sp
 
-from bondgraph.equations import EquationSystem
+from bondgraph.passes import EquationSystem
+from bondgraph.passes.jacobian import Col, Compose, DerivativeProgram, Diag, InvMat, Mat, Op, Row, SumOp
 from bondgraph.symbols import LaneMax, LaneMin, LaneSum
-from bondgraph.jacobian import (Col, Compose, DerivativeProgram, Diag, InvMat, Mat, Op, Row, SumOp,
-                                state_offsets)
 
 
 def _ones(rows: int, cols: int) -> sps.csr_matrix:
@@ -107,7 +106,7 @@ def jacobian_structure(system: EquationSystem, program: DerivativeProgram, print
     every, moving = patterns or statement_patterns(system, program, printer)
     syms = system.state_symbols
     lanes = {s: b.lanes for b in system.states for s in b.symbols}
-    offsets = state_offsets(system)
+    offsets = system.offsets
     all_rows, all_cols, all_vary = [], [], []
     for (i, j), name in sorted(program.blocks.items()):
         block, vary = every[name].tocoo(), moving[name].tocsr()
@@ -129,7 +128,7 @@ def lane_term_patterns(system: EquationSystem, program: DerivativeProgram, every
     Why: a scalar row that sums a lane variable (a body's force from every contact lane) is dense, and its
     entries are recovered from the lanes' own derivatives (see lane_sum_recipes). ``every``: the first of
     statement_patterns(...)."""
-    offsets = state_offsets(system)
+    offsets = system.offsets
     out = []
     for term in terms:
         lanes, cols = [], []
@@ -164,7 +163,7 @@ def lane_sum_recipes(system: EquationSystem) \
             if isinstance(a.expr, LaneSum) and isinstance(a.expr.args[0], sp.Symbol)}
     scalar = {a.target: a.expr for a in system.assignments if a.target not in system.lanes and a.target not in sums}
     lane_symbols = set(system.lanes) | {p.symbol for p in system.parameters.values() if p.lanes > 1}
-    offsets = state_offsets(system)
+    offsets = system.offsets
     terms: list[sp.Symbol] = []
     recipes = []
     rest_reads: set[int] = set()

@@ -68,8 +68,8 @@ else:
 # into first-order state equations. `bondgraph equations MODEL.py --format latex` writes the same document.
 
 # %%
-from bondgraph.causality import assign_causality
-from bondgraph.equations import derive
+from bondgraph.passes.causality import assign_causality
+from bondgraph.passes import derive
 from bondgraph.report import to_latex
 
 causality = assign_causality(graph)

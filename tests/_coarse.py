@@ -16,7 +16,7 @@ SCENE = {"t_end": 0.02, "max_step": 2e-4, "n_eval": 21}
 @functools.lru_cache(maxsize=None)
 def coarse_module_path() -> Path:
     """generated coarse_drop.py (+ .npz): the sphere 0.5 mm above the block's middle top node."""
-    from bondgraph.equations import derive
+    from bondgraph.passes import derive
     from bondgraph.scenes import sphere_on_block
     from codegen import generate
 

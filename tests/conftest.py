@@ -45,7 +45,7 @@ def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
 def compile_graph(graph, out_dir: Path, name: str | None = None, exact_jacobian: bool = True):
     """Derive, generate and import a BondGraph built in a test."""
     from bondgraph.cli import import_generated
-    from bondgraph.equations import derive
+    from bondgraph.passes import derive
     from codegen import generate
 
     module = generate(derive(graph), source_name="tests", exact_jacobian=exact_jacobian)

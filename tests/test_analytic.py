@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from bondgraph.equations import derive
+from bondgraph.passes import derive
 from bondgraph.loader import load_model
 
 from .conftest import MODELS, fd_jacobian

@@ -13,7 +13,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from bondgraph.causality import assign_causality
+from bondgraph.passes.causality import assign_causality
 from bondgraph.draw import (bond_width, box_exit, causal_stroke, diagram, draw, half_arrow, layout,
                             render, write_figure)
 from bondgraph.loader import load_model

@@ -7,7 +7,7 @@ import pytest
 import sympy as sp
 
 from bondgraph import MTF, TF, BondGraph, C, CausalityError, I, ModelError, One, R, Se, state, step
-from bondgraph.equations import derive
+from bondgraph.passes import derive
 
 from .conftest import compile_graph, fd_jacobian, power_residual
 

@@ -12,7 +12,7 @@ import subprocess
 import pytest
 import sympy as sp
 
-from bondgraph.equations import derive
+from bondgraph.passes import derive
 from bondgraph.latex import Printer, document, width
 from bondgraph.loader import load_model
 from bondgraph.symbols import Broadcast, LaneSum, MatVec, Solve, step, t

@@ -23,7 +23,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from bondgraph import C, I, BondGraph, One, R, Se, Zero
-from bondgraph.equations import derive
+from bondgraph.passes import derive
 from bondgraph.names import RESERVED, Namer, escape, identifier, label, literal, one_line, tex_text
 from bondgraph.symbols import t as t_sym
 from codegen import generate

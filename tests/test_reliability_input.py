@@ -14,7 +14,7 @@ import sympy as sp
 
 from bondgraph import C, I, BondGraph, One, R, Se, Zero, step, t
 from bondgraph.cli import main
-from bondgraph.equations import derive
+from bondgraph.passes import derive
 from bondgraph.errors import BondGraphError, CausalityError
 from bondgraph_runtime import RhsGuard
 

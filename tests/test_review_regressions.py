@@ -9,8 +9,8 @@ import pytest
 import sympy as sp
 
 from bondgraph import GY, TF, BondGraph, C, CausalityError, I, One, ParameterError, R, Se, Sf, Zero
-from bondgraph.causality import assign_causality
-from bondgraph.equations import derive
+from bondgraph.passes.causality import assign_causality
+from bondgraph.passes import derive
 from models.chain import incidence
 
 from .conftest import compile_graph, fd_jacobian, power_residual
@@ -184,7 +184,7 @@ def test_non_square_gyrator_in_the_wrong_causality_is_reported():
 
 
 def test_identity_inside_a_rectangular_product_takes_the_inner_size():
-    from bondgraph.jacobian import lane_derivative
+    from bondgraph.passes.jacobian import lane_derivative
     from bondgraph.symbols import MatVec
     from codegen.printer import CodePrinter
 

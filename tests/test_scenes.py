@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from bondgraph.equations import derive
+from bondgraph.passes import derive
 from bondgraph.scenes import Controllers, Push, sphere_on_block, tributary_areas
 from bondgraph.symbols import effort
 

@@ -90,7 +90,7 @@ def test_without_lane_terms_the_summed_rows_are_left_out_and_the_rest_is_exact(c
         assert np.abs(full[np.ix_(approx.dropped_rows, body)]).max() > 0  # the sphere's own contact stiffness
 
 
-def test_lane_sum_recipes_take_constant_weighted_lane_sums_only(monkeypatch):
+def test_lane_sum_recipes_take_constant_weighted_lane_sums_only():
     """The recipe is structural: a row that is a constant-weighted lane sum plus scalar-state terms qualifies;
     one whose lane sum is scaled by a state does not."""
     from types import SimpleNamespace
@@ -98,7 +98,7 @@ def test_lane_sum_recipes_take_constant_weighted_lane_sums_only(monkeypatch):
     import sympy as sp
 
     import codegen.structure as structure
-    from bondgraph.equations import Assignment
+    from bondgraph.passes import Assignment
     from bondgraph.symbols import LaneSum
 
     lane, other, p, q, k = sp.symbols("lane other p q k")
@@ -108,8 +108,7 @@ def test_lane_sum_recipes_take_constant_weighted_lane_sums_only(monkeypatch):
         assignments=[Assignment(s_sum, LaneSum(lane), "a", "TF", "effort"),
                      Assignment(s_twice, 2 * s_sum + q, "b", "1", "effort"),
                      Assignment(s_other, LaneSum(other), "c", "TF", "effort")],
-        derivatives=[(p, -s_twice + k * q, "body"), (q, s_other * q, "other")])
-    monkeypatch.setattr(structure, "state_offsets", lambda _system: {p: 7, q: 8})
+        derivatives=[(p, -s_twice + k * q, "body"), (q, s_other * q, "other")], offsets={p: 7, q: 8})
     terms, recipes, rest_cols = structure.lane_sum_recipes(system)
     assert terms == [lane]
     assert recipes == [(7, [(0, -2.0)])]

@@ -12,9 +12,9 @@ from dataclasses import dataclass, field
 
 import sympy as sp
 
-from .equations import EquationSystem
-from .errors import ModelError
-from .symbols import Broadcast, LaneSum, MatVec, Solve, t
+from .system import EquationSystem
+from ..errors import ModelError
+from ..symbols import Broadcast, LaneSum, MatVec, Solve, t
 
 
 class Op:
@@ -216,7 +216,7 @@ def jacobian(system: EquationSystem) -> JacobianSpec:
     index = {s: i for i, s in enumerate(syms)}
     entries: dict[tuple[int, int], sp.Expr] = {}
     blocks: dict[tuple[int, int], Op] = {}
-    offsets = state_offsets(system)
+    offsets = system.offsets
     for s_row in syms:
         expr = system.full_derivatives[s_row]
         row_lane = s_row in lanes
@@ -232,15 +232,6 @@ def jacobian(system: EquationSystem) -> JacobianSpec:
                 if op is not None:
                     blocks[(index[s_row], index[s_col])] = op
     return JacobianSpec(entries, blocks)
-
-
-def state_offsets(system: EquationSystem) -> dict[sp.Symbol, int]:
-    """Position of each state symbol's first entry in the state vector (components-major within a block)."""
-    out = {}
-    for block in system.states:
-        for k, s in enumerate(block.symbols):
-            out[s] = block.offset + k * block.lanes
-    return out
 
 
 

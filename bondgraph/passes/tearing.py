@@ -1,0 +1,58 @@
+"""A linear algebraic loop solved by tearing: tear variables that cut every cycle, the other loop variables
+expressed through them, and the small linear system for the tear variables solved symbolically."""
+
+from __future__ import annotations
+
+import networkx as nx
+import sympy as sp
+
+from ..errors import CausalityError
+from .laws import Definitions
+
+
+def solve_linear(eqs: list, unknowns: list, *, nonlinear: str, singular: str) -> sp.Matrix:
+    """Solve eqs = 0 for unknowns symbolically; CausalityError with the given message if it is nonlinear
+    in them or singular."""
+    try:
+        A, b = sp.linear_eq_to_matrix(eqs, unknowns)
+    except (sp.PolynomialError, ValueError, NotImplementedError):
+        raise CausalityError(nonlinear) from None
+    if A.det() == 0:
+        raise CausalityError(singular)
+    return A.LUsolve(b)
+
+
+def solve_loop(deriver: Definitions, loop: list[sp.Symbol]) -> None:
+    """Solve a linear algebraic loop by tearing: choose tear variables that cut every cycle, express the
+    other loop variables through them, and solve the (small) linear system for the tear variables only."""
+    elements = sorted({deriver.owner[v][0] for v in loop})
+    if any(v in deriver.lanes for v in loop):
+        raise CausalityError("algebraic loop at block level through " + ", ".join(elements)
+                             + " (not solved at block level yet)")
+    index = {v: i for i, v in enumerate(loop)}
+    sub = nx.DiGraph()
+    sub.add_nodes_from(range(len(loop)))
+    for v in loop:
+        for s in deriver.defs[v].free_symbols:
+            if s in index:
+                sub.add_edge(index[s], index[v])
+    tear: list[int] = []
+    rest = sub.copy()
+    while not nx.is_directed_acyclic_graph(rest):
+        pick = max(rest.nodes, key=lambda n: (rest.in_degree(n) * rest.out_degree(n), -n))
+        tear.append(pick)
+        rest.remove_node(pick)
+    tear_syms = [loop[i] for i in sorted(tear)]
+    through: dict[sp.Symbol, sp.Expr] = {}
+    for i in nx.lexicographical_topological_sort(rest):
+        v = loop[i]
+        through[v] = deriver.defs[v].xreplace(through)
+    eqs = [v - deriver.defs[v].xreplace(through) for v in tear_syms]
+    solution = solve_linear(
+        eqs, tear_syms,
+        nonlinear="nonlinear algebraic loop through elements " + ", ".join(elements)
+                  + " (variables " + ", ".join(map(str, loop)) + ")",
+        singular="singular algebraic loop through elements " + ", ".join(elements))
+    for v, sol in zip(tear_syms, solution):
+        deriver.defs[v] = sp.factor_terms(sp.cancel(sol))
+        deriver.owner[v] = (deriver.owner[v][0], deriver.owner[v][1], "loop")
