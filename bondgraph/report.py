@@ -11,6 +11,7 @@ import sympy as sp
 
 from .passes import EquationSystem
 from .latex import document, equations_latex
+from .limits import LISTED_STATE_NAMES_MAX
 from .names import one_line
 from .rows import element_groups, vector_rows
 
@@ -80,7 +81,7 @@ def to_json(system: EquationSystem) -> str:
         "name": system.name,
         "n_states": system.n_states,
         "states": [{"element": b.element, "state": b.letter, "components": len(b.symbols), "lanes": b.lanes,
-                    "offset": b.offset, "names": b.names() if b.size <= 200 else None} for b in system.states],
+                    "offset": b.offset, "names": b.names() if b.size <= LISTED_STATE_NAMES_MAX else None} for b in system.states],
         "parameters": {p.name: (p.value if p.lanes == 1 else list(map(float, p.value)))
                        for p in system.parameters.values()},
         "matrices": {m.name: list(m.value.shape) for m in system.matrices.values()},

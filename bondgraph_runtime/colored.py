@@ -26,6 +26,8 @@ import warnings
 import numpy
 import scipy.sparse
 
+from .limits import dense_row_threshold
+
 _SQRT_EPS = numpy.sqrt(numpy.finfo(float).eps)
 _ComplexWarning = getattr(getattr(numpy, "exceptions", numpy), "ComplexWarning", Warning)
 _COMPLEX_STEP = 1e-20  # relative; no cancellation, so any step far below the state's precision will do
@@ -86,7 +88,7 @@ class ColoredJacobian:
         rows, cols, varying = numpy.asarray(rows), numpy.asarray(cols), numpy.asarray(varying, dtype=bool)
         c_rows, c_cols = rows[~varying], cols[~varying]
         v_rows, v_cols = rows[varying], cols[varying]
-        limit = dense_row_limit or max(64, int(4 * numpy.sqrt(n)))
+        limit = dense_row_limit or dense_row_threshold(n)
         dense_row = numpy.bincount(v_rows, minlength=n) > limit
         dense_col = numpy.bincount(v_cols, minlength=n) > limit
         self.scale = numpy.maximum(numpy.abs(y0), 1e-6)

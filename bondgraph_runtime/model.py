@@ -12,6 +12,7 @@ import scipy.sparse.linalg
 
 from .colored import ColoredJacobian, LaneTerms
 from .errors import ParameterError, SidecarError, SimulationError
+from .limits import DENSE_INVERSE_MAX_SIZE
 from .sidecar import load_sidecar
 from .simulate import simulate
 
@@ -121,7 +122,7 @@ class CompiledModel:
                         max_step=max_step, first_step=first_step, progress=progress, outputs=outputs,
                         time_limit=time_limit)
 
-    def _inverse(self, name, limit=4000):
+    def _inverse(self, name, limit=DENSE_INVERSE_MAX_SIZE):
         """Dense inverse of a numeric matrix (an exact Jacobian through a consistent mass), built once."""
         inverses = self.__dict__.setdefault("_inverses", {})
         if name not in inverses:

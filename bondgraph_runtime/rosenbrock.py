@@ -22,6 +22,7 @@ import scipy.linalg
 import scipy.sparse
 from scipy.integrate import DenseOutput, OdeSolver
 
+from .limits import DENSE_LU_MAX_STATES
 from .linear import ShiftedSystem
 
 # ROS34PW2 (Rang and Angermann, 2005): four stages, order 3 with an embedded order-2 solution, both for
@@ -51,7 +52,6 @@ _LADDER = 2.0  # factorizations are made for steps on the ladder h_lu = 2^k: one
 _HEADROOM = 1.25  # a new factorization is made for the first rung at or above this many times the step
 _KEPT = 4  # factorizations kept per Jacobian (a step cut at a kink and regrown reuses the ones it left)
 _WORTH_REFACTORING = 1.6  # a step may outgrow the factorizations only by this much more than they serve
-_DENSE_LIMIT = 250  # below this many states, dense LU
 _SAFETY, _MIN_FACTOR, _MAX_FACTOR = 0.9, 0.2, 4.0
 
 
@@ -106,7 +106,7 @@ class RosenbrockW(OdeSolver):
         self._factors = {}  # ladder level k -> solver for W = I - 2^k g A; insertion order is recency
         self._fresh = True
         self._age = 0
-        if not scipy.sparse.issparse(A) and self.n <= _DENSE_LIMIT:
+        if not scipy.sparse.issparse(A) and self.n <= DENSE_LU_MAX_STATES:
             self._dense = numpy.asarray(A, dtype=float)
             return
         self._dense = None

@@ -21,6 +21,8 @@ import scipy.sparse as sps
 import sympy as sp
 
 from bondgraph.files import atomic_write, npy_members, zip_members
+from bondgraph.limits import (DENSE_JACOBIAN_MAX_STATES, JACOBIAN_STRUCTURE_MIN_STATES, KRON3_TEST_MAX_SIZE,
+                              LISTED_STATE_NAMES_MAX)
 from bondgraph.names import escape, literal
 from bondgraph.passes import EquationSystem
 from bondgraph.passes.jacobian import (Col, Compose, DerivativeProgram, Diag, JacobianSpec, Row, SumOp,
@@ -34,8 +36,6 @@ from .ownership import SIDECAR_KEY, key_member, members_digest, sidecar_problem,
 from .printer import CodePrinter
 from .structure import jacobian_structure, lane_sum_recipes, lane_term_patterns, statement_patterns
 
-DENSE_JAC_LIMIT = 64  # scalar systems up to this many states get a dense Jacobian
-JACOBIAN_STRUCTURE_MIN_STATES = 250  # larger program-Jacobian models carry their Jacobian's structure
 
 
 @dataclass
@@ -326,7 +326,7 @@ class _Context:
         const = [item for item, c in zip(entries, is_const) if c]
         vary = [item for item, c in zip(entries, is_const) if not c]
         cse_lines, vary_exprs = self._cse([e for _, e in vary])
-        dense = n <= DENSE_JAC_LIMIT
+        dense = n <= DENSE_JACOBIAN_MAX_STATES
         return {
             "kind": "dense" if dense else "sparse",
             "n": n,
@@ -489,7 +489,7 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
     tables = ctx.tables()
     power_in, dissipation = ctx.power_lines()
     state_names = ([name for block in system.states for name in block.names()]
-                   if system.n_states <= 200 else None)  # large models name their states at run time
+                   if system.n_states <= LISTED_STATE_NAMES_MAX else None)
     state_layout = [(b.element, b.letter, b.offset, b.size) for b in system.states]
     constraints = [(ctx.print(c.expr), c.relation, c.message) for c in system.constraints]
     # what rhs, jac, energy, power and outputs unpack first: parameters, their constants, [matrices,] states
@@ -630,7 +630,7 @@ def _solve_plans(system: EquationSystem) -> list[dict[str, Any]]:
     for name in sorted({str(a.args[0]) for a in _atoms_solve(system)}):
         matrix = by_symbol[name].value.tocsr()
         known = by_symbol[name].structure
-        kron3 = known == "kron3" if known is not None else (matrix.shape[0] <= 30000 and _is_kron3(matrix))
+        kron3 = known == "kron3" if known is not None else (matrix.shape[0] <= KRON3_TEST_MAX_SIZE and _is_kron3(matrix))
         plans.append({"name": name, "kron3": kron3,
                       "ordering": "MMD_AT_PLUS_A" if by_symbol[name].symmetric else "COLAMD"})
     return plans

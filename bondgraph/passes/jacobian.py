@@ -14,6 +14,7 @@ import sympy as sp
 
 from .system import EquationSystem
 from ..errors import ModelError
+from ..limits import SYMBOLIC_JACOBIAN_MAX_OPS
 from ..symbols import Broadcast, LaneSum, MatVec, Solve, t
 
 
@@ -299,6 +300,6 @@ def derivative_program(system: EquationSystem) -> DerivativeProgram:
     return DerivativeProgram(statements, blocks, derivs)
 
 
-def is_large(system: EquationSystem, limit: int = 1500) -> bool:
+def is_large(system: EquationSystem, limit: int = SYMBOLIC_JACOBIAN_MAX_OPS) -> bool:
     """Whether the substituted equations are too large to differentiate directly (use the program)."""
     return sum(sp.count_ops(e) for e in system.full_derivatives.values()) > limit
