@@ -23,7 +23,7 @@ from .elements import GY, R, Junction, Se, Sf, Zero, _Storage, _TwoPort, dot
 from .errors import CausalityError, ModelError, ParameterError
 from .graph import Bond, BondGraph, NumericMatrix, Parameter, initial_array
 from .names import Namer
-from .symbols import block_simplify, placeholder_element, placeholder_signal, t
+from .symbols import block_simplify, drop_unit_floats, placeholder_element, placeholder_signal, t
 
 
 class Ddt(sp.Function):
@@ -520,6 +520,8 @@ def derive(graph: BondGraph, causality: CausalityResult | None = None) -> Equati
             d.one_port(el)
     d.kinematic_derivatives()
     d.replace_placeholders()
+    d.defs = {v: drop_unit_floats(e) for v, e in d.defs.items()}
+    d.derivatives = [(s, drop_unit_floats(e), n) for s, e, n in d.derivatives]
 
     order, loops = _order(d)
     for loop in loops:
@@ -563,17 +565,17 @@ def derive(graph: BondGraph, causality: CausalityResult | None = None) -> Equati
     for el in graph.elements:
         if isinstance(el, _Storage):
             col = d.state_of[el.name]
-            energy.append((el.name, el.energy(sp.Matrix([c.xreplace(full) for c in col]))))
+            energy.append((el.name, drop_unit_floats(el.energy(sp.Matrix([c.xreplace(full) for c in col])))))
         elif isinstance(el, (Se, Sf, R)):
             bond = graph.bonds_of(el.name)[0]
             sigma = 1 if bond.dst == el.name else -1
-            power = dot(d.e[bond.name].xreplace(alias), d.f[bond.name].xreplace(alias))
+            power = drop_unit_floats(dot(d.e[bond.name].xreplace(alias), d.f[bond.name].xreplace(alias)))
             if isinstance(el, R):
                 dissipation.append((el.name, sigma * power))
             else:
                 power_in.append((el.name, -sigma * power))
-    outputs = {name: (sp.sympify(expr) if not isinstance(expr, (list, tuple, sp.MatrixBase))
-                      else sp.Matrix(expr)).xreplace(d.placeholder_map).xreplace(alias)
+    outputs = {name: drop_unit_floats((sp.sympify(expr) if not isinstance(expr, (list, tuple, sp.MatrixBase))
+                                       else sp.Matrix(expr)).xreplace(d.placeholder_map).xreplace(alias))
                for name, expr in graph.outputs.items()}
     _check_atoms(graph, d, assignments, derivatives, energy + power_in + dissipation, outputs)
     return EquationSystem(

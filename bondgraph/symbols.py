@@ -140,6 +140,22 @@ def step(t0=0) -> sp.Expr:
     return sp.Heaviside(t - t0, 1)
 
 
+def drop_unit_floats(expr):
+    """``expr`` with its factors 1.0 left out and its factors -1.0 made signs (a model's gain of 1.0 makes
+    ``1.0*x``): exact, since multiplying by 1.0 or -1.0 rounds nothing. A matrix is folded entry by entry."""
+    if isinstance(expr, sp.MatrixBase):
+        return expr.applyfunc(drop_unit_floats)
+
+    def unit(e) -> bool:
+        return isinstance(e, sp.Mul) and isinstance(e.args[0], sp.Float) and abs(float(e.args[0])) == 1.0
+
+    def fold(e):
+        rest = sp.Mul(*e.args[1:])
+        return -rest if float(e.args[0]) < 0 else rest
+
+    return expr.replace(unit, fold) if expr.has(sp.Float) else expr
+
+
 def block_simplify(expr: sp.Expr, lanes: set) -> sp.Expr:
     """Pull scalar factors out of ``MatVec``/``Solve`` and cancel ``MatVec(A, Solve(A, x)) = x``.
 
