@@ -97,10 +97,13 @@ class SumOp(Op):
 
 
 def compose(left: Op | None, right: Op | None) -> Op | None:
+    """``left @ right``, with diagonal factors multiplied together and identities left out."""
     if left is None or right is None:
         return None
     if isinstance(left, Diag) and isinstance(right, Diag):
         return _diag(left.d * right.d)
+    if isinstance(left, Diag) and isinstance(right, Compose) and isinstance(right.left, Diag):
+        return compose(_diag(left.d * right.left.d), right.right)
     if isinstance(left, Diag) and left.d == 1:
         return right
     if isinstance(right, Diag) and right.d == 1:
@@ -253,7 +256,8 @@ class DerivativeProgram:
     derivatives of the variables it reads. Nothing is substituted, so the program grows with the number of
     assignments, not with the size of the substituted expressions (contact geometry, say)."""
 
-    #: (name, [(partial, source statement or None for the state itself, source lanes)], row lanes, col lanes)
+    #: (name, [(partial, source statement or None for the state itself, source lanes)], row lanes, col lanes);
+    #: a partial is an Op applied to its source, or a sympy scalar that scales it
     statements: list[tuple[str, list[tuple[object, str | None, int]], int, int]]
     blocks: dict[tuple[int, int], str]  # (row state index, col state index) -> statement name
     #: every assigned variable's statements: variable -> {state: statement name}
@@ -305,7 +309,54 @@ def derivative_program(system: EquationSystem) -> DerivativeProgram:
     for s, expr, _ in system.derivatives:
         for x, name in process(expr, s).items():
             blocks[(index[s], index[x])] = name
-    return DerivativeProgram(statements, blocks, derivs)
+    return _fold_scalings(DerivativeProgram(statements, blocks, derivs), set(lanes))
+
+
+def _fold_scalings(program: DerivativeProgram, lanes: set) -> DerivativeProgram:
+    """The program with its identities folded out: a partial that is a scalar times the identity scales its
+    source instead (``c*_d3``, not ``(c*I) @ _d3``), and a statement that only copies another (``1*_d3``) or
+    negates a negation is dropped, its readers reading the original."""
+    same: dict[str, str] = {}  # dropped statement -> the statement that has its value
+    negated: dict[str, str] = {}  # statement -> the statement it is minus
+    statements = []
+    for name, terms, rows, cols in program.statements:
+        folded = []
+        for partial, source, inner in terms:
+            if source is not None:
+                source = same.get(source, source)
+                scale = _scale_of(partial, lanes) if rows == inner else None
+                partial = partial if scale is None else scale
+            folded.append((partial, source, inner))
+        if len(folded) == 1 and folded[0][1] is not None and isinstance(folded[0][0], sp.Basic):
+            scale, source, _ = folded[0]
+            if _is_number(scale, 1.0):
+                same[name] = source
+                continue
+            if _is_number(scale, -1.0):
+                if source in negated:
+                    same[name] = negated[source]
+                    continue
+                negated[name] = source
+        statements.append((name, folded, rows, cols))
+    blocks = {key: same.get(name, name) for key, name in program.blocks.items()}
+    variables = {v: {x: same.get(name, name) for x, name in by_state.items()}
+                 for v, by_state in program.variables.items()}
+    return DerivativeProgram(statements, blocks, variables)
+
+
+def _scale_of(partial, lanes: set) -> sp.Expr | None:
+    """``c`` when ``partial`` is the scalar ``c`` or ``c`` times the identity (a diagonal with no lane in
+    it), else None."""
+    if isinstance(partial, sp.Basic):
+        return partial
+    if (isinstance(partial, Diag) and not (partial.d.free_symbols & lanes)
+            and not partial.d.has(MatVec, Solve, Broadcast)):
+        return partial.d
+    return None
+
+
+def _is_number(expr: sp.Expr, value: float) -> bool:
+    return bool(expr.is_Number) and float(expr) == value
 
 
 def is_large(system: EquationSystem, limit: int = 1500) -> bool:

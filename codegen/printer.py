@@ -200,7 +200,43 @@ class CodePrinter:
 
     def op(self, op: Op, size: int, cols: int | None = None) -> str:
         """Print a lane operator (a Jacobian block, ``size`` rows by ``cols`` columns) as scipy.sparse code."""
-        cols = size if cols is None else cols
+        negative, code = self._signed_op(op, size, size if cols is None else cols)
+        return f"(-{code})" if negative else code
+
+    def _signed_op(self, op: Op, size: int, cols: int) -> tuple[bool, str]:
+        """(whether the operator is minus the printed code, the code): a scale of 1 or -1 prints as none, and a
+        sign joins the scalar it multiplies."""
+        if isinstance(op, Diag) and not self.is_lane(op.d) and _unit(op.d):
+            return _unit(op.d) < 0, f"scipy.sparse.identity({size}, format='csr')"
+        scaled = self._scaled(op)
+        if scaled is not None:
+            scale, other = scaled
+            if not _unit(scale):
+                return False, f"(({self(scale)})*{self.op(other, size, cols)})"
+            inner = self._scaled(other)
+            if _unit(scale) < 0 and inner is not None and not _unit(inner[0]):
+                return False, f"(({self(-inner[0])})*{self.op(inner[1], size, cols)})"
+            negative, code = self._signed_op(other, size, cols)
+            return negative != (_unit(scale) < 0), code
+        if isinstance(op, Compose):
+            left, right = self._shape(op.left), self._shape(op.right)
+            inner = left[1] if left else (right[0] if right else cols)
+            return False, f"({self.op(op.left, size, inner)} @ {self.op(op.right, inner, cols)})"
+        if isinstance(op, SumOp):
+            terms = [self._signed_op(term, size, cols) for term in op.terms]
+            text = "".join((" - " if negative else " + ") + code for negative, code in terms)
+            return False, "(" + (f"-{text[3:]}" if text.startswith(" - ") else text[3:]) + ")"
+        return False, self._plain_op(op, size, cols)
+
+    def _scaled(self, op: Op) -> tuple[sp.Expr, Op] | None:
+        """(c, rest) when ``op`` is the scalar ``c`` (no lane in it) composed with ``rest``, else None."""
+        if isinstance(op, Compose):
+            for scale, other in ((op.left, op.right), (op.right, op.left)):
+                if isinstance(scale, Diag) and not self.is_lane(scale.d):
+                    return scale.d, other
+        return None
+
+    def _plain_op(self, op: Op, size: int, cols: int) -> str:
         if isinstance(op, Col):
             return f"scipy.sparse.csr_matrix(numpy.broadcast_to({self(op.d)}, ({size},)).reshape(-1, 1))"
         if isinstance(op, Row):
@@ -216,13 +252,12 @@ class CodePrinter:
             if self.is_lane(op.d):
                 return f"scipy.sparse.diags({self(op.d)})"
             return f"(({self(op.d)})*scipy.sparse.identity({size}, format='csr'))"
-        if isinstance(op, Compose):
-            for scale, other in ((op.left, op.right), (op.right, op.left)):
-                if isinstance(scale, Diag) and not self.is_lane(scale.d):
-                    return f"(({self(scale.d)})*{self.op(other, size, cols)})"
-            left, right = self._shape(op.left), self._shape(op.right)
-            inner = left[1] if left else (right[0] if right else cols)
-            return f"({self.op(op.left, size, inner)} @ {self.op(op.right, inner, cols)})"
-        if isinstance(op, SumOp):
-            return "(" + " + ".join(self.op(term, size, cols) for term in op.terms) + ")"
         raise TypeError(op)
+
+
+def _unit(d) -> int:
+    """1 or -1 when ``d`` is that number, else 0."""
+    d = sp.sympify(d)
+    if d.is_Number and abs(float(d)) == 1.0:
+        return 1 if float(d) > 0 else -1
+    return 0
