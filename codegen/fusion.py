@@ -3,14 +3,13 @@ state derivatives do not read left out.
 
 Why: an FEM block's stiffness (C field) and its Rayleigh damping (R field) are separate elements, each with its
 own product with the stiffness matrix, summed at the block's 1-junction. A product with the matrix is the
-largest single cost of a contact scene's rhs (21 us of 190 on Case 1's mirrored half, twice that for a
-complex step); by linearity one product serves both. Only rhs is fused: the other functions (signals, power,
-outputs) keep every element's own effort, which they report.
+largest single cost of a contact scene's rhs; by linearity one product serves both. Only rhs is fused: the
+other functions (signals, power, outputs) keep every element's own effort, which they report.
 
 The pass works on the CSE'd assignments: an assignment that sums scalar multiples of products absorbs the
 variables it alone reads when they are such sums too and share a matrix with it. Then a backward pass from the
 state derivatives drops what none of them reads: a mirrored scene's held torque components, for one, which
-signals() and the outputs still compute (a fifth of the mirrored half's rhs).
+signals() and the outputs still compute. Measurements: docs/benchmarks/choices.md.
 """
 
 from __future__ import annotations

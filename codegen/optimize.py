@@ -1,11 +1,11 @@
 """Numeric specialisation done once at compile time, so the generated hot paths do less per call.
 
-* :func:`hoist_constants` lifts subexpressions that depend on parameters only (``c/m``, ``F*pattern``) out
+* :class:`ConstantHoister` lifts subexpressions that depend on parameters only (``c/m``, ``F*pattern``) out
   of ``rhs``: they are computed once in ``Model.__init__``.
 * :func:`matvec_code` emits a product ``A @ x`` specialised to the matrix: a few diagonals become slice
   arithmetic and a matrix with at most one entry per row (a selection of nodes, or its transpose) becomes
-  an indexed gather, neither with the sparse library's per-call overhead (about 8 us a product, a tenth
-  of Case 1's rhs for its six surface selections); anything else stays a CSR product.
+  an indexed gather, neither with the sparse library's per-call overhead; anything else stays a CSR product.
+  Measurements: docs/benchmarks/choices.md.
 """
 
 from __future__ import annotations
@@ -17,13 +17,13 @@ from sympy.functions.elementary.piecewise import ExprCondPair
 
 from bondgraph.symbols import LaneSum, Solve
 
-MAX_BANDS = 4
+MAX_BANDS = 4  # a matrix with at most this many nonzero diagonals gets slice arithmetic
 
 
 class Full(sp.Function):
     """``numpy.full(n, value)``: a constant spread over a lane."""
 
-    nargs = 2  # a matrix with at most this many nonzero diagonals gets slice arithmetic
+    nargs = 2
 
 
 class ConstantHoister:
@@ -144,7 +144,7 @@ def matvec_code(name: str, matrix: sps.csr_matrix, sidecar: dict[str, np.ndarray
 
 def _csr_code(name: str) -> list[str]:
     """A CSR product; for a complex x (the complex-step Jacobian) two real ones, since scipy would copy the
-    matrix to complex at every call (twice the time of the pair on Case 1's stiffness)."""
+    matrix to complex at every call."""
     return ['if x.dtype.kind == "c":',
             f"    return self._mat_{name} @ x.real + 1j * (self._mat_{name} @ x.imag)",
             f"return self._mat_{name} @ x"]

@@ -40,7 +40,7 @@ class _Common:
         return f"self._solve_{self._print(expr.args[0])}({self._print(expr.args[1])})"
 
     def _print_Broadcast(self, expr):
-        # numpy.full, not broadcast_to: a quarter of its cost per call (broadcast_to is Python-level code)
+        # numpy.full, not broadcast_to: cheaper per call (broadcast_to is Python-level code)
         value = "0.0" if expr.args[0] == 0 else self._print(expr.args[0])  # a float array, also for zero
         return f"numpy.full({self._print(expr.args[1])}, {value})"
 
@@ -135,7 +135,7 @@ class LanePrinter(_Common, NumPyPrinter):
 
         Why: Python evaluates ``a*x*b*c`` left to right, so with ``a`` an array every later scalar is another
         pass over the lane; ``(x*b*c)*a`` is one. A contact lane's arm terms carry three or four scalar
-        factors (quaternion entries, the radius): on Case 1 this removed a fifth of the rhs's array passes."""
+        factors (quaternion entries, the radius)."""
         scalars = [a for a in expr.args if not self._is_lane(a)]
         if len(scalars) < 2 or len(scalars) == len(expr.args):
             return default(expr)

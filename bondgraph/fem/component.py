@@ -107,8 +107,7 @@ def add_soft_body(graph: BondGraph, name: str, mesh: HexMesh, *, E, rho, nu: flo
     if not (isinstance(nu, (int, float, np.integer, np.floating)) and -1.0 < nu < 0.5):
         raise ModelError(f"soft body '{name}': Poisson's ratio nu = {nu} must be a number in (-1, 0.5)")
     if nu >= LOCKING_NU:
-        # measured on the paper's block (0.2 x 0.04 x 0.03 m, bottom fixed) under its own weight, against a
-        # 4x finer mesh: the 8 x 2 x 2 sag is 61 % of it at nu = 0.49, 90 % at 0.45 (tests/test_hard_cases.py)
+        # coarse hex8 meshes are far too stiff near nu = 0.5 (tests/test_hard_cases.py measures the sag)
         warnings.warn(f"soft body '{name}': nu = {nu} is nearly incompressible and fully integrated hex8 "
                       f"bricks lock volumetrically (too stiff on coarse meshes); refine the mesh until the "
                       f"answer stops changing, or use nu < {LOCKING_NU}", LockingWarning, stacklevel=2)

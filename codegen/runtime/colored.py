@@ -2,8 +2,8 @@
 
 Why: the exact forward-mode Jacobian of a contact scene costs hundreds of rhs evaluations, while most of
 its entries (the FEM block's) never change. The compiler records which entries can be non-zero and which
-vary; here the constant ones are taken once from the exact Jacobian and the varying ones are differences
-over groups of columns that share no row (Curtis, Powell and Reid), so a contact array of any size costs as
+vary; here the constant ones are taken once and the varying ones at every call, as differences over groups
+of columns that share no row (Curtis, Powell and Reid), so a contact array of any size costs as
 many rhs evaluations as a single contact node has states, plus one per shared state.
 
 The differences are complex steps, Im f(y + i h e) / h, where the generated rhs carries a complex state
@@ -17,8 +17,8 @@ columns into one group each. Where the compiler found such a row to be a weighte
 variables, which rhs hands out: the colours are chosen so that each lane of each summed variable sees one
 column of a group, so the lane's complex step is that column's derivative. Without such a recipe a dense
 row's entries outside the dense columns are left out. Why recover them: left out, they leave the body's
-stiffness against the contact springs explicit; on Case 1's mirrored half, a sphere at rest then took a
-third of its steps rejected at the stability limit.
+stiffness against the contact springs explicit, and a resting sphere's steps are rejected at the stability
+limit.
 """
 
 import warnings
@@ -154,8 +154,7 @@ class ColoredJacobian:
         """The constant entries' values: by complex steps over a colouring of every entry outside the dense
         rows (a dense column is a group of its own), checked against forward differences; where that cannot
         be done (rhs takes no complex step, or a dense row has a constant entry), from ``exact(t0, y0)``.
-        Why: the exact program's first call costs half a CPU second on Case 1's mirrored half, the
-        colouring (about a hundred rhs calls) a tenth of that."""
+        Why: on a contact scene the colouring costs a fraction of the exact program's first call."""
         n = self.n
         inside = ~dense_row[c_rows] & ~dense_col[c_cols]
         if c_rows.size and not (inside | dense_col[c_cols]).all():

@@ -16,8 +16,7 @@ import scipy.sparse
 import scipy.sparse.linalg
 
 # SuperLU column orderings tried on the first factorization; the one with the least fill is kept. Why not
-# one: the minimum-degree ordering on A + A^T fills Case 1's whole scene 2.4 times less than COLAMD, and the
-# mirrored half scene 1.14 times more (COLAMD factorises it in 3.5 ms against 5.1 ms).
+# one: neither wins on every scene (docs/benchmarks/choices.md).
 _ORDERINGS = ("MMD_AT_PLUS_A", "COLAMD")
 
 

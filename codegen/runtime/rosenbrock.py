@@ -62,13 +62,9 @@ class RosenbrockW(OdeSolver):
     matrix). Extra counters: ``n_accepted``, ``n_rejected``.
     """
 
-    # When a rejected step renews A (``_stale``). After ``reuse`` accepted steps one rejection does. On Case 1's
-    # first 0.3 s, 8 cost 1801 rhs + 41 Jacobians + 114 LU, 40 cost 2149 rhs + 24 Jacobians + 88 LU, and never
-    # cost 7637 rhs: a stale A then limits the step. Two rejections in a row renew an A that has served
-    # ``settled`` accepted steps, and ``repeats`` in a row any A: two in a row mostly mark a contact kink inside
-    # the step (the error falls like h^0.4 as it is cut), which a new A does not help. Measured with 0, 2
-    # (two in a row always renewing) against 10, 3: Case 1 mirrored, 3 s at 1e-3, 16.0 against 13.2 CPU s
-    # (214 against 144 Jacobians, the same accuracy); Case 2, 4 s at 3e-5, 97.8 against 90.5 s.
+    # When a rejected step renews A (``_stale``): one rejection after ``reuse`` accepted steps (a stale A limits
+    # the step), two in a row after ``settled``, ``repeats`` in a row always (two in a row mostly mark a contact
+    # kink inside the step, which a new A does not help). Measurements: docs/benchmarks/choices.md.
     reuse = 30
     settled = 10
     repeats = 3
@@ -149,9 +145,7 @@ class RosenbrockW(OdeSolver):
     # ------------------------------------------------------------------ stepping
     def _error_norm(self, err, y_new):
         """The max norm by default. Why: an RMS over thousands of FEM states lets the few states of a rigid
-        body, which a contact scene is judged by, carry errors sqrt(n) times their tolerance. Measured on
-        Case 1's first 0.5 s at rtol 1e-3: RMS 0.92 mm off the reference's CM, max 0.054 mm (and an RMS
-        within each state block, 1.15 mm: one contact node's error is what matters)."""
+        body, which a contact scene is judged by, carry errors sqrt(n) times their tolerance."""
         scaled = err / (self.atol + self.rtol * numpy.maximum(numpy.abs(self.y), numpy.abs(y_new)))
         if self._norm == "max":
             return float(numpy.max(numpy.abs(scaled)))
