@@ -3,7 +3,8 @@
 For scalar states the Jacobian is a sparse set of sympy entries. For lane states (block-level vectors) the
 derivative of a lane expression with respect to a lane state is a linear *operator*: element-wise parts give
 diagonal operators, ``MatVec(A, h)`` gives ``A`` composed with the derivative of ``h``. The operator IR below is
-tiny on purpose: diagonal, numeric matrix, composition and sum, which print directly as scipy.sparse code.
+tiny on purpose: diagonal, numeric matrix and its inverse, column, row, composition and sum, which print
+directly as scipy.sparse code.
 """
 
 from __future__ import annotations

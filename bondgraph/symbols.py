@@ -1,13 +1,15 @@
-"""Symbols shared by every layer: time, state placeholders, and the two block-level operators.
+"""The symbols of the equations: time, placeholders for states and bond signals, and the lane operators.
 
 A symbol in the equations stands either for a number or, when it belongs to a *lane* (a vector bond kept at
 block level, or one component of an array of components), for a numpy array of that lane's length. Element-wise
-arithmetic is the same for both, so one sympy expression serves a scalar and a whole array. Only two operations
-couple the entries of a lane, and they are opaque sympy functions so that no numeric matrix ever becomes a
-sympy Matrix of numbers:
+arithmetic is the same for both, so one sympy expression serves a scalar and a whole array. What goes between
+lanes and scalars is an opaque sympy function, so that no numeric matrix ever becomes a sympy Matrix of
+numbers:
 
 * ``MatVec(A, x)``: the product of the numeric matrix named ``A`` with the lane expression ``x``;
-* ``LaneSum(x)``: the sum over a lane (used for energies and powers, which are scalars).
+* ``Solve(A, x)``: ``A^{-1} x``, with ``A`` factorised once;
+* ``LaneSum(x)``, ``LaneMax(x)``, ``LaneMin(x)``: a scalar from a lane (energies, powers, outputs);
+* ``Broadcast(s, n)``: a scalar spread over a lane of ``n`` entries.
 """
 
 from __future__ import annotations
