@@ -6,6 +6,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import pytest
 import sympy as sp
 
 from bondgraph.jacobian import Compose, Diag, Mat, SumOp, derivative_program
@@ -35,23 +36,27 @@ def test_operators_print_without_unit_scales():
     assert printer.op(Compose(Diag(x), A), 4) == "(scipy.sparse.diags(x) @ A)"  # a lane diagonal stays
 
 
-def test_the_program_copies_nothing_and_scales_by_scalars(coarse):
+@pytest.mark.parametrize("name", ["chain", "soft_block"])
+def test_the_program_copies_nothing_and_scales_by_scalars(name):
     from bondgraph.equations import derive
-    from bondgraph.scenes import sphere_on_block
+    from bondgraph.loader import load_model
 
-    from .conftest import COARSE
+    from .conftest import MODELS
 
-    system = derive(sphere_on_block("coarse_drop", start=(0.1, 0.02, 0.0505), **COARSE))
+    system = derive(load_model(MODELS / f"{name}.py").graph)
     program = derivative_program(system)
-    names = {name for name, _, _, _ in program.statements}
+    names = {statement for statement, _, _, _ in program.statements}
     assert set(program.blocks.values()) <= names
-    assert all(name in names for by_state in program.variables.values() for name in by_state.values())
-    for name, terms, rows, cols in program.statements:
-        assert all(source is None or source in names for _, source, _ in terms), name
+    assert all(n in names for by_state in program.variables.values() for n in by_state.values())
+    for statement, terms, _, _ in program.statements:
+        assert all(source is None or source in names for _, source, _ in terms), statement
         assert not any(source is not None and isinstance(p, Diag) and not p.d.free_symbols & set(system.lanes)
-                       for p, source, _ in terms), name  # a scalar diagonal on a source is a scale
+                       for p, source, _ in terms), statement  # a scalar diagonal on a source is a scale
         if len(terms) == 1 and terms[0][1] is not None:
-            assert terms[0][0] != 1, name  # a copy
+            assert terms[0][0] != 1, statement  # a copy
+
+
+def test_a_contact_scene_prints_no_unit_factors(coarse):
     source = Path(coarse.__file__).read_text()
     assert "(1)*scipy.sparse.identity" not in source and "(-1)*scipy.sparse.identity" not in source
     assert not re.search(r"(?<![\w.])1\.0\*", source)
