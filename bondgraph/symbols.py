@@ -1,13 +1,15 @@
-"""Symbols shared by every layer: time, state placeholders, and the two block-level operators.
+"""The symbols of the equations: time, placeholders for states and bond signals, and the lane operators.
 
 A symbol in the equations stands either for a number or, when it belongs to a *lane* (a vector bond kept at
 block level, or one component of an array of components), for a numpy array of that lane's length. Element-wise
-arithmetic is the same for both, so one sympy expression serves a scalar and a whole array. Only two operations
-couple the entries of a lane, and they are opaque sympy functions so that no numeric matrix ever becomes a
-sympy Matrix of numbers:
+arithmetic is the same for both, so one sympy expression serves a scalar and a whole array. What goes between
+lanes and scalars is an opaque sympy function, so that no numeric matrix ever becomes a sympy Matrix of
+numbers:
 
 * ``MatVec(A, x)``: the product of the numeric matrix named ``A`` with the lane expression ``x``;
-* ``LaneSum(x)``: the sum over a lane (used for energies and powers, which are scalars).
+* ``Solve(A, x)``: ``A^{-1} x``, with ``A`` factorised once;
+* ``LaneSum(x)``, ``LaneMax(x)``, ``LaneMin(x)``: a scalar from a lane (energies, powers, outputs);
+* ``Broadcast(s, n)``: a scalar spread over a lane of ``n`` entries.
 """
 
 from __future__ import annotations
@@ -138,6 +140,22 @@ def placeholder_signal(sym: sp.Symbol) -> tuple[str, str, int | None] | None:
 def step(t0=0) -> sp.Expr:
     """Unit step at ``t0`` (1 for t >= t0)."""
     return sp.Heaviside(t - t0, 1)
+
+
+def drop_unit_floats(expr):
+    """``expr`` with its factors 1.0 left out and its factors -1.0 made signs (a model's gain of 1.0 makes
+    ``1.0*x``): exact, since multiplying by 1.0 or -1.0 rounds nothing. A matrix is folded entry by entry."""
+    if isinstance(expr, sp.MatrixBase):
+        return expr.applyfunc(drop_unit_floats)
+
+    def unit(e) -> bool:
+        return isinstance(e, sp.Mul) and isinstance(e.args[0], sp.Float) and abs(float(e.args[0])) == 1.0
+
+    def fold(e):
+        rest = sp.Mul(*e.args[1:])
+        return -rest if float(e.args[0]) < 0 else rest
+
+    return expr.replace(unit, fold) if expr.has(sp.Float) else expr
 
 
 def block_simplify(expr: sp.Expr, lanes: set) -> sp.Expr:

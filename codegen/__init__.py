@@ -1,4 +1,4 @@
-"""Code generation: EquationSystem -> standalone numpy/scipy simulator module (+ sidecar .npz)."""
+"""Code generation: EquationSystem -> a simulator module on the runtime package (+ sidecar .npz)."""
 
 from __future__ import annotations
 

@@ -4,8 +4,8 @@
   compiler's only if that line is there and verifies; a generated module the user edited is theirs.
 * A sidecar ``.npz`` holds one more array, ``bondgraph.sidecar``: JSON with the sha256 of its other arrays
   (:func:`members_digest`). The module records the same digest as ``SIDECAR_DIGEST``, so a module can tell
-  its own sidecar from a stale one (the digest and the loader are codegen/runtime/sidecar.py, which every
-  module embeds).
+  its own sidecar from a stale one (the digest and the loader are bondgraph_runtime/sidecar.py, which every
+  module runs on).
 
 Both are deterministic: the same model gives the same bytes.
 """

@@ -13,7 +13,7 @@ from ..elements import GY, R, Junction, Se, Sf, Zero, _Storage, _TwoPort
 from ..errors import CausalityError, ModelError, ParameterError
 from ..graph import Bond, BondGraph, initial_array
 from ..names import Namer
-from ..symbols import placeholder_element, placeholder_signal
+from ..symbols import drop_unit_floats, placeholder_element, placeholder_signal
 from .causality import CausalityResult
 from .system import Constraint, Ddt, StateBlock
 
@@ -268,6 +268,11 @@ class Definitions:
             self.defs = {v: e.xreplace(mapping) for v, e in self.defs.items()}
             self.derivatives = [(s, e.xreplace(mapping), n) for s, e, n in self.derivatives]
         self.placeholder_map = mapping
+
+    def drop_unit_floats(self) -> None:
+        """Factors 1.0 and -1.0 (a model's gain of 1.0) dropped: exact, and no ``1.0*x`` in the code."""
+        self.defs = {v: drop_unit_floats(e) for v, e in self.defs.items()}
+        self.derivatives = [(s, drop_unit_floats(e), n) for s, e, n in self.derivatives]
 
     def _signal(self, user: str, kind: str, bond: str, comp: int | None) -> sp.Symbol:
         """The effort or flow symbol that an effort<bond>/flow<bond> placeholder stands for."""

@@ -33,6 +33,7 @@ def derive(graph: BondGraph, causality: CausalityResult | None = None) -> Equati
             d.one_port(el)
     d.kinematic_derivatives()
     d.replace_placeholders()
+    d.drop_unit_floats()
 
     order, loops = order_definitions(d)
     for loop in loops:

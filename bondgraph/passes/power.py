@@ -7,6 +7,7 @@ import sympy as sp
 
 from ..elements import R, Se, Sf, _Storage, dot
 from ..graph import BondGraph
+from ..symbols import drop_unit_floats
 from .laws import Definitions
 
 
@@ -16,11 +17,11 @@ def energy_and_power(graph: BondGraph, d: Definitions, full, alias):
     for el in graph.elements:
         if isinstance(el, _Storage):
             col = d.state_of[el.name]
-            energy.append((el.name, el.energy(sp.Matrix([c.xreplace(full) for c in col]))))
+            energy.append((el.name, drop_unit_floats(el.energy(sp.Matrix([c.xreplace(full) for c in col])))))
         elif isinstance(el, (Se, Sf, R)):
             bond = graph.bonds_of(el.name)[0]
             sigma = 1 if bond.dst == el.name else -1
-            power = dot(d.e[bond.name].xreplace(alias), d.f[bond.name].xreplace(alias))
+            power = drop_unit_floats(dot(d.e[bond.name].xreplace(alias), d.f[bond.name].xreplace(alias)))
             if isinstance(el, R):
                 dissipation.append((el.name, sigma * power))
             else:
@@ -30,6 +31,6 @@ def energy_and_power(graph: BondGraph, d: Definitions, full, alias):
 
 def model_outputs(graph: BondGraph, d: Definitions, alias) -> dict:
     """The graph's outputs with placeholders resolved and aliases substituted."""
-    return {name: (sp.sympify(expr) if not isinstance(expr, (list, tuple, sp.MatrixBase))
-                   else sp.Matrix(expr)).xreplace(d.placeholder_map).xreplace(alias)
+    return {name: drop_unit_floats((sp.sympify(expr) if not isinstance(expr, (list, tuple, sp.MatrixBase))
+                                    else sp.Matrix(expr)).xreplace(d.placeholder_map).xreplace(alias))
             for name, expr in graph.outputs.items()}
