@@ -387,6 +387,9 @@ class _Context:
                 sparse = rows > 1 or cols > 1 or inner > 1
                 if isinstance(partial, sp.Basic):  # a scalar local partial
                     code = f"({self.print(partial)})"
+                    if source is not None and partial in (1, -1):  # a unit partial copies or negates
+                        parts.append(("+" if partial == 1 else "-", source))
+                        continue
                     if source is not None:
                         code = f"{code}*{source}"
                     elif sparse:
@@ -397,8 +400,8 @@ class _Context:
                         code = f"({code}*{source})" if inner == 1 and cols == 1 else f"({code} @ {source})"
                     if rows == 1 and cols == 1:  # a 1 x 1 product through a lane: back to a float
                         code = f"{code}.toarray()[0, 0]"
-                parts.append(code)
-            lines.append(f"{name} = " + " + ".join(parts))
+                parts.append(("+", code))
+            lines.append(f"{name} = " + _signed_sum(parts))
         vary = []
         for (i, j), name in sorted(program.blocks.items()):
             scalar = lanes[syms[i]] == 1 and lanes[syms[j]] == 1
@@ -649,6 +652,12 @@ def _is_kron3(matrix: sps.csr_matrix) -> bool:
         return False
     scale = abs(blocks[0]).max()
     return all(abs(blocks[0] - b).max() <= 1e-14 * scale for b in blocks[1:])
+
+
+def _signed_sum(parts: list[tuple[str, str]]) -> str:
+    """``a - b + c`` from [("+", "a"), ("-", "b"), ("+", "c")] (each term an atom or parenthesised)."""
+    (sign, first), rest = parts[0], parts[1:]
+    return ("-" if sign == "-" else "") + first + "".join(f" {sign} {code}" for sign, code in rest)
 
 
 def _unpack(names: list[str], source: str) -> str:
