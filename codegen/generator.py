@@ -25,8 +25,7 @@ from bondgraph.limits import (DENSE_JACOBIAN_MAX_STATES, JACOBIAN_STRUCTURE_MIN_
                               LISTED_STATE_NAMES_MAX)
 from bondgraph.names import escape, literal
 from bondgraph.passes import EquationSystem
-from bondgraph.passes.jacobian import (Col, Compose, DerivativeProgram, Diag, JacobianSpec, Row, SumOp,
-                                       derivative_program, is_large, jacobian)
+from bondgraph.passes.jacobian import DerivativeProgram, JacobianSpec, derivative_program, is_large, jacobian
 from bondgraph.symbols import Broadcast, LaneMax, LaneMin, LaneSum, MatVec, Solve
 from bondgraph.version import VERSION
 
@@ -413,12 +412,10 @@ class _Context:
         """CSE over every local partial of the derivative program (scalars and the entries of lane
         operators): the geometry of a contact (normals, distances) appears in many partials."""
         exprs: list[sp.Expr] = []
-        for _, terms, _, _ in statements:
-            for partial, _, _ in terms:
-                if isinstance(partial, sp.Basic):
-                    exprs.append(partial)
-                else:
-                    exprs.extend(_op_exprs(partial))
+        for statement in statements:
+            for term in statement.terms:
+                partial = term.partial
+                exprs.extend([partial] if isinstance(partial, sp.Basic) else partial.exprs())
         if not exprs:
             return statements, []
         replacements, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_v"), order="none")
@@ -427,12 +424,10 @@ class _Context:
                 self._mark_lane(sym)
         feed = iter(reduced)
         out = []
-        for name, terms, rows, cols in statements:
-            new_terms = []
-            for partial, source, inner in terms:
-                partial = next(feed) if isinstance(partial, sp.Basic) else _op_rebuild(partial, feed)
-                new_terms.append((partial, source, inner))
-            out.append((name, new_terms, rows, cols))
+        for statement in statements:
+            terms = [term._replace(partial=next(feed) if isinstance(term.partial, sp.Basic)
+                                   else term.partial.rebuild(feed)) for term in statement.terms]
+            out.append(statement._replace(terms=terms))
         return out, replacements
 
     # ---------------------------------------------------------------- energy, power, outputs
@@ -585,33 +580,6 @@ def _is_zero(expr: sp.Expr) -> bool:
     if isinstance(expr, Full):
         return expr.args[1] == 0
     return expr == 0
-
-
-def _op_exprs(op) -> list[sp.Expr]:
-    """The sympy expressions inside a lane operator, in a fixed order (see :func:`_op_rebuild`)."""
-    if isinstance(op, (Diag, Col)):
-        return [op.d]
-    if isinstance(op, Row):
-        return _op_exprs(op.op)
-    if isinstance(op, Compose):
-        return _op_exprs(op.left) + _op_exprs(op.right)
-    if isinstance(op, SumOp):
-        return [e for term in op.terms for e in _op_exprs(term)]
-    return []
-
-
-def _op_rebuild(op, feed):
-    """``op`` with its expressions replaced, in :func:`_op_exprs` order, by the next items of ``feed``."""
-    if isinstance(op, (Diag, Col)):
-        return type(op)(next(feed))
-    if isinstance(op, Row):
-        return Row(_op_rebuild(op.op, feed))
-    if isinstance(op, Compose):
-        left = _op_rebuild(op.left, feed)
-        return Compose(left, _op_rebuild(op.right, feed))
-    if isinstance(op, SumOp):
-        return SumOp(tuple(_op_rebuild(term, feed) for term in op.terms))
-    return op
 
 
 def _lane_valued(expr, lanes) -> bool:

@@ -7,6 +7,7 @@ cached factorisations (``solve``) and sums. Names are the sanitised identifiers 
 
 from __future__ import annotations
 
+import functools
 import re
 
 import sympy as sp
@@ -173,19 +174,6 @@ class CodePrinter:
         self.scalar = ScalarPrinter(self.lanes)
         self.lane = LanePrinter(self.lanes)
 
-    def _shape(self, op: Op) -> tuple[int, int] | None:
-        """Shape of an operator when it is fixed by a numeric matrix in it."""
-        if isinstance(op, (Mat, InvMat)):
-            return self.shapes.get(op.name.name)
-        if isinstance(op, Compose):
-            left, right = self._shape(op.left), self._shape(op.right)
-            if left and right:
-                return left[0], right[1]
-            return None
-        if isinstance(op, SumOp):
-            return next((s for s in map(self._shape, op.terms) if s), None)
-        return None
-
     def is_lane(self, expr) -> bool:
         from .optimize import Full
 
@@ -219,8 +207,7 @@ class CodePrinter:
             negative, code = self._signed_op(other, size, cols)
             return negative != (_unit(scale) < 0), code
         if isinstance(op, Compose):
-            left, right = self._shape(op.left), self._shape(op.right)
-            inner = left[1] if left else (right[0] if right else cols)
+            inner = op.inner(self.shapes, size, cols)
             return False, f"({self.op(op.left, size, inner)} @ {self.op(op.right, inner, cols)})"
         if isinstance(op, SumOp):
             terms = [self._signed_op(term, size, cols) for term in op.terms]
@@ -236,23 +223,33 @@ class CodePrinter:
                     return scale.d, other
         return None
 
+    @functools.singledispatchmethod
     def _plain_op(self, op: Op, size: int, cols: int) -> str:
-        if isinstance(op, Col):
-            return f"scipy.sparse.csr_matrix(numpy.broadcast_to({self(op.d)}, ({size},)).reshape(-1, 1))"
-        if isinstance(op, Row):
-            inner = op.op
-            if isinstance(inner, Diag):
-                return f"scipy.sparse.csr_matrix(numpy.broadcast_to({self(inner.d)}, ({cols},)).reshape(1, -1))"
-            return f"scipy.sparse.csr_matrix(({self.op(inner, cols, cols)}).sum(axis=0))"
-        if isinstance(op, Mat):
-            return op.name.name
-        if isinstance(op, InvMat):
-            return f"self._inverse({op.name.name!r})"
-        if isinstance(op, Diag):
-            if self.is_lane(op.d):
-                return f"scipy.sparse.diags({self(op.d)})"
-            return f"(({self(op.d)})*scipy.sparse.identity({size}, format='csr'))"
         raise TypeError(op)
+
+    @_plain_op.register
+    def _(self, op: Col, size: int, cols: int) -> str:
+        return f"scipy.sparse.csr_matrix(numpy.broadcast_to({self(op.d)}, ({size},)).reshape(-1, 1))"
+
+    @_plain_op.register
+    def _(self, op: Row, size: int, cols: int) -> str:
+        if isinstance(op.op, Diag):  # the derivative of a lane sum of an element-wise expression: one row
+            return f"scipy.sparse.csr_matrix(numpy.broadcast_to({self(op.op.d)}, ({cols},)).reshape(1, -1))"
+        return f"scipy.sparse.csr_matrix(({self.op(op.op, cols, cols)}).sum(axis=0))"
+
+    @_plain_op.register
+    def _(self, op: Mat, size: int, cols: int) -> str:
+        return op.name.name
+
+    @_plain_op.register
+    def _(self, op: InvMat, size: int, cols: int) -> str:
+        return f"self._inverse({op.name.name!r})"
+
+    @_plain_op.register
+    def _(self, op: Diag, size: int, cols: int) -> str:
+        if self.is_lane(op.d):
+            return f"scipy.sparse.diags({self(op.d)})"
+        return f"(({self(op.d)})*scipy.sparse.identity({size}, format='csr'))"
 
 
 def _unit(d) -> int:

@@ -11,6 +11,8 @@ so no gate (a contact that is open at the state where one might sample) can hide
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import scipy.sparse as sps
 import sympy as sp
@@ -43,29 +45,43 @@ class _Patterns:
         symbols = partial.free_symbols if isinstance(partial, sp.Basic) else partial.free_symbols()
         return set(symbols) <= self.constants
 
+    @functools.singledispatchmethod
     def of(self, op: Op, rows: int, cols: int) -> sps.csr_matrix:
-        if isinstance(op, Diag):
-            return sps.identity(rows, format="csr")
-        if isinstance(op, Col):
-            return _ones(rows, 1)
-        if isinstance(op, Row):
-            if isinstance(op.op, Diag):
-                return _ones(1, cols)
-            return _binary(sps.csr_matrix(self.of(op.op, cols, cols).sum(axis=0)))
-        if isinstance(op, Mat):
-            return _binary(self.matrices[op.name.name])
-        if isinstance(op, InvMat):
-            value = sps.csr_matrix(self.matrices[op.name.name])
-            off_diagonal = value - sps.diags(value.diagonal())
-            return (sps.identity(value.shape[0], format="csr") if _binary(off_diagonal).nnz == 0
-                    else _ones(*value.shape))
-        if isinstance(op, Compose):
-            left, right = self.printer._shape(op.left), self.printer._shape(op.right)
-            inner = left[1] if left else (right[0] if right else cols)
-            return _binary(self.of(op.left, rows, inner) @ self.of(op.right, inner, cols))
-        if isinstance(op, SumOp):
-            return _binary(sum(self.of(term, rows, cols) for term in op.terms))
         raise TypeError(op)
+
+    @of.register
+    def _(self, op: Diag, rows: int, cols: int) -> sps.csr_matrix:
+        return sps.identity(rows, format="csr")
+
+    @of.register
+    def _(self, op: Col, rows: int, cols: int) -> sps.csr_matrix:
+        return _ones(rows, 1)
+
+    @of.register
+    def _(self, op: Row, rows: int, cols: int) -> sps.csr_matrix:
+        if isinstance(op.op, Diag):
+            return _ones(1, cols)
+        return _binary(sps.csr_matrix(self.of(op.op, cols, cols).sum(axis=0)))
+
+    @of.register
+    def _(self, op: Mat, rows: int, cols: int) -> sps.csr_matrix:
+        return _binary(self.matrices[op.name.name])
+
+    @of.register
+    def _(self, op: InvMat, rows: int, cols: int) -> sps.csr_matrix:
+        value = sps.csr_matrix(self.matrices[op.name.name])
+        off_diagonal = value - sps.diags(value.diagonal())
+        return (sps.identity(value.shape[0], format="csr") if _binary(off_diagonal).nnz == 0
+                else _ones(*value.shape))
+
+    @of.register
+    def _(self, op: Compose, rows: int, cols: int) -> sps.csr_matrix:
+        inner = op.inner(self.printer.shapes, rows, cols)
+        return _binary(self.of(op.left, rows, inner) @ self.of(op.right, inner, cols))
+
+    @of.register
+    def _(self, op: SumOp, rows: int, cols: int) -> sps.csr_matrix:
+        return _binary(sum(self.of(term, rows, cols) for term in op.terms))
 
 
 def statement_patterns(system: EquationSystem, program: DerivativeProgram, printer) \

@@ -10,6 +10,7 @@ directly as scipy.sparse code.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import sympy as sp
 
@@ -20,50 +21,74 @@ from ..symbols import Broadcast, LaneSum, MatVec, Solve, t
 
 
 class Op:
-    """A linear operator between two lanes."""
+    """A linear operator between two lanes. Each node knows its sympy expressions (``exprs``, and
+    ``rebuild`` with new ones in the same order) and its shape where a numeric matrix fixes it."""
 
     def is_constant(self, states: set) -> bool:
         return not (self.free_symbols() & (states | {t}))
 
+    def free_symbols(self) -> set:
+        out: set = set()
+        for expr in self.exprs():
+            out |= sp.sympify(expr).free_symbols
+        return out
+
+    def exprs(self) -> list[sp.Expr]:
+        """The sympy expressions inside, in a fixed order."""
+        return []
+
+    def rebuild(self, feed) -> "Op":
+        """This operator with its expressions replaced, in ``exprs`` order, by the next items of ``feed``."""
+        return self
+
+    def shape(self, shapes: dict) -> tuple[int, int] | None:
+        """(rows, cols) when a numeric matrix in it fixes them (``shapes``: matrix name -> shape), else None."""
+        return None
+
+
+class _OfExpr(Op):
+    """An operator given by one sympy expression ``d``."""
+
+    def exprs(self) -> list[sp.Expr]:
+        return [self.d]
+
+    def rebuild(self, feed) -> Op:
+        return type(self)(next(feed))
+
+
+class _OfMatrix(Op):
+    """An operator given by a named numeric matrix ``name``: no expressions, its shape the matrix's."""
+
+    def shape(self, shapes: dict) -> tuple[int, int] | None:
+        return shapes.get(self.name.name)
+
 
 @dataclass(frozen=True)
-class Diag(Op):
+class Diag(_OfExpr):
     """Element-wise multiplication by ``d`` (a scalar or a lane expression)."""
 
     d: sp.Expr
 
-    def free_symbols(self) -> set:
-        return set(self.d.free_symbols)
-
 
 @dataclass(frozen=True)
-class Mat(Op):
-    """A named numeric matrix."""
-
-    name: sp.Symbol
-
-    def free_symbols(self) -> set:
-        return set()
-
-
-@dataclass(frozen=True)
-class InvMat(Op):
-    """The inverse of a named numeric matrix (dense when materialised: see the generated ``_inverse``)."""
-
-    name: sp.Symbol
-
-    def free_symbols(self) -> set:
-        return set()
-
-
-@dataclass(frozen=True)
-class Col(Op):
+class Col(_OfExpr):
     """A column (lane x 1): the derivative of a lane expression with respect to a scalar state."""
 
     d: sp.Expr
 
-    def free_symbols(self) -> set:
-        return set(self.d.free_symbols)
+
+@dataclass(frozen=True)
+class Mat(_OfMatrix):
+    """A named numeric matrix."""
+
+    name: sp.Symbol
+
+
+@dataclass(frozen=True)
+class InvMat(_OfMatrix):
+    """The inverse of a named numeric matrix (dense when materialised: see CompiledModel._inverse)."""
+
+    name: sp.Symbol
 
 
 @dataclass(frozen=True)
@@ -72,8 +97,11 @@ class Row(Op):
 
     op: Op
 
-    def free_symbols(self) -> set:
-        return self.op.free_symbols()
+    def exprs(self) -> list[sp.Expr]:
+        return self.op.exprs()
+
+    def rebuild(self, feed) -> Op:
+        return Row(self.op.rebuild(feed))
 
 
 @dataclass(frozen=True)
@@ -83,19 +111,35 @@ class Compose(Op):
     left: Op
     right: Op
 
-    def free_symbols(self) -> set:
-        return self.left.free_symbols() | self.right.free_symbols()
+    def exprs(self) -> list[sp.Expr]:
+        return self.left.exprs() + self.right.exprs()
+
+    def rebuild(self, feed) -> Op:
+        left = self.left.rebuild(feed)
+        return Compose(left, self.right.rebuild(feed))
+
+    def shape(self, shapes: dict) -> tuple[int, int] | None:
+        left, right = self.left.shape(shapes), self.right.shape(shapes)
+        return (left[0], right[1]) if left and right else None
+
+    def inner(self, shapes: dict, rows: int, cols: int) -> int:
+        """The size between left and right, for a product of ``rows`` x ``cols``."""
+        left, right = self.left.shape(shapes), self.right.shape(shapes)
+        return left[1] if left else (right[0] if right else cols)
 
 
 @dataclass(frozen=True)
 class SumOp(Op):
     terms: tuple[Op, ...]
 
-    def free_symbols(self) -> set:
-        out: set = set()
-        for term in self.terms:
-            out |= term.free_symbols()
-        return out
+    def exprs(self) -> list[sp.Expr]:
+        return [e for term in self.terms for e in term.exprs()]
+
+    def rebuild(self, feed) -> Op:
+        return SumOp(tuple(term.rebuild(feed) for term in self.terms))
+
+    def shape(self, shapes: dict) -> tuple[int, int] | None:
+        return next((s for s in (term.shape(shapes) for term in self.terms) if s), None)
 
 
 def compose(left: Op | None, right: Op | None) -> Op | None:
@@ -240,6 +284,24 @@ def jacobian(system: EquationSystem) -> JacobianSpec:
 
 
 
+class Term(NamedTuple):
+    """One term of a statement: ``partial`` (an Op, or a sympy scalar that scales) applied to ``source`` (a
+    statement's name, or None for the state itself), whose value has ``inner`` lanes."""
+
+    partial: object
+    source: str | None
+    inner: int
+
+
+class Statement(NamedTuple):
+    """``name = sum of terms``: the derivative of one variable (``rows`` lanes) by one state (``cols`` lanes)."""
+
+    name: str
+    terms: list[Term]
+    rows: int
+    cols: int
+
+
 @dataclass
 class DerivativeProgram:
     """The Jacobian as a forward-mode program over the causal assignments.
@@ -249,9 +311,7 @@ class DerivativeProgram:
     derivatives of the variables it reads. Nothing is substituted, so the program grows with the number of
     assignments, not with the size of the substituted expressions (contact geometry, say)."""
 
-    #: (name, [(partial, source statement or None for the state itself, source lanes)], row lanes, col lanes);
-    #: a partial is an Op applied to its source, or a sympy scalar that scales it
-    statements: list[tuple[str, list[tuple[object, str | None, int]], int, int]]
+    statements: list[Statement]
     blocks: dict[tuple[int, int], str]  # (row state index, col state index) -> statement name
     #: every assigned variable's statements: variable -> {state: statement name}
     variables: dict[sp.Symbol, dict[sp.Symbol, str]] = field(default_factory=dict)
@@ -264,7 +324,7 @@ def derivative_program(system: EquationSystem) -> DerivativeProgram:
     lanes = system.lanes
     index = {s: i for i, s in enumerate(states)}
     derivs: dict[sp.Symbol, dict[sp.Symbol, str]] = {}
-    statements: list = []
+    statements: list[Statement] = []
 
     def width(sym) -> int:
         return lanes.get(sym, 1)
@@ -286,13 +346,13 @@ def derivative_program(system: EquationSystem) -> DerivativeProgram:
             if p is None:
                 continue
             if a in state_set:
-                terms.setdefault(a, []).append((p, None, width(a)))
+                terms.setdefault(a, []).append(Term(p, None, width(a)))
             for x, source in derivs.get(a, {}).items():
-                terms.setdefault(x, []).append((p, source, width(a)))
+                terms.setdefault(x, []).append(Term(p, source, width(a)))
         out = {}
         for x in sorted(terms, key=lambda s: index[s]):
             name = f"_d{len(statements)}"
-            statements.append((name, terms[x], width(row_sym), width(x)))
+            statements.append(Statement(name, terms[x], width(row_sym), width(x)))
             out[x] = name
         return out
 
@@ -319,8 +379,8 @@ def _fold_scalings(program: DerivativeProgram, lanes: set) -> DerivativeProgram:
                 source = same.get(source, source)
                 scale = _scale_of(partial, lanes) if rows == inner else None
                 partial = partial if scale is None else scale
-            folded.append((partial, source, inner))
-        if len(folded) == 1 and folded[0][1] is not None and isinstance(folded[0][0], sp.Basic):
+            folded.append(Term(partial, source, inner))
+        if len(folded) == 1 and folded[0].source is not None and isinstance(folded[0].partial, sp.Basic):
             scale, source, _ = folded[0]
             if _is_number(scale, 1.0):
                 same[name] = source
@@ -330,7 +390,7 @@ def _fold_scalings(program: DerivativeProgram, lanes: set) -> DerivativeProgram:
                     same[name] = negated[source]
                     continue
                 negated[name] = source
-        statements.append((name, folded, rows, cols))
+        statements.append(Statement(name, folded, rows, cols))
     blocks = {key: same.get(name, name) for key, name in program.blocks.items()}
     variables = {v: {x: same.get(name, name) for x, name in by_state.items()}
                  for v, by_state in program.variables.items()}
