@@ -36,113 +36,199 @@ def _as_column(value: Any, size: int | None, what: str) -> sp.Matrix:
     return col
 
 
-@dataclass(frozen=True)
 class Modulus:
-    """A TF/GY modulus or a linear C/I/R law. One of:
+    """A TF/GY modulus or a linear C/I/R law: one of the five kinds below. The attributes that are not a
+    kind's own read as absent (None, (), 0), so that a reader can ask ``m.scalar is not None``.
 
-    * ``scalar``: a sympy expression (element-wise; may depend on parameters, states, time);
-    * ``matrix``: a small sympy Matrix (expanded components);
-    * ``terms``: a linear combination sum_k scale_k * A_k of named numeric matrices (block level), so that
-      ``E * K1`` or ``alpha * M + beta * K`` keep E, alpha, beta as run-time parameters;
-    * ``select``: one terms-modulus per output component, mapping a one-component lane to several
-      components (a node selection picking x, y and z out of a field's vector bond).
-
-    A numeric matrix is referred to by the Symbol naming it and never enters sympy as numbers.
-    """
+    A numeric matrix is referred to by the Symbol naming it and never enters sympy as numbers."""
 
     scalar: sp.Expr | None = None
     matrix: sp.Matrix | None = None
     terms: tuple = ()  # ((scale, op, op_T), ...)
     shape: tuple[int, int] | None = None  # numeric (rows, cols)
-    select: tuple = ()  # (Modulus, ...) per output component
+    select: tuple = ()  # (NumericModulus, ...) per output component
     broadcast: int = 0  # > 0: spread a scalar bond over that many lanes (its transpose sums them)
-
-    @property
-    def is_numeric(self) -> bool:
-        return bool(self.terms or self.select or self.broadcast)
+    is_numeric = False  # block level: numeric matrices, or lanes
 
     @staticmethod
-    def spread(lanes: int) -> "Modulus":
+    def spread(lanes: int) -> "SpreadModulus":
         """The modulus of a TF from a scalar bond to ``lanes`` instances: f2 = f1 in every lane, e1 = sum e2."""
-        return Modulus(broadcast=int(lanes))
+        return SpreadModulus(int(lanes))
+
+    @staticmethod
+    def selection(parts: list["NumericModulus"]) -> "SelectionModulus":
+        rows = {p.shape for p in parts}
+        if len(rows) != 1:
+            raise ValueError("selection parts must share a shape")
+        return SelectionModulus(tuple(parts), parts[0].shape)
 
     def __mul__(self, factor):
-        if not self.terms:
-            raise TypeError("only a numeric-matrix modulus can be scaled this way")
-        factor = sp.sympify(factor)
-        return Modulus(terms=tuple((factor * s, a, at) for s, a, at in self.terms), shape=self.shape)
+        raise TypeError("only a numeric-matrix modulus can be scaled this way")
 
     __rmul__ = __mul__
 
     def __add__(self, other):
-        if not (isinstance(other, Modulus) and self.terms and other.terms and self.shape == other.shape):
-            raise TypeError("only numeric-matrix moduli of one shape can be added")
-        return Modulus(terms=self.terms + other.terms, shape=self.shape)
-
-    def _combine(self, x, transpose=False):
-        return sp.Add(*[s * MatVec(at if transpose else a, x) for s, a, at in self.terms])
+        raise TypeError("only numeric-matrix moduli of one shape can be added")
 
     def apply(self, x: sp.Matrix, transpose: bool = False) -> sp.Matrix:
-        if self.scalar is not None:
-            return x * self.scalar
-        if self.matrix is not None:
-            return (self.matrix.T if transpose else self.matrix) * x
-        if self.broadcast:
-            return x.applyfunc(LaneSum) if transpose else x.applyfunc(lambda v: Broadcast(v, self.broadcast))
-        if self.select:
-            if transpose:
-                return sp.Matrix([sp.Add(*[m._combine(x[k], True) for k, m in enumerate(self.select)])])
-            return sp.Matrix([m._combine(x[0]) for m in self.select])
-        return sp.Matrix([self._combine(x[0], transpose)])
+        """M x (or M^T x)."""
+        raise NotImplementedError
 
     def solve(self, x: sp.Matrix, transpose: bool = False) -> sp.Matrix:
         """Apply the inverse (for the other causality, or an I-field with a mass matrix)."""
-        if self.scalar is not None:
-            return x / self.scalar
-        if self.matrix is not None:
-            m = self.matrix.T if transpose else self.matrix
-            if m.rows != m.cols:
-                raise ValueError("not square")
-            return m.LUsolve(x) if m.rows > 1 else x / m[0, 0]
-        if len(self.terms) != 1 or self.select:
+        raise ValueError("only a single scaled numeric matrix can be inverted")
+
+    def quadratic(self, x: sp.Matrix) -> sp.Expr:
+        """x . (M x): twice the energy of a linear storage law."""
+        return LaneSum(x[0] * self.apply(x)[0])
+
+    def inverse_quadratic(self, x: sp.Matrix) -> sp.Expr:
+        """x . (M^{-1} x)."""
+        return LaneSum(x[0] * self.solve(x)[0])
+
+    def free_symbols(self) -> set:
+        return set()
+
+    def port_sizes(self, lanes: int):
+        """((size1, lanes1), (size2, lanes2)) of a two-port this modulus fixes, else None (both ports alike)."""
+        return None
+
+    @property
+    def invertible(self) -> bool:
+        return False  # numeric matrices are used in their forward direction only
+
+
+@dataclass(frozen=True)
+class ScalarModulus(Modulus):
+    """A sympy expression, element-wise (it may depend on parameters, states and time)."""
+
+    scalar: sp.Expr
+
+    def apply(self, x, transpose=False):
+        return x * self.scalar
+
+    def solve(self, x, transpose=False):
+        return x / self.scalar
+
+    def quadratic(self, x):
+        return _lane_total([xi ** 2 * self.scalar for xi in x])
+
+    def inverse_quadratic(self, x):
+        return _lane_total([xi ** 2 / self.scalar for xi in x])
+
+    def free_symbols(self):
+        return set(self.scalar.free_symbols)
+
+    @property
+    def invertible(self):
+        return not (self.scalar.is_number and self.scalar == 0)
+
+
+@dataclass(frozen=True)
+class MatrixModulus(Modulus):
+    """A small sympy Matrix (its components expanded)."""
+
+    matrix: sp.Matrix
+
+    def apply(self, x, transpose=False):
+        return (self.matrix.T if transpose else self.matrix) * x
+
+    def solve(self, x, transpose=False):
+        m = self.matrix.T if transpose else self.matrix
+        if m.rows != m.cols:
+            raise ValueError("not square")
+        return m.LUsolve(x) if m.rows > 1 else x / m[0, 0]
+
+    def quadratic(self, x):
+        return sp.expand((x.T * self.matrix * x)[0, 0])
+
+    def inverse_quadratic(self, x):
+        return sp.expand((x.T * self.solve(x))[0, 0])
+
+    def free_symbols(self):
+        return set(self.matrix.free_symbols)
+
+    def port_sizes(self, lanes):
+        return (self.matrix.cols, lanes), (self.matrix.rows, lanes)
+
+    @property
+    def invertible(self):
+        return self.matrix.rows == self.matrix.cols
+
+
+@dataclass(frozen=True)
+class NumericModulus(Modulus):
+    """sum_k scale_k * A_k of named numeric matrices (block level), so that ``E * K1`` or ``alpha * M +
+    beta * K`` keep E, alpha and beta run-time parameters."""
+
+    terms: tuple
+    shape: tuple[int, int]
+    is_numeric = True
+
+    def __mul__(self, factor):
+        factor = sp.sympify(factor)
+        return NumericModulus(tuple((factor * s, a, at) for s, a, at in self.terms), self.shape)
+
+    __rmul__ = __mul__
+
+    def __add__(self, other):
+        if not (isinstance(other, NumericModulus) and self.shape == other.shape):
+            raise TypeError("only numeric-matrix moduli of one shape can be added")
+        return NumericModulus(self.terms + other.terms, self.shape)
+
+    def combine(self, x, transpose=False):
+        """sum_k scale_k * A_k x (or with the transposes), one lane expression."""
+        return sp.Add(*[s * MatVec(at if transpose else a, x) for s, a, at in self.terms])
+
+    def apply(self, x, transpose=False):
+        return sp.Matrix([self.combine(x[0], transpose)])
+
+    def solve(self, x, transpose=False):
+        if len(self.terms) != 1:
             raise ValueError("only a single scaled numeric matrix can be inverted")
         scale, a, at = self.terms[0]
         return sp.Matrix([Solve(at if transpose else a, x[0]) / scale])
 
-    def quadratic(self, x: sp.Matrix) -> sp.Expr:
-        """x . (M x): twice the energy of a linear storage law."""
-        if self.scalar is not None:
-            terms = [xi ** 2 * self.scalar for xi in x]
-            return _lane_total(terms)
-        if self.matrix is not None:
-            return sp.expand((x.T * self.matrix * x)[0, 0])
-        return LaneSum(x[0] * self._combine(x[0]))
+    def free_symbols(self):
+        return set().union(*(sp.sympify(s).free_symbols for s, _, _ in self.terms))
 
-    def inverse_quadratic(self, x: sp.Matrix) -> sp.Expr:
-        """x . (M^{-1} x)."""
-        if self.scalar is not None:
-            return _lane_total([xi ** 2 / self.scalar for xi in x])
-        if self.matrix is not None:
-            return sp.expand((x.T * self.solve(x))[0, 0])
-        return LaneSum(x[0] * self.solve(x)[0])
+    def port_sizes(self, lanes):
+        return (1, self.shape[1]), (1, self.shape[0])
 
-    def free_symbols(self) -> set:
-        if self.scalar is not None:
-            return set(self.scalar.free_symbols)
-        if self.matrix is not None:
-            return set(self.matrix.free_symbols)
-        out = set()
-        for m in (self,) + tuple(self.select):
-            for s, _, _ in m.terms:
-                out |= sp.sympify(s).free_symbols
-        return out
 
-    @staticmethod
-    def selection(parts: list["Modulus"]) -> "Modulus":
-        rows = {p.shape for p in parts}
-        if len(rows) != 1:
-            raise ValueError("selection parts must share a shape")
-        return Modulus(select=tuple(parts), shape=parts[0].shape)
+@dataclass(frozen=True)
+class SelectionModulus(Modulus):
+    """One numeric modulus per output component: a one-component lane mapped to several components (a node
+    selection picking x, y and z out of a field's vector bond)."""
+
+    select: tuple
+    shape: tuple[int, int]
+    is_numeric = True
+
+    def apply(self, x, transpose=False):
+        if transpose:
+            return sp.Matrix([sp.Add(*[m.combine(x[k], True) for k, m in enumerate(self.select)])])
+        return sp.Matrix([m.combine(x[0]) for m in self.select])
+
+    def free_symbols(self):
+        return set().union(*(m.free_symbols() for m in self.select))
+
+    def port_sizes(self, lanes):
+        return (1, self.shape[1]), (len(self.select), self.shape[0])
+
+
+@dataclass(frozen=True)
+class SpreadModulus(Modulus):
+    """A scalar bond spread over ``broadcast`` lanes (f2 = f1 in every lane); its transpose sums them."""
+
+    broadcast: int
+    is_numeric = True
+
+    def apply(self, x, transpose=False):
+        return x.applyfunc(LaneSum) if transpose else x.applyfunc(lambda v: Broadcast(v, self.broadcast))
+
+    def port_sizes(self, lanes):
+        return (None, 1), (None, self.broadcast)
 
 
 def _lane_total(terms: list) -> sp.Expr:
@@ -306,13 +392,13 @@ class _Storage(Element):
             mat = sp.Matrix(self.linear)
             if mat.rows != mat.cols:
                 raise ModelError(f"{self.kind} '{self.name}': {self.modulus_word} matrix must be square")
-            self.modulus = Modulus(matrix=mat)
+            self.modulus = MatrixModulus(mat)
             if self.size is not None and self.size != mat.rows:
                 raise ModelError(f"{self.kind} '{self.name}': {self.modulus_word} is {mat.rows}x{mat.rows} "
                                  f"but size={self.size}")
             self.size = mat.rows
         else:
-            self.modulus = Modulus(scalar=sp.sympify(self.linear))
+            self.modulus = ScalarModulus(sp.sympify(self.linear))
 
     modulus_symbol: ClassVar[str] = "K"
 
@@ -441,10 +527,10 @@ class R(Element):
             self.modulus = self.r if isinstance(self.r, Modulus) else register_matrix(f"{self.name}_R", self.r)
             self.lanes, self.size = self.modulus.shape[0], 1
         elif isinstance(self.r, (sp.MatrixBase, list, tuple)):
-            self.modulus = Modulus(matrix=sp.Matrix(self.r))
+            self.modulus = MatrixModulus(sp.Matrix(self.r))
             self.size = self.modulus.matrix.rows
         else:
-            self.modulus = Modulus(scalar=sp.sympify(self.r))
+            self.modulus = ScalarModulus(sp.sympify(self.r))
 
     @property
     def accepts_resistance(self) -> bool:
@@ -495,31 +581,17 @@ class _TwoPort(Element):
         elif is_numeric_matrix(value):
             self.modulus = register_matrix(f"{self.name}_M", value)
         elif isinstance(value, (sp.MatrixBase, list, tuple)):
-            self.modulus = Modulus(matrix=sp.Matrix(value))
+            self.modulus = MatrixModulus(sp.Matrix(value))
         else:
-            self.modulus = Modulus(scalar=sp.sympify(value))
+            self.modulus = ScalarModulus(sp.sympify(value))
 
     def port_sizes(self) -> tuple[tuple[int | None, int], tuple[int | None, int]] | None:
         """((size1, lanes1), (size2, lanes2)) fixed by a matrix modulus, else None (both ports alike)."""
-        m = self.modulus
-        if m.matrix is not None:
-            return (m.matrix.cols, self.lanes), (m.matrix.rows, self.lanes)
-        if m.broadcast:
-            return (None, 1), (None, m.broadcast)
-        if m.select:
-            return (1, m.shape[1]), (len(m.select), m.shape[0])
-        if m.terms:
-            return (1, m.shape[1]), (1, m.shape[0])
-        return None
+        return self.modulus.port_sizes(self.lanes)
 
     @property
     def invertible(self) -> bool:
-        m = self.modulus
-        if m.scalar is not None:
-            return not (m.scalar.is_number and m.scalar == 0)
-        if m.matrix is not None:
-            return m.matrix.rows == m.matrix.cols
-        return False  # numeric matrices are used in their forward direction only
+        return self.modulus.invertible
 
     def symbols_used(self) -> set:
         return self.modulus.free_symbols()

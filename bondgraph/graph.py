@@ -17,7 +17,7 @@ import scipy.sparse as sps
 import sympy as sp
 
 from .display import latex_of
-from .elements import KINDS, Element, Junction, Modulus, _TwoPort, is_positive_int
+from .elements import KINDS, Element, Junction, Modulus, NumericModulus, _TwoPort, is_positive_int
 from .errors import ModelError, ParameterError
 from .names import Namer
 from .symbols import placeholder_element, t
@@ -150,7 +150,7 @@ class BondGraph:
                 raise ModelError(f"matrix '{name_T}' is declared twice (the transpose of '{name}' is named so)")
             sym_T = sp.Symbol(self.namer.fresh(name_T))
             self.matrices[name_T] = NumericMatrix(name_T, sym_T, mat.T.tocsr(), False)
-        return Modulus(terms=((sp.S.One, sym, sym_T),), shape=mat.shape)
+        return NumericModulus(((sp.S.One, sym, sym_T),), mat.shape)
 
     # ------------------------------------------------------------------------------------ structure
     def add(self, element: Element) -> Element:
