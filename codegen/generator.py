@@ -21,15 +21,15 @@ import scipy.sparse as sps
 import sympy as sp
 
 from bondgraph.files import atomic_write, npy_members, zip_members
-from bondgraph.limits import (DENSE_JACOBIAN_MAX_STATES, JACOBIAN_STRUCTURE_MIN_STATES, KRON3_TEST_MAX_SIZE,
-                              LISTED_STATE_NAMES_MAX)
+from bondgraph.limits import JACOBIAN_STRUCTURE_MIN_STATES, KRON3_TEST_MAX_SIZE, LISTED_STATE_NAMES_MAX
 from bondgraph.names import escape, literal
 from bondgraph.passes import EquationSystem
-from bondgraph.passes.jacobian import DerivativeProgram, JacobianSpec, derivative_program, is_large, jacobian
+from bondgraph.passes.jacobian import JacobianSpec, derivative_program, is_large, jacobian
 from bondgraph.symbols import Broadcast, LaneMax, LaneMin, LaneSum, MatVec, Solve
 from bondgraph.version import VERSION
 
 from .fusion import Fusion, fuse_products, prune_dead
+from .jacobians import jacobian_strategy
 from .optimize import ConstantHoister, band_arrays, gather_arrays, matvec_code
 from .ownership import SIDECAR_KEY, key_member, members_digest, sidecar_problem, sign_module
 from .printer import CodePrinter
@@ -308,128 +308,6 @@ class _Context:
             return None
         return literal([float(v) for v in x0])
 
-    # ---------------------------------------------------------------- Jacobian
-    def jacobian_code(self) -> dict[str, Any]:
-        n = self.s.n_states
-        spec = self.jac
-        if spec is None:
-            return {"kind": "none", "n": n, "const": [], "vary": []}
-        if isinstance(spec, DerivativeProgram):
-            return self._program_jacobian(spec)
-        states = set(self.s.state_symbols)
-        if spec.blocks or self.s.is_block_level:
-            return self._block_jacobian(spec, states)
-        entries = sorted(spec.entries.items())
-        moving = states | {sp.Symbol("t", real=True)}
-        is_const = [not (e.free_symbols & moving) for _, e in entries]
-        const = [item for item, c in zip(entries, is_const) if c]
-        vary = [item for item, c in zip(entries, is_const) if not c]
-        cse_lines, vary_exprs = self._cse([e for _, e in vary])
-        dense = n <= DENSE_JACOBIAN_MAX_STATES
-        return {
-            "kind": "dense" if dense else "sparse",
-            "n": n,
-            "const": [(i, j, self.print(e)) for (i, j), e in const],
-            "cse": cse_lines,
-            "vary": [(i, j, code) for ((i, j), _), code in zip(vary, vary_exprs)],
-            "rows": [i for (i, _), _ in entries],
-            "cols": [j for (_, j), _ in entries],
-            "const_index": [k for k, c in enumerate(is_const) if c],
-            "vary_index": [k for k, c in enumerate(is_const) if not c],
-        }
-
-    def _cse(self, exprs: list[sp.Expr]) -> tuple[list[str], list[str]]:
-        if not exprs:
-            return [], []
-        repl, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_c"), order="none")
-        lines = [f"{s.name} = {self.print(e)}" for s, e in repl]
-        return lines, [self.print(e) for e in reduced]
-
-    def _block_jacobian(self, spec: JacobianSpec, states: set) -> dict[str, Any]:
-        syms = self.s.state_symbols
-        lanes = {s: b.lanes for b in self.s.states for s in b.symbols}
-        offsets = self.s.offsets
-        index = {s: i for i, s in enumerate(syms)}
-        blocks = dict(spec.blocks)
-        grid_const: dict[tuple[int, int], str] = {}
-        grid_vary: dict[tuple[int, int], str] = {}
-        for (i, j), op in sorted(blocks.items()):
-            code = self.print.op(op, lanes[syms[i]], lanes[syms[j]])
-            (grid_const if op.is_constant(states) else grid_vary)[(i, j)] = code
-        for (r, c), expr in sorted(spec.entries.items()):
-            i = next(index[s] for s in syms if offsets[s] == r)
-            j = next(index[s] for s in syms if offsets[s] == c)
-            code = f"scipy.sparse.csr_matrix([[{self.print(expr)}]])"
-            is_const = not (expr.free_symbols & (states | {sp.Symbol('t', real=True)}))
-            (grid_const if is_const else grid_vary)[(i, j)] = code
-        return {
-            "kind": "blocks",
-            "n": self.s.n_states,
-            "nblocks": len(syms),
-            "sizes": [lanes[s] for s in syms],
-            "const": sorted(grid_const.items()),
-            "vary": sorted(grid_vary.items()),
-            "program": [],
-        }
-
-    def _program_jacobian(self, program: DerivativeProgram) -> dict[str, Any]:
-        """Print the forward-mode program: the rhs assignments, then one line per derivative statement."""
-        syms = self.s.state_symbols
-        lanes = {s: b.lanes for b in self.s.states for s in b.symbols}
-        lines = [line for _, group in self.assignment_blocks() for line in group]
-        statements, temporaries = self._program_cse(program.statements)
-        for sym, expr in temporaries:
-            lines.append(f"{sym.name} = {self.print(expr)}")
-        for name, terms, rows, cols in statements:
-            parts = []
-            for partial, source, inner in terms:
-                sparse = rows > 1 or cols > 1 or inner > 1
-                if isinstance(partial, sp.Basic):  # a scalar local partial
-                    code = f"({self.print(partial)})"
-                    if source is not None and partial in (1, -1):  # a unit partial copies or negates
-                        parts.append(("+" if partial == 1 else "-", source))
-                        continue
-                    if source is not None:
-                        code = f"{code}*{source}"
-                    elif sparse:
-                        code = f"scipy.sparse.csr_matrix([[{self.print(partial)}]])"
-                else:
-                    code = self.print.op(partial, rows, inner)
-                    if source is not None:  # a scalar-by-scalar source is a float: scale, do not multiply
-                        code = f"({code}*{source})" if inner == 1 and cols == 1 else f"({code} @ {source})"
-                    if rows == 1 and cols == 1:  # a 1 x 1 product through a lane: back to a float
-                        code = f"{code}.toarray()[0, 0]"
-                parts.append(("+", code))
-            lines.append(f"{name} = " + _signed_sum(parts))
-        vary = []
-        for (i, j), name in sorted(program.blocks.items()):
-            scalar = lanes[syms[i]] == 1 and lanes[syms[j]] == 1
-            vary.append(((i, j), f"scipy.sparse.csr_matrix([[{name}]])" if scalar else name))
-        return {"kind": "blocks", "n": self.s.n_states, "nblocks": len(syms),
-                "sizes": [lanes[s] for s in syms], "const": [], "vary": vary, "program": lines}
-
-    def _program_cse(self, statements):
-        """CSE over every local partial of the derivative program (scalars and the entries of lane
-        operators): the geometry of a contact (normals, distances) appears in many partials."""
-        exprs: list[sp.Expr] = []
-        for statement in statements:
-            for term in statement.terms:
-                partial = term.partial
-                exprs.extend([partial] if isinstance(partial, sp.Basic) else partial.exprs())
-        if not exprs:
-            return statements, []
-        replacements, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_v"), order="none")
-        for sym, e in replacements:
-            if self.print.is_lane(e):
-                self._mark_lane(sym)
-        feed = iter(reduced)
-        out = []
-        for statement in statements:
-            terms = [term._replace(partial=next(feed) if isinstance(term.partial, sp.Basic)
-                                   else term.partial.rebuild(feed)) for term in statement.terms]
-            out.append(statement._replace(terms=terms))
-        return out, replacements
-
     # ---------------------------------------------------------------- energy, power, outputs
     def energy_lines(self) -> list[tuple[str, str]]:
         return [(name, self.print(expr)) for name, expr in self.s.energy]
@@ -524,7 +402,7 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
         assignments=[line for _, lines in ctx.assignment_blocks() for line in lines],
         rhs_blocks=ctx.assignment_blocks(fusion=ctx.rhs_fusion(lane_terms)),
         derivatives=ctx.derivative_lines(),
-        jac=ctx.jacobian_code(),
+        jac=jacobian_strategy(ctx).code(),
         energy=ctx.energy_lines(),
         power_in=power_in,
         dissipation=dissipation,
@@ -620,12 +498,6 @@ def _is_kron3(matrix: sps.csr_matrix) -> bool:
         return False
     scale = abs(blocks[0]).max()
     return all(abs(blocks[0] - b).max() <= 1e-14 * scale for b in blocks[1:])
-
-
-def _signed_sum(parts: list[tuple[str, str]]) -> str:
-    """``a - b + c`` from [("+", "a"), ("-", "b"), ("+", "c")] (each term an atom or parenthesised)."""
-    (sign, first), rest = parts[0], parts[1:]
-    return ("-" if sign == "-" else "") + first + "".join(f" {sign} {code}" for sign, code in rest)
 
 
 def _unpack(names: list[str], source: str) -> str:
