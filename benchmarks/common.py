@@ -58,7 +58,7 @@ def interleaved(a: Callable[[], object], b: Callable[[], object], rounds: int = 
 
 def compile_model(name: str, out_dir: Path, **overrides) -> tuple[object, float]:
     """Compile models/<name>.py with overrides; return (generated module, compile seconds)."""
-    from bondgraph.loader import load_model
+    from bondgraph.language.loader import load_model
     from codegen import compile_loaded
 
     clear_cache()

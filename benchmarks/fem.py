@@ -56,7 +56,7 @@ def model_bytes(model) -> int:
 def run_one(divisions, tmp: Path) -> list[str]:
     from bondgraph.passes import derive
     from bondgraph.fem import box_mesh, mass, stiffness
-    from bondgraph.loader import load_model
+    from bondgraph.language.loader import load_model
     from codegen import compile_loaded
 
     nx, ny, nz = divisions

@@ -99,7 +99,7 @@ def _compile(divisions: tuple[int, int, int], out_dir: Path) -> tuple[object, ob
 
     from bondgraph.cli import import_generated
     from bondgraph.passes import derive
-    from bondgraph.loader import load_model
+    from bondgraph.language.loader import load_model
     from codegen import compile_loaded
 
     nx, ny, nz = divisions

@@ -8,11 +8,11 @@ Declare a model as a :class:`BondGraph` of elements joined by (vector) bonds, th
     g.connect("v", "mass"); g.connect("v", "spring")
 """
 
-from .elements import C, GY, I, MGY, MTF, One, R, Se, Sf, TF, Zero  # noqa: E402
-from .errors import BondGraphError, CausalityError, ModelError, ParameterError  # noqa: E402
-from .graph import Bond, BondGraph  # noqa: E402
-from .symbols import state, step, t  # noqa: E402
-from .version import VERSION as __version__  # noqa: E402
+from .language.elements import C, GY, I, MGY, MTF, One, R, Se, Sf, TF, Zero  # noqa: E402
+from .language.errors import BondGraphError, CausalityError, ModelError, ParameterError  # noqa: E402
+from .language.graph import Bond, BondGraph  # noqa: E402
+from .language.symbols import state, step, t  # noqa: E402
+from .language.version import VERSION as __version__  # noqa: E402
 from . import latex as _latex  # noqa: E402,F401  (registers how Jupyter shows graphs and equations)
 
 __all__ = [

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import BondGraphError
+from .language.errors import BondGraphError
 from .meshdata import FemField
 from .vtk import write_atomically
 

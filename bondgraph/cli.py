@@ -17,9 +17,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .errors import BondGraphError
-from .files import atomic_write
-from .names import one_line
+from .language.errors import BondGraphError
+from .language.files import atomic_write
+from .language.names import one_line
 
 EXIT_BAD_INPUT = 2
 EXIT_TIME_LIMIT = 3  # `run --time-limit` reached: partial results only
@@ -192,7 +192,7 @@ def _check_integration_flags(args) -> None:
 
 
 def _load(args):
-    from .loader import load_model, parse_assignments
+    from .language.loader import load_model, parse_assignments
 
     return load_model(args.model, parse_assignments(args.set))
 
@@ -346,7 +346,7 @@ def _not_generated(outputs) -> None:
 
 
 def cmd_run(args) -> int:
-    from .loader import parse_assignments
+    from .language.loader import parse_assignments
     from .outputs import writing
 
     _check_integration_flags(args)

@@ -20,10 +20,10 @@ from pathlib import Path
 import networkx as nx
 import numpy as np
 
-from .errors import BondGraphError, CausalityError
-from .files import atomic_write
-from .graph import BondGraph
-from .names import label, one_line
+from .language.errors import BondGraphError, CausalityError
+from .language.files import atomic_write
+from .language.graph import BondGraph
+from .language.names import label, one_line
 
 #: Output formats by file suffix.
 FORMATS = {".svg": "svg", ".png": "png", ".pdf": "pdf"}

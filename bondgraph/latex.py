@@ -17,10 +17,10 @@ import sympy as sp
 from sympy.printing.latex import LatexPrinter
 from sympy.printing.precedence import PRECEDENCE
 
-from .display import register_latex
+from .language.display import register_latex
 from .passes import EquationSystem
-from .graph import BondGraph
-from .names import tex_text
+from .language.graph import BondGraph
+from .language.names import tex_text
 from .rows import element_groups, vector_rows
 
 LONG = 85  # printed width (about one glyph per unit) above which an expression is cut into auxiliaries

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import BondGraphError
+from .language.errors import BondGraphError
 
 #: Point-data name of a nodal lane output in exports (others keep their output name).
 POINT_DATA_NAMES = {"contact_forces": "contact_force"}

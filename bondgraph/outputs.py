@@ -14,7 +14,7 @@ import stat
 from pathlib import Path
 from typing import Iterable, Iterator
 
-from .errors import OutputError
+from .language.errors import OutputError
 
 #: Picture formats every matplotlib install writes (the Agg, PDF, PS and SVG backends).
 PLOT_SUFFIXES = (".png", ".pdf", ".svg", ".jpg", ".jpeg", ".eps", ".ps", ".tif", ".tiff", ".webp")

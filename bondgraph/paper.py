@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import BondGraphError
-from .files import atomic_write
-from .names import one_line
+from .language.errors import BondGraphError
+from .language.files import atomic_write
+from .language.names import one_line
 from .outputs import check_folder, writing
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -11,8 +11,8 @@ import sympy as sp
 
 from .passes import EquationSystem
 from .latex import document, equations_latex
-from .limits import LISTED_STATE_NAMES_MAX
-from .names import one_line
+from .language.limits import LISTED_STATE_NAMES_MAX
+from .language.names import one_line
 from .rows import element_groups, vector_rows
 
 

@@ -36,11 +36,11 @@ import numpy as np
 import sympy as sp
 
 from .components import add_rigid_body, add_sphere_contact
-from .elements import Se
-from .errors import ModelError
+from .language.elements import Se
+from .language.errors import ModelError
 from .fem import add_soft_body, box_mesh
-from .graph import BondGraph
-from .symbols import LaneMin, LaneSum, effort, state, step
+from .language.graph import BondGraph
+from .language.symbols import LaneMin, LaneSum, effort, state, step
 
 
 @dataclass

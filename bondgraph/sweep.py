@@ -40,9 +40,9 @@ import numpy as np
 from bondgraph_runtime import ModuleLoadError, load_module
 
 from . import _sweep_worker as worker
-from .errors import BondGraphError
-from .files import atomic_write
-from .names import one_line
+from .language.errors import BondGraphError
+from .language.files import atomic_write
+from .language.names import one_line
 
 REDUCERS = ("final", "initial", "min", "max", "mean", "argmin", "argmax", "at")
 MAX_EXPANDED = 16
@@ -234,7 +234,7 @@ def plan(path: Path, grid: dict[str, list[str]], progress: TextIO | None = None)
             _check_runtime(name, compiled.module, f"'{path.name}'")
         return Plan(list(grid), {n: _numbers(n, v) for n, v in grid.items()}, {}, {(): compiled})
 
-    from .loader import convert, load_model
+    from .language.loader import convert, load_model
 
     base = load_model(path)
     runtime_names = {p for p, spec in base.graph.parameters.items() if spec.lanes == 1}

@@ -17,7 +17,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from .files import atomic_write
+from .language.files import atomic_write
 from .meshdata import FemField
 
 

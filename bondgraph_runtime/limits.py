@@ -1,4 +1,4 @@
-"""The runtime's size thresholds, in one place (the compiler's are in bondgraph/limits.py)."""
+"""The runtime's size thresholds, in one place (the compiler's are in bondgraph/language/limits.py)."""
 
 import math
 

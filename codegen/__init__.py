@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from bondgraph.passes import EquationSystem, derive
-from bondgraph.loader import LoadedModel
+from bondgraph.language.loader import LoadedModel
 
 from .generator import GeneratedModule, generate
 from .ownership import is_generated, module_problem, sidecar_problem
@@ -24,7 +24,7 @@ def compile_loaded(model: LoadedModel, system: EquationSystem | None = None) -> 
 def compile_file(model_path: str | Path, out_dir: str | Path, overrides: dict | None = None):
     """Load a model file (with ``--set``-style overrides), compile it into ``out_dir`` and import the
     generated module: what tests, benchmarks and the paper driver need in one call."""
-    from bondgraph.loader import load_model
+    from bondgraph.language.loader import load_model
     from bondgraph_runtime import load_module
 
     model = load_model(model_path, {k: str(v) for k, v in (overrides or {}).items()})

@@ -20,7 +20,7 @@ from typing import Callable
 
 import sympy as sp
 
-from bondgraph.symbols import MatVec
+from bondgraph.language.symbols import MatVec
 
 
 @dataclass

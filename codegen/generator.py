@@ -20,13 +20,13 @@ import numpy as np
 import scipy.sparse as sps
 import sympy as sp
 
-from bondgraph.files import atomic_write, npy_members, zip_members
-from bondgraph.limits import JACOBIAN_STRUCTURE_MIN_STATES, KRON3_TEST_MAX_SIZE, LISTED_STATE_NAMES_MAX
-from bondgraph.names import escape, literal
+from bondgraph.language.files import atomic_write, npy_members, zip_members
+from bondgraph.language.limits import JACOBIAN_STRUCTURE_MIN_STATES, KRON3_TEST_MAX_SIZE, LISTED_STATE_NAMES_MAX
+from bondgraph.language.names import escape, literal
 from bondgraph.passes import EquationSystem
 from bondgraph.passes.jacobian import JacobianSpec, derivative_program, is_large, jacobian
-from bondgraph.symbols import Broadcast, LaneMax, LaneMin, LaneSum, MatVec, Solve
-from bondgraph.version import VERSION
+from bondgraph.language.symbols import Broadcast, LaneMax, LaneMin, LaneSum, MatVec, Solve
+from bondgraph.language.version import VERSION
 
 from .fusion import Fusion, fuse_products, prune_dead
 from .jacobians import jacobian_strategy
@@ -87,7 +87,7 @@ def source_hash(text: bytes, overrides: dict[str, Any]) -> str:
 
 def _single_line(value: Any) -> Any:
     """jinja2's finalize: every value put into the module is one printable line (user text went through
-    bondgraph.names). A line break here would be an injection."""
+    bondgraph.language.names). A line break here would be an injection."""
     if isinstance(value, str) and not value.isprintable():
         raise RuntimeError(f"internal error: unescaped text would reach the generated module: {escape(value)[:200]}")
     return value
@@ -511,7 +511,7 @@ def _tuple(names: list[str]) -> str:
 
 
 def _atoms_solve(system: EquationSystem):
-    from bondgraph.symbols import Solve
+    from bondgraph.language.symbols import Solve
 
     found = set()
     for a in system.assignments:

@@ -8,7 +8,7 @@ from typing import Any
 
 import sympy as sp
 
-from bondgraph.limits import DENSE_JACOBIAN_MAX_STATES
+from bondgraph.language.limits import DENSE_JACOBIAN_MAX_STATES
 from bondgraph.passes.jacobian import DerivativeProgram, JacobianSpec
 
 

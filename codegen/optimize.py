@@ -15,7 +15,7 @@ import scipy.sparse as sps
 import sympy as sp
 from sympy.functions.elementary.piecewise import ExprCondPair
 
-from bondgraph.symbols import LaneSum, Solve
+from bondgraph.language.symbols import LaneSum, Solve
 
 MAX_BANDS = 4  # a matrix with at most this many nonzero diagonals gets slice arithmetic
 

@@ -15,10 +15,10 @@ from sympy.printing.numpy import NumPyPrinter
 from sympy.printing.precedence import precedence
 from sympy.printing.pycode import PythonCodePrinter
 
-from bondgraph.errors import ModelError
-from bondgraph.names import escape, literal
+from bondgraph.language.errors import ModelError
+from bondgraph.language.names import escape, literal
 from bondgraph.passes.jacobian import Col, Compose, Diag, InvMat, Mat, Op, Row, SumOp
-from bondgraph.symbols import Broadcast, LaneMax, LaneMin, LaneSum, MatVec, Solve
+from bondgraph.language.symbols import Broadcast, LaneMax, LaneMin, LaneSum, MatVec, Solve
 
 
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")

@@ -19,7 +19,7 @@ import sympy as sp
 
 from bondgraph.passes import EquationSystem
 from bondgraph.passes.jacobian import Col, Compose, DerivativeProgram, Diag, InvMat, Mat, Op, Row, SumOp
-from bondgraph.symbols import LaneMax, LaneMin, LaneSum
+from bondgraph.language.symbols import LaneMax, LaneMin, LaneSum
 
 
 def _ones(rows: int, cols: int) -> sps.csr_matrix:

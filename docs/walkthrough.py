@@ -38,7 +38,7 @@ def show(obj) -> None:
 # `load_model` applies overrides as `--set` does (here a stiffer damper than the default 0.4 N s/m).
 
 # %%
-from bondgraph.loader import load_model
+from bondgraph.language.loader import load_model
 
 model = load_model(ROOT / "models" / "mass_spring_damper.py", {"c": "2.0"})
 graph = model.graph

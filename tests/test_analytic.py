@@ -7,7 +7,7 @@ import pytest
 import sympy as sp
 
 from bondgraph.passes import derive
-from bondgraph.loader import load_model
+from bondgraph.language.loader import load_model
 
 from .conftest import MODELS, fd_jacobian
 

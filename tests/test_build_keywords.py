@@ -13,7 +13,7 @@ import scipy.sparse as sps
 import sympy as sp
 
 from bondgraph.cli import import_generated
-from bondgraph.loader import load_model
+from bondgraph.language.loader import load_model
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = sorted((ROOT / "models").glob("*.py"))

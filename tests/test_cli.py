@@ -43,8 +43,8 @@ BAD_MODELS = {
             return g
         """, "push->mass"),
     "unknown_kind": ("""
-        import bondgraph.elements
-        class Q(bondgraph.elements.Element):
+        import bondgraph.language.elements
+        class Q(bondgraph.language.elements.Element):
             kind = "Q"
         def build():
             g = BondGraph("bad")

@@ -16,7 +16,7 @@ import pytest
 from bondgraph.passes.causality import assign_causality
 from bondgraph.draw import (bond_width, box_exit, causal_stroke, diagram, draw, half_arrow, layout,
                             render, write_figure)
-from bondgraph.loader import load_model
+from bondgraph.language.loader import load_model
 
 from .conftest import MODEL_NAMES, MODELS
 
@@ -242,7 +242,7 @@ def test_cli_draw_has_complete_help(capsys):
 
 def test_an_array_named_like_an_element_gets_its_own_node():
     from bondgraph import TF, BondGraph, I, One, Se
-    from bondgraph.elements import Modulus
+    from bondgraph.language.elements import Modulus
 
     g = BondGraph("clash")
     g.add(Se("cell", effort=1.0))

@@ -8,7 +8,7 @@ import pytest
 import scipy.linalg
 import scipy.sparse.linalg as sla
 
-from bondgraph.errors import ModelError, ParameterError
+from bondgraph.language.errors import ModelError, ParameterError
 from bondgraph.fem import box_mesh, constrain, element_strains, mass, stiffness
 from bondgraph.fem.assembly import elasticity_matrix
 

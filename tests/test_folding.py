@@ -10,7 +10,7 @@ import pytest
 import sympy as sp
 
 from bondgraph.passes.jacobian import Compose, Diag, Mat, SumOp, derivative_program
-from bondgraph.symbols import drop_unit_floats
+from bondgraph.language.symbols import drop_unit_floats
 from codegen.printer import CodePrinter
 
 
@@ -39,7 +39,7 @@ def test_operators_print_without_unit_scales():
 @pytest.mark.parametrize("name", ["chain", "soft_block"])
 def test_the_program_copies_nothing_and_scales_by_scalars(name):
     from bondgraph.passes import derive
-    from bondgraph.loader import load_model
+    from bondgraph.language.loader import load_model
 
     from .conftest import MODELS
 

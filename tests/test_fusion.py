@@ -6,7 +6,7 @@ from collections import Counter
 
 import sympy as sp
 
-from bondgraph.symbols import MatVec
+from bondgraph.language.symbols import MatVec
 from codegen.fusion import fuse_products
 
 K, M = sp.symbols("K M")

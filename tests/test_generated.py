@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from bondgraph.loader import load_model
+from bondgraph.language.loader import load_model
 from codegen import compile_loaded
 
 from .conftest import GENERATED, MODEL_NAMES, MODELS, ROOT

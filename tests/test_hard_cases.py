@@ -28,7 +28,7 @@ import scipy.linalg
 import scipy.sparse.linalg
 
 from bondgraph.fem import LockingWarning, add_soft_body, box_mesh, constrain, mass, stiffness
-from bondgraph.graph import BondGraph
+from bondgraph.language.graph import BondGraph
 from bondgraph.scenes import sphere_on_block
 
 from .conftest import COARSE, MODELS, compile_graph, compile_to

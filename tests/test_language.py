@@ -182,7 +182,7 @@ def test_step_source_switches_on_at_t0(tmp_path):
 
 def tray_on_springs(N=5):
     """A scalar mass resting on N parallel springs and dampers (an array), joined by a spread TF."""
-    from bondgraph.elements import Modulus
+    from bondgraph.language.elements import Modulus
 
     g = BondGraph("tray")
     m = g.parameter("m", 2.0)
@@ -223,7 +223,7 @@ def test_scalar_body_on_an_array_of_springs(tmp_path):
 
 
 def test_summary_names_junctions_so_their_counts_do_not_read_as_numbers():
-    from bondgraph.loader import load_model
+    from bondgraph.language.loader import load_model
 
     from .conftest import MODELS
 

@@ -14,8 +14,8 @@ import sympy as sp
 
 from bondgraph.passes import derive
 from bondgraph.latex import Printer, document, width
-from bondgraph.loader import load_model
-from bondgraph.symbols import Broadcast, LaneSum, MatVec, Solve, step, t
+from bondgraph.language.loader import load_model
+from bondgraph.language.symbols import Broadcast, LaneSum, MatVec, Solve, step, t
 
 from .conftest import MODEL_NAMES, MODELS
 

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from bondgraph.components import add_rigid_body
-from bondgraph.errors import ModelError
+from bondgraph.language.errors import ModelError
 from bondgraph.fem import box_mesh, constrain
-from bondgraph.graph import BondGraph
+from bondgraph.language.graph import BondGraph
 from bondgraph.scenes import Push, sphere_on_block
 
 from .conftest import COARSE, compile_graph, power_residual

@@ -24,8 +24,8 @@ from hypothesis import strategies as st
 
 from bondgraph import C, I, BondGraph, One, R, Se, Zero
 from bondgraph.passes import derive
-from bondgraph.names import RESERVED, Namer, escape, identifier, label, literal, one_line, tex_text
-from bondgraph.symbols import t as t_sym
+from bondgraph.language.names import RESERVED, Namer, escape, identifier, label, literal, one_line, tex_text
+from bondgraph.language.symbols import t as t_sym
 from codegen import generate
 
 MARK = "_bondgraph_pwned"
@@ -181,7 +181,7 @@ def test_model_file_name_and_set_values_in_the_docstring(tmp_path):
 
 @pytest.mark.parametrize("hostile", HOSTILE)
 def test_element_names_in_comments_and_identifiers(tmp_path, hostile):
-    from bondgraph.symbols import effort, state
+    from bondgraph.language.symbols import effort, state
 
     names = dict(PLAIN, mass=hostile, damper=hostile + "R", src=hostile + "S")
     graph = _oscillator(names)
@@ -264,7 +264,7 @@ def test_numbers_that_are_not_finite_print_so_that_they_import(tmp_path):
 
 
 def test_an_initial_state_that_is_not_finite_is_refused():
-    from bondgraph.errors import ParameterError
+    from bondgraph.language.errors import ParameterError
 
     g = _oscillator(PLAIN)
     with pytest.raises(ParameterError, match="'mass'.*not finite"):
@@ -398,7 +398,7 @@ def test_reserved_names_cover_every_global_of_a_generated_module():
 def test_foreign_sympy_objects_are_refused_by_derive(atom, where):
     """sympy prints a Dummy, a MatrixSymbol, an IndexedBase or an undefined function by pasting its name:
     derive (so check, equations, draw and compile alike) refuses them, naming the user."""
-    from bondgraph.errors import ModelError
+    from bondgraph.language.errors import ModelError
 
     g = _oscillator(PLAIN)
     if where == "output":
@@ -411,7 +411,7 @@ def test_foreign_sympy_objects_are_refused_by_derive(atom, where):
 
 
 def test_the_printer_refuses_foreign_atoms_too():
-    from bondgraph.errors import ModelError
+    from bondgraph.language.errors import ModelError
     from codegen.printer import CodePrinter
 
     for atom in (sp.Dummy(PAYLOAD), sp.MatrixSymbol(PAYLOAD, 1, 1)[0, 0], sp.IndexedBase(PAYLOAD)[0]):

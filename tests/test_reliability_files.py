@@ -70,9 +70,9 @@ def no_work(monkeypatch):
     def refuse(*args, **kwargs):
         raise AssertionError("work started before the outputs were checked")
 
-    import bondgraph.loader
+    import bondgraph.language.loader
 
-    monkeypatch.setattr(bondgraph.loader, "load_model", refuse)
+    monkeypatch.setattr(bondgraph.language.loader, "load_model", refuse)
     monkeypatch.setattr(cli, "import_generated", refuse)
     monkeypatch.setattr(sweep, "plan", refuse)
 

@@ -15,7 +15,7 @@ import sympy as sp
 from bondgraph import C, I, BondGraph, One, R, Se, Zero, step, t
 from bondgraph.cli import main
 from bondgraph.passes import derive
-from bondgraph.errors import BondGraphError, CausalityError
+from bondgraph.language.errors import BondGraphError, CausalityError
 from bondgraph_runtime import RhsGuard
 
 from .conftest import MODELS, compile_graph, run_cli

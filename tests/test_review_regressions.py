@@ -185,7 +185,7 @@ def test_non_square_gyrator_in_the_wrong_causality_is_reported():
 
 def test_identity_inside_a_rectangular_product_takes_the_inner_size():
     from bondgraph.passes.jacobian import lane_derivative
-    from bondgraph.symbols import MatVec
+    from bondgraph.language.symbols import MatVec
     from codegen.printer import CodePrinter
 
     x, S, A = sp.symbols("x S A")

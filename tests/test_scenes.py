@@ -12,7 +12,7 @@ import sympy as sp
 
 from bondgraph.passes import derive
 from bondgraph.scenes import Controllers, Push, sphere_on_block, tributary_areas
-from bondgraph.symbols import effort
+from bondgraph.language.symbols import effort
 
 from .conftest import COARSE, compile_graph, power_residual
 
@@ -155,7 +155,7 @@ def test_exact_jacobian_in_contact_matches_finite_differences(coarse):
 
 
 def test_scene_input_errors_name_the_culprit():
-    from bondgraph.errors import ModelError
+    from bondgraph.language.errors import ModelError
 
     with pytest.raises(ModelError, match="exponent"):
         sphere_on_block("bad", **{**COARSE, "contact_exponent": 0.5})
@@ -219,7 +219,7 @@ def test_generated_rhs_equals_a_hand_written_one(coarse, stretch):
 
 def test_boundary_candidates_cover_the_block_surface():
     """contact_nodes="boundary": a lane on every surface node, each weighted by its share of the surface."""
-    from bondgraph.errors import ModelError
+    from bondgraph.language.errors import ModelError
     from bondgraph.fem import box_mesh
     from bondgraph.scenes import boundary_nodes, surface_areas
 

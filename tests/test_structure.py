@@ -99,7 +99,7 @@ def test_lane_sum_recipes_take_constant_weighted_lane_sums_only():
 
     import codegen.structure as structure
     from bondgraph.passes import Assignment
-    from bondgraph.symbols import LaneSum
+    from bondgraph.language.symbols import LaneSum
 
     lane, other, p, q, k = sp.symbols("lane other p q k")
     s_sum, s_twice, s_other = sp.symbols("s_sum s_twice s_other")
@@ -159,7 +159,7 @@ def test_rosenbrock_w_follows_a_tight_reference_through_an_impact(coarse):
 
 def test_models_without_a_recorded_structure_use_the_exact_jacobian(tmp_path):
     from bondgraph.cli import import_generated
-    from bondgraph.loader import load_model
+    from bondgraph.language.loader import load_model
     from codegen import compile_loaded
 
     from .conftest import MODELS

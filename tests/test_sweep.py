@@ -19,7 +19,7 @@ distributed = pytest.importorskip("distributed")
 #: A mass-spring-damper with a scalar and a vector output (the shipped small models have none).
 OUTPUT_MODEL = """
 from bondgraph import C, I, BondGraph, One, R, Se, step
-from bondgraph.symbols import state
+from bondgraph.language.symbols import state
 
 def build(m=1.0, k=100.0, c=0.4, F=1.0):
     g = BondGraph("msd_outputs")

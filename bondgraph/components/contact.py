@@ -22,11 +22,11 @@ from dataclasses import dataclass
 import numpy as np
 import sympy as sp
 
-from ..elements import MTF, TF, C, Modulus, One, R, Zero
+from ..language.elements import MTF, TF, C, Modulus, One, R, Zero
 from ..fem.component import SoftBody
-from ..errors import ModelError
-from ..graph import BondGraph
-from ..symbols import effort, state
+from ..language.errors import ModelError
+from ..language.graph import BondGraph
+from ..language.symbols import effort, state
 from .rigid_body import RigidBody, quaternion_matrix, skew
 
 

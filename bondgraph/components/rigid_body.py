@@ -25,10 +25,10 @@ from dataclasses import dataclass
 import numpy as np
 import sympy as sp
 
-from ..elements import MGY, MTF, TF, I, One, Se, Zero
-from ..errors import ModelError
-from ..graph import BondGraph
-from ..symbols import state
+from ..language.elements import MGY, MTF, TF, I, One, Se, Zero
+from ..language.errors import ModelError
+from ..language.graph import BondGraph
+from ..language.symbols import state
 
 
 def skew(v) -> sp.Matrix:

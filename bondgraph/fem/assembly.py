@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sps
 
-from ..errors import ParameterError
+from ..language.errors import ParameterError
 from .mesh import REFERENCE_NODES, HexMesh
 
 GAUSS = np.array([[a, b, c] for c in (-1, 1) for b in (-1, 1) for a in (-1, 1)], dtype=float) / np.sqrt(3.0)

@@ -18,9 +18,9 @@ import numpy as np
 import scipy.sparse as sps
 import sympy as sp
 
-from ..elements import TF, C, I, Modulus, One, R, Se
-from ..errors import ModelError
-from ..graph import BondGraph
+from ..language.elements import TF, C, I, Modulus, One, R, Se
+from ..language.errors import ModelError
+from ..language.graph import BondGraph
 from .assembly import mass, stiffness
 from .constraints import DofMap, constrain
 from .mesh import HexMesh
@@ -50,7 +50,7 @@ class SoftBody:
 
     def displacement(self, junction: str) -> list:
         """x, y, z displacement (lane expressions of the field state) of the nodes attached at ``junction``."""
-        from ..symbols import MatVec, state
+        from ..language.symbols import MatVec, state
 
         _, ops = self.selections[junction]
         q = state(f"{self.name}.stiffness")

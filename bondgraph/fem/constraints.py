@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sps
 
-from ..errors import ModelError
+from ..language.errors import ModelError
 from .mesh import HexMesh
 
 

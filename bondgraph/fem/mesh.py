@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import ModelError
+from ..language.errors import ModelError
 
 #: Natural coordinates of the 8 nodes of the reference brick, in the usual (VTK) order.
 REFERENCE_NODES = np.array([[-1, -1, -1], [1, -1, -1], [1, 1, -1], [-1, 1, -1],

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import sympy as sp
 
-from ..symbols import block_simplify
+from ..language.symbols import block_simplify
 from .laws import Definitions
 from .system import Assignment
 

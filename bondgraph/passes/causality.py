@@ -12,9 +12,9 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass, field
 
-from ..elements import GY, R, Junction, One, Se, Sf, Zero, _Storage, _TwoPort
-from ..errors import CausalityError
-from ..graph import Bond, BondGraph
+from ..language.elements import GY, R, Junction, One, Se, Sf, Zero, _Storage, _TwoPort
+from ..language.errors import CausalityError
+from ..language.graph import Bond, BondGraph
 
 
 @dataclass

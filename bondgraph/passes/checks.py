@@ -5,8 +5,8 @@ from __future__ import annotations
 import sympy as sp
 from sympy.core.function import AppliedUndef
 
-from ..errors import ModelError
-from ..symbols import placeholder_element, placeholder_signal, t
+from ..language.errors import ModelError
+from ..language.symbols import placeholder_element, placeholder_signal, t
 
 
 def check_atoms(graph, d, assignments, derivatives, element_exprs, outputs) -> None:

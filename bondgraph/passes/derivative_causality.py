@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import sympy as sp
 
-from ..elements import Se, Sf
-from ..errors import CausalityError
-from ..symbols import t
+from ..language.elements import Se, Sf
+from ..language.errors import CausalityError
+from ..language.symbols import t
 from .system import Assignment, Ddt
 from .tearing import solve_linear
 

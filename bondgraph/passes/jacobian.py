@@ -15,9 +15,9 @@ from typing import NamedTuple
 import sympy as sp
 
 from .system import EquationSystem
-from ..errors import ModelError
-from ..limits import SYMBOLIC_JACOBIAN_MAX_OPS
-from ..symbols import Broadcast, LaneSum, MatVec, Solve, t
+from ..language.errors import ModelError
+from ..language.limits import SYMBOLIC_JACOBIAN_MAX_OPS
+from ..language.symbols import Broadcast, LaneSum, MatVec, Solve, t
 
 
 class Op:

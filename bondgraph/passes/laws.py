@@ -9,11 +9,11 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from ..elements import GY, R, Junction, Se, Sf, Zero, _Storage, _TwoPort
-from ..errors import CausalityError, ModelError, ParameterError
-from ..graph import Bond, BondGraph, initial_array
-from ..names import Namer
-from ..symbols import drop_unit_floats, placeholder_element, placeholder_signal
+from ..language.elements import GY, R, Junction, Se, Sf, Zero, _Storage, _TwoPort
+from ..language.errors import CausalityError, ModelError, ParameterError
+from ..language.graph import Bond, BondGraph, initial_array
+from ..language.names import Namer
+from ..language.symbols import drop_unit_floats, placeholder_element, placeholder_signal
 from .causality import CausalityResult
 from .system import Constraint, Ddt, StateBlock
 

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from ..elements import Junction, _TwoPort
-from ..graph import BondGraph
+from ..language.elements import Junction, _TwoPort
+from ..language.graph import BondGraph
 from .aliases import eliminate_aliases, substitute_fully
 from .causality import CausalityResult, assign_causality
 from .checks import check_atoms

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import sympy as sp
 
-from ..elements import R, Se, Sf, _Storage, dot
-from ..graph import BondGraph
-from ..symbols import drop_unit_floats
+from ..language.elements import R, Se, Sf, _Storage, dot
+from ..language.graph import BondGraph
+from ..language.symbols import drop_unit_floats
 from .laws import Definitions
 
 

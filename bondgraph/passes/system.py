@@ -10,8 +10,8 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from ..display import latex_of
-from ..graph import NumericMatrix, Parameter
+from ..language.display import latex_of
+from ..language.graph import NumericMatrix, Parameter
 from .causality import CausalityResult
 
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import networkx as nx
 import sympy as sp
 
-from ..errors import CausalityError
+from ..language.errors import CausalityError
 from .laws import Definitions
 
 

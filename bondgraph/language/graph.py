@@ -24,7 +24,7 @@ from .symbols import placeholder_element, t
 
 
 def check_name(name: Any, what: str) -> str:
-    """A user-chosen name is a non-empty string (any text: it is data, see :mod:`bondgraph.names`)."""
+    """A user-chosen name is a non-empty string (any text: it is data, see :mod:`bondgraph.language.names`)."""
     if not isinstance(name, str):
         raise ParameterError(f"a {what} name must be a string, got {type(name).__name__} {name!r}")
     if not name:

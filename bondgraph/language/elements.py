@@ -3,7 +3,7 @@
 Sign conventions and causality follow Karnopp, Margolis & Rosenberg: a C stores displacement q (e = Phi(q)),
 an I stores momentum p (f = Phi(p)), a TF with modulus M maps ``f2 = M f1`` and ``e1 = M^T e2``, a GY with
 modulus G maps ``e2 = G f1`` and ``e1 = G^T f2``. Laws act on column matrices of a bond's components; each
-component is a scalar or, on a lane, a whole numpy array (see :mod:`bondgraph.symbols`).
+component is a scalar or, on a lane, a whole numpy array (see :mod:`bondgraph.language.symbols`).
 """
 
 from __future__ import annotations
