@@ -297,14 +297,3 @@ def _initial_value(value: Any, bond: Bond, name: str) -> np.ndarray:
         raise ParameterError(f"initial value of '{name}' has {arr.size} entries, expected {n * L}")
     # components-major layout: component k occupies [k*L, (k+1)*L)
     return arr.reshape(L, n).T.reshape(-1) if (n > 1 and L > 1 and arr.ndim == 2) else arr.reshape(-1)
-
-
-def _initial_value(value: Any, bond: Bond, name: str) -> np.ndarray:
-    arr = initial_array(name, value)  # a direct write to graph.initial skips set_initial's check
-    n, L = bond.size, bond.lanes
-    if arr.ndim == 0:
-        return np.full(n * L, float(arr))
-    if arr.size != n * L:
-        raise ParameterError(f"initial value of '{name}' has {arr.size} entries, expected {n * L}")
-    # components-major layout: component k occupies [k*L, (k+1)*L)
-    return arr.reshape(L, n).T.reshape(-1) if (n > 1 and L > 1 and arr.ndim == 2) else arr.reshape(-1)
