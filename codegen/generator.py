@@ -30,10 +30,11 @@ from bondgraph.language.version import VERSION
 
 from .fusion import Fusion, fuse_products, prune_dead
 from .jacobians import jacobian_strategy
-from .optimize import ConstantHoister, band_arrays, gather_arrays, matvec_code
+from .optimize import ConstantHoister
 from .ownership import SIDECAR_KEY, key_member, members_digest, sidecar_problem, sign_module
 from .printer import CodePrinter
-from .structure import jacobian_structure, lane_sum_recipes, lane_term_patterns, statement_patterns
+from .sidecar import SidecarArrays
+from .structure import jacobian_structure, statement_patterns
 
 
 
@@ -108,13 +109,16 @@ def _block_slice(offset: int, size: int) -> str:
     return f"{offset}" if size == 1 else f"{offset}:{offset + size}"
 
 
-class _Context:
+class ModelCode:
+    """The model's expressions prepared once for printing (parameter-only parts hoisted, zeros folded, common
+    subexpressions shared), and their code lines grouped by element for rhs, signals, energy, power and
+    outputs. The Jacobian's code is codegen/jacobians.py's, the sidecar's arrays codegen/sidecar.py's."""
+
     def __init__(self, system: EquationSystem, jac: JacobianSpec | None):
         self.s = system
         self.jac = jac
         self.print = CodePrinter(set(system.lanes) | {p.symbol for p in system.parameters.values() if p.lanes > 1},
                                  {m.symbol.name: m.value.shape for m in system.matrices.values()})
-        self.sidecar: dict[str, np.ndarray] = {}
         self.hoist = ConstantHoister({p.symbol for p in system.parameters.values()})
         self.assignments = [(a, self._broadcast(a.target, a.expr, self.hoist(a.expr))) for a in system.assignments]
         self.derivative_exprs = [(sym, self.hoist(expr), el) for sym, expr, el in system.derivatives]
@@ -196,14 +200,6 @@ class _Context:
     def constant_names(self) -> list[str]:
         return [sym.name for sym, _ in self.hoist.order]
 
-    def matvec_methods(self) -> list[tuple[str, list[str], list[int], list[str]]]:
-        out = []
-        for m in self.s.matrices.values():
-            name = m.symbol.name
-            lines = matvec_code(name, m.value.tocsr(), self.sidecar)
-            out.append((name, lines, band_arrays(name, self.sidecar), gather_arrays(name, self.sidecar)))
-        return out
-
     # ---------------------------------------------------------------- bindings
     def state_unpack(self) -> list[str]:
         lines = []
@@ -270,44 +266,6 @@ class _Context:
                          f"# d{sym.name}/dt ({escape(element)})")
         return lines
 
-    def matrices(self) -> list[str]:
-        names = []
-        for m in self.s.matrices.values():
-            key = m.symbol.name
-            mat = m.value.tocsr()
-            self.sidecar[f"{key}.data"] = mat.data
-            self.sidecar[f"{key}.indices"] = mat.indices  # scipy's own index dtype: no copy
-            self.sidecar[f"{key}.indptr"] = mat.indptr
-            self.sidecar[f"{key}.shape"] = np.asarray(mat.shape, dtype=np.int64)
-            names.append(key)
-        return names
-
-    def lane_parameters(self) -> dict[str, str]:
-        """{parameter name: its sidecar key}; keys are built from identifiers, never from a user's text."""
-        keys = {}
-        for p in self.s.parameters.values():
-            if p.lanes > 1:
-                keys[p.name] = f"param.{p.symbol.name}"
-                self.sidecar[keys[p.name]] = np.asarray(p.value, dtype=float)
-        return keys
-
-    def tables(self) -> dict[str, dict[str, str]]:
-        """{table name: {column: sidecar key}}; keys are numbered (a table's name is a user's text)."""
-        out = {}
-        for i, (name, columns) in enumerate(sorted(self.s.tables.items())):
-            out[name] = {}
-            for j, (col, values) in enumerate(columns.items()):
-                out[name][col] = f"table.{i}.{j}"
-                self.sidecar[out[name][col]] = np.asarray(values)
-        return out
-
-    def initial_state(self) -> str | None:
-        x0 = np.concatenate([b.initial for b in self.s.states]) if self.s.states else np.zeros(0)
-        if self.s.is_block_level:
-            self.sidecar["x0"] = x0
-            return None
-        return literal([float(v) for v in x0])
-
     # ---------------------------------------------------------------- energy, power, outputs
     def energy_lines(self) -> list[tuple[str, str]]:
         return [(name, self.print(expr)) for name, expr in self.s.energy]
@@ -348,21 +306,21 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
     model's SCENE) leaves the Jacobian out: its ``jac`` then says so, and implicit methods are refused."""
     overrides = overrides or {}
     program = exact_jacobian and system.is_block_level and is_large(system)
-    ctx = _Context(system, derivative_program(system) if program else (jacobian(system) if exact_jacobian
+    ctx = ModelCode(system, derivative_program(system) if program else (jacobian(system) if exact_jacobian
                                                                         else None))
-    matrices = ctx.matrices()
-    matvecs = ctx.matvec_methods()
+    sidecar = SidecarArrays(system)
+    matrices = sidecar.matrices()
+    matvecs = sidecar.matvec_methods()
     if program and system.n_states > JACOBIAN_STRUCTURE_MIN_STATES:
         patterns = statement_patterns(system, ctx.jac, ctx.print)
         rows, cols, varying = jacobian_structure(system, ctx.jac, ctx.print, patterns)
-        ctx.sidecar["jacobian.rows"], ctx.sidecar["jacobian.cols"] = rows, cols
-        ctx.sidecar["jacobian.varying"] = varying
-        lane_terms = _lane_terms(system, ctx, patterns[0])
+        sidecar.jacobian_structure(rows, cols, varying)
+        lane_terms = sidecar.lane_terms(ctx.jac, patterns[0])
     else:
         lane_terms = []
-    lane_params = ctx.lane_parameters()
-    x0_literal = ctx.initial_state()
-    tables = ctx.tables()
+    lane_params = sidecar.lane_parameters()
+    x0_literal = sidecar.initial_state()
+    tables = sidecar.tables()
     power_in, dissipation = ctx.power_lines()
     state_names = ([name for block in system.states for name in block.names()]
                    if system.n_states <= LISTED_STATE_NAMES_MAX else None)
@@ -416,34 +374,15 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
         elements=sorted(system.element_kinds.items()),
         tables={name: list(keys) for name, keys in tables.items()},
         table_keys=tables,
-        has_sidecar=bool(ctx.sidecar),
+        has_sidecar=bool(sidecar.arrays),
         lane_terms=lane_terms,
         runtime_version=RUNTIME_API,
         runtime_imports=bondgraph_runtime.MODULE_IMPORTS,
     )
-    members = npy_members(ctx.sidecar)  # every array is in by now; serialised once, for the digest and the file
-    digest = members_digest(members) if ctx.sidecar else None
+    members = npy_members(sidecar.arrays)  # every array is in by now; serialised once, for the digest and the file
+    digest = members_digest(members) if sidecar.arrays else None
     source = sign_module(template.render(**context, sidecar_digest=digest))
-    return GeneratedModule(system.name, source, ctx.sidecar, members)
-
-
-def _lane_terms(system: EquationSystem, ctx: _Context, every: dict) -> list[str]:
-    """Record in the sidecar how the structured Jacobian recovers dense scalar rows from lane terms
-    (structure.lane_sum_recipes); returns the names of the lane variables rhs hands out for it."""
-    terms, recipes, rest_cols = lane_sum_recipes(system)
-    if not recipes:
-        return []
-    patterns = lane_term_patterns(system, ctx.jac, every, terms)
-    ctx.sidecar["jacobian.term_sizes"] = np.array([system.lanes[t] for t in terms], dtype=np.int64)
-    ctx.sidecar["jacobian.term_index"] = np.concatenate(
-        [np.full(lane.size, k, dtype=np.int64) for k, (lane, _) in enumerate(patterns)])
-    ctx.sidecar["jacobian.term_lane"] = np.concatenate([lane for lane, _ in patterns])
-    ctx.sidecar["jacobian.term_col"] = np.concatenate([col for _, col in patterns])
-    ctx.sidecar["jacobian.recipe_row"] = np.array([r for r, row in recipes for _ in row], dtype=np.int64)
-    ctx.sidecar["jacobian.recipe_term"] = np.array([k for _, row in recipes for k, _ in row], dtype=np.int64)
-    ctx.sidecar["jacobian.recipe_weight"] = np.array([w for _, row in recipes for _, w in row], dtype=float)
-    ctx.sidecar["jacobian.rest_cols"] = np.array(rest_cols, dtype=np.int64)
-    return [t.name for t in terms]
+    return GeneratedModule(system.name, source, sidecar.arrays, members)
 
 
 def _is_zero(expr: sp.Expr) -> bool:
