@@ -182,7 +182,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _check_integration_flags(args) -> None:
     """--t-end, --rtol and --atol (those given) in range, before anything is compiled; simulate() checks the
-    same (codegen/runtime/settings.py) for values that come from the scene."""
+    same (bondgraph_runtime/settings.py) for values that come from the scene."""
     from bondgraph_runtime.settings import SettingsError, check_integration_settings
 
     try:
@@ -198,8 +198,7 @@ def _load(args):
 
 
 def cmd_check(args) -> int:
-    from .passes.causality import assign_causality
-    from .passes import derive
+    from .passes import assign_causality, derive
 
     model = _load(args)
     model.graph.validate()

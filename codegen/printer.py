@@ -71,7 +71,7 @@ class _Common:
         at_zero = expr.args[1] if len(expr.args) > 1 else sp.Rational(1, 2)
         if self._is_lane(expr.args[0]):
             # the real part: numpy.heaviside takes no complex input, and a lane may carry a complex step
-            # (the Jacobian's complex-step differences, codegen/runtime/colored.py)
+            # (the Jacobian's complex-step differences, bondgraph_runtime/colored.py)
             return f"numpy.heaviside(({arg}).real, {self._print(at_zero)})"
         if at_zero == 1:
             return f"(1.0 if {arg} >= 0 else 0.0)"

@@ -1,4 +1,4 @@
-"""The Rosenbrock-W integrator (codegen/runtime/rosenbrock.py): order under refinement with the exact and
+"""The Rosenbrock-W integrator (bondgraph_runtime/rosenbrock.py): order under refinement with the exact and
 with a wrong Jacobian (the W-property the contact scenes rely on), L-stability on a stiff system, the
 continuous extension, and the Schur elimination of kinematic rows."""
 

@@ -1,5 +1,5 @@
 """The Jacobian's structure recorded at compile time (codegen/structure.py) and the coloured-difference
-Jacobian built on it (codegen/runtime/colored.py), on the coarse sphere scene: the structure contains every
+Jacobian built on it (bondgraph_runtime/colored.py), on the coarse sphere scene: the structure contains every
 entry the exact Jacobian ever has, its constant entries never change, and the cheap Jacobian equals the
 exact one, its dense summed rows recovered from the lane terms (or, without them, left out on purpose)."""
 
