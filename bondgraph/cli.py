@@ -46,7 +46,8 @@ def _parser() -> argparse.ArgumentParser:
                        description="Derive the state equations of MODEL.py and write the simulator module.")
     c.add_argument("model", metavar="MODEL.py", help="a model file (defines build(**params))")
     c.add_argument("-o", "--output", metavar="OUT.py", help="output module (default generated/<name>.py)")
-    c.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a parameter of build()")
+    c.add_argument("--set", action="extend", nargs="+", default=[], metavar="NAME=VALUE",
+                   help="override parameters of build(): --set a=1 b=2, or --set repeated")
     c.add_argument("--force", action="store_true", help="overwrite OUT.py even if this compiler did not write it")
     c.add_argument("--standalone", action="store_true",
                    help="inline the runtime package: a one-file module that needs only numpy and scipy")
@@ -58,7 +59,8 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--format", choices=["text", "latex", "json"], default="text",
                    help="text (default), latex (a standalone document) or json")
     e.add_argument("-o", "--output", metavar="FILE", help="write to FILE (atomically) instead of stdout")
-    e.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a parameter of build()")
+    e.add_argument("--set", action="extend", nargs="+", default=[], metavar="NAME=VALUE",
+                   help="override parameters of build(): --set a=1 b=2, or --set repeated")
 
     w = sub.add_parser("draw", help="draw the bond graph as an SVG, PNG or PDF picture",
                        description="Draw the bond graph of MODEL.py: elements labelled type:name, a half-arrow "
@@ -70,7 +72,8 @@ def _parser() -> argparse.ArgumentParser:
                        "ports. The format follows the suffix of FILE.")
     w.add_argument("model", metavar="MODEL.py", help="a model file (defines build(**params))")
     w.add_argument("-o", "--output", metavar="FILE.svg|png|pdf", required=True, help="the picture to write")
-    w.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a parameter of build()")
+    w.add_argument("--set", action="extend", nargs="+", default=[], metavar="NAME=VALUE",
+                   help="override parameters of build(): --set a=1 b=2, or --set repeated")
     w.add_argument("--expand", action="store_true",
                    help="draw the elements of each array of components instead of one node per array")
 
@@ -79,8 +82,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("model", metavar="MODEL.py|GENERATED.py",
                    help="a model file (compiled to a temporary module first) or a generated module")
     _integration_arguments(r)
-    r.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                   help="override a parameter (of build() for a model file, a run-time one for a module)")
+    r.add_argument("--set", action="extend", nargs="+", default=[], metavar="NAME=VALUE",
+                   help="override parameters (of build() for a model file, run-time ones for a module): --set a=1 "
+                        "b=2, or --set repeated")
     r.add_argument("--out", metavar="results.npz", help="write t, y, state names, outputs and stats")
     r.add_argument("--plot", metavar="FILE.png", help="plot the scene's states against time")
     r.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
@@ -93,7 +97,8 @@ def _parser() -> argparse.ArgumentParser:
     k = sub.add_parser("check", help="validate the graph and print the causality report",
                        description="Validate MODEL.py and print the per-bond causality.")
     k.add_argument("model", metavar="MODEL.py", help="a model file (defines build(**params))")
-    k.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a parameter of build()")
+    k.add_argument("--set", action="extend", nargs="+", default=[], metavar="NAME=VALUE",
+                   help="override parameters of build(): --set a=1 b=2, or --set repeated")
     _sweep_parser(sub)
     return p
 

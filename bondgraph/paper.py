@@ -29,8 +29,9 @@ OUT = ROOT / "out" / "figures"  # git-ignored: a default run leaves the checkout
 DOCS = ROOT / "docs" / "figures"  # the tracked figures, rewritten only with --docs
 
 
-def run_case(case: int, t_end: float | None = None, n_eval_per_s: int = 2000):
-    """Compile models/<scene>.py into a temporary module and simulate its SCENE; return (model, result)."""
+def run_case(case: int, t_end: float | None = None, n_eval_per_s: int = 2000, progress=None):
+    """Compile models/<scene>.py into a temporary module and simulate its SCENE; return (model, result).
+    ``progress``: as simulate() takes it (True: a bar on stderr)."""
     from codegen import compile_file
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -42,7 +43,7 @@ def run_case(case: int, t_end: float | None = None, n_eval_per_s: int = 2000):
         t_end = float(t_end or scene["t_end"])
         t_eval = np.linspace(0.0, t_end, int(round(t_end * n_eval_per_s)) + 1)
         result = model.simulate(t_end, method=scene["method"], rtol=scene["rtol"], atol=scene["atol"],
-                                max_step=scene.get("max_step", np.inf), t_eval=t_eval)
+                                max_step=scene.get("max_step", np.inf), t_eval=t_eval, progress=progress)
         result.stats["compile_time"] = compile_time
     return model, result
 
@@ -119,12 +120,17 @@ def figures(case: int, model, result, out: Path) -> list[Path]:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m bondgraph.paper", description=__doc__.splitlines()[0])
-    parser.add_argument("--case", choices=["1", "2", "both"], default="1")
+    summary = " ".join(__doc__.split("\n\n")[0].split())  # the docstring's first paragraph, one line
+    parser = argparse.ArgumentParser(prog="python -m bondgraph.paper", description=summary)
+    parser.add_argument("--case", choices=["1", "2", "both"], default="1",
+                        help="1: the sphere dropped on the block (Fig. 4); 2: the sphere rolled across it "
+                             "(Figs. 4-7); both (default: 1)")
     where = parser.add_mutually_exclusive_group()
     where.add_argument("--out", default=str(OUT), help="folder for the figures and case<N>.json (default: out/figures)")
     where.add_argument("--docs", action="store_true", help="write into the tracked docs/figures/ instead")
     parser.add_argument("--t-end", type=float, default=None, help="override the scene's horizon (s)")
+    parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                        help="a progress bar on stderr (default: shown when stderr is a terminal)")
     args = parser.parse_args(argv)
     try:
         return _main(args)
@@ -140,7 +146,8 @@ def _main(args) -> int:
     out = check_folder(DOCS if args.docs else args.out, "--out")  # before minutes of simulation
     for case in cases:
         print(f"case {case} ({CASES[case]}): compiling and simulating ...", file=sys.stderr, flush=True)
-        model, result = run_case(case, args.t_end)
+        progress = sys.stderr.isatty() if args.progress is None else args.progress
+        model, result = run_case(case, args.t_end, progress=progress)
         numbers = measure(case, model, result)
         with writing("--out", out):
             for path in figures(case, model, result, out):

@@ -175,6 +175,16 @@ def test_bad_parameter_override(setting, fragment):
     assert_clean_error(run_cli("check", str(MODELS / "mass_spring_damper.py"), "--set", setting), fragment)
 
 
+def test_several_overrides_after_one_set(tmp_path):
+    """`--set m=2 k=50` is `--set m=2 --set k=50`."""
+    one, two = tmp_path / "one.py", tmp_path / "two.py"
+    assert run_cli("compile", str(MODELS / "mass_spring_damper.py"), "--set", "m=2", "k=50",
+                   "-o", str(one)).returncode == 0
+    assert run_cli("compile", str(MODELS / "mass_spring_damper.py"), "--set", "m=2", "--set", "k=50",
+                   "-o", str(two)).returncode == 0
+    assert one.read_bytes() == two.read_bytes() and b"with k=50.0, m=2.0" in one.read_bytes()
+
+
 def test_zero_compliance_override():
     assert_clean_error(run_cli("check", str(MODELS / "rlc.py"), "--set", "C_farad=0"), "capacitor")
 

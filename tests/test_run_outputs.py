@@ -48,7 +48,7 @@ def test_paper_writes_out_by_default_and_docs_on_request(tmp_path, monkeypatch, 
 
     monkeypatch.setattr(paper, "OUT", tmp_path / "out")
     monkeypatch.setattr(paper, "DOCS", tmp_path / "docs")
-    monkeypatch.setattr(paper, "run_case", lambda case, t_end=None: (None, None))
+    monkeypatch.setattr(paper, "run_case", lambda case, t_end=None, progress=None: (None, None))
     monkeypatch.setattr(paper, "measure", lambda case, model, result: {"first_impact_indentation_mm": 7.7})
     monkeypatch.setattr(paper, "figures", lambda case, model, result, out: [])
     assert paper.main([]) == 0
@@ -87,3 +87,23 @@ def test_quick_benchmark_leaves_git_status_clean(checkout):
     assert proc.returncode == 0, proc.stderr
     assert (ROOT / "out" / "benchmarks" / "chain.md").exists()
     assert git("status", "--porcelain").stdout == before
+
+
+def test_paper_help_and_progress(tmp_path, monkeypatch, capsys):
+    """`python -m bondgraph.paper --help` gives its whole description and every option's help; --progress
+    (default: when stderr is a terminal) reaches the simulation."""
+    from bondgraph import paper
+
+    with pytest.raises(SystemExit):
+        paper.main(["--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "write Figs. 4-7, the contact-force map and the measured figures." in text
+    assert "--case" in text and "the sphere dropped on the block" in text and "out/figures" in text
+    seen = []
+    monkeypatch.setattr(paper, "OUT", tmp_path / "out")
+    monkeypatch.setattr(paper, "run_case",
+                        lambda case, t_end=None, progress=None: seen.append(progress) or (None, None))
+    monkeypatch.setattr(paper, "measure", lambda case, model, result: {})
+    monkeypatch.setattr(paper, "figures", lambda case, model, result, out: [])
+    assert paper.main(["--progress"]) == 0 and paper.main(["--no-progress"]) == 0
+    assert seen == [True, False]
