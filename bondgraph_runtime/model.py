@@ -79,6 +79,7 @@ class CompiledModel:
         self._jac_const = None
         self._structure = None
         self._lane_terms = None
+        self._inverses = {}  # name -> dense inverse, built by _inverse on first use
         if "jacobian.rows" in data:
             self._structure = (data["jacobian.rows"], data["jacobian.cols"], data["jacobian.varying"])
             if "jacobian.term_sizes" in data:
@@ -124,7 +125,7 @@ class CompiledModel:
 
     def _inverse(self, name, limit=DENSE_INVERSE_MAX_SIZE):
         """Dense inverse of a numeric matrix (an exact Jacobian through a consistent mass), built once."""
-        inverses = self.__dict__.setdefault("_inverses", {})
+        inverses = self._inverses
         if name not in inverses:
             matrix = dict(zip(self.matrix_names, self._m))[name]
             n = matrix.shape[0]

@@ -4,6 +4,7 @@ scipy only (a one-file module to hand on, and what a sweep ships to remote Dask 
 from __future__ import annotations
 
 import ast
+import functools
 import re
 from pathlib import Path
 
@@ -22,9 +23,10 @@ class StandaloneError(ValueError):
     """The text is not a generated module that imports the runtime package."""
 
 
-def runtime_text() -> str:
-    """The runtime's files in dependency order, each file's docstring as a comment and its intra-package
-    imports dropped (its names are defined above it)."""
+@functools.lru_cache(maxsize=None)
+def runtime_text() -> tuple[str, frozenset[str]]:
+    """(The runtime's files in dependency order, each file's docstring as a comment and its intra-package
+    imports dropped (its names are defined above it); the names they define). Read once per process."""
     folder = Path(bondgraph_runtime.__file__).parent
     parts, defined = [], {}
     for name in bondgraph_runtime.SOURCE_FILES:
@@ -40,7 +42,7 @@ def runtime_text() -> str:
         lines = [line for line in text.splitlines() if not line.startswith("from .")]
         parts.append(f"# ---- bondgraph_runtime/{name} " + "-" * (80 - 26 - len(name)) + "\n"
                      + "\n".join(lines).strip())
-    return "\n\n\n".join(parts) + "\n"
+    return "\n\n\n".join(parts) + "\n", frozenset(defined)
 
 
 def inline_runtime(source: str) -> str:
@@ -56,8 +58,8 @@ def inline_runtime(source: str) -> str:
         bondgraph_runtime.require(match.group("version"))
     except ImportError as exc:
         raise StandaloneError(str(exc)) from None
-    runtime = runtime_text()
-    clash = sorted(set(_defined_names(runtime)) & (set(_defined_names(body)) - set(match.group("names").split(", "))))
+    runtime, defined = runtime_text()
+    clash = sorted(defined & (set(_defined_names(body)) - set(match.group("names").split(", "))))
     if clash:
         raise StandaloneError(f"the module defines {', '.join(clash)}, which the runtime defines too")
     inlined = (f"# ==== bondgraph runtime {bondgraph_runtime.VERSION}, inlined by `compile --standalone` ====\n"

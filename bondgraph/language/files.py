@@ -38,11 +38,6 @@ def atomic_write(path: Path, data: bytes) -> None:
             os.unlink(tmp)
 
 
-def deterministic_npz(arrays: dict[str, np.ndarray]) -> bytes:
-    """An .npz (numpy.load reads it) whose bytes depend only on the arrays: fixed timestamps, sorted names."""
-    return zip_members(npy_members(arrays))
-
-
 def zip_members(members: dict[str, bytes]) -> bytes:
     """A zip archive of ``members`` with fixed timestamps, in name order."""
     buffer = io.BytesIO()
