@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
+from bondgraph_runtime.settings import describe_atol
 
 from .language.errors import BondGraphError
 from .language.files import atomic_write
@@ -157,7 +158,10 @@ def _integration_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--method", choices=METHODS, help="integrator (default: the model's SCENE); RosenbrockW is "
                    "the project's own, for stiff contact scenes")
     p.add_argument("--rtol", type=float, help="relative tolerance (default: the model's SCENE)")
-    p.add_argument("--atol", type=float, help="absolute tolerance (default: the model's SCENE)")
+    p.add_argument("--atol", type=float, help="absolute tolerance, in each state's physical unit: a momentum's "
+                   "as a velocity (default: the model's SCENE)")
+    p.add_argument("--unscaled-atol", action="store_true",
+                   help="apply --atol to the states as they are (momenta as momenta), not in physical units")
     p.add_argument("--time-limit", type=float, metavar="SECONDS",
                    help="stop a run after this much wall time (run: exit 3, partial results in --out; "
                         "sweep: the point fails)")
@@ -385,6 +389,7 @@ def cmd_run(args) -> int:
             options["time_limit"] = args.time_limit
         if "max_step" in scene:
             options["max_step"] = scene["max_step"]
+        options["scale_atol"] = not args.unscaled_atol and scene.get("scale_atol", True)
         n_eval = int(scene.get("n_eval", 1001))
         exporters = _exporters(args, module, sim)
         progress = sys.stderr.isatty() if args.progress is None else args.progress
@@ -398,9 +403,10 @@ def cmd_run(args) -> int:
     if not s.get("complete", True):
         return _stopped(args, result)
     print(f"simulated {name} to t = {t_end:g} s with {method} "
-          f"(rtol={rtol:g}, atol={atol:g}): {s['nfev']} rhs evaluations, {s['njev']} Jacobians, "
+          f"(rtol={rtol:g}, atol={describe_atol(atol)}{'' if s['atol_scaled'] else ' unscaled'}): "
+          f"{s['nfev']} rhs evaluations, {s['njev']} Jacobians, "
           f"{s['wall_time']:.3f} s wall")
-    print(accuracy_note(scene, method, rtol, atol))
+    print(accuracy_note(scene, method, rtol, atol, s["atol_scaled"]))
     final = ", ".join(f"{one_line(n)}={v:.6g}" for n, v in list(zip(result.state_names, result.y[:, -1]))[:8])
     print(f"final state: {final}{' ...' if len(result.state_names) > 8 else ''}")
     if args.out:
@@ -419,13 +425,14 @@ def cmd_run(args) -> int:
     return 0
 
 
-def accuracy_note(scene: dict, method: str, rtol: float, atol: float) -> str:
+def accuracy_note(scene: dict, method: str, rtol: float, atol, scaled: bool = True) -> str:
     """Which error class a run was chosen for: the scene's defaults come from the work-precision table
     (docs/benchmarks/work_precision.md), and say so in SCENE["accuracy"]; other settings are the user's."""
     claim = scene.get("accuracy")
     if not claim:
         return "error class: not measured for this scene (no SCENE['accuracy'])"
-    if (method, rtol, atol) == (scene.get("method"), scene.get("rtol"), scene.get("atol")):
+    if (method, rtol, atol) == (scene.get("method"), scene.get("rtol"), scene.get("atol")) \
+            and scaled == scene.get("scale_atol", True):
         return f"error class: {claim}"
     return (f"error class: not the scene's default method and tolerances; those were chosen for: {claim}")
 
@@ -447,7 +454,7 @@ def cmd_sweep(args) -> int:
 
     def options(module):
         return sweep.simulation_options(module, args.t_end, args.method, args.rtol, args.atol, args.samples,
-                                        at_times, time_limit=args.time_limit)
+                                        at_times, time_limit=args.time_limit, unscaled_atol=args.unscaled_atol)
 
     result = sweep.run_sweep(plan, specs, options, scheduler=args.scheduler, workers=args.workers)
     if result.interrupted:

@@ -43,7 +43,8 @@ def run_case(case: int, t_end: float | None = None, n_eval_per_s: int = 2000, pr
         t_end = float(t_end or scene["t_end"])
         t_eval = np.linspace(0.0, t_end, int(round(t_end * n_eval_per_s)) + 1)
         result = model.simulate(t_end, method=scene["method"], rtol=scene["rtol"], atol=scene["atol"],
-                                max_step=scene.get("max_step", np.inf), t_eval=t_eval, progress=progress)
+                                max_step=scene.get("max_step", np.inf), t_eval=t_eval, progress=progress,
+                                scale_atol=scene.get("scale_atol", True))
         result.stats["compile_time"] = compile_time
     return model, result
 

@@ -347,7 +347,7 @@ class SweepResult:
 
 
 def simulation_options(module, t_end=None, method=None, rtol=None, atol=None, samples=None,
-                       at_times=(), time_limit=None) -> dict[str, Any]:
+                       at_times=(), time_limit=None, unscaled_atol=False) -> dict[str, Any]:
     """simulate() keywords: the command line over the module's SCENE, like ``bondgraph run``."""
     if time_limit is not None and not time_limit > 0:
         raise SweepError(f"--time-limit {time_limit:g}: must be positive seconds")
@@ -373,6 +373,7 @@ def simulation_options(module, t_end=None, method=None, rtol=None, atol=None, sa
                "rtol": rtol, "atol": atol, "t_eval": t_eval}
     if "max_step" in scene:
         options["max_step"] = scene["max_step"]
+    options["scale_atol"] = not unscaled_atol and scene.get("scale_atol", True)
     if time_limit is not None:
         options["time_limit"] = float(time_limit)
     return options

@@ -75,6 +75,8 @@ class CompiledModel:
                 values[key] = value
         self.parameters = values
         self.state_names = list(self.fixed_state_names or layout_state_names(self.state_layout))
+        # a scalar atol times this is each state's absolute tolerance; the module sets each momentum's to its mass
+        self.atol_scale = numpy.ones(len(self.state_names))
         self._tables = {name: {col: data[key] for col, key in keys.items()} for name, keys in self.table_keys.items()}
         self._jac_const = None
         self._structure = None
@@ -108,7 +110,7 @@ class CompiledModel:
         return ColoredJacobian(self.rhs, self.jac, rows, cols, varying, 0.0, self.x0, lane_terms=lane_terms)
 
     def simulate(self, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=None, max_step=numpy.inf,
-                 first_step=None, progress=None, outputs=None, time_limit=None):
+                 first_step=None, progress=None, outputs=None, time_limit=None, scale_atol=True):
         """Integrate from t = 0 to t_end one step at a time: the steps and samples of scipy's solve_ivp, but a
         run can report its progress, and a Ctrl-C or the time limit ends it with what it has computed
         (stats["complete"] False, stats["stopped_at"] the time reached).
@@ -118,10 +120,16 @@ class CompiledModel:
         for those in METHODS. progress: None or False (silent), True (a bar on stderr), or a callable
         progress(t, t_end) called after each step. outputs: None (all), or a list of output names (only those
         are computed; [] computes none). time_limit: None, or wall seconds after which the run stops at the
-        end of its current step (stats["stopped_by"] "time_limit"; a Ctrl-C gives "interrupt")."""
+        end of its current step (stats["stopped_by"] "time_limit"; a Ctrl-C gives "interrupt").
+
+        atol: a number is each state's tolerance in its physical unit: scale_atol (the default) multiplies it
+        by ``atol_scale``, the mass of each momentum (so a momentum's error is bounded as a velocity's, a
+        displacement's as a length); scale_atol=False applies it to the states as they are. A dict
+        {element: number, '*': number} gives an element's states their own (e.g. looser block velocities),
+        scaled the same way. An array gives every state's own absolute tolerance and is used as it is."""
         return simulate(self, t_end, method=method, rtol=rtol, atol=atol, t_eval=t_eval, x0=x0,
                         max_step=max_step, first_step=first_step, progress=progress, outputs=outputs,
-                        time_limit=time_limit)
+                        time_limit=time_limit, scale_atol=scale_atol)
 
     def _inverse(self, name, limit=DENSE_INVERSE_MAX_SIZE):
         """Dense inverse of a numeric matrix (an exact Jacobian through a consistent mass), built once."""

@@ -33,8 +33,8 @@ def _real(name, value, flags):
 
 
 def check_integration_settings(t_end=None, rtol=None, atol=None, max_step=None, n_states=None, flags=False):
-    """Check the settings that are given (None: not checked) and return them as floats (atol: a float or a
-    1-D float array of ``n_states`` entries). ``flags``: name them as command-line options (``--rtol``)
+    """Check the settings that are given (None: not checked) and return them as floats (atol: a float, a
+    1-D float array of ``n_states`` entries, or {element: float} with '*' for the other states). ``flags``: name them as command-line options (``--rtol``)
     rather than keywords (``rtol``). Raises SettingsError with a one-line message."""
     checked = {}
     if t_end is not None:
@@ -55,7 +55,19 @@ def check_integration_settings(t_end=None, rtol=None, atol=None, max_step=None, 
         checked["rtol"] = value
     if atol is not None:
         label = _label("atol", flags)
-        if isinstance(atol, (list, tuple, numpy.ndarray)):
+        if isinstance(atol, dict):
+            checked["atol"] = {}
+            for key, value in atol.items():
+                if not isinstance(key, str):
+                    raise SettingsError(f"{label}: keys are element names or '*', got {key!r}")
+                _, number = _real(f"atol[{key!r}]", value, False)
+                if not (math.isfinite(number) and number >= 0):
+                    raise SettingsError(f"{label}[{key!r}] = {number:g}: absolute tolerances must be finite "
+                                        f"numbers >= 0")
+                checked["atol"][key] = number
+            if "*" not in checked["atol"]:
+                raise SettingsError(f"{label}: a dict of tolerances needs '*', the tolerance of the other states")
+        elif isinstance(atol, (list, tuple, numpy.ndarray)):
             try:
                 array = numpy.asarray(atol, dtype=float)
             except (TypeError, ValueError):
@@ -81,3 +93,12 @@ def check_integration_settings(t_end=None, rtol=None, atol=None, max_step=None, 
             raise SettingsError(f"{label} {value:g}: the largest step must be > 0 (inf: no limit)")
         checked["max_step"] = value
     return checked
+
+
+def describe_atol(atol):
+    """atol as a short text for a run's summary: 1e-08, or {'*': 7e-07, 'block.inertia': 0.007}."""
+    if isinstance(atol, dict):
+        return "{" + ", ".join(f"{key!r}: {value:g}" for key, value in atol.items()) + "}"
+    if isinstance(atol, (list, tuple, numpy.ndarray)):
+        return f"per state ({numpy.size(atol)} values)"
+    return f"{atol:g}"

@@ -36,7 +36,7 @@ class SimulationResult:
 
 
 def simulate(model, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=None, max_step=numpy.inf,
-             first_step=None, progress=None, outputs=None, time_limit=None):
+             first_step=None, progress=None, outputs=None, time_limit=None, scale_atol=True):
     """Integrate ``model`` from t = 0 to t_end (see CompiledModel.simulate for the arguments)."""
     n_states = len(model.state_names)
     try:
@@ -47,6 +47,12 @@ def simulate(model, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=
     if time_limit is not None and not (time_limit > 0):
         raise SimulationError(f"time_limit must be positive seconds or None, got {time_limit!r}")
     t_end, rtol, atol = settings["t_end"], settings["rtol"], settings["atol"]
+    given_atol = atol
+    physical = isinstance(atol, (float, dict))  # in each state's unit; an array is each state's own
+    if isinstance(atol, dict):
+        atol = element_tolerances(model, atol)
+    if scale_atol and physical:
+        atol = atol * state_scales(model)
     solver_class, name = solver_class_of(method)
     wanted = wanted_outputs(model, outputs)
     state = model.x0 if x0 is None else numpy.array(x0, dtype=float)
@@ -122,7 +128,8 @@ def simulate(model, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=
     wall = time.perf_counter() - started
     t = numpy.concatenate([c[0] for c in chunks]) if chunks else numpy.zeros(0)
     y = numpy.hstack([c[1] for c in chunks]) if chunks else numpy.zeros((state.size, 0))
-    stats = {"method": name, "rtol": rtol, "atol": atol if isinstance(atol, float) else atol.tolist()}
+    stats = {"method": name, "rtol": rtol, "atol": given_atol if physical else atol.tolist(),
+             "atol_scaled": bool(scale_atol and physical)}
     stats.update(solver_counts(solver, options.get("jac")))
     stats.update({"n_steps": steps, "n_points": int(t.size), "wall_time": wall, "complete": stopped_by is None})
     if stopped_by is not None:
@@ -130,6 +137,36 @@ def simulate(model, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=
     if stopped_by == "interrupt":
         stats["interrupted_at"] = float(reached)
     return SimulationResult(t, y, sampled_outputs(model, t, y, wanted), stats, model.state_names)
+
+
+def element_tolerances(model, atol):
+    """{element: atol, '*': atol} as one tolerance per state: each element's states take its entry, every
+    other state the '*' one."""
+    vector = numpy.full(len(model.state_names), atol["*"])
+    blocks = {}
+    for element, _, offset, size in model.state_layout:
+        blocks.setdefault(element, []).append((offset, size))
+    for element, value in atol.items():
+        if element == "*":
+            continue
+        if element not in blocks:
+            raise SimulationError(f"atol names '{element}', which has no states (elements with states: "
+                                  f"{', '.join(blocks) or 'none'})")
+        for offset, size in blocks[element]:
+            vector[offset:offset + size] = value
+    return vector
+
+
+def state_scales(model):
+    """The model's ``atol_scale`` (ones for a model without one), checked: finite and positive in every state."""
+    scale = numpy.asarray(getattr(model, "atol_scale", 1.0), dtype=float)
+    scale = numpy.broadcast_to(scale, (len(model.state_names),))
+    bad = ~(numpy.isfinite(scale) & (scale > 0))
+    if bad.any():
+        row = int(numpy.argmax(bad))
+        raise SimulationError(f"state {describe_state(model, row)} has the tolerance scale {scale[row]:g} (its "
+                              f"mass); give atol as an array or scale_atol=False")
+    return scale
 
 
 def check_finite(model, times, values, guard=None):

@@ -35,6 +35,7 @@ from .ownership import SIDECAR_KEY, key_member, members_digest, sidecar_problem,
 from .printer import CodePrinter
 from .sidecar import SidecarArrays
 from .structure import jacobian_structure, statement_patterns
+from .tolerances import atol_scale_lines
 
 
 
@@ -348,6 +349,7 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
         constant_preamble=bound + matrix_unpack,
         matvecs=matvecs,
         constant_lines=ctx.constant_lines(),
+        atol_scale=atol_scale_lines(system, ctx.print),
         constant_tuple=_tuple(ctx.constant_names()),
         structural=sorted((structural or {}).items()),
         matrices=matrices,

@@ -21,8 +21,9 @@ def build(nx=35, ny=4, nz=3, E=1.75971e6, rho=1148.0, nu=0.45, alpha=100.0, beta
                            mirror=True)
 
 
-# The fastest run within 0.1 mm of the reference in docs/benchmarks/work_precision.md.
-SCENE = {"t_end": 3.0, "method": "RosenbrockW", "rtol": 7e-4, "atol": 7e-7,
+# The fastest run within 0.1 mm of the reference in docs/benchmarks/work_precision.md, measured with atol on the
+# states as they are (scale_atol False): scaled by mass, RosenbrockW pays twice as much here (choices.md).
+SCENE = {"t_end": 3.0, "method": "RosenbrockW", "rtol": 7e-4, "atol": 7e-7, "scale_atol": False,
          "accuracy": "CM height within 0.1 mm of the reference over 3 s (measured: 0.084 mm; "
                      "docs/benchmarks/work_precision.md)",
          "plot": ["ball.position.x[2]"]}

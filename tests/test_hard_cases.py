@@ -152,7 +152,8 @@ def test_nu_049_scene_integrates_accurately(tmp_path):
     reference, ref_calls, ref_wall = run(model, 0.025, "DOP853", 30000, rtol=1e-10, atol=1e-13, t_eval=t)
     rows = [["DOP853 1e-10", ref_calls, ref_wall, 0.0]]
     for method, calls in (("RosenbrockW", 20000), ("RK45", 20000)):
-        result, n, wall = run(model, 0.025, method, calls, rtol=1e-5, atol=1e-8, t_eval=t)
+        # atol on the states as they are, as the budgets were measured (mass-scaled, RosenbrockW needs 10x more)
+        result, n, wall = run(model, 0.025, method, calls, rtol=1e-5, atol=1e-8, t_eval=t, scale_atol=False)
         assert result is not None, f"{method}: over its budget"
         error = np.abs(result.y[z] - reference.y[z]).max()
         rows.append([f"{method} 1e-5", n, wall, error])
@@ -174,7 +175,8 @@ def stiff_contact_table(coarse, factor: int, methods) -> list[list]:
     assert reference is not None and reference.outputs["contact_count"].max() >= 1
     rows = [["DOP853 1e-10", ref_calls, ref_wall, 0.0]]
     for method, calls in methods:
-        result, n, wall = run(model, 0.025, method, calls, rtol=1e-5, atol=1e-8, t_eval=t)
+        # atol on the states as they are, as the budgets were measured (mass-scaled, RosenbrockW needs 10x more)
+        result, n, wall = run(model, 0.025, method, calls, rtol=1e-5, atol=1e-8, t_eval=t, scale_atol=False)
         error = "over budget" if result is None else float(np.abs(result.y[z] - reference.y[z]).max())
         rows.append([f"{method} 1e-5", n, wall, error])
     table(f"contact stiffness x{factor}, 25 ms drop", ["method", "rhs calls", "wall s", "max |z - z_ref| m"],
@@ -285,10 +287,13 @@ def test_resting_with_friction_for_10_s_neither_creeps_nor_chatters(coarse):
     passes through slip (9.8e-3 m/s) and back to stick."""
     model = coarse.Model(c_n=2e6)
     x0 = place(model, (*CELL, 0.0400))  # 2 mm into the undeformed block: near its rest, at rest
-    settle, settle_calls, settle_wall = run(model, 2.0, "RosenbrockW", 40000, rtol=3e-5, atol=3e-8, x0=x0)
+    # atol on the states as they are, as the budgets were measured
+    settle, settle_calls, settle_wall = run(model, 2.0, "RosenbrockW", 40000, rtol=3e-5, atol=3e-8, x0=x0,
+                                          scale_atol=False)
     assert settle is not None, "settling: over its budget"
     slipped = max(slip_rate(model, tk, settle.y[:, k]) for k, tk in enumerate(settle.t))
-    rest, calls, wall = run(model, 10.0, "RosenbrockW", 70000, rtol=3e-5, atol=3e-8, x0=settle.y[:, -1])
+    rest, calls, wall = run(model, 10.0, "RosenbrockW", 70000, rtol=3e-5, atol=3e-8, x0=settle.y[:, -1],
+                            scale_atol=False)
     assert rest is not None, "rest: over its budget"
     o = rest.outputs
     steps = np.diff(rest.t)
