@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -13,6 +14,22 @@ ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"
 GENERATED = ROOT / "generated"
 MODEL_NAMES = sorted(p.stem for p in MODELS.glob("*.py") if p.stem != "__init__")
+
+
+@pytest.fixture(scope="session", autouse=True)
+def compile_cache(tmp_path_factory):
+    """The whole suite's compile cache (bondgraph/cache.py) is a temporary folder, never the user's own: set
+    in the environment, so the CLI run as a subprocess uses it too."""
+    from bondgraph.cache import ENV
+
+    folder = tmp_path_factory.mktemp("compile-cache")
+    before = os.environ.get(ENV)
+    os.environ[ENV] = str(folder)
+    yield folder
+    if before is None:
+        os.environ.pop(ENV, None)
+    else:
+        os.environ[ENV] = before
 
 
 def compile_to(path: Path, out_dir: Path, **overrides):
