@@ -6,11 +6,11 @@ Bad input ends with exit status 2 and a single ``error: ...`` line on stderr, ne
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib.util
 import io
 import json
 import sys
-import tempfile
 import warnings
 from pathlib import Path
 from typing import Any, Sequence
@@ -93,6 +93,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--vtk-every", type=int, default=1, metavar="N",
                    help="with --vtk: write every N-th sample only (and the last)")
     r.add_argument("--animate", metavar="FILE.gif|mp4", help="animate the sphere on the deformed block")
+    _cache_argument(r)
 
     k = sub.add_parser("check", help="validate the graph and print the causality report",
                        description="Validate MODEL.py and print the per-bond causality.")
@@ -146,6 +147,13 @@ def _sweep_parser(sub) -> None:
     w.add_argument("--out", metavar="TABLE.csv|TABLE.parquet",
                    help="write the table atomically (Parquet needs pyarrow); without it the CSV goes to stdout")
     w.add_argument("--plot", metavar="FILE.png", help="plot each collected value against the grid")
+    _cache_argument(w)
+
+
+def _cache_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--no-cache", action="store_true",
+                   help="compile a model file afresh, without reading or writing the compile cache "
+                        "($BONDGRAPH_CACHE_DIR, default ~/.cache/bondgraph)")
 
 
 METHODS = ["RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA", "RosenbrockW"]
@@ -354,21 +362,24 @@ def cmd_run(args) -> int:
     from .outputs import writing
 
     _check_integration_flags(args)
+    if args.time_limit is not None and not args.time_limit > 0:
+        raise UserError(f"--time-limit {args.time_limit:g}: must be positive seconds")
     path = Path(args.model)
     is_model = _is_model_file(path)
     _check_run_outputs(args, path, is_model)
-    with tempfile.TemporaryDirectory() as tmp:
+    overrides = parse_assignments(args.set)  # a malformed --set is refused before any compile
+    with contextlib.ExitStack() as stack:
         if is_model:
-            from codegen import compile_loaded
+            from .cache import compiled_module
 
-            model = _load(args)
-            target = Path(tmp) / f"{model.stem}.py"
-            compile_loaded(model).write(target)
+            obtained = stack.enter_context(compiled_module(path, overrides, use_cache=not args.no_cache,
+                                                           before_compile=lambda loaded: _check_loaded(args, loaded)))
+            print(obtained.note(path.name), flush=True)
+            module = _import_obtained(obtained)
             runtime = {}
         else:
-            target = path
-            runtime = parse_assignments(args.set)
-        module = import_generated(target)
+            module = import_generated(path)
+            runtime = overrides
         try:
             sim = module.Model(**runtime)
         except module.ParameterError as exc:
@@ -380,13 +391,11 @@ def cmd_run(args) -> int:
         atol = args.atol if args.atol is not None else scene.get("atol", 1e-9)
         options: dict[str, Any] = {}
         if args.time_limit is not None:
-            if not args.time_limit > 0:
-                raise UserError(f"--time-limit {args.time_limit:g}: must be positive seconds")
             options["time_limit"] = args.time_limit
         if "max_step" in scene:
             options["max_step"] = scene["max_step"]
         n_eval = int(scene.get("n_eval", 1001))
-        exporters = _exporters(args, module, sim)
+        exporters = _exporters(args, module, sim, fresh=is_model)
         progress = sys.stderr.isatty() if args.progress is None else args.progress
         try:
             result = sim.simulate(t_end, method=method, rtol=rtol, atol=atol,
@@ -419,6 +428,42 @@ def cmd_run(args) -> int:
     return 0
 
 
+def _import_obtained(obtained):
+    """Import a module from the compile cache (or a fresh compile): the verified bytes."""
+    from bondgraph_runtime import ModuleLoadError
+
+    from .cache import import_module
+
+    try:
+        return import_module(obtained)
+    except ModuleLoadError as exc:
+        raise UserError(str(exc)) from None
+
+
+def _check_loaded(args, loaded) -> None:
+    """What a run can check on the built graph, before the compile (which may take many seconds): that
+    --vtk and --animate have an FEM field to show, and the integration settings the scene supplies."""
+    from bondgraph_runtime.settings import SettingsError, check_integration_settings
+
+    if args.vtk or args.animate:
+        from .meshdata import FieldError, field_body
+
+        try:
+            field_body(loaded.graph.tables, loaded.stem, recompile_hint=False)
+        except FieldError as exc:
+            raise UserError(f"{'--vtk' if args.vtk else '--animate'}: {exc}") from None
+    scene = loaded.scene
+    given = {"t_end": args.t_end, "rtol": args.rtol, "atol": args.atol}
+    from_scene = {k: scene[k] for k, v in given.items() if v is None and k in scene}
+    try:
+        check_integration_settings(**from_scene)
+    except SettingsError as exc:
+        raise UserError(f"SCENE of '{loaded.path.name}': {exc}") from None
+    method = args.method or scene.get("method")
+    if method is not None and method not in METHODS:
+        raise UserError(f"SCENE of '{loaded.path.name}': unknown method {method!r} (known: {', '.join(METHODS)})")
+
+
 def accuracy_note(scene: dict, method: str, rtol: float, atol: float) -> str:
     """Which error class a run was chosen for: the scene's defaults come from the work-precision table
     (docs/benchmarks/work_precision.md), and say so in SCENE["accuracy"]; other settings are the user's."""
@@ -442,8 +487,9 @@ def cmd_sweep(args) -> int:
     _check_integration_flags(args)
     specs = [sweep.parse_collect(text) for text in args.collect]
     grid = sweep.parse_grid(args.grid)
-    plan = sweep.plan(Path(args.model), grid, progress=sys.stderr)
     at_times = [s.at for s in specs if s.reducer == "at"]
+    sweep.check_flags(args.t_end, args.samples, at_times, args.time_limit)  # before any compile
+    plan = sweep.plan(Path(args.model), grid, progress=sys.stderr, use_cache=not args.no_cache)
 
     def options(module):
         return sweep.simulation_options(module, args.t_end, args.method, args.rtol, args.atol, args.samples,
@@ -502,15 +548,16 @@ def _sweep_interrupted(args, result) -> int:
     return 130
 
 
-def _exporters(args, module, sim) -> list:
+def _exporters(args, module, sim, fresh: bool = False) -> list:
     """(flag, target, writer) for --vtk and --animate, each checked against the module now, before a long run
-    rather than after it (their targets were checked by _check_run_outputs)."""
+    rather than after it (their targets were checked by _check_run_outputs; ``fresh``: the module is this
+    compiler's, from the model file)."""
     exporters = []
     if args.vtk or args.animate:
         from .meshdata import FieldError, field_of
 
         try:
-            field = field_of(module, sim)
+            field = field_of(module, sim, recompile_hint=not fresh)
         except FieldError as exc:
             raise UserError(f"{'--vtk' if args.vtk else '--animate'}: {exc}") from None
         if args.vtk:

@@ -97,19 +97,26 @@ def rotations(q: np.ndarray) -> np.ndarray:
     return np.moveaxis(R, -1, 0) / n[:, None, None]
 
 
-def field_of(module, model) -> FemField:
-    """The FEM field of a generated ``module`` (with its bound ``model``); FieldError if it has none."""
-    tables = getattr(module, "TABLES", {})
+def field_body(table_names, model_name: str, recompile_hint: bool = True) -> str:
+    """The one soft body whose <body>.nodes/.cells/.dofs tables are among ``table_names`` (a generated
+    module's TABLES, or a built graph's tables: checked before a compile); FieldError if none or several."""
+    tables = set(table_names)
     bodies = sorted(name[: -len(".cells")] for name in tables
                     if name.endswith(".cells") and f"{name[:-len('.cells')]}.nodes" in tables
                     and f"{name[:-len('.cells')]}.dofs" in tables)
     if not bodies:
-        stem = module.__name__.removeprefix("_bondgraph_generated_")
-        raise FieldError(f"model '{stem}' has no FEM field (no <body>.nodes/.cells/.dofs tables; "
-                         f"a module compiled before they existed needs a recompile)")
+        hint = "; a module compiled before they existed needs a recompile" if recompile_hint else ""
+        raise FieldError(f"model '{model_name}' has no FEM field (no <body>.nodes/.cells/.dofs tables{hint})")
     if len(bodies) > 1:
         raise FieldError(f"several FEM fields ({', '.join(bodies)}); export supports one")
-    body = bodies[0]
+    return bodies[0]
+
+
+def field_of(module, model, recompile_hint: bool = True) -> FemField:
+    """The FEM field of a generated ``module`` (with its bound ``model``); FieldError if it has none
+    (``recompile_hint``: say that an old module may need a recompile; not for one just compiled)."""
+    tables = getattr(module, "TABLES", {})
+    body = field_body(tables, module.__name__.removeprefix("_bondgraph_generated_"), recompile_hint)
     nodes, cells, dofs = (model.table(f"{body}.{part}") for part in ("nodes", "cells", "dofs"))
     layout = {(element, letter): (offset, size) for element, letter, offset, size in module.STATE_LAYOUT}
     rows = {}

@@ -12,8 +12,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -29,22 +27,26 @@ OUT = ROOT / "out" / "figures"  # git-ignored: a default run leaves the checkout
 DOCS = ROOT / "docs" / "figures"  # the tracked figures, rewritten only with --docs
 
 
-def run_case(case: int, t_end: float | None = None, n_eval_per_s: int = 2000, progress=None):
-    """Compile models/<scene>.py into a temporary module and simulate its SCENE; return (model, result).
-    ``progress``: as simulate() takes it (True: a bar on stderr)."""
-    from codegen import compile_file
+def run_case(case: int, t_end: float | None = None, n_eval_per_s: int = 2000, progress=None, use_cache=True,
+             log=None):
+    """Compile models/<scene>.py (or reuse its module from the compile cache, unless ``use_cache`` is False:
+    bondgraph/cache.py) and simulate its SCENE; return (model, result). ``progress``: as simulate() takes it
+    (True: a bar on stderr); ``log``: a stream for the one line saying whether the module was reused."""
+    from .cache import compiled_module, import_module
 
-    with tempfile.TemporaryDirectory() as tmp:
-        started = time.perf_counter()
-        module = compile_file(ROOT / "models" / f"{CASES[case]}.py", tmp)
-        compile_time = time.perf_counter() - started
+    model_file = ROOT / "models" / f"{CASES[case]}.py"
+    with compiled_module(model_file, use_cache=use_cache) as obtained:
+        if log is not None:
+            print(f"case {case} ({CASES[case]}): {obtained.note(model_file.name)}", file=log, flush=True)
+        module = import_module(obtained)
         model = module.Model()
         scene = module.SCENE
         t_end = float(t_end or scene["t_end"])
         t_eval = np.linspace(0.0, t_end, int(round(t_end * n_eval_per_s)) + 1)
         result = model.simulate(t_end, method=scene["method"], rtol=scene["rtol"], atol=scene["atol"],
                                 max_step=scene.get("max_step", np.inf), t_eval=t_eval, progress=progress)
-        result.stats["compile_time"] = compile_time
+        result.stats["compile_time"] = obtained.compile_time or 0.0  # 0: the module was reused
+        result.stats["compiled_module_reused"] = obtained.reused
     return model, result
 
 
@@ -63,6 +65,7 @@ def measure(case: int, model, result) -> dict:
     forces = o["contact_forces"]
     out = {
         "wall_time_s": result.stats["wall_time"], "compile_time_s": result.stats["compile_time"],
+        "compiled_module_reused": bool(result.stats.get("compiled_module_reused", False)),
         "rhs_evaluations": result.stats["nfev"], "t_end": float(t[-1]),
         "first_impact_indentation_mm": float(o["indentation"][first].max() * 1e3),
         "first_impact_top_face_mm": float(o["max_deformation"][first].max() * 1e3),
@@ -131,6 +134,9 @@ def main(argv=None) -> int:
     parser.add_argument("--t-end", type=float, default=None, help="override the scene's horizon (s)")
     parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                         help="a progress bar on stderr (default: shown when stderr is a terminal)")
+    parser.add_argument("--no-cache", action="store_true",
+                        help="compile the scene afresh, without reading or writing the compile cache "
+                             "($BONDGRAPH_CACHE_DIR, default ~/.cache/bondgraph)")
     args = parser.parse_args(argv)
     try:
         return _main(args)
@@ -145,9 +151,10 @@ def _main(args) -> int:
         raise BondGraphError("--docs keeps the scenes' own horizons: it does not go with --t-end")
     out = check_folder(DOCS if args.docs else args.out, "--out")  # before minutes of simulation
     for case in cases:
-        print(f"case {case} ({CASES[case]}): compiling and simulating ...", file=sys.stderr, flush=True)
+        print(f"case {case} ({CASES[case]}): compiling (or reusing the compiled module) and simulating ...",
+              file=sys.stderr, flush=True)
         progress = sys.stderr.isatty() if args.progress is None else args.progress
-        model, result = run_case(case, args.t_end, progress=progress)
+        model, result = run_case(case, args.t_end, progress=progress, use_cache=not args.no_cache, log=sys.stderr)
         numbers = measure(case, model, result)
         with writing("--out", out):
             for path in figures(case, model, result, out):
@@ -156,7 +163,9 @@ def _main(args) -> int:
             atomic_write(summary, (json.dumps(numbers, indent=2) + "\n").encode())
         print(f"wrote {summary}")
         for key, value in numbers.items():
-            if not isinstance(value, list):
+            if isinstance(value, bool):
+                print(f"  {key}: {'yes' if value else 'no'}")
+            elif not isinstance(value, list):
                 print(f"  {key}: {value:.6g}")
     return 0
 

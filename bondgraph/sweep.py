@@ -29,7 +29,6 @@ import math
 import os
 import re
 import sys
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -166,14 +165,10 @@ def _from_files(path: Path) -> Compiled:
     return Compiled(payload, module)
 
 
-def _compile(loaded) -> Compiled:
-    from codegen import compile_loaded
-
-    with tempfile.TemporaryDirectory() as tmp:
-        target = Path(tmp) / f"{loaded.stem}.py"
-        compile_loaded(loaded).write(target)
-        npz = target.with_suffix(".npz")
-        payload = _payload(target.stem, target.read_text(), npz.read_bytes() if npz.exists() else None)
+def _from_obtained(obtained) -> Compiled:
+    """A module from the compile cache (or a fresh compile): its verified text and its sidecar."""
+    npz = obtained.path.with_suffix(".npz")
+    payload = _payload(obtained.path.stem, obtained.source.decode(), npz.read_bytes() if npz.exists() else None)
     return Compiled(payload, worker.load_payload(payload))  # imported here the way a worker imports it
 
 
@@ -223,9 +218,10 @@ def _check_runtime(name: str, module, where: str) -> None:
         raise SweepError(f"--grid {name}: not a run-time parameter of {where} (known: {known})")
 
 
-def plan(path: Path, grid: dict[str, list[str]], progress: TextIO | None = None) -> Plan:
-    """Check the grid names against the model and compile what is needed (once per structural value),
-    saying so on ``progress``: a scene's compile takes seconds."""
+def plan(path: Path, grid: dict[str, list[str]], progress: TextIO | None = None, use_cache: bool = True) -> Plan:
+    """Check the grid names against the model and compile what is needed (once per structural value, or
+    reused from the compile cache unless ``use_cache`` is False: bondgraph/cache.py), saying so on
+    ``progress``: a scene's compile takes seconds."""
     if not grid:
         raise SweepError("no --grid given: name at least one parameter, e.g. --grid k=50,100")
     if not is_model_file(path):
@@ -249,20 +245,24 @@ def plan(path: Path, grid: dict[str, list[str]], progress: TextIO | None = None)
         else:
             known = ", ".join(sorted(runtime_names | set(base.defaults))) or "none"
             raise SweepError(f"--grid {name}: not a parameter of '{path.name}' (known: {known})")
+    from .cache import compiled_module
+
     modules: dict[tuple, Compiled] = {}
     for combo in itertools.product(*structural.values()):
         overrides = dict(zip(structural, combo))
+        what = f"{path.name} ({_describe(overrides)})" if overrides else path.name
         started = time.perf_counter()
         try:
-            loaded = base if not overrides else load_model(path, {k: str(v) for k, v in overrides.items()})
-            modules[combo] = _compile(loaded)
+            with compiled_module(path, {k: str(v) for k, v in overrides.items()}, use_cache=use_cache,
+                                 load=None if overrides else (lambda: base)) as obtained:
+                modules[combo] = _from_obtained(obtained)
+            note = (f"reused compiled module of {what} (source hash {obtained.source_hash})" if obtained.reused
+                    else obtained.note(what))
         except BondGraphError as exc:
             modules[combo] = Compiled({}, None, error=f"{type(exc).__name__}: {exc}")
+            note = f"failed {what} in {time.perf_counter() - started:.1f} s"
         if progress is not None:
-            what = f" ({_describe(overrides)})" if overrides else ""
-            outcome = "failed" if modules[combo].module is None else "compiled"
-            print(f"sweep: {outcome} {path.name}{what} in {time.perf_counter() - started:.1f} s", file=progress,
-                  flush=True)
+            print(f"sweep: {note}", file=progress, flush=True)
     if all(c.module is None for c in modules.values()):
         raise SweepError(next(iter(modules.values())).error)
     return Plan(list(grid), runtime, structural, modules)
@@ -346,11 +346,22 @@ class SweepResult:
         return not self.not_run
 
 
+def check_flags(t_end=None, samples=None, at_times=(), time_limit=None) -> None:
+    """What simulation_options checks of the command line alone: done once more before the model is
+    compiled (which may take many seconds), so that a bad flag is refused at once."""
+    if time_limit is not None and not time_limit > 0:
+        raise SweepError(f"--time-limit {time_limit:g}: must be positive seconds")
+    if samples is not None and int(samples) < 2:
+        raise SweepError(f"--samples {int(samples)}: need at least 2")
+    late = [t for t in at_times if t_end is not None and t > t_end]
+    if late:
+        raise SweepError(f"--collect ...:at={late[0]:g} is after --t-end {t_end:g}")
+
+
 def simulation_options(module, t_end=None, method=None, rtol=None, atol=None, samples=None,
                        at_times=(), time_limit=None) -> dict[str, Any]:
     """simulate() keywords: the command line over the module's SCENE, like ``bondgraph run``."""
-    if time_limit is not None and not time_limit > 0:
-        raise SweepError(f"--time-limit {time_limit:g}: must be positive seconds")
+    check_flags(t_end, samples, at_times, time_limit)
     from bondgraph_runtime.settings import SettingsError, check_integration_settings
 
     scene = dict(getattr(module, "SCENE", {}) or {})

@@ -48,7 +48,7 @@ def test_paper_writes_out_by_default_and_docs_on_request(tmp_path, monkeypatch, 
 
     monkeypatch.setattr(paper, "OUT", tmp_path / "out")
     monkeypatch.setattr(paper, "DOCS", tmp_path / "docs")
-    monkeypatch.setattr(paper, "run_case", lambda case, t_end=None, progress=None: (None, None))
+    monkeypatch.setattr(paper, "run_case", lambda case, t_end=None, progress=None, **_: (None, None))
     monkeypatch.setattr(paper, "measure", lambda case, model, result: {"first_impact_indentation_mm": 7.7})
     monkeypatch.setattr(paper, "figures", lambda case, model, result, out: [])
     assert paper.main([]) == 0
@@ -102,7 +102,7 @@ def test_paper_help_and_progress(tmp_path, monkeypatch, capsys):
     seen = []
     monkeypatch.setattr(paper, "OUT", tmp_path / "out")
     monkeypatch.setattr(paper, "run_case",
-                        lambda case, t_end=None, progress=None: seen.append(progress) or (None, None))
+                        lambda case, t_end=None, progress=None, **_: seen.append(progress) or (None, None))
     monkeypatch.setattr(paper, "measure", lambda case, model, result: {})
     monkeypatch.setattr(paper, "figures", lambda case, model, result, out: [])
     assert paper.main(["--progress"]) == 0 and paper.main(["--no-progress"]) == 0
