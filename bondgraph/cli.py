@@ -78,9 +78,11 @@ def _parser() -> argparse.ArgumentParser:
                    help="draw the elements of each array of components instead of one node per array")
 
     r = sub.add_parser("run", help="simulate a model file or a generated module",
-                       description="Compile (if given a model file) and simulate; defaults come from SCENE.")
+                       description="Compile (if given a model file, unless the compile cache holds its module) "
+                       "and simulate; defaults come from SCENE.")
     r.add_argument("model", metavar="MODEL.py|GENERATED.py",
-                   help="a model file (compiled to a temporary module first) or a generated module")
+                   help="a model file (compiled first, or its module reused from the compile cache) or a "
+                        "generated module")
     _integration_arguments(r)
     r.add_argument("--set", action="extend", nargs="+", default=[], metavar="NAME=VALUE",
                    help="override parameters (of build() for a model file, run-time ones for a module): --set a=1 "
@@ -111,7 +113,8 @@ def _sweep_parser(sub) -> None:
         description="Run the generated simulator at every point of the Cartesian grid (on a local Dask cluster, "
                     "or on an existing scheduler),\ncollect chosen values into one table (one row per point) and "
                     "plot them against the grid.\nA model file is compiled once (once per value of a grid name "
-                    "that is a build() argument changing the graph).",
+                    "that is a build() argument changing the graph),\nor its modules reused from the compile "
+                    "cache.",
         epilog="collect specs: NAME[INDEX][:REDUCER]\n"
                "  NAME     an output of the model, or a state name (e.g. spring.q, ball.position.x[2])\n"
                "  INDEX    a component of a vector or per-lane output, e.g. cm[2], contact_forces[12,2];\n"
