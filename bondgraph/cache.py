@@ -163,7 +163,9 @@ def folder_problem(path: Path) -> str | None:
         return f"it cannot be read ({exc.strerror or exc})"
     if not stat.S_ISDIR(info.st_mode):
         return "it is not a directory"
-    if hasattr(os, "getuid") and info.st_uid != os.getuid():
+    if not hasattr(os, "getuid"):  # not POSIX: no owners or mode bits to check
+        return None
+    if info.st_uid != os.getuid():
         return f"it is owned by another user (uid {info.st_uid})"
     if info.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
         return "other users may write into it (chmod go-w to use it)"
