@@ -21,8 +21,9 @@ An entry is code that will be imported, so it is loaded only when it verifies: t
 are owned by this user and writable by no one else (the folders are created 0o700; one owned by another user
 is refused, with a warning, and the model is compiled without the cache), ``entry.json`` names this key, each
 file matches its recorded sha256, the module's own digest line verifies and the sidecar's key matches its
-arrays. An entry that fails any of these is compiled afresh and replaced. A model that reads other data files
-(not imports) is not tracked through them: after changing such a file, run with ``--no-cache``.
+arrays. An entry that fails any of these is compiled afresh and replaced. A data file the model reads, or a
+module it imports from outside its folder (other than the compiler's), is not part of the key: after changing
+one, run with ``--no-cache``.
 """
 
 from __future__ import annotations
