@@ -151,7 +151,7 @@ def _main(args) -> int:
         raise BondGraphError("--docs keeps the scenes' own horizons: it does not go with --t-end")
     out = check_folder(DOCS if args.docs else args.out, "--out")  # before minutes of simulation
     for case in cases:
-        print(f"case {case} ({CASES[case]}): compiling (or reusing the compiled module) and simulating ...",
+        print(f"case {case} ({CASES[case]}): compiling (unless cached) and simulating ...",
               file=sys.stderr, flush=True)
         progress = sys.stderr.isatty() if args.progress is None else args.progress
         model, result = run_case(case, args.t_end, progress=progress, use_cache=not args.no_cache, log=sys.stderr)
