@@ -333,7 +333,7 @@ def test_grazing_contact_is_finite_and_small(coarse, offset):
     rows = []
     for method, calls, max_step in (("RK45", 5000, 2e-4), ("RosenbrockW", 10000, np.inf)):
         result, n, wall = run(model, 0.025, method, calls, rtol=1e-6, atol=1e-9, t_eval=t, x0=x0,
-                              max_step=max_step)
+                              max_step=max_step, scale_atol=False)  # atol as the budgets were measured
         assert result is not None, f"{method}: over its budget"
         assert np.all(np.isfinite(result.y))
         forces = result.outputs["contact_forces"]

@@ -44,7 +44,8 @@ def test_step_loop_equals_solve_ivp_on_the_coarse_scene():
     model = coarse_module().Model()
     t_eval = np.linspace(0.0, 0.015, 16)
     res = model.simulate(0.015, max_step=2e-4, t_eval=t_eval, outputs=[])
-    ref = scipy.integrate.solve_ivp(model.rhs, (0.0, 0.015), model.x0, method="RK45", rtol=1e-6, atol=1e-9,
+    ref = scipy.integrate.solve_ivp(model.rhs, (0.0, 0.015), model.x0, method="RK45", rtol=1e-6,
+                                    atol=1e-9 * model.atol_scale,  # what simulate makes of atol=1e-9
                                     max_step=2e-4, t_eval=t_eval)
     np.testing.assert_allclose(res.y, ref.y, rtol=1e-12, atol=1e-15)
     assert res.stats["nfev"] == ref.nfev

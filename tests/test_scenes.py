@@ -267,7 +267,7 @@ def test_untrimmed_scene_gives_the_same_impact(coarse, untrimmed):
     model = coarse.Model()
     x0 = just_above_contact(model)
     when = np.linspace(0, 0.004, 9)
-    options = dict(rtol=1e-9, atol=1e-12, max_step=2e-4, t_eval=when)
+    options = dict(rtol=1e-9, atol=1e-12, max_step=2e-4, t_eval=when, scale_atol=False)  # as the bound was set
     a = model.simulate(0.004, x0=x0, **options)
     b = untrimmed.simulate(0.004, x0=lift(x0, model, untrimmed), **options)
     assert a.outputs["indentation"].max() > 0.001  # it did hit

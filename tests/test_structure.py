@@ -152,7 +152,8 @@ def test_rosenbrock_w_follows_a_tight_reference_through_an_impact(coarse):
     z = model.state_names.index("ball.position.x[2]")
     t = np.linspace(0.0, 0.025, 51)
     reference = model.simulate(0.025, method="DOP853", rtol=1e-10, atol=1e-13, t_eval=t)
-    ours = model.simulate(0.025, method="RosenbrockW", rtol=1e-5, atol=1e-8, t_eval=t)
+    # atol on the states as they are, as the scenes run RosenbrockW (docs/integrators.md)
+    ours = model.simulate(0.025, method="RosenbrockW", rtol=1e-5, atol=1e-8, t_eval=t, scale_atol=False)
     assert np.abs(ours.y[z] - reference.y[z]).max() < 5e-6  # 5 um
     assert ours.stats["nfev"] < reference.stats["nfev"]
 
