@@ -158,10 +158,13 @@ def drop_unit_floats(expr):
     return expr.replace(unit, fold) if expr.has(sp.Float) else expr
 
 
-def block_simplify(expr: sp.Expr, lanes: set) -> sp.Expr:
+def block_simplify(expr: sp.Expr, lanes: set, memo: dict | None = None) -> sp.Expr:
     """Pull scalar factors out of ``MatVec``/``Solve`` and cancel ``MatVec(A, Solve(A, x)) = x``.
 
-    This keeps products such as ``alpha * M * M^{-1} p`` from turning into a dense Jacobian."""
+    This keeps products such as ``alpha * M * M^{-1} p`` from turning into a dense Jacobian. ``memo`` (a dict
+    kept across calls with the same ``lanes``) rebuilds each distinct subexpression once: the substituted
+    equations share large subtrees, and rebuilding a ``Max`` of them is slow."""
+    memo = {} if memo is None else memo
 
     def is_scalar(e) -> bool:
         return not (e.free_symbols & lanes) and not e.has(MatVec, Solve, LaneSum, Broadcast)
@@ -175,6 +178,11 @@ def block_simplify(expr: sp.Expr, lanes: set) -> sp.Expr:
     def walk(e):
         if e.is_Atom:
             return e
+        if e not in memo:
+            memo[e] = rebuild(e)
+        return memo[e]
+
+    def rebuild(e):
         args = [walk(a) for a in e.args]
         if isinstance(e, (MatVec, Solve)):
             op, arg = args

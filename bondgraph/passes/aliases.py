@@ -30,11 +30,33 @@ def eliminate_aliases(d: Definitions, order: list[sp.Symbol]):
 def substitute_fully(d: Definitions, alias, assignments: list[Assignment], derivatives):
     """(every assigned symbol and alias in states, parameters and time; each state's derivative so)."""
     full: dict[sp.Symbol, sp.Expr] = dict(alias)
+    memo: dict = {}  # valid throughout, as each assignment reads only earlier targets
     for a in assignments:
-        full[a.target] = a.expr.xreplace(full)
+        full[a.target] = _replace(a.expr, full, memo)
     full = {k: v.xreplace(full) if any(s in full for s in v.free_symbols) else v for k, v in full.items()}
     full_derivatives = {s: e.xreplace(full) for s, e, _ in derivatives}
     if d.lanes:
-        lane_syms = set(d.lanes)
-        full_derivatives = {s: block_simplify(e, lane_syms) for s, e in full_derivatives.items()}
+        lane_syms, memo = set(d.lanes), {}
+        full_derivatives = {s: block_simplify(e, lane_syms, memo) for s, e in full_derivatives.items()}
     return full, full_derivatives
+
+
+def _replace(expr: sp.Basic, rule: dict, memo: dict) -> sp.Basic:
+    """``expr.xreplace(rule)``, each distinct subexpression rebuilt once (``memo``, kept across calls)."""
+    return _xreplace(expr, rule, memo)[0]
+
+
+def _xreplace(expr, rule, memo):
+    """(result, whether anything was replaced), as sympy's own ``_xreplace`` gives them."""
+    if expr in rule:
+        return rule[expr], True
+    if not expr.args:
+        return expr, False
+    if expr not in memo:
+        args, changed = [], False
+        for a in expr.args:
+            value, hit = _xreplace(a, rule, memo)
+            args.append(value)
+            changed |= hit
+        memo[expr] = (expr.func(*args), True) if changed else (expr, False)
+    return memo[expr]
