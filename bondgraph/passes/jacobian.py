@@ -213,17 +213,22 @@ def _fast_diff(expr: sp.Expr, s: sp.Symbol) -> sp.Expr:
     return sp.diff(expr, s)
 
 
-def lane_derivative(expr: sp.Expr, s: sp.Symbol, row_lane: bool = True) -> Op | None:
+def lane_derivative(expr: sp.Expr, s: sp.Symbol, row_lane: bool = True, stand_ins: dict | None = None
+                    ) -> Op | None:
     """d expr / d s for a lane state ``s``: an operator (lane x lane, or 1 x lane when ``expr`` is a scalar
     that depends on s through lane sums), or None when zero. A lane sum inside a lane expression would make a
-    dense block and is reported."""
+    dense block and is reported. ``stand_ins`` (node -> symbol, kept across calls) gives a node the same
+    stand-in every time, so that sympy's cache serves a subexpression that several expressions share."""
     if s not in expr.free_symbols:
         return None
+    stand_ins = {} if stand_ins is None else stand_ins
     nodes = sorted({n for n in expr.atoms(MatVec, Solve, LaneSum, Broadcast) if s in n.free_symbols},
                    key=sp.default_sort_key)
     # keep only outermost nodes (inner ones are reached through recursion)
     outer = [n for n in nodes if not any(m != n and m.has(n) for m in nodes)]
-    stand_in = {n: sp.Dummy(f"m{k}") for k, n in enumerate(outer)}
+    for n in outer:
+        stand_ins.setdefault(n, sp.Dummy(f"m{len(stand_ins)}"))
+    stand_in = {n: stand_ins[n] for n in outer}
     back = {d: n for n, d in stand_in.items()}
     flat = expr.xreplace(stand_in)
     terms: list[Op | None] = [_diag(fast_diff(flat, s).xreplace(back))]
@@ -232,11 +237,11 @@ def lane_derivative(expr: sp.Expr, s: sp.Symbol, row_lane: bool = True) -> Op | 
         if outer_factor is None:
             continue
         if isinstance(node, MatVec):
-            inner = compose(Mat(node.args[0]), lane_derivative(node.args[1], s))
+            inner = compose(Mat(node.args[0]), lane_derivative(node.args[1], s, stand_ins=stand_ins))
         elif isinstance(node, Solve):
-            inner = compose(InvMat(node.args[0]), lane_derivative(node.args[1], s))
+            inner = compose(InvMat(node.args[0]), lane_derivative(node.args[1], s, stand_ins=stand_ins))
         elif isinstance(node, LaneSum) and not row_lane:
-            inner = Row(lane_derivative(node.args[0], s))  # scalar row, lane column
+            inner = Row(lane_derivative(node.args[0], s, stand_ins=stand_ins))  # scalar row, lane column
         else:
             raise ModelError(f"exact Jacobian through {type(node).__name__} is not supported yet "
                              f"(in d/d{s} of {node})")
@@ -325,6 +330,7 @@ def derivative_program(system: EquationSystem) -> DerivativeProgram:
     index = {s: i for i, s in enumerate(states)}
     derivs: dict[sp.Symbol, dict[sp.Symbol, str]] = {}
     statements: list[Statement] = []
+    stand_ins: dict = {}
 
     def width(sym) -> int:
         return lanes.get(sym, 1)
@@ -335,7 +341,7 @@ def derivative_program(system: EquationSystem) -> DerivativeProgram:
             return None if d == 0 else d
         if a not in lanes:
             return scalar_derivative(expr, a)
-        return lane_derivative(expr, a, row_lane=row_lane)
+        return lane_derivative(expr, a, row_lane=row_lane, stand_ins=stand_ins)
 
     def process(expr, row_sym) -> dict[sp.Symbol, str]:
         row_lane = row_sym in lanes
