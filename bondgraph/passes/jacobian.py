@@ -419,5 +419,27 @@ def _is_number(expr: sp.Expr, value: float) -> bool:
 
 
 def is_large(system: EquationSystem, limit: int = SYMBOLIC_JACOBIAN_MAX_OPS) -> bool:
-    """Whether the substituted equations are too large to differentiate directly (use the program)."""
-    return sum(sp.count_ops(e) for e in system.full_derivatives.values()) > limit
+    """Whether the substituted equations are too large to differentiate directly (use the program). Their
+    operations are counted from the equation that reads the fewest assignments up, and only until the count
+    passes ``limit``: substituting the largest equations of a large model is slow, and the program needs none."""
+    reads = _assignments_read(system)
+    total = 0
+    for s in sorted(system.full_derivatives, key=lambda s: reads.get(s, 0)):
+        total += sp.count_ops(system.full_derivatives[s])
+        if total > limit:
+            return True
+    return False
+
+
+def _assignments_read(system: EquationSystem) -> dict[sp.Symbol, int]:
+    """How many assignments each state's derivative reads, directly or through other assignments."""
+    targets = {a.target for a in system.assignments}
+    reads: dict[sp.Symbol, set] = {}
+
+    def closure(expr) -> set:
+        direct = {s for s in expr.free_symbols if s in targets}
+        return direct.union(*(reads.get(s, ()) for s in direct))
+
+    for a in system.assignments:  # in causal order: each reads only earlier targets
+        reads[a.target] = closure(a.expr)
+    return {s: len(closure(e)) for s, e, _ in system.derivatives}

@@ -49,6 +49,7 @@ def derive(graph: BondGraph, causality: CausalityResult | None = None) -> Equati
         state_syms = [s for b in d.states for s in b.symbols]
         assignments, derivatives, full_derivatives = eliminate_dependent(
             d, assignments, derivatives, full_derivatives, full, state_syms)
+        full = dict(full)
         full.update({a.target: a.expr for a in assignments if a.role == "dependent"})
 
     energy, power_in, dissipation = energy_and_power(graph, d, full, alias)
