@@ -193,3 +193,25 @@ def block_simplify(expr: sp.Expr, lanes: set, memo: dict | None = None) -> sp.Ex
         return e.func(*args) if args != list(e.args) else e
 
     return walk(expr)
+
+
+def xreplace_memo(expr: sp.Basic, rule, memo: dict) -> sp.Basic:
+    """``expr.xreplace(rule)``, each distinct subexpression rebuilt once: ``memo`` is kept across calls for as
+    long as no subexpression it has seen gains a replacement (``rule`` may grow by keys new to them)."""
+    return _xreplace(expr, rule, memo)[0]
+
+
+def _xreplace(expr, rule, memo):
+    """(result, whether anything was replaced), as sympy's own ``_xreplace`` gives them."""
+    if expr in rule:
+        return rule[expr], True
+    if not expr.args:
+        return expr, False
+    if expr not in memo:
+        args, changed = [], False
+        for a in expr.args:
+            value, hit = _xreplace(a, rule, memo)
+            args.append(value)
+            changed |= hit
+        memo[expr] = (expr.func(*args), True) if changed else (expr, False)
+    return memo[expr]

@@ -9,7 +9,7 @@ from collections.abc import Mapping
 
 import sympy as sp
 
-from ..language.symbols import block_simplify
+from ..language.symbols import block_simplify, xreplace_memo
 from .laws import Definitions
 from .system import Assignment
 
@@ -54,7 +54,7 @@ class Substituted(Mapping):
             return self[value] if value in self._exprs else value
         if key not in self._done:
             for target in self._unsubstituted_reads(key):
-                self._done[target] = _replace(self._exprs[target], self._done, self._memo)
+                self._done[target] = xreplace_memo(self._exprs[target], self._done, self._memo)
         return self._done[key]
 
     def _unsubstituted_reads(self, key) -> list:
@@ -102,24 +102,3 @@ class SubstitutedDerivatives(Mapping):
 
     def __len__(self) -> int:
         return len(self._exprs)
-
-
-def _replace(expr: sp.Basic, rule: dict, memo: dict) -> sp.Basic:
-    """``expr.xreplace(rule)``, each distinct subexpression rebuilt once (``memo``, kept across calls)."""
-    return _xreplace(expr, rule, memo)[0]
-
-
-def _xreplace(expr, rule, memo):
-    """(result, whether anything was replaced), as sympy's own ``_xreplace`` gives them."""
-    if expr in rule:
-        return rule[expr], True
-    if not expr.args:
-        return expr, False
-    if expr not in memo:
-        args, changed = [], False
-        for a in expr.args:
-            value, hit = _xreplace(a, rule, memo)
-            args.append(value)
-            changed |= hit
-        memo[expr] = (expr.func(*args), True) if changed else (expr, False)
-    return memo[expr]

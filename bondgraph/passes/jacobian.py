@@ -17,7 +17,7 @@ import sympy as sp
 from .system import EquationSystem
 from ..language.errors import ModelError
 from ..language.limits import SYMBOLIC_JACOBIAN_MAX_OPS
-from ..language.symbols import Broadcast, LaneSum, MatVec, Solve, t
+from ..language.symbols import Broadcast, LaneSum, MatVec, Solve, t, xreplace_memo
 
 
 class Op:
@@ -177,14 +177,44 @@ def _diag(d: sp.Expr) -> Diag | None:
     return None if d == 0 else Diag(d)
 
 
-def fast_diff(expr: sp.Expr, s: sp.Symbol) -> sp.Expr:
+class Memo:
+    """What the derivatives of one system share: each (subexpression, symbol) is differentiated once and each
+    subexpression's free symbols are found once; each lane node has one stand-in symbol, so that sympy's cache
+    serves a step or maximum that several assignments share, and putting the nodes back rebuilds each
+    subexpression once."""
+
+    def __init__(self):
+        self.derivatives: dict = {}
+        self.free: dict = {}
+        self.stand_in: dict = {}  # lane node -> its stand-in
+        self.node: dict = {}  # stand-in -> its lane node
+        self.restored: dict = {}
+
+    def free_symbols(self, expr) -> set:
+        if expr not in self.free:
+            self.free[expr] = expr.free_symbols
+        return self.free[expr]
+
+    def stand_ins(self, nodes) -> dict:
+        for n in nodes:
+            if n not in self.stand_in:
+                self.stand_in[n] = sp.Dummy(f"m{len(self.stand_in)}")
+                self.node[self.stand_in[n]] = n
+        return {n: self.stand_in[n] for n in nodes}
+
+    def restore(self, expr):
+        """``expr`` with the lane nodes in place of their stand-ins."""
+        return xreplace_memo(expr, self.node, self.restored)
+
+
+def fast_diff(expr: sp.Expr, s: sp.Symbol, memo: Memo | None = None) -> sp.Expr:
     """d expr / d s by the sum, product and power rules, falling back to sympy for functions.
 
     Exact, like ``sympy.diff``, but it skips sympy's Derivative machinery and assumption queries, which
     dominate compile time for the thousands of small entries of a large Jacobian. The derivative of a step
     (a switch in a law) is taken as zero: it is a Dirac delta only on the switching surface, where the
     Jacobian is not defined anyway."""
-    return _no_delta(_fast_diff(expr, s))
+    return _no_delta(_fast_diff(expr, s, memo or Memo()))
 
 
 def _no_delta(expr: sp.Expr) -> sp.Expr:
@@ -193,55 +223,73 @@ def _no_delta(expr: sp.Expr) -> sp.Expr:
     return expr
 
 
-def _fast_diff(expr: sp.Expr, s: sp.Symbol) -> sp.Expr:
+def _fast_diff(expr: sp.Expr, s: sp.Symbol, memo: Memo) -> sp.Expr:
     if expr is s:
         return sp.S.One
-    if s not in expr.free_symbols:
+    if s not in memo.free_symbols(expr):
         return sp.S.Zero
+    key = (expr, s)
+    if key not in memo.derivatives:
+        memo.derivatives[key] = _derivative(expr, s, memo)
+    return memo.derivatives[key]
+
+
+def _derivative(expr: sp.Expr, s: sp.Symbol, memo: Memo) -> sp.Expr:
     if isinstance(expr, sp.Add):
-        return sp.Add(*[_fast_diff(a, s) for a in expr.args])
+        return sp.Add(*[_fast_diff(a, s, memo) for a in expr.args])
     if isinstance(expr, sp.Mul):
         args = expr.args
         terms = []
         for i, a in enumerate(args):
-            if s in a.free_symbols:
-                terms.append(sp.Mul(*args[:i], _fast_diff(a, s), *args[i + 1:]))
+            if s in memo.free_symbols(a):
+                terms.append(sp.Mul(*args[:i], _fast_diff(a, s, memo), *args[i + 1:]))
         return sp.Add(*terms)
-    if isinstance(expr, sp.Pow) and s not in expr.exp.free_symbols:
+    if isinstance(expr, sp.Pow) and s not in memo.free_symbols(expr.exp):
         base, exp = expr.args
-        return exp * base ** (exp - 1) * _fast_diff(base, s)
+        return exp * base ** (exp - 1) * _fast_diff(base, s, memo)
+    if isinstance(expr, (sp.Max, sp.Min)) and len(expr.args) == 2:
+        return _switch_derivative(expr, s, memo)
     return sp.diff(expr, s)
 
 
-def lane_derivative(expr: sp.Expr, s: sp.Symbol, row_lane: bool = True, stand_ins: dict | None = None
-                    ) -> Op | None:
+def _switch_derivative(expr: sp.Expr, s: sp.Symbol, memo: Memo) -> sp.Expr:
+    """d Max(a, b) = H(a - b) da + H(b - a) db, the steps swapped for Min, as sympy differentiates it, but
+    each step made on the lane nodes rather than their stand-ins: sympy evaluates a step once per distinct
+    argument (slowly when it is large), and the scalar derivatives need the same steps of the nodes."""
+    terms = []
+    for this, other in (expr.args, expr.args[::-1]):
+        d = sp.diff(this, s)
+        if d.is_zero:
+            continue
+        step = this - other if isinstance(expr, sp.Max) else other - this
+        terms.append(sp.Heaviside(memo.restore(step)) * d)
+    return sp.Add(*terms)
+
+
+def lane_derivative(expr: sp.Expr, s: sp.Symbol, row_lane: bool = True, memo: Memo | None = None) -> Op | None:
     """d expr / d s for a lane state ``s``: an operator (lane x lane, or 1 x lane when ``expr`` is a scalar
     that depends on s through lane sums), or None when zero. A lane sum inside a lane expression would make a
-    dense block and is reported. ``stand_ins`` (node -> symbol, kept across calls) gives a node the same
-    stand-in every time, so that sympy's cache serves a subexpression that several expressions share."""
-    if s not in expr.free_symbols:
+    dense block and is reported. ``memo`` is what the derivatives of one system share."""
+    memo = memo or Memo()
+    if s not in memo.free_symbols(expr):
         return None
-    stand_ins = {} if stand_ins is None else stand_ins
-    nodes = sorted({n for n in expr.atoms(MatVec, Solve, LaneSum, Broadcast) if s in n.free_symbols},
+    nodes = sorted({n for n in expr.atoms(MatVec, Solve, LaneSum, Broadcast) if s in memo.free_symbols(n)},
                    key=sp.default_sort_key)
     # keep only outermost nodes (inner ones are reached through recursion)
     outer = [n for n in nodes if not any(m != n and m.has(n) for m in nodes)]
-    for n in outer:
-        stand_ins.setdefault(n, sp.Dummy(f"m{len(stand_ins)}"))
-    stand_in = {n: stand_ins[n] for n in outer}
-    back = {d: n for n, d in stand_in.items()}
+    stand_in = memo.stand_ins(outer)
     flat = expr.xreplace(stand_in)
-    terms: list[Op | None] = [_diag(fast_diff(flat, s).xreplace(back))]
+    terms: list[Op | None] = [_diag(memo.restore(fast_diff(flat, s, memo)))]
     for node, dummy in stand_in.items():
-        outer_factor = _diag(fast_diff(flat, dummy).xreplace(back))
+        outer_factor = _diag(memo.restore(fast_diff(flat, dummy, memo)))
         if outer_factor is None:
             continue
         if isinstance(node, MatVec):
-            inner = compose(Mat(node.args[0]), lane_derivative(node.args[1], s, stand_ins=stand_ins))
+            inner = compose(Mat(node.args[0]), lane_derivative(node.args[1], s, memo=memo))
         elif isinstance(node, Solve):
-            inner = compose(InvMat(node.args[0]), lane_derivative(node.args[1], s, stand_ins=stand_ins))
+            inner = compose(InvMat(node.args[0]), lane_derivative(node.args[1], s, memo=memo))
         elif isinstance(node, LaneSum) and not row_lane:
-            inner = Row(lane_derivative(node.args[0], s, stand_ins=stand_ins))  # scalar row, lane column
+            inner = Row(lane_derivative(node.args[0], s, memo=memo))  # scalar row, lane column
         else:
             raise ModelError(f"exact Jacobian through {type(node).__name__} is not supported yet "
                              f"(in d/d{s} of {node})")
@@ -271,18 +319,19 @@ def jacobian(system: EquationSystem) -> JacobianSpec:
     entries: dict[tuple[int, int], sp.Expr] = {}
     blocks: dict[tuple[int, int], Op] = {}
     offsets = system.offsets
+    memo = Memo()
     for s_row in syms:
         expr = system.full_derivatives[s_row]
         row_lane = s_row in lanes
         for s_col in sorted((s for s in expr.free_symbols if s in index), key=lambda s: index[s]):
             col_lane = s_col in lanes
             if not row_lane and not col_lane:
-                value = fast_diff(expr, s_col)
+                value = fast_diff(expr, s_col, memo)
                 if value != 0:
                     entries[(offsets[s_row], offsets[s_col])] = value
             else:
                 op = (scalar_derivative(expr, s_col) if not col_lane
-                      else lane_derivative(expr, s_col, row_lane=row_lane))
+                      else lane_derivative(expr, s_col, row_lane=row_lane, memo=memo))
                 if op is not None:
                     blocks[(index[s_row], index[s_col])] = op
     return JacobianSpec(entries, blocks)
@@ -330,18 +379,18 @@ def derivative_program(system: EquationSystem) -> DerivativeProgram:
     index = {s: i for i, s in enumerate(states)}
     derivs: dict[sp.Symbol, dict[sp.Symbol, str]] = {}
     statements: list[Statement] = []
-    stand_ins: dict = {}
+    memo = Memo()
 
     def width(sym) -> int:
         return lanes.get(sym, 1)
 
     def partial(expr, a, row_lane):
         if not row_lane and a not in lanes:
-            d = fast_diff(expr, a)
+            d = fast_diff(expr, a, memo)
             return None if d == 0 else d
         if a not in lanes:
             return scalar_derivative(expr, a)
-        return lane_derivative(expr, a, row_lane=row_lane, stand_ins=stand_ins)
+        return lane_derivative(expr, a, row_lane=row_lane, memo=memo)
 
     def process(expr, row_sym) -> dict[sp.Symbol, str]:
         row_lane = row_sym in lanes
