@@ -34,6 +34,7 @@ class ConstantHoister:
         self.names: dict[sp.Expr, sp.Symbol] = {}
         self.order: list[tuple[sp.Symbol, sp.Expr]] = []
         self.lane_constants: set = set()
+        self.done: dict[sp.Expr, sp.Expr] = {}  # each distinct subexpression hoisted once (they share many)
 
     def full(self, lanes: int, expr: sp.Expr) -> sp.Expr:
         """``expr`` broadcast to a lane of ``lanes`` entries: a hoisted constant array when ``expr`` is
@@ -64,6 +65,11 @@ class ConstantHoister:
     def __call__(self, expr: sp.Expr) -> sp.Expr:
         if expr.is_Atom:
             return expr
+        if expr not in self.done:
+            self.done[expr] = self._hoisted(expr)
+        return self.done[expr]
+
+    def _hoisted(self, expr: sp.Expr) -> sp.Expr:
         if not isinstance(expr, sp.Expr) or isinstance(expr, ExprCondPair):
             return expr.func(*[self(a) for a in expr.args])  # conditions and pairs are not values
         if self._is_constant(expr):

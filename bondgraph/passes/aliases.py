@@ -18,15 +18,16 @@ def eliminate_aliases(d: Definitions, order: list[sp.Symbol]):
     """(assignments in ``order`` without the aliases, state equations with them substituted, the aliases)."""
     alias: dict[sp.Symbol, sp.Expr] = {}
     assignments: list[Assignment] = []
+    memo: dict = {}  # valid throughout, as each definition reads only earlier ones
     for v in order:
-        expr = d.defs[v].xreplace(alias) if alias else d.defs[v]
+        expr = xreplace_memo(d.defs[v], alias, memo) if alias else d.defs[v]
         same_kind = (v in d.lanes) == (isinstance(expr, sp.Symbol) and expr in d.lanes)
         if same_kind and (isinstance(expr, sp.Symbol) or (expr.is_number and v not in d.components)):
             alias[v] = expr
             continue
         element, kind, role = d.owner[v]
         assignments.append(Assignment(v, expr, element, kind, role))
-    derivatives = [(s, e.xreplace(alias), n) for s, e, n in d.derivatives]
+    derivatives = [(s, xreplace_memo(e, alias, memo), n) for s, e, n in d.derivatives]
     return assignments, derivatives, alias
 
 

@@ -13,7 +13,7 @@ from ..language.elements import GY, R, Junction, Se, Sf, Zero, _Storage, _TwoPor
 from ..language.errors import CausalityError, ModelError, ParameterError
 from ..language.graph import Bond, BondGraph, initial_array
 from ..language.names import Namer
-from ..language.symbols import drop_unit_floats, placeholder_element, placeholder_signal
+from ..language.symbols import drop_unit_floats, placeholder_element, placeholder_signal, xreplace_memo
 from .causality import CausalityResult
 from .system import Constraint, Ddt, StateBlock
 
@@ -265,8 +265,9 @@ class Definitions:
                                          f"{len(col)} components")
                 mapping[sym] = col[comp or 0]
         if mapping:
-            self.defs = {v: e.xreplace(mapping) for v, e in self.defs.items()}
-            self.derivatives = [(s, e.xreplace(mapping), n) for s, e, n in self.derivatives]
+            memo: dict = {}
+            self.defs = {v: xreplace_memo(e, mapping, memo) for v, e in self.defs.items()}
+            self.derivatives = [(s, xreplace_memo(e, mapping, memo), n) for s, e, n in self.derivatives]
         self.placeholder_map = mapping
 
     def drop_unit_floats(self) -> None:
