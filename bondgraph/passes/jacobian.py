@@ -178,13 +178,15 @@ def _diag(d: sp.Expr) -> Diag | None:
 
 
 class Memo:
-    """What the derivatives of one system share: each (subexpression, symbol) is differentiated once and each
+    """What the derivatives of one system share: each (subexpression, symbol) is differentiated once (by
+    ``fast_diff`` and by ``sympy_diff``, which differ in form) and each
     subexpression's free symbols are found once; each lane node has one stand-in symbol, so that sympy's cache
     serves a step or maximum that several assignments share, and putting the nodes back rebuilds each
     subexpression once."""
 
     def __init__(self):
         self.derivatives: dict = {}
+        self.sympy_forms: dict = {}
         self.free: dict = {}
         self.stand_in: dict = {}  # lane node -> its stand-in
         self.node: dict = {}  # stand-in -> its lane node
@@ -252,13 +254,41 @@ def _derivative(expr: sp.Expr, s: sp.Symbol, memo: Memo) -> sp.Expr:
     return sp.diff(expr, s)
 
 
+def sympy_diff(expr: sp.Expr, s: sp.Symbol, memo: Memo) -> sp.Expr:
+    """``sympy.diff(expr, s)``, the same expression, but each distinct (subexpression, symbol) differentiated
+    once: sums, products and powers by sympy's own rules in sympy's own form, a Max or Min as
+    :func:`_switch_derivative`, anything else by sympy."""
+    if expr is s:
+        return sp.S.One
+    if s not in memo.free_symbols(expr):
+        return sp.S.Zero
+    key = (expr, s)
+    if key not in memo.sympy_forms:
+        memo.sympy_forms[key] = _sympy_form(expr, s, memo)
+    return memo.sympy_forms[key]
+
+
+def _sympy_form(expr: sp.Expr, s: sp.Symbol, memo: Memo) -> sp.Expr:
+    if isinstance(expr, sp.Add):
+        return sp.Add(*[sympy_diff(a, s, memo) for a in expr.args])
+    if isinstance(expr, sp.Mul):  # the general Leibniz rule for one derivative; zero terms left out
+        args = expr.args
+        return sp.Add(*[sp.Mul(*args[:i], sympy_diff(a, s, memo), *args[i + 1:])
+                        for i, a in enumerate(args) if s in memo.free_symbols(a)])
+    if isinstance(expr, sp.Pow) and s not in memo.free_symbols(expr.exp):
+        return expr * (sympy_diff(expr.base, s, memo) * expr.exp / expr.base)  # b^e (db e / b)
+    if isinstance(expr, (sp.Max, sp.Min)) and len(expr.args) == 2:
+        return _switch_derivative(expr, s, memo)
+    return sp.diff(expr, s)
+
+
 def _switch_derivative(expr: sp.Expr, s: sp.Symbol, memo: Memo) -> sp.Expr:
     """d Max(a, b) = H(a - b) da + H(b - a) db, the steps swapped for Min, as sympy differentiates it, but
     each step made on the lane nodes rather than their stand-ins: sympy evaluates a step once per distinct
     argument (slowly when it is large), and the scalar derivatives need the same steps of the nodes."""
     terms = []
     for this, other in (expr.args, expr.args[::-1]):
-        d = sp.diff(this, s)
+        d = sympy_diff(this, s, memo)
         if d.is_zero:
             continue
         step = this - other if isinstance(expr, sp.Max) else other - this
@@ -297,9 +327,9 @@ def lane_derivative(expr: sp.Expr, s: sp.Symbol, row_lane: bool = True, memo: Me
     return add(terms)
 
 
-def scalar_derivative(expr: sp.Expr, s: sp.Symbol) -> Op | None:
+def scalar_derivative(expr: sp.Expr, s: sp.Symbol, memo: Memo | None = None) -> Op | None:
     """d expr / d s for a lane expression and a scalar state: a column."""
-    d = _no_delta(sp.diff(expr, s))
+    d = _no_delta(sympy_diff(expr, s, memo or Memo()))
     return None if d == 0 else Col(d)
 
 
@@ -330,7 +360,7 @@ def jacobian(system: EquationSystem) -> JacobianSpec:
                 if value != 0:
                     entries[(offsets[s_row], offsets[s_col])] = value
             else:
-                op = (scalar_derivative(expr, s_col) if not col_lane
+                op = (scalar_derivative(expr, s_col, memo) if not col_lane
                       else lane_derivative(expr, s_col, row_lane=row_lane, memo=memo))
                 if op is not None:
                     blocks[(index[s_row], index[s_col])] = op
@@ -389,7 +419,7 @@ def derivative_program(system: EquationSystem) -> DerivativeProgram:
             d = fast_diff(expr, a, memo)
             return None if d == 0 else d
         if a not in lanes:
-            return scalar_derivative(expr, a)
+            return scalar_derivative(expr, a, memo)
         return lane_derivative(expr, a, row_lane=row_lane, memo=memo)
 
     def process(expr, row_sym) -> dict[sp.Symbol, str]:
