@@ -40,10 +40,21 @@ class _Patterns:
         self.matrices = {m.symbol.name: m.value for m in system.matrices.values()}
         self.constants = {p.symbol for p in system.parameters.values()}
         self.printer = printer
+        self._constant: dict = {}  # a program has few distinct partials: each is looked at once
+        self._patterns: dict = {}
 
     def is_constant(self, partial) -> bool:
-        symbols = partial.free_symbols if isinstance(partial, sp.Basic) else partial.free_symbols()
-        return set(symbols) <= self.constants
+        if partial not in self._constant:
+            symbols = partial.free_symbols if isinstance(partial, sp.Basic) else partial.free_symbols()
+            self._constant[partial] = set(symbols) <= self.constants
+        return self._constant[partial]
+
+    def pattern(self, op: Op, rows: int, cols: int) -> sps.csr_matrix:
+        """``of``, once per distinct operator and size (the result is only read)."""
+        key = (op, rows, cols)
+        if key not in self._patterns:
+            self._patterns[key] = self.of(op, rows, cols)
+        return self._patterns[key]
 
     @functools.singledispatchmethod
     def of(self, op: Op, rows: int, cols: int) -> sps.csr_matrix:
@@ -98,7 +109,7 @@ def statement_patterns(system: EquationSystem, program: DerivativeProgram, print
             if isinstance(partial, sp.Basic):  # a scalar factor
                 local = None
             else:
-                local = patterns.of(partial, rows, inner)
+                local = patterns.pattern(partial, rows, inner)
             if source is None:
                 part = local if local is not None else _ones(rows, cols)
                 total = total + part
