@@ -456,13 +456,16 @@ def _fold_scalings(program: DerivativeProgram, lanes: set) -> DerivativeProgram:
     negates a negation is dropped, its readers reading the original."""
     same: dict[str, str] = {}  # dropped statement -> the statement that has its value
     negated: dict[str, str] = {}  # statement -> the statement it is minus
+    scales: dict = {}  # partial -> its scale: a program has few distinct partials
     statements = []
     for name, terms, rows, cols in program.statements:
         folded = []
         for partial, source, inner in terms:
             if source is not None:
                 source = same.get(source, source)
-                scale = _scale_of(partial, lanes) if rows == inner else None
+                if rows == inner and partial not in scales:
+                    scales[partial] = _scale_of(partial, lanes)
+                scale = scales[partial] if rows == inner else None
                 partial = partial if scale is None else scale
             folded.append(Term(partial, source, inner))
         if len(folded) == 1 and folded[0].source is not None and isinstance(folded[0].partial, sp.Basic):
