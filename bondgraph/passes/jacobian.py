@@ -179,10 +179,9 @@ def _diag(d: sp.Expr) -> Diag | None:
 
 class Memo:
     """What the derivatives of one system share: each (subexpression, symbol) is differentiated once (by
-    ``fast_diff`` and by ``sympy_diff``, which differ in form) and each
-    subexpression's free symbols are found once; each lane node has one stand-in symbol, so that sympy's cache
-    serves a step or maximum that several assignments share, and putting the nodes back rebuilds each
-    subexpression once."""
+    ``fast_diff`` and by ``sympy_diff``, which differ in form) and each subexpression's free symbols are found
+    once; each lane node has one stand-in symbol, so that sympy's cache serves a step or maximum that several
+    assignments share, and putting the nodes back rebuilds each subexpression once."""
 
     def __init__(self):
         self.derivatives: dict = {}
