@@ -17,7 +17,7 @@ import sympy as sp
 from .system import EquationSystem
 from ..language.errors import ModelError
 from ..language.limits import SYMBOLIC_JACOBIAN_MAX_OPS
-from ..language.symbols import Broadcast, LaneSum, MatVec, Solve, t
+from ..language.symbols import Broadcast, LaneSum, MatVec, Solve, t, xreplace_memo
 
 
 class Op:
@@ -177,14 +177,45 @@ def _diag(d: sp.Expr) -> Diag | None:
     return None if d == 0 else Diag(d)
 
 
-def fast_diff(expr: sp.Expr, s: sp.Symbol) -> sp.Expr:
+class Memo:
+    """What the derivatives of one system share: each (subexpression, symbol) is differentiated once (by
+    ``fast_diff`` and by ``sympy_diff``, which differ in form) and each subexpression's free symbols are found
+    once; each lane node has one stand-in symbol, so that sympy's cache serves a step or maximum that several
+    assignments share, and putting the nodes back rebuilds each subexpression once."""
+
+    def __init__(self):
+        self.derivatives: dict = {}
+        self.sympy_forms: dict = {}
+        self.free: dict = {}
+        self.stand_in: dict = {}  # lane node -> its stand-in
+        self.node: dict = {}  # stand-in -> its lane node
+        self.restored: dict = {}
+
+    def free_symbols(self, expr) -> set:
+        if expr not in self.free:
+            self.free[expr] = expr.free_symbols
+        return self.free[expr]
+
+    def stand_ins(self, nodes) -> dict:
+        for n in nodes:
+            if n not in self.stand_in:
+                self.stand_in[n] = sp.Dummy(f"m{len(self.stand_in)}")
+                self.node[self.stand_in[n]] = n
+        return {n: self.stand_in[n] for n in nodes}
+
+    def restore(self, expr):
+        """``expr`` with the lane nodes in place of their stand-ins."""
+        return xreplace_memo(expr, self.node, self.restored)
+
+
+def fast_diff(expr: sp.Expr, s: sp.Symbol, memo: Memo | None = None) -> sp.Expr:
     """d expr / d s by the sum, product and power rules, falling back to sympy for functions.
 
     Exact, like ``sympy.diff``, but it skips sympy's Derivative machinery and assumption queries, which
     dominate compile time for the thousands of small entries of a large Jacobian. The derivative of a step
     (a switch in a law) is taken as zero: it is a Dirac delta only on the switching surface, where the
     Jacobian is not defined anyway."""
-    return _no_delta(_fast_diff(expr, s))
+    return _no_delta(_fast_diff(expr, s, memo or Memo()))
 
 
 def _no_delta(expr: sp.Expr) -> sp.Expr:
@@ -193,50 +224,101 @@ def _no_delta(expr: sp.Expr) -> sp.Expr:
     return expr
 
 
-def _fast_diff(expr: sp.Expr, s: sp.Symbol) -> sp.Expr:
+def _fast_diff(expr: sp.Expr, s: sp.Symbol, memo: Memo) -> sp.Expr:
     if expr is s:
         return sp.S.One
-    if s not in expr.free_symbols:
+    if s not in memo.free_symbols(expr):
         return sp.S.Zero
+    key = (expr, s)
+    if key not in memo.derivatives:
+        memo.derivatives[key] = _derivative(expr, s, memo)
+    return memo.derivatives[key]
+
+
+def _derivative(expr: sp.Expr, s: sp.Symbol, memo: Memo) -> sp.Expr:
     if isinstance(expr, sp.Add):
-        return sp.Add(*[_fast_diff(a, s) for a in expr.args])
+        return sp.Add(*[_fast_diff(a, s, memo) for a in expr.args])
     if isinstance(expr, sp.Mul):
         args = expr.args
         terms = []
         for i, a in enumerate(args):
-            if s in a.free_symbols:
-                terms.append(sp.Mul(*args[:i], _fast_diff(a, s), *args[i + 1:]))
+            if s in memo.free_symbols(a):
+                terms.append(sp.Mul(*args[:i], _fast_diff(a, s, memo), *args[i + 1:]))
         return sp.Add(*terms)
-    if isinstance(expr, sp.Pow) and s not in expr.exp.free_symbols:
+    if isinstance(expr, sp.Pow) and s not in memo.free_symbols(expr.exp):
         base, exp = expr.args
-        return exp * base ** (exp - 1) * _fast_diff(base, s)
+        return exp * base ** (exp - 1) * _fast_diff(base, s, memo)
+    if isinstance(expr, (sp.Max, sp.Min)) and len(expr.args) == 2:
+        return _switch_derivative(expr, s, memo)
     return sp.diff(expr, s)
 
 
-def lane_derivative(expr: sp.Expr, s: sp.Symbol, row_lane: bool = True) -> Op | None:
+def sympy_diff(expr: sp.Expr, s: sp.Symbol, memo: Memo) -> sp.Expr:
+    """``sympy.diff(expr, s)``, the same expression, but each distinct (subexpression, symbol) differentiated
+    once: sums, products and powers by sympy's own rules in sympy's own form, a Max or Min as
+    :func:`_switch_derivative`, anything else by sympy."""
+    if expr is s:
+        return sp.S.One
+    if s not in memo.free_symbols(expr):
+        return sp.S.Zero
+    key = (expr, s)
+    if key not in memo.sympy_forms:
+        memo.sympy_forms[key] = _sympy_form(expr, s, memo)
+    return memo.sympy_forms[key]
+
+
+def _sympy_form(expr: sp.Expr, s: sp.Symbol, memo: Memo) -> sp.Expr:
+    if isinstance(expr, sp.Add):
+        return sp.Add(*[sympy_diff(a, s, memo) for a in expr.args])
+    if isinstance(expr, sp.Mul):  # the general Leibniz rule for one derivative; zero terms left out
+        args = expr.args
+        return sp.Add(*[sp.Mul(*args[:i], sympy_diff(a, s, memo), *args[i + 1:])
+                        for i, a in enumerate(args) if s in memo.free_symbols(a)])
+    if isinstance(expr, sp.Pow) and s not in memo.free_symbols(expr.exp):
+        return expr * (sympy_diff(expr.base, s, memo) * expr.exp / expr.base)  # b^e (db e / b)
+    if isinstance(expr, (sp.Max, sp.Min)) and len(expr.args) == 2:
+        return _switch_derivative(expr, s, memo)
+    return sp.diff(expr, s)
+
+
+def _switch_derivative(expr: sp.Expr, s: sp.Symbol, memo: Memo) -> sp.Expr:
+    """d Max(a, b) = H(a - b) da + H(b - a) db, the steps swapped for Min, as sympy differentiates it, but
+    each step made on the lane nodes rather than their stand-ins: sympy evaluates a step once per distinct
+    argument (slowly when it is large), and the scalar derivatives need the same steps of the nodes."""
+    terms = []
+    for this, other in (expr.args, expr.args[::-1]):
+        d = sympy_diff(this, s, memo)
+        if d.is_zero:
+            continue
+        step = this - other if isinstance(expr, sp.Max) else other - this
+        terms.append(sp.Heaviside(memo.restore(step)) * d)
+    return sp.Add(*terms)
+
+
+def lane_derivative(expr: sp.Expr, s: sp.Symbol, row_lane: bool = True, memo: Memo | None = None) -> Op | None:
     """d expr / d s for a lane state ``s``: an operator (lane x lane, or 1 x lane when ``expr`` is a scalar
     that depends on s through lane sums), or None when zero. A lane sum inside a lane expression would make a
-    dense block and is reported."""
-    if s not in expr.free_symbols:
+    dense block and is reported. ``memo`` is what the derivatives of one system share."""
+    memo = memo or Memo()
+    if s not in memo.free_symbols(expr):
         return None
-    nodes = sorted({n for n in expr.atoms(MatVec, Solve, LaneSum, Broadcast) if s in n.free_symbols},
+    nodes = sorted({n for n in expr.atoms(MatVec, Solve, LaneSum, Broadcast) if s in memo.free_symbols(n)},
                    key=sp.default_sort_key)
     # keep only outermost nodes (inner ones are reached through recursion)
     outer = [n for n in nodes if not any(m != n and m.has(n) for m in nodes)]
-    stand_in = {n: sp.Dummy(f"m{k}") for k, n in enumerate(outer)}
-    back = {d: n for n, d in stand_in.items()}
+    stand_in = memo.stand_ins(outer)
     flat = expr.xreplace(stand_in)
-    terms: list[Op | None] = [_diag(fast_diff(flat, s).xreplace(back))]
+    terms: list[Op | None] = [_diag(memo.restore(fast_diff(flat, s, memo)))]
     for node, dummy in stand_in.items():
-        outer_factor = _diag(fast_diff(flat, dummy).xreplace(back))
+        outer_factor = _diag(memo.restore(fast_diff(flat, dummy, memo)))
         if outer_factor is None:
             continue
         if isinstance(node, MatVec):
-            inner = compose(Mat(node.args[0]), lane_derivative(node.args[1], s))
+            inner = compose(Mat(node.args[0]), lane_derivative(node.args[1], s, memo=memo))
         elif isinstance(node, Solve):
-            inner = compose(InvMat(node.args[0]), lane_derivative(node.args[1], s))
+            inner = compose(InvMat(node.args[0]), lane_derivative(node.args[1], s, memo=memo))
         elif isinstance(node, LaneSum) and not row_lane:
-            inner = Row(lane_derivative(node.args[0], s))  # scalar row, lane column
+            inner = Row(lane_derivative(node.args[0], s, memo=memo))  # scalar row, lane column
         else:
             raise ModelError(f"exact Jacobian through {type(node).__name__} is not supported yet "
                              f"(in d/d{s} of {node})")
@@ -244,9 +326,9 @@ def lane_derivative(expr: sp.Expr, s: sp.Symbol, row_lane: bool = True) -> Op | 
     return add(terms)
 
 
-def scalar_derivative(expr: sp.Expr, s: sp.Symbol) -> Op | None:
+def scalar_derivative(expr: sp.Expr, s: sp.Symbol, memo: Memo | None = None) -> Op | None:
     """d expr / d s for a lane expression and a scalar state: a column."""
-    d = _no_delta(sp.diff(expr, s))
+    d = _no_delta(sympy_diff(expr, s, memo or Memo()))
     return None if d == 0 else Col(d)
 
 
@@ -266,18 +348,19 @@ def jacobian(system: EquationSystem) -> JacobianSpec:
     entries: dict[tuple[int, int], sp.Expr] = {}
     blocks: dict[tuple[int, int], Op] = {}
     offsets = system.offsets
+    memo = Memo()
     for s_row in syms:
         expr = system.full_derivatives[s_row]
         row_lane = s_row in lanes
         for s_col in sorted((s for s in expr.free_symbols if s in index), key=lambda s: index[s]):
             col_lane = s_col in lanes
             if not row_lane and not col_lane:
-                value = fast_diff(expr, s_col)
+                value = fast_diff(expr, s_col, memo)
                 if value != 0:
                     entries[(offsets[s_row], offsets[s_col])] = value
             else:
-                op = (scalar_derivative(expr, s_col) if not col_lane
-                      else lane_derivative(expr, s_col, row_lane=row_lane))
+                op = (scalar_derivative(expr, s_col, memo) if not col_lane
+                      else lane_derivative(expr, s_col, row_lane=row_lane, memo=memo))
                 if op is not None:
                     blocks[(index[s_row], index[s_col])] = op
     return JacobianSpec(entries, blocks)
@@ -325,17 +408,18 @@ def derivative_program(system: EquationSystem) -> DerivativeProgram:
     index = {s: i for i, s in enumerate(states)}
     derivs: dict[sp.Symbol, dict[sp.Symbol, str]] = {}
     statements: list[Statement] = []
+    memo = Memo()
 
     def width(sym) -> int:
         return lanes.get(sym, 1)
 
     def partial(expr, a, row_lane):
         if not row_lane and a not in lanes:
-            d = fast_diff(expr, a)
+            d = fast_diff(expr, a, memo)
             return None if d == 0 else d
         if a not in lanes:
-            return scalar_derivative(expr, a)
-        return lane_derivative(expr, a, row_lane=row_lane)
+            return scalar_derivative(expr, a, memo)
+        return lane_derivative(expr, a, row_lane=row_lane, memo=memo)
 
     def process(expr, row_sym) -> dict[sp.Symbol, str]:
         row_lane = row_sym in lanes
@@ -371,13 +455,16 @@ def _fold_scalings(program: DerivativeProgram, lanes: set) -> DerivativeProgram:
     negates a negation is dropped, its readers reading the original."""
     same: dict[str, str] = {}  # dropped statement -> the statement that has its value
     negated: dict[str, str] = {}  # statement -> the statement it is minus
+    scales: dict = {}  # partial -> its scale: a program has few distinct partials
     statements = []
     for name, terms, rows, cols in program.statements:
         folded = []
         for partial, source, inner in terms:
             if source is not None:
                 source = same.get(source, source)
-                scale = _scale_of(partial, lanes) if rows == inner else None
+                if rows == inner and partial not in scales:
+                    scales[partial] = _scale_of(partial, lanes)
+                scale = scales[partial] if rows == inner else None
                 partial = partial if scale is None else scale
             folded.append(Term(partial, source, inner))
         if len(folded) == 1 and folded[0].source is not None and isinstance(folded[0].partial, sp.Basic):
@@ -413,5 +500,27 @@ def _is_number(expr: sp.Expr, value: float) -> bool:
 
 
 def is_large(system: EquationSystem, limit: int = SYMBOLIC_JACOBIAN_MAX_OPS) -> bool:
-    """Whether the substituted equations are too large to differentiate directly (use the program)."""
-    return sum(sp.count_ops(e) for e in system.full_derivatives.values()) > limit
+    """Whether the substituted equations are too large to differentiate directly (use the program). Their
+    operations are counted from the equation that reads the fewest assignments up, and only until the count
+    passes ``limit``: substituting the largest equations of a large model is slow, and the program needs none."""
+    reads = _assignments_read(system)
+    total = 0
+    for s in sorted(system.full_derivatives, key=lambda s: reads.get(s, 0)):
+        total += sp.count_ops(system.full_derivatives[s])
+        if total > limit:
+            return True
+    return False
+
+
+def _assignments_read(system: EquationSystem) -> dict[sp.Symbol, int]:
+    """How many assignments each state's derivative reads, directly or through other assignments."""
+    targets = {a.target for a in system.assignments}
+    reads: dict[sp.Symbol, set] = {}
+
+    def closure(expr) -> set:
+        direct = {s for s in expr.free_symbols if s in targets}
+        return direct.union(*(reads.get(s, ()) for s in direct))
+
+    for a in system.assignments:  # in causal order: each reads only earlier targets
+        reads[a.target] = closure(a.expr)
+    return {s: len(closure(e)) for s, e, _ in system.derivatives}
