@@ -1,8 +1,10 @@
-"""Case 1's speed target: the generated simulator against the best scipy method on a hand-written rhs of the
-same equations (benchmarks/sphere_reference.py), over the first impact and over the whole 3 s.
+"""Case 1's speed target: the generated simulator against the best scipy method and the best SUNDIALS CVODE
+variant on a hand-written rhs of the same equations (benchmarks/sphere_reference.py), over the first second
+(impact, rebound, bounces) and over the whole 3 s.
 
-Costs are CPU seconds of this process, one run after another. Writes speed_target.md
-(``./run.sh bench speed_target [--docs]``, about 25 minutes).
+Costs are CPU seconds of this process, one run after another. CVODE needs the optional extra ``bench``
+(scikit-sundae); without it its rows are skipped with the reason printed and written. Writes speed_target.md
+(``./run.sh bench speed_target [--docs]``, about 40 minutes; ``--quick`` about a minute).
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ import time
 
 import numpy as np
 
+from . import cvode
 from .common import compile_model, out_dir, scratch_dir, shown, write_atomically
 from .work_precision import _OverBudget, simulate
 
@@ -18,15 +21,35 @@ from .work_precision import _OverBudget, simulate
 BASELINE_METHODS = {"RK45": [1e-4], "RK23": [1e-3, 1e-4], "DOP853": [1e-5], "LSODA": [1e-4], "BDF": [1e-4],
                     "Radau": [1e-4]}
 BASELINE_BUDGETS = {"LSODA": 120.0, "BDF": 120.0, "Radau": 120.0}
+QUICK_METHODS = {"RK23": [1e-3]}
+# CVODE's BDF, at most order 2 and at its default (5), with GMRES (30 Krylov vectors, no preconditioner) and
+# with SuperLU_MT given the coloured difference Jacobian; atol = rtol x each state's typical size
+# (benchmarks/cvode.py), and for comparison one scalar atol, rtol x 1e-3 as for the scipy rows
+SOLVERS = {"gmres": "GMRES(30)", "sparse": "SuperLU_MT"}
+CVODE_VARIANTS = [cvode.Variant(f"BDF{'<=2' if order == 2 else ''} {SOLVERS[solver]}", solver, order, rtol, atol)
+                  for solver, order, rtol, atol in (
+                      ("gmres", 2, 1e-3, "per state"), ("gmres", 2, 1e-4, "per state"), ("gmres", 2, 1e-3, "scalar"),
+                      ("gmres", 5, 1e-3, "per state"), ("gmres", 5, 1e-4, "per state"), ("gmres", 5, 1e-3, "scalar"),
+                      # the sparse direct solver's runs take 4-5x GMRES's (SuperLU_MT's factorizations): fewer
+                      ("sparse", 2, 1e-3, "per state"), ("sparse", 2, 3e-4, "per state"),
+                      ("sparse", 2, 1e-3, "scalar"), ("sparse", 5, 1e-3, "per state"))]
+QUICK_VARIANTS = [v for v in CVODE_VARIANTS if v.rtol == 1e-3 and v.max_order == 2
+                  and (v.linsolver == "gmres" or v.atol == "per state")]
+CVODE_BUDGET = 120.0
+SCALAR_ATOL_RATIO = 1e-3
+OURS_ROSENBROCK = (1e-3, 3e-4, 1e-4)
+GOAL = {"ratio": 10.0, "cpu": 2.0}  # issue 16: >= 10x the best of scipy and of CVODE, at most 2 CPU s
 
 
-def speed_target(window: float = 0.5, horizon: float = 3.0, budget: float = 600.0) -> dict:
-    """Case 1 over its first ``window`` seconds (the first impact and rebound): the best scipy method on the
-    hand-written rhs (implicit ones given the Jacobian's sparsity, so their differences are coloured too)
-    against the generated module's RosenbrockW, both measured against one reference. Then the issue's
-    target: Case 1 over ``horizon`` seconds, against the baseline scaled from the window (see
-    ``_over_the_horizon``)."""
+def speed_target(window: float = 1.0, horizon: float | None = 3.0, budget: float = 600.0,
+                 quick: bool = False) -> dict:
+    """Case 1 over its first ``window`` seconds (the impact, the rebound and the bounces after it): the scipy
+    methods (implicit ones given the Jacobian's sparsity, so their differences are coloured too) and CVODE's
+    variants on the hand-written rhs, against the generated module's RosenbrockW and its default settings
+    (RK45), all measured against one reference. Then, unless ``horizon`` is None, Case 1 over ``horizon``
+    seconds against the scipy baseline scaled from the window (see ``_over_the_horizon``)."""
     from scipy.integrate import solve_ivp
+    import scipy.sparse as sps
 
     from .sphere_reference import HandWrittenScene
 
@@ -35,20 +58,25 @@ def speed_target(window: float = 0.5, horizon: float = 3.0, budget: float = 600.
     hand = HandWrittenScene(module.STATE_LAYOUT)
     rows, cols, _ = model._structure
     n = model.x0.size
-    import scipy.sparse as sps
-
     sparsity = sps.csr_matrix((np.ones(rows.size), (rows, cols)), shape=(n, n))
-    t = np.linspace(0.0, window, 501)
+    t = np.linspace(0.0, window, int(round(1000 * window)) + 1)
     z = model.state_names.index("ball.position.x[2]")
     reference = simulate(model, "DOP853", 1e-9, window, t, 1e-3, 10 * budget, {"max_step": 1e-4})
     refined = simulate(model, "DOP853", 1e-10, window, t, 1e-3, 10 * budget, {"max_step": 1e-4})
+    if reference.status != "ok" or refined.status != "ok":
+        raise RuntimeError(f"the reference failed: {reference.status} / {refined.status}")
     refinement = 1e3 * np.abs(reference.y[z] - refined.y[z]).max()
+    print(f"  reference: DOP853 at 1e-10 ({refined.cpu:.0f} s); from 1e-9 the CM moved {refinement:.2g} mm",
+          flush=True)
+
+    def error_mm(y):
+        return 1e3 * np.abs(y[z] - refined.y[z]).max() if y is not None else float("nan")
     runs = []
-    for method, rtols in BASELINE_METHODS.items():
+    limits = {m: (20.0 if quick else BASELINE_BUDGETS.get(m, budget)) for m in BASELINE_METHODS}
+    for method, rtols in (QUICK_METHODS if quick else BASELINE_METHODS).items():
         for rtol in rtols:
             started = time.process_time()
-
-            limit = BASELINE_BUDGETS.get(method, budget)
+            limit = limits[method]
 
             def watched(tt, x):
                 if time.process_time() - started > limit:
@@ -60,29 +88,59 @@ def speed_target(window: float = 0.5, horizon: float = 3.0, budget: float = 600.
                                 t_eval=t, max_step=2e-4 if method in ("RK45", "RK23", "DOP853") else np.inf,
                                 **options)
                 cpu = time.process_time() - started
-                error = 1e3 * np.abs(sol.y[z] - refined.y[z]).max() if sol.success else float("nan")
+                error = error_mm(sol.y) if sol.success else float("nan")
                 status = "ok" if sol.success else f"failed: {sol.message}"
-                nfev = int(sol.nfev)
+                nfev, njev = int(sol.nfev), int(sol.njev)
             except _OverBudget:
-                cpu, error, status, nfev = time.process_time() - started, float("nan"), \
-                    f"over budget ({limit:.0f} s)", 0
-            runs.append({"side": "hand-written rhs, scipy", "method": method, "rtol": rtol, "status": status,
-                         "cpu": cpu, "nfev": nfev, "error_mm": error})
-            print(f"  baseline {method} {rtol:g}: {status} {cpu:.1f} s {error:.3g} mm", flush=True)
-    for rtol in (1e-3, 3e-4, 1e-4):
+                cpu, error, status, nfev, njev = time.process_time() - started, float("nan"), \
+                    f"over budget ({limit:.0f} s)", 0, 0
+            runs.append({"side": "hand-written rhs, scipy", "method": method, "rtol": rtol, "atol": "rtol x 1e-3",
+                         "status": status, "cpu": cpu, "nfev": nfev, "njev": njev, "error_mm": error})
+            print(f"  scipy {method} {rtol:g}: {status} {cpu:.1f} s {error:.3g} mm", flush=True)
+    skipped = cvode.unavailable()
+    jacobian = None
+    if skipped:
+        print(f"  CVODE skipped: {skipped}", flush=True)
+    else:
+        typical = cvode.typical_sizes(hand.slices, hand.m, hand.M, hand.J)
+        jacobian = cvode.ContactJacobian(hand.rhs, sparsity, hand.slices, hand.dofs, typical)
+        for variant in QUICK_VARIANTS if quick else CVODE_VARIANTS:
+            row = cvode.run(variant, hand.rhs, model.x0, t, typical=typical,
+                            scalar_atol=variant.rtol * SCALAR_ATOL_RATIO, budget=20.0 if quick else CVODE_BUDGET,
+                            jacobian=jacobian)
+            row["error_mm"] = error_mm(row.pop("y"))
+            row["atol"] = "rtol x typical size" if variant.atol == "per state" else \
+                f"{variant.rtol * SCALAR_ATOL_RATIO:g}"
+            runs.append(row)
+            print(f"  CVODE {variant.label} {variant.rtol:g} atol {row['atol']}: {row['status']} {row['cpu']:.1f} s "
+                  f"{row['error_mm']:.3g} mm", flush=True)
+    for rtol in OURS_ROSENBROCK[:1] if quick else OURS_ROSENBROCK:
         run = simulate(model, "RosenbrockW", rtol, window, t, 1e-3, budget, {})
-        error = 1e3 * np.abs(run.y[z] - refined.y[z]).max() if run.status == "ok" else float("nan")
-        runs.append({"side": "generated module", "method": "RosenbrockW", "rtol": rtol, "status": run.status,
-                     "cpu": run.cpu, "nfev": run.nfev, "njev": run.njev, "nlu": run.nlu, "error_mm": error})
-        print(f"  ours RosenbrockW {rtol:g}: {run.status} {run.cpu:.1f} s {error:.3g} mm", flush=True)
+        runs.append({"side": "generated module", "method": "RosenbrockW", "rtol": rtol, "atol": "rtol x 1e-3",
+                     "status": run.status, "cpu": run.cpu, "nfev": run.nfev, "njev": run.njev, "nlu": run.nlu,
+                     "error_mm": error_mm(run.y if run.status == "ok" else None)})
+        print(f"  ours RosenbrockW {rtol:g}: {run.status} {run.cpu:.1f} s {runs[-1]['error_mm']:.3g} mm", flush=True)
+    scene = module.SCENE  # the scene's default settings: what `bondgraph run` uses
+    run = simulate(model, scene["method"], scene["rtol"], window, t, scene["atol"] / scene["rtol"], budget,
+                   {"max_step": scene["max_step"]} if "max_step" in scene else {})
+    runs.append({"side": "generated module, defaults", "method": scene["method"], "rtol": scene["rtol"],
+                 "atol": f"{scene['atol']:g}", "status": run.status, "cpu": run.cpu, "nfev": run.nfev,
+                 "njev": run.njev, "nlu": run.nlu, "error_mm": error_mm(run.y if run.status == "ok" else None)})
+    print(f"  ours {scene['method']} defaults: {run.status} {run.cpu:.1f} s {runs[-1]['error_mm']:.3g} mm", flush=True)
 
-    def best(side):
-        good = [r for r in runs if r["side"] == side and r["status"] == "ok" and r["error_mm"] <= 0.1]
+    def best(*sides):
+        good = [r for r in runs if r["side"] in sides and r["status"] == "ok" and r["error_mm"] <= 0.1]
         return min(good, key=lambda r: r["cpu"]) if good else None
-    base, ours = best("hand-written rhs, scipy"), best("generated module")
-    result = {"window": window, "reference_refinement_mm": refinement, "runs": runs, "baseline": base,
-              "ours": ours, "ratio": (base["cpu"] / ours["cpu"]) if base and ours else None}
-    result["horizon"] = _over_the_horizon(model, horizon, base["cpu"] * horizon / window if base else None, budget)
+    base, sundials = best("hand-written rhs, scipy"), best("hand-written rhs, CVODE")
+    ours = best("generated module", "generated module, defaults")
+    result = {"window": window, "quick": quick, "reference_cpu": refined.cpu, "reference_refinement_mm": refinement,
+              "runs": runs, "baseline": base, "cvode": sundials, "cvode_skipped": skipped, "ours": ours,
+              "ratio": (base["cpu"] / ours["cpu"]) if base and ours else None,
+              "cvode_ratio": (sundials["cpu"] / ours["cpu"]) if sundials and ours else None,
+              "jacobian": None if jacobian is None else
+              {"groups": len(jacobian.groups) + len(jacobian.ball_columns), "nnz": int(jacobian.sparsity.nnz)}}
+    result["horizon"] = None if horizon is None else \
+        _over_the_horizon(model, horizon, base["cpu"] * horizon / window if base else None, budget)
     return result
 
 
@@ -116,24 +174,68 @@ def _over_the_horizon(model, horizon: float, baseline_cpu: float | None, budget:
 
 
 def write_speed_target(result: dict) -> None:
+    window = result["window"]
+    jac = result["jacobian"]
+    smallest = min((r["error_mm"] for r in result["runs"] if r["status"] == "ok"), default=float("nan"))
     lines = ["# Case 1 speed target", "",
-             f"Case 1's first {result['window']:g} s (the first impact and rebound), CM height within 0.1 mm of a "
-             f"reference (DOP853 at rtol 1e-10; refining it from 1e-9 changed the CM by "
-             f"{result['reference_refinement_mm']:.2g} mm). Scipy methods run on the hand-written rhs "
-             "(`benchmarks/sphere_reference.py`), BDF and Radau given the Jacobian's sparsity; ours is the "
-             "generated module's RosenbrockW. Regenerate with `./run.sh bench speed_target --docs`.", "",
-             "| side | method | rtol | status | CPU (s) | rhs | CM error (mm) |", "|---|---|---|---|---|---|---|"]
+             ("**A quick run (`--quick`): a smoke test on a shortened window with a few methods, not a "
+              "measurement.**\n\n" if result["quick"] else "")
+             + f"Case 1's first {window:g} s"
+             + (" (the impact, the rebound and the bounces after it)" if window >= 0.5 else "")
+             + ", the CM height within 0.1 mm of a reference: the generated module with DOP853 at rtol 1e-10 (max "
+             f"step 0.1 ms; {result['reference_cpu']:.0f} CPU s); refining it from rtol 1e-9 moved the CM height "
+             f"by at most {result['reference_refinement_mm']:.2g} mm (the smallest error reported below: "
+             f"{smallest:.2g} mm). Errors are the "
+             "largest over a 1 ms grid. Costs are CPU seconds of one process, one run after another, on a "
+             "shared 2-core machine: ratios of runs in one report are what to read. Regenerate with "
+             "`./run.sh bench speed_target --docs` (about 40 minutes; `--quick` for a smoke run).", "",
+             "- **scipy** (`solve_ivp`) on the hand-written rhs (`benchmarks/sphere_reference.py`), atol = rtol x "
+             "1e-3; explicit methods with a 0.2 ms step bound (a free fall must not step over the contact), BDF "
+             "and Radau given the Jacobian's sparsity (their differences are coloured).",
+             "- **CVODE** (SUNDIALS, through scikit-sundae, the optional extra `bench`) on the same rhs: BDF at "
+             "most order 2 (`BDF<=2`) or up to its default 5, with GMRES (SPGMR, 30 Krylov vectors, no "
+             "preconditioner; CVODE's own difference quotients for the Jacobian-vector products) or with the "
+             "sparse direct SuperLU_MT (the one sparse direct solver scikit-sundae wraps; KLU is not there) "
+             "given a forward-difference Jacobian of the hand-written rhs"
+             + (f" over the generated module's recorded sparsity ({jac['nnz']} entries), coloured so that one "
+                f"Jacobian costs about {jac['groups']} rhs calls plus one per state of a lane in contact "
+                "(`benchmarks/cvode.py`: the sphere's rows are dense over the lanes, but a lane out of contact "
+                "adds exact zeros there)" if jac else "")
+             + ". atol = rtol x each state's typical size (a block node's mass x 0.1 m/s for its momentum, "
+             "1 mm for its displacement, the sphere's mass x 0.5 m/s, a lane's gap 1 mm and its stretches "
+             "0.1 mm, ...: `SCALES` in `benchmarks/cvode.py`, read off the first second), or one scalar atol "
+             "for comparison (rtol x 1e-3, as the scipy rows). The rhs column counts every call: CVODE's, its "
+             "Krylov difference quotients' and the Jacobian's.",
+             "- **ours**: the generated module (`models/sphere_drop.py`) with RosenbrockW (atol = rtol x 1e-3) "
+             "and with the scene's default settings (`SCENE`).", ""]
+    if result["cvode_skipped"]:
+        lines += [f"CVODE rows skipped: {result['cvode_skipped']}.", ""]
+    lines += ["| side | method | rtol | atol | status | CPU (s) | rhs | Jacobians | CM error (mm) |",
+              "|---|---|---|---|---|---|---|---|---|"]
     for r in result["runs"]:
-        lines.append(f"| {r['side']} | {r['method']} | {r['rtol']:g} | {r['status']} | {r['cpu']:.1f} | "
-                     f"{r['nfev']} | {r['error_mm']:.3g} |")
-    b, o = result["baseline"], result["ours"]
-    lines += ["", f"Fastest within 0.1 mm: scipy {b['method']} at {b['rtol']:g} ({b['cpu']:.1f} s) against "
-                  f"RosenbrockW at {o['rtol']:g} ({o['cpu']:.1f} s): **{result['ratio']:.1f}x**."
-              if b and o else "No pair of runs within 0.1 mm on both sides."]
+        lines.append(f"| {r['side']} | {r['method']} | {r['rtol']:g} | {r['atol']} | {r['status']} | "
+                     f"{r['cpu']:.1f} | {r['nfev']} | {r.get('njev', 0)} | {r['error_mm']:.3g} |")
+    b, c, o = result["baseline"], result["cvode"], result["ours"]
+
+    def named(r):
+        return f"{r['method']} at {r['rtol']:g}" + (f", atol {r['atol']}" if r["side"].endswith("CVODE") else "") \
+            + f" ({r['cpu']:.1f} s)"
+    lines += ["", f"Fastest within 0.1 mm over {window:g} s (goal: ours at least {GOAL['ratio']:g}x the best of "
+                  f"scipy and of CVODE, in at most {GOAL['cpu']:g} CPU s):", ""]
+    lines.append(f"- ours: {o['side']}, {named(o)}" if o else "- ours: no run within 0.1 mm")
+    for label, other, ratio in (("scipy", b, result["ratio"]), ("CVODE", c, result["cvode_ratio"])):
+        if other is None:
+            lines.append(f"- {label}: no run within 0.1 mm" if not (label == "CVODE" and result["cvode_skipped"])
+                         else f"- {label}: skipped")
+        else:
+            lines.append(f"- {label}: {named(other)}" + (f"; ours is **{ratio:.2g}x** as fast" if ratio else ""))
     h = result["horizon"]
+    if h is None:
+        write_atomically(out_dir() / "speed_target.md", "\n".join(lines) + "\n")
+        return
     lines += ["", f"## Case 1 over {h['horizon']:g} s", "",
               f"The issue's target: the CM height within 0.1 mm over {h['horizon']:g} s, against the baseline "
-              f"above scaled from {result['window']:g} s to {h['horizon']:g} s"
+              f"of scipy above scaled from {result['window']:g} s to {h['horizon']:g} s"
               + (f" ({h['baseline_cpu']:.0f} s)." if h["baseline_cpu"] else " (none was within 0.1 mm).")
               + f" Reference: the whole scene, DOP853 at rtol 1e-10 (1e-9 differs by "
                 f"{h['reference_refinement_mm']:.2g} mm). Past about 1 s the reference sits on a rest that is "
@@ -153,5 +255,6 @@ def write_speed_target(result: dict) -> None:
 
 
 def main(quick: bool = False) -> None:
-    write_speed_target(speed_target(window=0.1, horizon=0.3) if quick else speed_target())
+    """--quick: the first 0.1 s with a few methods of each side and no 3 s horizon (about a minute)."""
+    write_speed_target(speed_target(window=0.1, horizon=None, quick=True) if quick else speed_target())
     print(f"wrote {shown(out_dir() / 'speed_target.md')}")
