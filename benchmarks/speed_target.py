@@ -207,7 +207,8 @@ def write_speed_target(result: dict) -> None:
              "for comparison (rtol x 1e-3, as the scipy rows). The rhs column counts every call: CVODE's, its "
              "Krylov difference quotients' and the Jacobian's.",
              "- **ours**: the generated module (`models/sphere_drop.py`) with RosenbrockW (atol = rtol x 1e-3) "
-             "and with the scene's default settings (`SCENE`).", ""]
+             "and with the scene's default settings (`SCENE`); its rhs column counts the rhs calls of the steps, "
+             "not those of its Jacobians (counted in their column).", ""]
     if result["cvode_skipped"]:
         lines += [f"CVODE rows skipped: {result['cvode_skipped']}.", ""]
     lines += ["| side | method | rtol | atol | status | CPU (s) | rhs | Jacobians | CM error (mm) |",
