@@ -121,10 +121,11 @@ def speed_target(window: float = 1.0, horizon: float | None = 3.0, budget: float
                      "error_mm": error_mm(run.y if run.status == "ok" else None)})
         print(f"  ours RosenbrockW {rtol:g}: {run.status} {run.cpu:.1f} s {runs[-1]['error_mm']:.3g} mm", flush=True)
     scene = module.SCENE  # the scene's default settings: what `bondgraph run` uses
-    run = simulate(model, scene["method"], scene["rtol"], window, t, scene["atol"] / scene["rtol"], budget,
-                   {"max_step": scene["max_step"]} if "max_step" in scene else {})
+    defaults = {key: scene[key] for key in ("max_step", "scale_atol") if key in scene}
+    defaults.setdefault("scale_atol", True)
+    run = simulate(model, scene["method"], scene["rtol"], window, t, scene["atol"] / scene["rtol"], budget, defaults)
     runs.append({"side": "generated module, defaults", "method": scene["method"], "rtol": scene["rtol"],
-                 "atol": f"{scene['atol']:g}", "status": run.status, "cpu": run.cpu, "nfev": run.nfev,
+                 "atol": f"{scene['atol']:g}{'' if defaults['scale_atol'] else ' unscaled'}", "status": run.status, "cpu": run.cpu, "nfev": run.nfev,
                  "njev": run.njev, "nlu": run.nlu, "error_mm": error_mm(run.y if run.status == "ok" else None)})
     print(f"  ours {scene['method']} defaults: {run.status} {run.cpu:.1f} s {runs[-1]['error_mm']:.3g} mm", flush=True)
 

@@ -146,9 +146,10 @@ def simulate(model, method: str, rtol: float, t_end: float, t_eval: np.ndarray, 
         return rhs(t, x, *terms)
     model.rhs = watched
     try:
-        # outputs=[]: the errors are taken from the states, and the baseline computes no outputs either
+        # outputs=[]: the errors are taken from the states, and the baseline computes no outputs either;
+        # atol on the states as they are (scale_atol False), as the scenes' defaults were chosen
         result = model.simulate(t_end, method=method, rtol=rtol, atol=rtol * atol_ratio, t_eval=t_eval,
-                                outputs=[], **options)
+                                outputs=[], **{"scale_atol": False, **options})
     except _OverBudget:
         return Run(method, rtol, f"over budget ({budget:.0f} s) at t = {latest[0]:.3g} s",
                    cpu=time.process_time() - started)
@@ -210,7 +211,8 @@ def write_report(results: list[dict]) -> None:
     lines = ["# Work-precision: error against cost", "",
              "Regenerate with `./run.sh bench work_precision --docs` (about an hour on this 2-core machine; "
              "`--quick` for a smoke run on a tenth of each horizon). Every run is measured against a reference "
-             "from the tightest run, refined at a tenth of its tolerance; atol = rtol x the scene's ratio. "
+             "from the tightest run, refined at a tenth of its tolerance; atol = rtol x the scene's ratio, on the "
+             "states as they are (simulate's scale_atol=False). "
              "Runs over their budget are stopped and reported. Costs are CPU seconds of one process on this "
              "machine (it was shared while these were measured; CPU time is what a run costs).", ""]
     for res in results:
