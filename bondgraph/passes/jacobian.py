@@ -224,15 +224,20 @@ def _no_delta(expr: sp.Expr) -> sp.Expr:
     return expr
 
 
-def _fast_diff(expr: sp.Expr, s: sp.Symbol, memo: Memo) -> sp.Expr:
+def _memoised(table: dict, rule, expr: sp.Expr, s: sp.Symbol, memo: Memo) -> sp.Expr:
+    """d expr / ds by ``rule``, each distinct (subexpression, symbol) once (kept in ``table``)."""
     if expr is s:
         return sp.S.One
     if s not in memo.free_symbols(expr):
         return sp.S.Zero
     key = (expr, s)
-    if key not in memo.derivatives:
-        memo.derivatives[key] = _derivative(expr, s, memo)
-    return memo.derivatives[key]
+    if key not in table:
+        table[key] = rule(expr, s, memo)
+    return table[key]
+
+
+def _fast_diff(expr: sp.Expr, s: sp.Symbol, memo: Memo) -> sp.Expr:
+    return _memoised(memo.derivatives, _derivative, expr, s, memo)
 
 
 def _derivative(expr: sp.Expr, s: sp.Symbol, memo: Memo) -> sp.Expr:
@@ -257,14 +262,7 @@ def sympy_diff(expr: sp.Expr, s: sp.Symbol, memo: Memo) -> sp.Expr:
     """``sympy.diff(expr, s)``, the same expression, but each distinct (subexpression, symbol) differentiated
     once: sums, products and powers by sympy's own rules in sympy's own form, a Max or Min as
     :func:`_switch_derivative`, anything else by sympy."""
-    if expr is s:
-        return sp.S.One
-    if s not in memo.free_symbols(expr):
-        return sp.S.Zero
-    key = (expr, s)
-    if key not in memo.sympy_forms:
-        memo.sympy_forms[key] = _sympy_form(expr, s, memo)
-    return memo.sympy_forms[key]
+    return _memoised(memo.sympy_forms, _sympy_form, expr, s, memo)
 
 
 def _sympy_form(expr: sp.Expr, s: sp.Symbol, memo: Memo) -> sp.Expr:
