@@ -93,8 +93,11 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="a progress bar on stderr (default: shown when stderr is a terminal)")
     r.add_argument("--vtk", metavar="DIR", help="write the FEM mesh over time for ParaView (DIR/<name>.pvd)")
+    r.add_argument("--xdmf", metavar="FILE.xdmf",
+                   help="write the FEM mesh over time as one XDMF time series for ParaView: FILE.xdmf and "
+                        "FILE.h5 (the mesh once, the fields per sample), and FILE_sphere.xdmf/.h5 for a sphere")
     r.add_argument("--vtk-every", type=int, default=1, metavar="N",
-                   help="with --vtk: write every N-th sample only (and the last)")
+                   help="with --vtk or --xdmf: write every N-th sample only (and the last)")
     r.add_argument("--animate", metavar="FILE.gif|mp4", help="animate the sphere on the deformed block")
     _cache_argument(r)
 
@@ -328,8 +331,8 @@ def _check_run_outputs(args, path: Path, is_model: bool) -> None:
     """Every output of ``run``, checked before the model is compiled or simulated."""
     from .outputs import PLOT_SUFFIXES, check_file, check_folder, distinct
 
-    if args.vtk_every != 1 and not args.vtk:
-        raise UserError("--vtk-every goes with --vtk")
+    if args.vtk_every != 1 and not (args.vtk or args.xdmf):
+        raise UserError("--vtk-every goes with --vtk or --xdmf")
     if args.vtk_every < 1:
         raise UserError(f"--vtk-every {args.vtk_every}: must be a positive integer")
     if args.out:
@@ -338,6 +341,8 @@ def _check_run_outputs(args, path: Path, is_model: bool) -> None:
         check_file(args.plot, "--plot", PLOT_SUFFIXES)
     if args.vtk:
         check_folder(args.vtk, "--vtk")
+    if args.xdmf:
+        _check_xdmf_target(Path(args.xdmf), sphere=False)  # the sphere's pair once the module is known
     if args.animate:
         from .animate import AnimationError, check_target
 
@@ -347,8 +352,28 @@ def _check_run_outputs(args, path: Path, is_model: bool) -> None:
             raise UserError(f"--animate: {exc}") from None
         check_file(args.animate, "--animate")
     inputs = [("the model", path)] + ([] if is_model else [("the module's sidecar", path.with_suffix(".npz"))])
-    distinct([("--out", args.out), ("--plot", args.plot), ("--animate", args.animate)], inputs)
-    _not_generated([("--out", args.out), ("--plot", args.plot), ("--animate", args.animate)])
+    xdmf = [("--xdmf", path) for path in xdmf_paths(Path(args.xdmf))] if args.xdmf else []
+    distinct([("--out", args.out), ("--plot", args.plot), ("--animate", args.animate)] + xdmf, inputs)
+    _not_generated([("--out", args.out), ("--plot", args.plot), ("--animate", args.animate)] + xdmf)
+
+
+def _check_xdmf_target(target: Path, sphere: bool) -> None:
+    """--xdmf FILE.xdmf: h5py installed, FILE.xdmf and its companions writable, and any of them that exists
+    written by bondgraph (a user's file is never replaced)."""
+    import importlib.util
+
+    from .outputs import check_file
+    from .vtk import check_xdmf_targets
+
+    check_file(target, "--xdmf", (".xdmf",))
+    if importlib.util.find_spec("h5py") is None:
+        raise UserError("--xdmf needs h5py for the HDF5 data (pip install h5py), or use --vtk DIR")
+    for path in xdmf_paths(target, sphere)[1:]:
+        check_file(path, f"--xdmf (writes '{path.name}' too)")
+    try:
+        check_xdmf_targets(target, sphere)
+    except BondGraphError as exc:
+        raise UserError(f"--xdmf: {exc}") from None
 
 
 def _not_generated(outputs) -> None:
@@ -449,18 +474,29 @@ def _import_obtained(obtained):
         raise UserError(str(exc)) from None
 
 
+def xdmf_paths(target: Path, sphere: bool = True) -> list[Path]:
+    from .vtk import xdmf_paths
+
+    return xdmf_paths(target, sphere)
+
+
+def _field_flag(args) -> str:
+    """The first flag given that needs an FEM field, for its messages."""
+    return "--vtk" if args.vtk else "--xdmf" if args.xdmf else "--animate"
+
+
 def _check_loaded(args, loaded) -> None:
     """What a run can check on the built graph, before the compile (which may take many seconds): that
     --vtk and --animate have an FEM field to show, and the integration settings the scene supplies."""
     from bondgraph_runtime.settings import SettingsError, check_integration_settings
 
-    if args.vtk or args.animate:
+    if args.vtk or args.xdmf or args.animate:
         from .meshdata import FieldError, field_body
 
         try:
             field_body(loaded.graph.tables, loaded.stem, recompile_hint=False)
         except FieldError as exc:
-            raise UserError(f"{'--vtk' if args.vtk else '--animate'}: {exc}") from None
+            raise UserError(f"{_field_flag(args)}: {exc}") from None
     scene = loaded.scene
     given = {"t_end": args.t_end, "rtol": args.rtol, "atol": args.atol}
     from_scene = {k: scene[k] for k, v in given.items() if v is None and k in scene}
@@ -563,13 +599,13 @@ def _exporters(args, module, sim, fresh: bool = False) -> list:
     rather than after it (their targets were checked by _check_run_outputs; ``fresh``: the module is this
     compiler's, from the model file)."""
     exporters = []
-    if args.vtk or args.animate:
+    if args.vtk or args.xdmf or args.animate:
         from .meshdata import FieldError, field_of
 
         try:
             field = field_of(module, sim, recompile_hint=not fresh)
         except FieldError as exc:
-            raise UserError(f"{'--vtk' if args.vtk else '--animate'}: {exc}") from None
+            raise UserError(f"{_field_flag(args)}: {exc}") from None
         if args.vtk:
             from .vtk import write_series
 
@@ -578,6 +614,13 @@ def _exporters(args, module, sim, fresh: bool = False) -> list:
             every = args.vtk_every
             exporters.append(("--vtk", directory,
                               lambda result: write_series(directory, field, result, stem, every)))
+        if args.xdmf:
+            from .vtk import write_xdmf
+
+            xdmf = Path(args.xdmf)
+            _check_xdmf_target(xdmf, sphere={"cm", "orientation"} <= set(sim.output_names))  # as sphere_pose
+            every = args.vtk_every
+            exporters.append(("--xdmf", xdmf, lambda result: write_xdmf(xdmf, field, result, every)))
         if args.animate:
             from .animate import animate
 

@@ -1,4 +1,7 @@
-"""ParaView export of an FEM run: the deformed mesh and the sphere over time, one ``.pvd`` to open.
+"""ParaView export of an FEM run: the deformed mesh and the sphere over time, as a ``.pvd`` collection of
+``.vtu`` files (one per part and sample) or as XDMF time series (the mesh once, the fields per sample).
+
+The ``.pvd`` series (``run --vtk DIR``):
 
     DIR/<stem>.pvd                  the collection: every sample's block (part 0) and sphere (part 1)
     DIR/<stem>_block_<k>.vtu        the deformed hexahedra (reference coordinates + displacement), point
@@ -7,16 +10,32 @@
                                     point data body_coordinates (the body-frame position) shows the roll
 
 Each file is written atomically and the collection last, so a ``.pvd`` only ever lists complete files.
+
+The XDMF series (``run --xdmf FILE.xdmf``), written by meshio's XDMF ``TimeSeriesWriter`` with its data in
+HDF5 (h5py), gzip-compressed:
+
+    FILE.xdmf, FILE.h5                the block: the reference mesh once; per sample displacement, velocity and
+                                      contact_force (warp the mesh by displacement to see it deformed)
+    FILE_sphere.xdmf, FILE_sphere.h5  the sphere, when the model has one: its surface at the first sample;
+                                      per sample displacement (the rigid motion since) and body_coordinates
+
+Each pair is written in a scratch folder beside FILE and moved into place, the ``.h5`` first. An existing
+file is replaced only when bondgraph wrote it (:func:`xdmf_problem`): an ``.xdmf`` by the digest in its
+second line, an ``.h5`` by the attribute this module puts on its root group.
 """
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
+import os
 import tempfile
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
+from .language.errors import OutputError
 from .language.files import atomic_write
 from .meshdata import FemField
 
@@ -68,10 +87,7 @@ def write_series(directory: Path, field: FemField, result, stem: str, every: int
     unit, triangles = sphere_surface()
     digits = max(5, len(str(len(result.t))))
     entries = []
-    if every < 1:
-        raise ValueError(f"every must be a positive integer, got {every!r}")
-    kept = sorted(set(range(0, len(result.t), every)) | ({len(result.t) - 1} if len(result.t) else set()))
-    for k in kept:
+    for k in _kept(len(result.t), every):
         t = result.t[k]
         name = f"{stem}_block_{k:0{digits}d}.vtu"
         block = meshio.Mesh(field.points + data["displacement"][k], [("hexahedron", field.cells)],
@@ -97,3 +113,146 @@ def write_series(directory: Path, field: FemField, result, stem: str, every: int
     collection = directory / f"{stem}.pvd"
     atomic_write(collection, "\n".join(lines).encode())
     return [collection]
+
+
+# ------------------------------------------------------------------------------------------------ XDMF
+#: The second line of an XDMF file bondgraph wrote: the sha256 of every byte after that line.
+XDMF_MARK = "<!-- bondgraph sha256:"
+#: The root-group attribute of an HDF5 file bondgraph wrote for an XDMF series (its value: the series' name).
+H5_MARK = "bondgraph_xdmf_series"
+
+
+def xdmf_paths(target: Path, sphere: bool = True) -> list[Path]:
+    """The files ``write_xdmf(target, ...)`` writes: FILE.xdmf and FILE.h5, and (``sphere``) FILE_sphere.xdmf
+    and FILE_sphere.h5."""
+    target = Path(target)
+    stems = [target.stem] + ([f"{target.stem}_sphere"] if sphere else [])
+    return [target.with_name(stem + suffix) for stem in stems for suffix in (target.suffix, ".h5")]
+
+
+def _sign_xdmf(text: bytes) -> bytes:
+    """meshio's XML with the digest line inserted after the XML declaration (or first, without one)."""
+    head, body = (text.split(b"\n", 1) if text.startswith(b"<?xml") else (b"", text))
+    body = body.lstrip(b"\n")
+    mark = f"{XDMF_MARK}{hashlib.sha256(body).hexdigest()} -->".encode()
+    return (head + b"\n" if head else b"") + mark + b"\n" + body
+
+
+def xdmf_problem(path: Path) -> str | None:
+    """None when ``path`` (an ``.xdmf`` or ``.h5``) is a file this module wrote (an ``.xdmf`` unchanged
+    since); otherwise why not, as a phrase."""
+    path = Path(path)
+    if path.suffix.lower() == ".h5":
+        import h5py
+
+        try:
+            with h5py.File(path, "r") as handle:
+                mark = handle.attrs.get(H5_MARK)
+        except OSError:
+            return "it is not an HDF5 file that bondgraph wrote"
+        return None if mark is not None else "it is an HDF5 file that bondgraph did not write"
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        return f"it cannot be read ({exc.strerror or exc})"
+    lines = data.split(b"\n", 2)
+    for i, line in enumerate(lines[:2]):
+        if line.startswith(XDMF_MARK.encode()):
+            body = b"\n".join(lines[i + 1:])
+            if line == f"{XDMF_MARK}{hashlib.sha256(body).hexdigest()} -->".encode():
+                return None
+            return "it was edited since bondgraph wrote it (its digest does not match)"
+    return "it was not written by bondgraph"
+
+
+def check_xdmf_targets(target: Path, sphere: bool = True) -> None:
+    """Refuse (OutputError) to replace any of the series' files that exists and is not bondgraph's."""
+    for path in xdmf_paths(target, sphere):
+        if path.exists():
+            why = xdmf_problem(path)
+            if why:
+                raise OutputError(f"'{path}' exists and is not bondgraph's to replace: {why}; remove it or "
+                                  f"choose another --xdmf")
+
+
+@contextlib.contextmanager
+def _working_directory(path: Path):
+    """meshio's TimeSeriesWriter puts its .h5 in the working directory, whatever the .xdmf's folder."""
+    before = os.getcwd()
+    os.chdir(path)
+    try:
+        yield
+    finally:
+        os.chdir(before)
+
+
+def _write_one_series(target: Path, points, cells, times, data) -> list[Path]:
+    """One XDMF time series (``data(k)`` the point data of sample ``k``) at ``target``, and its .h5 beside."""
+    import h5py
+    import meshio
+
+    h5 = target.with_suffix(".h5")
+    with tempfile.TemporaryDirectory(dir=target.parent, prefix=f".{target.name}.") as scratch:
+        scratch = Path(scratch)
+        with _working_directory(scratch):
+            with meshio.xdmf.TimeSeriesWriter(target.name) as writer:
+                writer.write_points_cells(points, cells)
+                for k, t in times:
+                    writer.write_data(t, point_data=data(k))
+        # meshio stores its datasets uncompressed: copy them, gzip-compressed, under the same names (the
+        # .xdmf names the .h5 by its file name and the datasets by theirs), and mark the file as ours
+        raw = scratch / f"{target.stem}.h5"
+        packed = scratch / f".{target.stem}.packed.h5"
+        with h5py.File(raw, "r") as source, h5py.File(packed, "w", track_order=True) as copy:
+            for name, dataset in source.items():
+                values = dataset[()]
+                options = {"compression": "gzip", "shuffle": True} if values.size > 64 else {}
+                copy.create_dataset(name, data=values, **options)
+            copy.attrs[H5_MARK] = target.name
+        os.chmod(packed, 0o666 & ~_umask())
+        os.replace(packed, h5)
+        atomic_write(target, _sign_xdmf((scratch / target.name).read_bytes()))
+    return [target, h5]
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _kept(n: int, every: int) -> list[int]:
+    """Every ``every``-th of ``n`` samples, and the last."""
+    if every < 1:
+        raise ValueError(f"every must be a positive integer, got {every!r}")
+    return sorted(set(range(0, n, every)) | ({n - 1} if n else set()))
+
+
+def write_xdmf(target: Path, field: FemField, result, every: int = 1) -> list[Path]:
+    """Write the block (and the sphere, when the model has one) as XDMF time series at every ``every``-th
+    sample of ``result`` and at its last: FILE.xdmf + FILE.h5, FILE_sphere.xdmf + FILE_sphere.h5 (see
+    :func:`xdmf_paths`). The block's mesh is the reference one; its displacement field deforms it. Return the
+    paths written. Refuses (OutputError) to replace a file bondgraph did not write."""
+    target = Path(target)
+    data = field.point_data(result)
+    pose = field.sphere_pose(result)
+    check_xdmf_targets(target, pose is not None)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    times = [(k, float(result.t[k])) for k in _kept(len(result.t), every)]
+    written = _write_one_series(target, field.points, [("hexahedron", field.cells)], times,
+                                lambda k: {key: values[k] for key, values in data.items()})
+    if pose is not None:
+        centre, rotation = pose
+        radius = field.radius or 0.0
+        if radius > 0:
+            unit, triangles = sphere_surface()
+            placed = centre[:, None, :] + radius * np.einsum("mj,kij->kmi", unit, rotation)
+            cells, body = [("triangle", triangles)], {"body_coordinates": radius * unit}
+        else:
+            placed = centre[:, None, :]
+            cells, body = [("vertex", np.zeros((1, 1), dtype=np.int64))], {}
+        first = times[0][0] if times else 0
+        sphere_target = target.with_name(f"{target.stem}_sphere{target.suffix}")
+        written += _write_one_series(sphere_target, placed[first], cells, times,
+                                     lambda k: {"displacement": placed[k] - placed[first], **body})
+    return written

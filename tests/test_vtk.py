@@ -11,7 +11,7 @@ import pytest
 
 from bondgraph.animate import animate, boundary_faces
 from bondgraph.meshdata import field_of
-from bondgraph.vtk import sphere_surface, write_series
+from bondgraph.vtk import sphere_surface, write_series, write_xdmf, xdmf_problem
 
 from ._coarse import coarse_module, coarse_module_path
 from .conftest import GENERATED, run_cli
@@ -76,6 +76,96 @@ def test_vtk_series_loads_back_with_the_right_fields(run, tmp_path):
     assert touched  # the sphere reached the block within the run
 
 
+def test_xdmf_series_matches_the_pvd_series(run, tmp_path):
+    """One XDMF time series per part (the mesh once, the fields per sample) holds what the .pvd series does:
+    the block's reference mesh plus its displacement is the .pvd's deformed mesh, the fields are equal, and
+    the sphere's surface moved by its displacement is the .pvd's sphere."""
+    pytest.importorskip("h5py")
+    _, _, field, result = run
+    (pvd,) = write_series(tmp_path / "pvd", field, result, "drop")
+    target = tmp_path / "xdmf" / "drop.xdmf"
+    written = write_xdmf(target, field, result)
+    assert [p.name for p in written] == ["drop.xdmf", "drop.h5", "drop_sphere.xdmf", "drop_sphere.h5"]
+    assert sorted(p.name for p in target.parent.iterdir()) == sorted(p.name for p in written)  # no scratch left
+    entries = ET.parse(pvd).getroot().find("Collection").findall("DataSet")
+    files = {(e.get("part"), float(e.get("timestep"))): tmp_path / "pvd" / e.get("file") for e in entries}
+    with meshio.xdmf.TimeSeriesReader(target) as reader:
+        points, cells = reader.read_points_cells()
+        assert reader.num_steps == len(result.t)
+        np.testing.assert_array_equal(points, field.points)
+        assert cells[0].type == "hexahedron"
+        np.testing.assert_array_equal(cells[0].data, field.cells)
+        steps = [reader.read_data(k) for k in range(reader.num_steps)]
+    np.testing.assert_array_equal([t for t, _, _ in steps], result.t)
+    for k in (0, len(result.t) - 1):
+        t, data, _ = steps[k]
+        block = meshio.read(files["0", t])
+        assert set(data) == set(block.point_data) == {"displacement", "velocity", "contact_force"}
+        for name, values in block.point_data.items():
+            np.testing.assert_array_equal(data[name], values)
+        np.testing.assert_array_equal(points + data["displacement"], block.points)
+    assert np.abs(steps[-1][1]["contact_force"]).sum() > 0  # the sphere touched the block by then
+    with meshio.xdmf.TimeSeriesReader(target.with_name("drop_sphere.xdmf")) as reader:
+        surface, cells = reader.read_points_cells()
+        assert cells[0].type == "triangle" and reader.num_steps == len(result.t)
+        t, data, _ = reader.read_data(len(result.t) - 1)
+    ball = meshio.read(files["1", t])
+    np.testing.assert_allclose(surface + data["displacement"], ball.points, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(data["body_coordinates"], ball.point_data["body_coordinates"])
+    # thinned as the .pvd series is: every 2nd sample and the last
+    thin = write_xdmf(tmp_path / "thin.xdmf", field, result, every=2)
+    with meshio.xdmf.TimeSeriesReader(thin[0]) as reader:
+        reader.read_points_cells()  # meshio reads the steps after the mesh
+        times = [reader.read_data(k)[0] for k in range(reader.num_steps)]
+    assert times == [float(result.t[k]) for k in (0, 2, 4, 5)]
+
+
+def test_xdmf_replaces_only_its_own_files(run, tmp_path):
+    pytest.importorskip("h5py")
+    from bondgraph.language.errors import OutputError
+
+    _, _, field, result = run
+    target = tmp_path / "drop.xdmf"
+    written = write_xdmf(target, field, result, every=5)
+    assert all(xdmf_problem(p) is None for p in written)
+    write_xdmf(target, field, result, every=5)  # its own files: replaced
+    edited = target.read_text().replace("TimeSeries_meshio", "TimeSeries_mine")
+    target.write_text(edited)
+    assert "edited" in xdmf_problem(target)
+    with pytest.raises(OutputError, match="drop.xdmf' exists and is not bondgraph's to replace"):
+        write_xdmf(target, field, result)
+    assert target.read_text() == edited
+    target.unlink()
+    mine = tmp_path / "drop_sphere.h5"
+    mine.write_bytes(b"my data")
+    with pytest.raises(OutputError, match="drop_sphere.h5' exists"):
+        write_xdmf(target, field, result)
+    assert mine.read_bytes() == b"my data" and not target.exists()
+
+
+def test_cli_xdmf_and_its_errors(tmp_path):
+    pytest.importorskip("h5py")
+    target = tmp_path / "out" / "drop.xdmf"
+    proc = run_cli("run", str(coarse_module_path()), "--t-end", "0.004", "--xdmf", str(target), "--vtk-every",
+                   "4", "--no-progress")
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(p.name for p in target.parent.iterdir()) == ["drop.h5", "drop.xdmf", "drop_sphere.h5",
+                                                               "drop_sphere.xdmf"]
+    assert f"wrote {target}\n" in proc.stdout
+    with meshio.xdmf.TimeSeriesReader(target) as reader:
+        assert reader.num_steps == 6  # samples 0, 4, ..., 20 of 21
+    (tmp_path / "theirs.h5").write_bytes(b"not ours")
+    for bad, words in ((["--xdmf", str(tmp_path / "x.vtu")], "--xdmf '%s': must end in .xdmf" % (tmp_path / "x.vtu")),
+                       (["--xdmf", str(tmp_path / "theirs.xdmf")], "--xdmf: '%s' exists and is not bondgraph's"
+                        % (tmp_path / "theirs.h5"))):
+        proc = run_cli("run", str(coarse_module_path()), "--t-end", "0.004", *bad)
+        assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
+        assert proc.stderr.startswith(f"error: {words}"), proc.stderr
+    assert (tmp_path / "theirs.h5").read_bytes() == b"not ours" and not (tmp_path / "theirs.xdmf").exists()
+    plain = run_cli("run", str(GENERATED / "mass_spring_damper.py"), "--xdmf", str(tmp_path / "m.xdmf"))
+    assert plain.returncode == 2 and plain.stderr.startswith("error: --xdmf: model 'mass_spring_damper' has no FEM")
+
+
 def test_sphere_surface_is_closed():
     points, triangles = sphere_surface(8, 4)
     edges = np.sort(np.vstack([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]]), axis=1)
@@ -114,7 +204,7 @@ def test_cli_vtk_and_its_errors(tmp_path):
     full = [float(d.get("timestep")) for d in ET.parse(out / "coarse_drop.pvd").getroot().iter("DataSet")]
     assert steps == [t for t in full if t in steps] and len(steps) == 10 and steps[-1] == full[-1]
     for bad, words in ((["--vtk", str(thin), "--vtk-every", "0"], "--vtk-every 0: must be a positive integer"),
-                       (["--vtk-every", "2"], "--vtk-every goes with --vtk")):
+                       (["--vtk-every", "2"], "--vtk-every goes with --vtk or --xdmf")):
         proc = run_cli("run", str(coarse_module_path()), "--t-end", "0.004", *bad)
         assert proc.returncode == 2 and proc.stderr.strip() == f"error: {words}", proc.stderr
     wrong = run_cli("run", str(coarse_module_path()), "--animate", str(tmp_path / "drop.avi"))
