@@ -63,16 +63,24 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--set", action="extend", nargs="+", default=[], metavar="NAME=VALUE",
                    help="override parameters of build(): --set a=1 b=2, or --set repeated")
 
-    w = sub.add_parser("draw", help="draw the bond graph as an SVG, PNG or PDF picture",
+    w = sub.add_parser("draw", help="draw the bond graph as an SVG, PNG or PDF picture, or as Graphviz source",
                        description="Draw the bond graph of MODEL.py: elements labelled type:name, a half-arrow "
                        "on each bond in the direction of positive power, causal strokes at the end that "
                        "receives effort (from the causality assignment; left out, with a warning, on a causal "
                        "conflict), vector bonds thicker than scalar ones and annotated with their size (n, or "
-                       "n×lanes). An array of components is drawn as one node labelled with its lane count; "
-                       "a field (such as an FEM block's stiffness) as one node labelled with its number of "
-                       "ports. The format follows the suffix of FILE.")
+                       "n×lanes), parallel bonds side by side. A node that stands for N scalar ports is "
+                       "labelled ×N: an element over N lanes, a field of N ports (such as an FEM block's "
+                       "stiffness; 'field' on a second line) and an array of components drawn as one node "
+                       "('array of k elements' on a second line). The format follows the suffix of FILE "
+                       "(.svg, .png, .pdf; .dot or .gv for Graphviz source) unless --format says.")
     w.add_argument("model", metavar="MODEL.py", help="a model file (defines build(**params))")
-    w.add_argument("-o", "--output", metavar="FILE.svg|png|pdf", required=True, help="the picture to write")
+    w.add_argument("-o", "--output", metavar="FILE.svg|png|pdf|dot",
+                   help="the file to write, atomically (required, except that --format dot without -o prints "
+                        "the Graphviz source)")
+    w.add_argument("--format", choices=["svg", "png", "pdf", "dot"],
+                   help="svg, png, pdf, or dot: Graphviz source to edit the layout (written without Graphviz; "
+                        "render it with dot -Tsvg, or neato -n2 -Tsvg to keep this layout); default: the "
+                        "suffix of -o")
     w.add_argument("--set", action="extend", nargs="+", default=[], metavar="NAME=VALUE",
                    help="override parameters of build(): --set a=1 b=2, or --set repeated")
     w.add_argument("--expand", action="store_true",
@@ -254,18 +262,48 @@ def cmd_equations(args) -> int:
     return 0
 
 
-def cmd_draw(args) -> int:
-    from .draw import FORMATS, draw
-    from .outputs import check_file, writing
+def _draw_format(args) -> str:
+    """The format of ``draw``: --format, else the suffix of -o; a known suffix must agree with --format, and
+    only Graphviz source may go to stdout or to a file of another suffix (foo.txt)."""
+    from .draw import FORMATS
 
-    target = check_file(args.output, "-o", FORMATS)
-    _not_generated([("-o", target)])
+    if args.output is None:
+        if args.format != "dot":
+            raise UserError("draw needs -o FILE (only --format dot prints to stdout)")
+        return "dot"
+    suffix = Path(args.output).suffix
+    by_suffix = FORMATS.get(suffix.lower())
+    if args.format is None:
+        if by_suffix is None:
+            got = f"'{suffix}'" if suffix else "no suffix"
+            raise UserError(f"-o '{args.output}': must end in {', '.join(FORMATS)} (got {got}), or give --format")
+        return by_suffix
+    if by_suffix not in (None, args.format) or (by_suffix is None and args.format != "dot"):
+        raise UserError(f"-o '{args.output}': its suffix does not match --format {args.format}")
+    return args.format
+
+
+def cmd_draw(args) -> int:
+    from .draw import diagram as make_diagram, draw, layout, to_dot
+    from .outputs import check_file, distinct, writing
+
+    fmt = _draw_format(args)
+    target = None
+    if args.output is not None:
+        target = check_file(args.output, "-o")
+        distinct([("-o", target)], [("the model", args.model)])
+        _not_generated([("-o", target)])
     model = _load(args)
-    with writing("-o", target):
-        diagram = draw(model.graph, target, collapse=not args.expand)
-    if diagram.causality_error:
-        print(f"warning: drawn without causal strokes: {one_line(diagram.causality_error)}", file=sys.stderr)
-    print(f"wrote {target}")
+    if target is None:
+        d = layout(make_diagram(model.graph, collapse=not args.expand))
+        sys.stdout.write(to_dot(d))
+    else:
+        with writing("-o", target):
+            d = draw(model.graph, target, collapse=not args.expand, fmt=fmt)
+    if d.causality_error:
+        print(f"warning: drawn without causal strokes: {one_line(d.causality_error)}", file=sys.stderr)
+    if target is not None:
+        print(f"wrote {target}")
     return 0
 
 

@@ -1,12 +1,16 @@
 """Bond-graph diagrams: element labels, half-arrows in the power direction, causal strokes, thick vector bonds.
 
-Arrays of components (elements sharing a dotted prefix, evaluated over lanes) are drawn as one node labelled
-with their lane count; a field (a C, I or R whose law is a numeric matrix, such as an FEM block's stiffness)
-is already one element and is labelled with its number of ports. Everything is laid out in inches, so that
-the overlap checks here are the ones a reader sees, and rendered with matplotlib alone (no Graphviz).
+A node that stands for many scalar ports says how many the same way, ``×N`` after its name: an element
+evaluated over N lanes ("I:block.inertia ×1620"), a field (a C, I or R whose law is a numeric matrix, such as
+an FEM block's stiffness: "C:block.stiffness ×1620", with "field: one matrix law" below) and an array of
+components (elements sharing a dotted prefix, collapsed into one node: "contact ×180", with "array of 19
+elements" below). Parallel bonds between the same two nodes are drawn side by side with their half-arrows on
+the outer sides. Everything is laid out in inches, so that the overlap checks here are the ones a reader
+sees, and rendered with matplotlib alone (no Graphviz).
 
 The pipeline is ``diagram(graph)`` (nodes, edges, causality) -> ``layout`` (positions) -> ``render``
-(a matplotlib Figure); ``draw(graph, path)`` does all three and writes the file atomically.
+(a matplotlib Figure); ``draw(graph, path)`` does all three and writes the file atomically. ``to_dot`` writes
+the same diagram as Graphviz source instead (``draw(graph, "x.dot")``), for a user to edit its layout.
 """
 
 from __future__ import annotations
@@ -23,17 +27,19 @@ import numpy as np
 from .language.errors import BondGraphError, CausalityError
 from .language.files import atomic_write
 from .language.graph import BondGraph
-from .language.names import label, one_line
+from .language.names import dot_string, label, one_line
 
-#: Output formats by file suffix.
-FORMATS = {".svg": "svg", ".png": "png", ".pdf": "pdf"}
+#: Output formats by file suffix (.dot and .gv: Graphviz source).
+FORMATS = {".svg": "svg", ".png": "png", ".pdf": "pdf", ".dot": "dot", ".gv": "dot"}
+#: Formats by the name ``--format`` takes.
+FORMAT_NAMES = ("svg", "png", "pdf", "dot")
 
 FONT_SIZE = 9.0  # points
 PAD = 0.05  # inches of box padding around a label
 GAP = 0.22  # inches kept free between node boxes
 ARROW = 0.12  # half-arrow barb length, inches
 STROKE = 0.09  # half length of a causal stroke, inches
-PARALLEL = 0.16  # inches between parallel bonds joining the same two nodes
+PARALLEL = 0.24  # inches between parallel bonds joining the same two nodes (less where the boxes are small)
 MIN_BOND = 0.55  # shortest visible bond, inches (room for the arrow, the stroke and a size label)
 
 FILL = {"Se": "#fbe3de", "Sf": "#fbe3de", "C": "#dce9f7", "I": "#dce9f7", "R": "#fcebd2", "TF": "#e3f1da",
@@ -111,10 +117,15 @@ def array_groups(graph: BondGraph) -> dict[str, list[str]]:
     return out
 
 
+FIELD_NOTE = "field: one matrix law"
+
+
 def _element_label(element, lanes_of_bond: int) -> str:
+    """``kind:name``, then ``×N`` for an element over N lanes or a field of N ports (a field also says so on a
+    second line)."""
     label = f"{element.kind}:{one_line(element.name)}"
     if is_field(element):
-        return f"{label}\nfield, {element.lanes} ports"
+        return f"{label} ×{element.lanes}\n{FIELD_NOTE}" if element.lanes > 1 else f"{label}\n{FIELD_NOTE}"
     if lanes_of_bond > 1:
         return f"{label} ×{lanes_of_bond}"
     return label
@@ -199,9 +210,19 @@ def causal_stroke(tail: np.ndarray, tip: np.ndarray, at_tip: bool, half: float =
     return end - half * n, end + half * n
 
 
-def _segments(d: Diagram) -> list[tuple[Edge, np.ndarray, np.ndarray, float]]:
+def _across(node: Node, n: np.ndarray) -> float:
+    """Half the extent of a node's box along the unit vector ``n``."""
+    return abs(n[0]) * node.width / 2 + abs(n[1]) * node.height / 2
+
+
+def _segments(d: Diagram) -> list[tuple[Edge, np.ndarray, np.ndarray, float, float]]:
     """Each edge as its visible segment (between the node boxes), parallel bonds side by side, with the side
-    of the bond (+1 left, -1 right, 0 either) away from its parallel neighbours."""
+    of the bond (+1 left, -1 right, 0 either) away from its parallel neighbours and the half length its causal
+    stroke may have (short enough not to reach a parallel neighbour).
+
+    Parallel bonds are ordered so that each half-arrow (on the left of its direction of power) faces outward:
+    the bonds one way on one side, the bonds the other way on the other. They are PARALLEL apart, or less so
+    that every one still leaves both boxes through their sides."""
     by_pair: dict[tuple[str, str], list[Edge]] = {}
     for e in d.edges:
         by_pair.setdefault(tuple(sorted((e.src, e.dst))), []).append(e)
@@ -209,14 +230,20 @@ def _segments(d: Diagram) -> list[tuple[Edge, np.ndarray, np.ndarray, float]]:
     for (a, b), edges in by_pair.items():
         pa, pb = d.positions[a], d.positions[b]
         n = left_normal(unit(pb - pa))
+        edges = sorted(edges, key=lambda e: e.src == a)  # b -> a on the -n side: its left is -n, outward
+        spacing = PARALLEL
+        if len(edges) > 1:
+            room = min(_across(d.nodes[a], n), _across(d.nodes[b], n)) - 0.03
+            spacing = max(min(PARALLEL, 2 * room / (len(edges) - 1)), 0.0)
+        stroke = STROKE if len(edges) == 1 else min(STROKE, 0.4 * spacing)
         for i, e in enumerate(edges):
-            shift = (i - (len(edges) - 1) / 2) * PARALLEL * n
+            offset = i - (len(edges) - 1) / 2
+            shift = offset * spacing * n
             s, t = d.positions[e.src] + shift, d.positions[e.dst] + shift
             ns, nt = d.nodes[e.src], d.nodes[e.dst]
             start = box_exit(s, t, d.positions[e.src], np.array([ns.width, ns.height]) / 2 + 0.03)
             end = box_exit(t, s, d.positions[e.dst], np.array([nt.width, nt.height]) / 2 + 0.03)
-            offset = i - (len(edges) - 1) / 2
-            out.append((e, start, end, float(np.sign(offset)) * (1.0 if e.src == a else -1.0)))
+            out.append((e, start, end, float(np.sign(offset)) * (1.0 if e.src == a else -1.0), stroke))
     return out
 
 
@@ -286,7 +313,7 @@ def layout(d: Diagram) -> Diagram:
     d.positions = pos
     for _ in range(12):
         _separate(pos, d.nodes, GAP)
-        short = min((float(np.hypot(*(b - a))) for _, a, b, _ in _segments(d)), default=MIN_BOND)
+        short = min((float(np.hypot(*(b - a))) for _, a, b, _, _ in _segments(d)), default=MIN_BOND)
         if short >= MIN_BOND:
             break
         centre = np.mean(list(pos.values()), axis=0)
@@ -366,7 +393,7 @@ def render(d: Diagram):
         ax.text(x, y, _escape(node.label), ha="center", va="center", fontsize=FONT_SIZE, zorder=4,
                 multialignment="center", gid=f"node:{one_line(key)}")
     prop = FontProperties(size=FONT_SIZE - 1)
-    for e, start, end, outer in _segments(d):
+    for e, start, end, outer, stroke in _segments(d):
         lw = bond_width(e.total)
         ax.plot(*np.transpose([start, end]), color="black", lw=lw, solid_capstyle="butt", zorder=2,
                 gid=f"bond:{one_line(e.bond)}")
@@ -374,7 +401,7 @@ def render(d: Diagram):
         ax.plot(*np.transpose([barb, tip]), color="black", lw=max(lw * 0.7, 1.0), zorder=2,
                 solid_capstyle="round", gid=f"arrow:{one_line(e.bond)}")
         if e.stroke_at is not None:
-            p, q = causal_stroke(start, end, e.stroke_at == e.dst, STROKE + 0.01 * lw)
+            p, q = causal_stroke(start, end, e.stroke_at == e.dst, stroke + 0.01 * lw)
             ax.plot(*np.transpose([p, q]), color="#b00000", lw=max(lw * 0.7, 1.3), zorder=2,
                     solid_capstyle="butt", gid=f"stroke:{one_line(e.bond)}")
         if e.note:
@@ -403,19 +430,73 @@ def figure_bytes(fig, fmt: str) -> bytes:
     return buffer.getvalue()
 
 
-def write_figure(fig, path: str | Path) -> None:
-    """Write a figure to ``path`` (.svg, .png or .pdf), atomically."""
+def write_figure(fig, path: str | Path, fmt: str | None = None) -> None:
+    """Write a figure to ``path`` (.svg, .png or .pdf, or as ``fmt`` says), atomically."""
     path = Path(path)
-    fmt = FORMATS.get(path.suffix.lower())
-    if fmt is None:
-        raise BondGraphError(f"cannot draw to '{path}': the suffix must be one of {', '.join(FORMATS)}")
+    fmt = fmt or FORMATS.get(path.suffix.lower())
+    if fmt not in ("svg", "png", "pdf"):
+        raise BondGraphError(f"cannot draw to '{path}': the suffix must be one of .svg, .png, .pdf")
     atomic_write(path, figure_bytes(fig, fmt))
 
 
-def draw(graph: BondGraph, path: str | Path, *, collapse: bool = True) -> Diagram:
-    """Render ``graph`` to ``path`` (.svg, .png or .pdf), written atomically; return the laid-out diagram."""
-    if Path(path).suffix.lower() not in FORMATS:
+# ----------------------------------------------------------------------------------------------- Graphviz
+def _dot_attributes(**attributes) -> str:
+    """``[key=value, ...]``; every value is a number or a string made safe by the names layer."""
+    items = []
+    for key, value in attributes.items():
+        if value is None:
+            continue
+        text = f"{value:.4g}" if isinstance(value, float) else dot_string(value, line_breaks=True)
+        items.append(f"{key}={text}")
+    return f" [{', '.join(items)}]" if items else ""
+
+
+def to_dot(d: Diagram) -> str:
+    """The diagram as Graphviz DOT source, to edit and lay out with Graphviz: ``dot -Tsvg`` lays it out
+    afresh; ``neato -n2 -Tsvg`` keeps this module's layout (each node's ``pos``, in points, when ``d`` was laid
+    out). A bond is an edge in the direction of positive power with a half-arrow (``lvee``) at its head and a
+    bar (``tee``) at the end that receives effort (the causal stroke); a vector bond is thicker and labelled
+    with its size. Every name is quoted and escaped (:func:`bondgraph.language.names.dot_string`), so no name
+    can break the syntax. Deterministic: the same diagram gives the same text."""
+    lines = ["// A bond graph drawn by bondgraph (Graphviz source; edit the layout freely).",
+             "// dot -Tsvg FILE -o FILE.svg lays it out afresh; neato -n2 -Tsvg FILE keeps bondgraph's positions.",
+             "// Half-arrow: the direction of positive power. Bar: the end that receives effort (causal stroke).",
+             "// Thick bond: a vector (size n, or n x lanes). A node labelled xN stands for N scalar ports."]
+    legend = "bond graph '" + one_line(d.name) + "'"
+    if d.causality_error:
+        legend += "\n(no causal strokes: " + one_line(d.causality_error) + ")"
+    lines.append(f"digraph {dot_string(d.name)} {{")
+    lines.append(f"  graph{_dot_attributes(label=legend, labelloc='t', fontname='Helvetica', fontsize=11.0)};")
+    lines.append(f"  node{_dot_attributes(shape='box', style='rounded,filled', fontname='Helvetica', fontsize=9.0)};")
+    lines.append(f"  edge{_dot_attributes(dir='both', arrowhead='lvee', arrowtail='none', fontname='Helvetica', fontsize=8.0, fontcolor='#1f3f99')};")
+    for key, node in d.nodes.items():
+        where = d.positions.get(key)
+        pos = None if where is None else f"{72 * float(where[0]):.1f},{72 * float(where[1]):.1f}"
+        lines.append(f"  {dot_string(key)}" + _dot_attributes(
+            label=node.label, fillcolor=FILL.get(node.kind, "white"),
+            style="rounded,filled,dashed" if node.kind == "array" else None, pos=pos,
+            width=float(node.width) if node.width else None, height=float(node.height) if node.height else None)
+            + ";")
+    for e in d.edges:
+        head = "teelvee" if e.stroke_at == e.dst else None
+        tail = "tee" if e.stroke_at == e.src and e.stroke_at != e.dst else None
+        lw = bond_width(e.total)
+        lines.append(f"  {dot_string(e.src)} -> {dot_string(e.dst)}" + _dot_attributes(
+            id="bond:" + one_line(e.bond), label=e.note or None, arrowhead=head, arrowtail=tail,
+            penwidth=float(lw) if lw != 1.0 else None) + ";")
+    lines.append("}")
+    return "\n".join(lines) + "\n"
+
+
+def draw(graph: BondGraph, path: str | Path, *, collapse: bool = True, fmt: str | None = None) -> Diagram:
+    """Render ``graph`` to ``path`` (.svg, .png, .pdf, or Graphviz source for .dot/.gv; ``fmt`` overrides the
+    suffix), written atomically; return the laid-out diagram."""
+    fmt = fmt or FORMATS.get(Path(path).suffix.lower())
+    if fmt not in FORMAT_NAMES:
         raise BondGraphError(f"cannot draw to '{path}': the suffix must be one of {', '.join(FORMATS)}")
     d = layout(diagram(graph, collapse=collapse))
-    write_figure(render(d), path)
+    if fmt == "dot":
+        atomic_write(Path(path), to_dot(d).encode())
+    else:
+        write_figure(render(d), path, fmt)
     return d

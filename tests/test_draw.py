@@ -6,7 +6,10 @@ from __future__ import annotations
 
 import functools
 import itertools
+import re
+import shutil
 import struct
+import subprocess
 import textwrap
 import xml.etree.ElementTree as ET
 
@@ -14,8 +17,8 @@ import numpy as np
 import pytest
 
 from bondgraph.passes.causality import assign_causality
-from bondgraph.draw import (bond_width, box_exit, causal_stroke, diagram, draw, half_arrow, layout,
-                            render, write_figure)
+from bondgraph.draw import (FIELD_NOTE, bond_width, box_exit, causal_stroke, diagram, draw, half_arrow, layout,
+                            render, to_dot, write_figure)
 from bondgraph.language.loader import load_model
 
 from .conftest import MODEL_NAMES, MODELS
@@ -168,7 +171,12 @@ def test_arrays_collapse_to_one_node_and_fields_show_their_ports():
     assert d.nodes["contact"].kind == "array"
     assert "contact ×180" in d.nodes["contact"].label
     assert not [k for k in d.nodes if k.startswith("contact.")]
-    assert "1620 ports" in d.nodes["block.stiffness"].label
+    # every node standing for many ports says how many the same way: xN after the name
+    assert d.nodes["block.stiffness"].label == f"C:block.stiffness ×1620\n{FIELD_NOTE}"
+    assert d.nodes["block.inertia"].label == "I:block.inertia ×1620"
+    assert d.nodes["block.v"].label == "1:block.v ×1620"
+    assert d.nodes["contact"].label == "contact ×180\narray of 19 elements"
+    assert not [n.label for n in d.nodes.values() if "ports" in n.label]
     notes = {e.bond: e.note for e in d.edges}
     assert notes["contact.point->top"] == "3×180" and notes["block.v->block.stiffness"] == "1620"
     assert notes["ball.gravity->ball.v"] == "3"
@@ -177,6 +185,42 @@ def test_arrays_collapse_to_one_node_and_fields_show_their_ports():
     assert len(full.nodes) == len(graph_of("sphere_drop").elements)
     chain, _ = drawn("chain")
     assert chain.nodes["cell"].label.startswith("cell ×10")
+
+
+def _across(points, origin, n):
+    return (np.asarray(points) - origin) @ n
+
+
+@pytest.mark.parametrize("name", ["chain", "sphere_drop"])
+def test_parallel_bonds_keep_their_arrowheads_and_strokes_apart(name):
+    """Bonds joining the same two nodes (the chain's two through its coupling, the sphere's gyrator pair) lie
+    side by side with each half-arrow on the outer side, and no barb or causal stroke reaches a neighbour."""
+    d, fig = drawn(name)
+    pairs = {}
+    for e in d.edges:
+        pairs.setdefault(frozenset((e.src, e.dst)), []).append(e)
+    groups = [edges for edges in pairs.values() if len(edges) > 1]
+    assert groups
+    for edges in groups:
+        a, b = sorted({edges[0].src, edges[0].dst})
+        origin = d.positions[a]
+        u = (d.positions[b] - origin) / np.hypot(*(d.positions[b] - origin))
+        n = np.array([-u[1], u[0]])
+        lines = {e.bond: _line(fig, f"bond:{e.bond}") for e in edges}
+        place = {bond: float(_across(xy, origin, n).mean()) for bond, xy in lines.items()}
+        width = {e.bond: [ln.get_linewidth() for ln in fig.axes[0].lines if ln.get_gid() == f"bond:{e.bond}"][0]
+                 / 72 for e in edges}
+        assert min(abs(place[x] - place[y]) for x, y in itertools.combinations(place, 2)) > 0.15
+        for e in edges:
+            others = [place[o] for o in place if o != e.bond]
+            barb = float(_across(_line(fig, f"arrow:{e.bond}")[0], origin, n))
+            if len(edges) == 2:  # two bonds: each barb points away from the other
+                assert (barb - place[e.bond]) * (place[e.bond] - others[0]) > 0, (name, e.bond)
+            marks = [barb] + list(_across(_line(fig, f"stroke:{e.bond}"), origin, n))
+            for other, o in zip([x for x in place if x != e.bond], others):
+                for x in marks:
+                    between = min(place[e.bond], x) <= o <= max(place[e.bond], x)
+                    assert not between and abs(x - o) > width[other] / 2 + 0.01, (name, e.bond, other)
 
 
 def test_a_causal_conflict_is_drawn_without_strokes(tmp_path):
@@ -194,6 +238,73 @@ def test_a_causal_conflict_is_drawn_without_strokes(tmp_path):
     assert d.causality_error and "'j'" in d.causality_error and "Sf 'b'" in d.causality_error
     assert all(e.stroke_at is None for e in d.edges)
     assert "no causal strokes" in (tmp_path / "conflict.svg").read_text()
+
+
+# ------------------------------------------------------------------------------------------ Graphviz source
+_QUOTED = re.compile(r'"((?:[^"\\]|\\.)*)"')
+EVIL = ['src"; a -> b [label=x]', 'j\\N\n<b>}', "m{", "back\\", "r // not a comment"]
+
+
+def _evil_graph():
+    from bondgraph import BondGraph, I, One, R, Se
+
+    g = BondGraph('evil" } digraph {')
+    source, junction, mass, end, damper = EVIL
+    g.add(Se(source, effort=1.0))
+    g.add(One(junction))
+    g.add(I(mass, mass=1.0))
+    g.add(One(end))
+    g.add(R(damper, r=1.0))
+    g.connect(source, junction)
+    g.connect(junction, mass)
+    g.connect(junction, end)
+    g.connect(end, damper)
+    return g
+
+
+def _dot_structure(text: str) -> str:
+    """The DOT text with every quoted string replaced by Q and the comment lines dropped: what is left must be
+    only DOT's own syntax."""
+    body = "\n".join(line for line in text.splitlines() if not line.startswith("//"))
+    return _QUOTED.sub("Q", body)
+
+
+def test_dot_source_quotes_every_name(tmp_path):
+    d = layout(diagram(_evil_graph()))
+    text = to_dot(d)
+    structure = _dot_structure(text)
+    assert re.fullmatch(r"digraph Q \{\n(  [^\n]*;\n)*\}\n?", structure), structure
+    statements = structure.splitlines()[1:-1]
+    nodes = [s for s in statements if re.fullmatch(r"  Q \[.*\];", s)]
+    edges = [s for s in statements if re.fullmatch(r"  Q -> Q \[.*\];", s)]
+    assert len(nodes) == len(d.nodes) == 5 and len(edges) == len(d.edges) == 4
+    for statement in statements:  # outside the quotes: only attribute names, numbers and separators
+        assert re.fullmatch(r"  (graph|node|edge|Q|Q -> Q) \[([a-z]+=(Q|[0-9.]+)(, )?)+\];", statement), statement
+    ids = set(_QUOTED.findall(text))
+    for name in EVIL:  # each name once as a node ID: quote and backslash escaped, the newline as two characters
+        shown = name.replace("\n", "\\n").replace("\\", "\\\\").replace('"', '\\"')
+        assert shown in ids, (name, shown)
+    path = tmp_path / "evil.dot"
+    assert draw(_evil_graph(), path).nodes.keys() == d.nodes.keys()
+    assert path.read_text() == text  # deterministic
+
+
+@pytest.mark.skipif(shutil.which("dot") is None, reason="Graphviz (dot) is not installed")
+@pytest.mark.parametrize("name", ["evil", "chain", "sphere_drop"])
+def test_graphviz_reads_the_source(name, tmp_path):
+    graph = _evil_graph() if name == "evil" else graph_of(name)
+    path = tmp_path / f"{name}.dot"
+    d = draw(graph, path)
+    proc = subprocess.run(["dot", "-Tsvg", str(path)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0 and not proc.stderr, proc.stderr
+    root = ET.fromstring(proc.stdout)
+    groups = [g for g in root.iter(f"{SVG}g") if g.get("class") in ("node", "edge")]
+    assert sum(g.get("class") == "node" for g in groups) == len(d.nodes)
+    assert sum(g.get("class") == "edge" for g in groups) == len(d.edges)
+    texts = ["".join(t.itertext()) for t in root.iter(f"{SVG}text")]
+    for node in d.nodes.values():  # each label line as the PNG shows it
+        for line in node.label.split("\n"):
+            assert line in texts, (name, line)
 
 
 def test_same_model_same_svg_bytes(tmp_path):
@@ -229,6 +340,31 @@ def test_cli_draw(tmp_path, capsys):
     assert capsys.readouterr().err.startswith("warning: drawn without causal strokes")
 
 
+def test_cli_draw_dot(tmp_path, capsys):
+    from bondgraph.cli import main
+
+    out = tmp_path / "chain.dot"
+    assert main(["draw", str(MODELS / "chain.py"), "-o", str(out)]) == 0
+    assert capsys.readouterr().out.strip() == f"wrote {out}" and out.read_text().count("digraph") == 1
+    assert main(["draw", str(MODELS / "chain.py"), "--format", "dot"]) == 0  # to stdout
+    assert capsys.readouterr().out == out.read_text()
+    other = tmp_path / "chain.txt"
+    assert main(["draw", str(MODELS / "chain.py"), "--format", "dot", "-o", str(other)]) == 0
+    assert other.read_text() == out.read_text()
+    capsys.readouterr()
+    for argv, words in (([], "error: draw needs -o FILE (only --format dot prints to stdout)"),
+                        (["--format", "png", "-o", str(tmp_path / "x.svg")],
+                         f"error: -o '{tmp_path / 'x.svg'}': its suffix does not match --format png"),
+                        (["--format", "dot", "-o", str(tmp_path / "x.png")],
+                         f"error: -o '{tmp_path / 'x.png'}': its suffix does not match --format dot"),
+                        (["-o", str(tmp_path / "x.txt")], f"error: -o '{tmp_path / 'x.txt'}': must end in"),
+                        (["--format", "dot", "-o", str(MODELS / "chain.py")], "is the model")):
+        assert main(["draw", str(MODELS / "chain.py"), *argv]) == 2, argv
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and words in err, (argv, err)
+    assert not (tmp_path / "x.png").exists() and not (tmp_path / "x.svg").exists()
+
+
 def test_cli_draw_has_complete_help(capsys):
     from bondgraph.cli import main
 
@@ -236,7 +372,8 @@ def test_cli_draw_has_complete_help(capsys):
         main(["draw", "--help"])
     text = capsys.readouterr().out
     assert done.value.code == 0
-    for word in ("half-arrow", "causal strokes", "thicker", "array of components", "--expand", "--set", "-o"):
+    for word in ("half-arrow", "causal strokes", "thicker", "array of components", "--expand", "--set", "-o",
+                 "--format", "Graphviz", "×N"):
         assert word in text
 
 

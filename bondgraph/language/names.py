@@ -195,3 +195,12 @@ def label(text: Any) -> str:
 def one_line(text: Any) -> str:
     """A message as one printable line (names in it may hold newlines or control characters)."""
     return "".join(ch if ch.isprintable() else escape(ch) for ch in str(text))
+
+
+def dot_string(text: Any, line_breaks: bool = False) -> str:
+    """``text`` as a double-quoted Graphviz DOT string (a node ID or a label) that shows what :func:`one_line`
+    shows: a double quote or a backslash is escaped, so no name can end the string or start a DOT escape
+    (``\\N``, ``\\l``); ``line_breaks``: each newline becomes DOT's ``\\n`` line break (for labels of several
+    lines made here; a newline in a name is shown as the two characters of ``\\n`` by one_line first)."""
+    parts = str(text).split("\n") if line_breaks else [str(text)]
+    return '"' + "\\n".join(one_line(p).replace("\\", "\\\\").replace('"', '\\"') for p in parts) + '"'
