@@ -345,6 +345,35 @@ class SweepResult:
     def complete(self) -> bool:
         return not self.not_run
 
+    def to_dataframe(self, index: bool = False):
+        """The table as a pandas DataFrame: one row per grid point in grid order, the columns of the CSV (grid
+        names, collected values, status, error, wall_time, nfev). Collected values and wall_time are float64,
+        NaN where a point failed or did not run; nfev is a nullable integer (``<NA>`` there); status and error
+        are strings (error None for a point that ran). ``attrs`` holds ``grid``, ``collected`` and
+        ``complete``. ``index=True`` puts the grid names in a (Multi)Index, so that ``df.to_xarray()`` gives
+        one array per column over the grid (xarray installed). Needs pandas (``pip install pandas``)."""
+        try:
+            import pandas as pd
+        except ImportError:
+            raise SweepError("SweepResult.to_dataframe needs pandas (pip install pandas); or use table_csv or "
+                             "write_table") from None
+        data = {}
+        for c in self.columns:
+            values = [row[c] for row in self.rows]
+            if c in self.collected or c == "wall_time":
+                data[c] = pd.array([math.nan if v is None else float(v) for v in values], dtype="float64")
+            elif c == "nfev":
+                data[c] = pd.array([None if v is None else int(v) for v in values], dtype="Int64")
+            elif c in ("status", "error"):
+                data[c] = pd.Series(values, dtype="object")
+            else:
+                data[c] = values
+        frame = pd.DataFrame(data, columns=self.columns)
+        if index and self.grid:
+            frame = frame.set_index(self.grid)
+        frame.attrs.update(grid=list(self.grid), collected=list(self.collected), complete=self.complete)
+        return frame
+
 
 def check_flags(t_end=None, samples=None, at_times=(), time_limit=None) -> None:
     """What simulation_options checks of the command line alone: done once more before the model is

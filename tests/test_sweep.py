@@ -245,3 +245,59 @@ def test_worker_code_ships_by_value(tmp_path):
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.split() == ["ok", "True"]
+
+
+def test_sweep_result_as_a_dataframe(output_model):
+    pd = pytest.importorskip("pandas", reason="SweepResult.to_dataframe needs pandas (the [dataframe] extra)")
+    plan = sweep.plan(output_model, sweep.parse_grid(["k=50,100", "c=0.2,0.4"]))
+    result = sweep.run_sweep(plan, [sweep.parse_collect("both:max"), sweep.parse_collect("stretch")], _options(),
+                             workers=0, progress=False)
+    frame = result.to_dataframe()
+    assert list(frame.columns) == result.columns and len(frame) == 4
+    for i, row in enumerate(result.rows):  # the numbers of the table, exactly
+        for column in ("k", "c", "both[0]:max", "both[1]:max", "stretch:final", "wall_time", "nfev"):
+            assert frame[column].iloc[i] == row[column], column
+    assert frame["both[0]:max"].dtype == np.float64 and str(frame["nfev"].dtype) == "Int64"
+    assert list(frame["status"]) == ["ok"] * 4
+    assert frame.attrs == {"grid": ["k", "c"], "collected": result.collected, "complete": True}
+    by_grid = result.to_dataframe(index=True)
+    assert by_grid.index.names == ["k", "c"]
+    assert by_grid.loc[(100.0, 0.4), "stretch:final"] == result.rows[3]["stretch:final"]
+    # the CSV and the DataFrame agree (pandas reads the CSV the sweep writes)
+    import io
+
+    from_csv = pd.read_csv(io.StringIO(sweep.table_csv(result)))
+    pd.testing.assert_frame_equal(from_csv[["k", "c", "both[0]:max", "stretch:final"]],
+                                  frame[["k", "c", "both[0]:max", "stretch:final"]])
+
+
+def test_a_failed_point_in_the_dataframe_is_nan():
+    pytest.importorskip("pandas", reason="SweepResult.to_dataframe needs pandas (the [dataframe] extra)")
+    rows = [{"k": 1.0, "x:max": 2.5, "status": "ok", "error": None, "wall_time": 0.1, "nfev": 30},
+            {"k": 2.0, "x:max": None, "status": "failed", "error": "SimulationError: blew up", "wall_time": 0.2,
+             "nfev": None},
+            {"k": 3.0, "x:max": None, "status": sweep.NOT_RUN, "error": "interrupted", "wall_time": None,
+             "nfev": None}]
+    result = sweep.SweepResult(rows, ["k", "x:max", "status", "error", "wall_time", "nfev"], ["k"], ["x:max"],
+                               1.0, 0, interrupted=True)
+    frame = result.to_dataframe()
+    assert frame["x:max"].iloc[0] == 2.5 and frame["x:max"].isna().tolist() == [False, True, True]
+    assert frame["nfev"].isna().tolist() == [False, True, True] and frame["nfev"].iloc[0] == 30
+    assert math.isnan(frame["wall_time"].iloc[2]) and frame.attrs["complete"] is False
+    assert frame["error"].iloc[1] == "SimulationError: blew up"
+
+
+def test_to_dataframe_without_pandas_is_one_clear_error(monkeypatch):
+    import builtins
+
+    real = builtins.__import__
+
+    def no_pandas(name, *args, **kwargs):
+        if name == "pandas":
+            raise ImportError("No module named 'pandas'")
+        return real(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_pandas)
+    result = sweep.SweepResult([], ["k", "status", "error", "wall_time", "nfev"], ["k"], [], 0.0, 0)
+    with pytest.raises(sweep.SweepError, match="needs pandas"):
+        result.to_dataframe()
