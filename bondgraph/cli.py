@@ -366,7 +366,7 @@ def _not_generated(outputs) -> None:
 
 def cmd_run(args) -> int:
     from .language.loader import parse_assignments
-    from .outputs import writing
+    from .outputs import describe_final, units_of, writing
 
     _check_integration_flags(args)
     if args.time_limit is not None and not args.time_limit > 0:
@@ -403,6 +403,8 @@ def cmd_run(args) -> int:
             options["max_step"] = scene["max_step"]
         options["scale_atol"] = not args.unscaled_atol and scene.get("scale_atol", True)
         n_eval = int(scene.get("n_eval", 1001))
+        units = units_of(module)  # a bad SCENE["units"] is refused before the run
+        plotted = _plotted(args, scene, sim)
         exporters = _exporters(args, module, sim, fresh=is_model)
         progress = sys.stderr.isatty() if args.progress is None else args.progress
         try:
@@ -419,8 +421,7 @@ def cmd_run(args) -> int:
           f"{s['nfev']} rhs evaluations, {s['njev']} Jacobians, "
           f"{s['wall_time']:.3f} s wall")
     print(accuracy_note(scene, method, rtol, atol, s["atol_scaled"]))
-    final = ", ".join(f"{one_line(n)}={v:.6g}" for n, v in list(zip(result.state_names, result.y[:, -1]))[:8])
-    print(f"final state: {final}{' ...' if len(result.state_names) > 8 else ''}")
+    print(describe_final(result, module, units))
     if args.out:
         with writing("--out", args.out):
             write_results(Path(args.out), result)
@@ -431,10 +432,23 @@ def cmd_run(args) -> int:
         for path_written in written:
             print(f"wrote {path_written}")
     if args.plot:
+        from .plots import run_states
+
         with writing("--plot", args.plot):
-            plot_results(Path(args.plot), result, scene.get("plot"), title=scene.get("title", path.stem))
+            run_states(Path(args.plot), result, plotted, units, title=scene.get("title", path.stem))
         print(f"wrote {args.plot}")
     return 0
+
+
+def _plotted(args, scene: dict, sim) -> list[str]:
+    """The states ``--plot`` draws (SCENE["plot"], default the first six), checked before the run."""
+    if not args.plot:
+        return []
+    names = list(scene.get("plot") or sim.state_names[:6])
+    missing = [n for n in names if n not in sim.state_names]
+    if missing:
+        raise UserError(f"--plot: SCENE['plot'] names unknown state(s): {', '.join(map(one_line, missing))}")
+    return names
 
 
 def _import_obtained(obtained):
@@ -462,6 +476,12 @@ def _check_loaded(args, loaded) -> None:
         except FieldError as exc:
             raise UserError(f"{'--vtk' if args.vtk else '--animate'}: {exc}") from None
     scene = loaded.scene
+    from .outputs import scene_units
+
+    try:
+        scene_units(scene)
+    except BondGraphError as exc:
+        raise UserError(f"'{loaded.path.name}': {exc}") from None
     given = {"t_end": args.t_end, "rtol": args.rtol, "atol": args.atol}
     from_scene = {k: scene[k] for k, v in given.items() if v is None and k in scene}
     try:
@@ -520,7 +540,7 @@ def cmd_sweep(args) -> int:
         sys.stdout.write(sweep.table_csv(result))
     if args.plot:
         with writing("--plot", args.plot):
-            sweep.plot_sweep(Path(args.plot), result, title=Path(args.model).stem)
+            sweep.plot_sweep(Path(args.plot), result, title=Path(args.model).stem, units=sweep.plot_units(plan))
         print(f"wrote {args.plot}")
     return sweep.EXIT_POINTS_FAILED if result.failed else 0
 
@@ -613,31 +633,6 @@ def write_results(path: Path, result) -> None:
         arrays[f"out.{key}"] = np.asarray(value)
     buffer = io.BytesIO()
     np.savez_compressed(buffer, **arrays)
-    atomic_write(path, buffer.getvalue())
-
-
-def plot_results(path: Path, result, names: list[str] | None, title: str) -> None:
-    """Plot chosen states (default: up to six) against time; written atomically."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    names = names or result.state_names[:6]
-    missing = [n for n in names if n not in result.state_names]
-    if missing:
-        raise UserError(f"cannot plot unknown state(s): {', '.join(missing)}")
-    fig, axes = plt.subplots(len(names), 1, sharex=True, figsize=(7, 1.8 + 1.6 * len(names)), squeeze=False)
-    for ax, name in zip(axes[:, 0], names):
-        ax.plot(result.t, result.state(name), lw=1.2)
-        ax.set_ylabel(name)
-        ax.grid(alpha=0.3)
-    axes[-1, 0].set_xlabel("t [s]")
-    axes[0, 0].set_title(title)
-    fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format=path.suffix.lstrip(".") or "png", dpi=110)
-    plt.close(fig)
     atomic_write(path, buffer.getvalue())
 
 

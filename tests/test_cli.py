@@ -288,3 +288,50 @@ def test_run_says_which_error_class_its_settings_were_chosen_for():
     proc = run_cli("run", str(MODELS / "mass_spring_damper.py"), "--t-end", "1", "--method", "RosenbrockW")
     assert proc.returncode == 0, proc.stderr
     assert "with RosenbrockW" in proc.stdout and "error class:" in proc.stdout
+
+
+def test_run_of_a_scene_prints_its_outputs_with_units():
+    """Issue 18: a run of an FEM scene ends with the scene's outputs (CM in mm, indentation, contact count),
+    not the first states of the block."""
+    from ._coarse import coarse_module_path
+
+    proc = run_cli("run", str(coarse_module_path()), "--t-end", "0.02", "--no-progress")
+    assert proc.returncode == 0, proc.stderr
+    summary = proc.stdout.split("error class:")[1].split("\n", 1)[1]
+    assert summary.startswith("outputs at t = 0.02 s: cm = (100, 20, ")
+    for shown in (") mm;", "indentation = ", " mm;", "contact_count = ", "contact_area = ", " mm^2",
+                  "contact_forces (sum of ", " N"):
+        assert shown in summary, shown
+    assert "final state" not in proc.stdout and "block.inertia" not in proc.stdout
+    assert len(summary.splitlines()) <= 5
+
+
+def test_run_of_a_model_without_outputs_prints_its_states(tmp_path):
+    proc = run_cli("run", str(MODELS / "mass_spring_damper.py"), "--t-end", "1")
+    assert proc.returncode == 0, proc.stderr
+    last = proc.stdout.strip().splitlines()[-1]
+    assert last.startswith("final state at t = 1 s: mass.p = ") and "; spring.q = " in last
+    model = tmp_path / "msd_units.py"
+    source = (MODELS / "mass_spring_damper.py").read_text()
+    model.write_text(source.replace('"plot": ["spring.q", "mass.p"]}',
+                                    '"plot": ["spring.q", "mass.p"], "units": {"spring.q": ["m", "mm"]}}'))
+    proc = run_cli("run", str(model), "--t-end", "30", "--set", "k=400", "--plot", str(tmp_path / "p.png"))
+    assert proc.returncode == 0, proc.stderr
+    assert "; spring.q = 2.50" in proc.stdout and " mm\n" in proc.stdout  # F / k = 2.5 mm
+    assert (tmp_path / "p.png").exists()
+
+
+def test_bad_scene_units_and_plot_names_are_refused_before_the_run(tmp_path):
+    source = (MODELS / "mass_spring_damper.py").read_text()
+    bad_unit = tmp_path / "bad_unit.py"
+    bad_unit.write_text(source.replace('"plot": ["spring.q", "mass.p"]}',
+                                       '"plot": ["spring.q"], "units": {"spring.q": ["m", "furlong"]}}'))
+    proc = run_cli("run", str(bad_unit))
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and not proc.stdout
+    assert proc.stderr.startswith("error: 'bad_unit.py': SCENE['units'] of 'spring.q': cannot show 'm' in 'furlong'")
+    bad_plot = tmp_path / "bad_plot.py"
+    bad_plot.write_text(source.replace('"plot": ["spring.q", "mass.p"]', '"plot": ["spring.x"]'))
+    proc = run_cli("run", str(bad_plot), "--plot", str(tmp_path / "p.png"))
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1
+    assert "error: --plot: SCENE['plot'] names unknown state(s): spring.x" in proc.stderr
+    assert "simulated" not in proc.stdout and not (tmp_path / "p.png").exists()
