@@ -8,6 +8,8 @@ import numpy as np
 
 from .language.files import atomic_write
 
+MM = 1e3  # the figures show lengths in mm, the scale of the paper's block and of its numbers
+
 
 def _pyplot():
     import matplotlib
@@ -31,14 +33,28 @@ def _save(fig, path: Path, tight: bool = True) -> Path:
     return path
 
 
+def run_states(path: Path, result, names: list[str], units, title: str) -> Path:
+    """``run --plot``: the chosen states against time, one panel each, each in its unit where known
+    (``units``: bondgraph.outputs.Units); written atomically."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(len(names), 1, sharex=True, figsize=(7, 1.8 + 1.6 * len(names)), squeeze=False)
+    for ax, name in zip(axes[:, 0], names):
+        ax.plot(result.t, units.show(name, result.state(name)), lw=1.2)
+        ax.set_ylabel(units.axis(name))
+        ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("t (s)")
+    axes[0, 0].set_title(title)
+    return _save(fig, path)
+
+
 def cm_height(result, path: Path, rest_line: float) -> Path:
     """Fig. 4: CM height against time, with the CM height resting on the undeformed block."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(7, 3.6))
-    ax.plot(result.t, result.outputs["cm"][2], lw=1.0, label="CM z")
-    ax.axhline(rest_line, color="red", lw=0.8, label="resting on the undeformed block")
+    ax.plot(result.t, result.outputs["cm"][2] * MM, lw=1.0, label="CM z")
+    ax.axhline(rest_line * MM, color="red", lw=0.8, label="resting on the undeformed block")
     ax.set_xlabel("t (s)")
-    ax.set_ylabel("z (m)")
+    ax.set_ylabel("CM height z (mm)")
     ax.legend(loc="upper right")
     ax.grid(alpha=0.3)
     return _save(fig, path)
@@ -49,8 +65,8 @@ def cm_xyz(result, path: Path) -> Path:
     plt = _pyplot()
     fig, axes = plt.subplots(3, 1, figsize=(7, 6), sharex=True)
     for ax, row, label in zip(axes, result.outputs["cm"], "xyz"):
-        ax.plot(result.t, row, lw=1.0)
-        ax.set_ylabel(f"{label} (m)")
+        ax.plot(result.t, row * MM, lw=1.0)
+        ax.set_ylabel(f"CM {label} (mm)")
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("t (s)")
     return _save(fig, path)
@@ -90,23 +106,35 @@ def contact_force_map(result, path: Path, instants: int = 4) -> Path:
     vmax = force[picks].max()
     centre = o["cm"][:, picks[len(picks) // 2]]
     for ax, k in zip(axes, picks):
-        image = ax.scatter(nodes[:, 0], nodes[:, 1], c=force[k], s=30, cmap="viridis", vmin=0, vmax=vmax)
-        ax.set_xlim(centre[0] - 0.035, centre[0] + 0.035)
+        image = ax.scatter(nodes[:, 0] * MM, nodes[:, 1] * MM, c=force[k], s=30, cmap="viridis", vmin=0,
+                           vmax=vmax)
+        ax.set_xlim((centre[0] - 0.035) * MM, (centre[0] + 0.035) * MM)
         ax.set_title(f"t = {result.t[k] * 1e3:.1f} ms, {total[k]:.0f} N")
-        ax.set_xlabel("x (m)")
+        ax.set_xlabel("x (mm)")
         ax.set_aspect("equal")
-    axes[0].set_ylabel("y (m)")
+    axes[0].set_ylabel("y (mm)")
     fig.colorbar(image, ax=list(axes), label="normal force on node (N)")
     return _save(fig, path, tight=False)
 
 
 def sphere_on_mesh(result, dofs: dict, path: Path, times=(0.0, 1.312), radius: float = 0.02) -> Path:
-    """Fig. 5: the sphere on the deformed block at two instants, the marker showing the roll."""
+    """Fig. 5: the sphere on the deformed block at two instants, the marker showing the roll. The axes span
+    the block and the whole sphere at both instants (the sphere starts at x = 20 mm, its radius from the
+    block's end), in mm, with ticks every 50 mm along the block and every 20 mm across it and up."""
+    from matplotlib.ticker import FuncFormatter, MultipleLocator
+
     plt = _pyplot()
     rows = [i for i, n in enumerate(result.state_names) if n.startswith("block.stiffness.q")]
-    fig = plt.figure(figsize=(6.0 * len(times), 3.6))
-    for panel, when in enumerate(times):
-        k = int(np.argmin(np.abs(result.t - when)))
+    picks = [int(np.argmin(np.abs(result.t - when))) for when in times]
+    centres = result.outputs["cm"][:, picks]
+    margin = 0.004
+    lo = np.minimum([dofs["x"].min(), dofs["y"].min(), 0.0], (centres - radius).min(axis=1)) - margin
+    hi = np.maximum([dofs["x"].max(), dofs["y"].max(), dofs["z"].max()], (centres + radius).max(axis=1)) + margin
+    lo[2] = 0.0  # the block's fixed bottom face
+    span = hi - lo
+    in_mm = FuncFormatter(lambda value, _: f"{value * MM:.0f}")
+    fig = plt.figure(figsize=(6.0 * len(times), 3.4))
+    for panel, k in enumerate(picks):
         ax = fig.add_subplot(1, len(times), panel + 1, projection="3d", computed_zorder=False)
         _draw_top_face(ax, dofs, result.y[rows, k])
         c = result.outputs["cm"][:, k]
@@ -115,15 +143,21 @@ def sphere_on_mesh(result, dofs: dict, path: Path, times=(0.0, 1.312), radius: f
                         c[2] + radius * np.cos(v), color="lightsteelblue", alpha=0.9, linewidth=0, zorder=5)
         marker = result.outputs["marker"][:, k]
         ax.scatter(*marker, color="red", s=40, depthshade=False, zorder=6)
-        ax.set_title(f"t = {result.t[k]:.3f} s", y=0.92)
-        ax.set_xlim(0, 0.2)
-        ax.set_ylim(-0.01, 0.05)
-        ax.set_zlim(0, 0.07)
-        ax.set_box_aspect((0.2, 0.06, 0.07), zoom=1.35)
+        ax.set_title(f"t = {result.t[k]:.3f} s", y=0.95)
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+        ax.set_zlim(lo[2], hi[2])
+        ax.set_box_aspect(tuple(span), zoom=1.25)
         ax.view_init(elev=22, azim=-62)
-        ax.set_xlabel("x (m)")
-        ax.tick_params(labelsize=7)
-    fig.subplots_adjust(left=0, right=1, bottom=0.02, top=0.98, wspace=0.0)
+        for axis, step in ((ax.xaxis, 0.05), (ax.yaxis, 0.02), (ax.zaxis, 0.02)):
+            axis.set_major_locator(MultipleLocator(step))
+            axis.set_major_formatter(in_mm)
+        ax.set_xlabel("x (mm)", labelpad=2)
+        ax.set_ylabel("y (mm)", labelpad=-4)
+        ax.set_zlabel("z (mm)", labelpad=-2)
+        ax.tick_params(labelsize=7, pad=0)
+        ax.tick_params(axis="y", pad=-3)
+    fig.subplots_adjust(left=0, right=0.98, bottom=0.02, top=0.98, wspace=0.05)
     return _save(fig, path, tight=False)
 
 
