@@ -596,6 +596,16 @@ def write_table(path: Path, result: SweepResult) -> None:
     atomic_write(path, sink.getvalue().to_pybytes())
 
 
+def _legend(units, name: str, value: Any) -> str:
+    """``name=value`` for a legend, the value in the name's shown unit (``height=60 mm``)."""
+    unit = units[name]
+    number = _as_float(value)
+    if unit is None or math.isnan(number):
+        return f"{name}={_cell(value)}"
+    shown = float(unit.show(number))
+    return f"{name}={shown:g}{' ' + unit.label if unit.label else ''}"
+
+
 def _as_float(value: Any) -> float:
     try:
         return float(value)
@@ -603,8 +613,27 @@ def _as_float(value: Any) -> float:
         return math.nan
 
 
-def plot_sweep(path: Path, result: SweepResult, title: str = "") -> None:
-    """One panel per collected value against the first grid parameter; one line per value of the others."""
+def plot_units(plan_: Plan):
+    """The units of a sweep's grid names and collected values (bondgraph.outputs.units_of), from the first of
+    its modules that compiled."""
+    from .outputs import Units, units_of
+
+    module = next((c.module for c in plan_.modules.values() if c.module is not None), None)
+    return units_of(module) if module is not None else Units()
+
+
+def _collected_unit(units, column: str):
+    """The unit of a collected column NAME[INDEX]:REDUCER: the value's own, seconds for argmin/argmax."""
+    from .outputs import SECOND
+
+    name, _, reducer = column.rpartition(":")
+    return SECOND if reducer in ("argmin", "argmax") else units[name or column]
+
+
+def plot_sweep(path: Path, result: SweepResult, title: str = "", units=None) -> None:
+    """One panel per collected value against the first grid parameter; one line per value of the others.
+    ``units`` (bondgraph.outputs.Units, e.g. from :func:`plot_units`): the axes show each quantity in its
+    unit, lengths in mm where the scene's table says so."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -618,14 +647,23 @@ def plot_sweep(path: Path, result: SweepResult, title: str = "") -> None:
     cols = 1 if n == 1 else 2
     nrows = math.ceil(n / cols)
     fig, axes = plt.subplots(nrows, cols, figsize=(5.2 * cols, 2.0 + 2.4 * nrows), squeeze=False)
+    from .outputs import Units
+
+    units = units if units is not None else Units()
+    x_unit = units[x_name]
     for ax, column in zip(axes.flat, result.collected):
+        y_unit = _collected_unit(units, column)
         for key, rows in series.items():
             xs = [_as_float(r[x_name]) for r in rows]
             ys = [_as_float(r[column]) if r["status"] == "ok" else math.nan for r in rows]
-            label = ", ".join(f"{k}={_cell(v)}" for k, v in zip(others, key)) or None
+            if x_unit:
+                xs = list(x_unit.show(xs))
+            if y_unit:
+                ys = list(y_unit.show(ys))
+            label = ", ".join(_legend(units, k, v) for k, v in zip(others, key)) or None
             ax.plot(xs, ys, "o-", lw=1.2, ms=4, label=label)
-        ax.set_xlabel(x_name)
-        ax.set_ylabel(column)
+        ax.set_xlabel(x_unit.axis(x_name) if x_unit else x_name)
+        ax.set_ylabel(y_unit.axis(column) if y_unit else column)
         ax.grid(alpha=0.3)
         if others:
             ax.legend(fontsize=7)
