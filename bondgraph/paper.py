@@ -56,42 +56,102 @@ def rest_line(result) -> float:
     return float(result.outputs["cm"][2, 0] + result.outputs["indentation"][0])
 
 
+#: The sphere is at rest when its CM speed (each component) stays below REST_SPEED (m/s) over the last tenth of
+#: the run, and over at least its last REST_WINDOW seconds, and it lies on the block at the end. The rest_*
+#: numbers are measured only then: a run that ends while the sphere falls or bounces has no rest to report.
+REST_SPEED = 1e-3
+REST_WINDOW = 0.1
+#: When Case 2's PD controllers engage (models/sphere_roll.py pd_start): the roll's numbers are measured there.
+ROLL_ENGAGE = 1.5
+
+
+def rest_window(t) -> np.ndarray:
+    """The samples the rest criterion looks at: the last tenth of the run, at least its last REST_WINDOW s."""
+    return t >= t[-1] - max(0.1 * (t[-1] - t[0]), REST_WINDOW)
+
+
+def not_at_rest(result, mass: float) -> str | None:
+    """Why the run does not show the sphere at rest (None: it does), by the criterion of REST_SPEED."""
+    t, o = result.t, result.outputs
+    window = rest_window(t)
+    speed = float(np.abs(o["p"][:, window] / mass).max())
+    length = float(t[-1] - t[window][0])
+    if window.all():
+        return (f"the run ({t[-1] - t[0]:g} s) is shorter than the {REST_WINDOW:g} s the sphere must stay "
+                f"still to count as at rest")
+    if speed >= REST_SPEED:
+        return (f"the sphere is still moving at the end: its CM speed reaches {speed * 1e3:.3g} mm/s in the "
+                f"last {length:.3g} s (at rest: below {REST_SPEED * 1e3:g} mm/s there)")
+    if not o["contact_count"][-1] > 0:
+        return "the sphere is not on the block at the end"
+    return None
+
+
 def measure(case: int, model, result) -> dict:
-    """The numbers the paper reports, measured on a run of ``model`` (whose parameters give m, R, g)."""
+    """The numbers the paper reports, measured on a run of ``model`` (whose parameters give m, R, g). Numbers
+    the run cannot show are left out, and ``left_out`` says why: the rest_* numbers unless the sphere has come
+    to rest (:func:`not_at_rest`), the first impact's before the sphere touches, the roll's before the
+    controllers engage."""
     o, t = result.outputs, result.t
     mass, radius, g_acc = (model.parameters[k] for k in ("mass", "radius", "g_acc"))
     z = o["cm"][2]
     first = _first_impact_window(t, z, rest_line(result))
-    rest = t >= t[-1] - 0.1 * t[-1]
     forces = o["contact_forces"]
+    left_out = {}
     out = {
         "wall_time_s": result.stats["wall_time"], "compile_time_s": result.stats["compile_time"],
         "compiled_module_reused": bool(result.stats.get("compiled_module_reused", False)),
         "rhs_evaluations": result.stats["nfev"], "t_end": float(t[-1]),
-        "first_impact_indentation_mm": float(o["indentation"][first].max() * 1e3),
-        "first_impact_top_face_mm": float(o["max_deformation"][first].max() * 1e3),
-        "rest_indentation_mm": float(o["indentation"][-1] * 1e3),
-        "rest_top_face_mm": float(o["max_deformation"][-1] * 1e3),
-        "rest_contact_force_over_mg": float(-forces[-1, :, 2].sum() / (mass * g_acc)),
-        "rest_speed_mm_s": float(np.abs(o["p"][:, rest] / mass).max() * 1e3),
-        "rest_contact_nodes": int(o["contact_count"][-1]),
-        "rest_contact_area_mm2": float(o["contact_area"][-1] * 1e6),
+    }
+    if (z < rest_line(result)).any():
+        out["first_impact_indentation_mm"] = float(o["indentation"][first].max() * 1e3)
+        out["first_impact_top_face_mm"] = float(o["max_deformation"][first].max() * 1e3)
+    else:
+        left_out["first_impact_*"] = f"the sphere has not reached the block by t = {t[-1]:g} s"
+    why = not_at_rest(result, mass)
+    out["at_rest"] = why is None
+    if why is None:
+        out.update({
+            "rest_indentation_mm": float(o["indentation"][-1] * 1e3),
+            "rest_top_face_mm": float(o["max_deformation"][-1] * 1e3),
+            "rest_contact_force_over_mg": float(-forces[-1, :, 2].sum() / (mass * g_acc)),
+            "rest_speed_mm_s": float(np.abs(o["p"][:, rest_window(t)] / mass).max() * 1e3),
+            "rest_contact_nodes": int(o["contact_count"][-1]),
+            "rest_contact_area_mm2": float(o["contact_area"][-1] * 1e6),
+        })
+    else:
+        left_out["rest_*"] = why
+    out.update({
         # sideways: x and y for the drop, y only for the roll (which moves along x)
         "lateral_drift_mm": float(np.abs(o["cm"][(0 if case == 1 else 1):2]
                                          - o["cm"][(0 if case == 1 else 1):2, :1]).max() * 1e3),
         "max_angular_momentum": float(np.abs(o["L"]).max()),
         "bounce_apexes_m": [float(v) for v in _apexes(z, rest_line(result))],
-    }
-    if case == 2 and t[-1] >= 1.5:  # the roll's numbers need the run to reach the controllers' engagement
-        engage = np.searchsorted(t, 1.5)
+    })
+    if case == 2:
+        _roll_numbers(out, left_out, o, t, mass, radius, why is None)
+    if left_out:
+        out["left_out"] = left_out
+    return out
+
+
+def _roll_numbers(out, left_out, o, t, mass, radius, at_rest) -> None:
+    """Case 2's distance rolled by the controllers' engagement, rolling ratio and time it comes to rest."""
+    if t[-1] < ROLL_ENGAGE:
+        left_out["rolled_distance_at_1.5s_m, rolling_ratio_omega_y_R_over_vx"] = (
+            f"the run ends at {t[-1]:g} s, before the controllers engage at {ROLL_ENGAGE:g} s")
+    else:
+        engage = np.searchsorted(t, ROLL_ENGAGE)
         out["rolled_distance_at_1.5s_m"] = float(o["cm"][0, engage] - o["cm"][0, 0])
         vx, wy = o["p"][0] / mass, o["L"][1] / (0.4 * mass * radius ** 2)
-        rolling = (t > 0.8) & (t < 1.5) & (np.abs(vx) > 0.02)  # after the bounces, while it still moves
+        rolling = (t > 0.8) & (t < ROLL_ENGAGE) & (np.abs(vx) > 0.02)  # after the bounces, while it moves
         out["rolling_ratio_omega_y_R_over_vx"] = (float(np.median(wy[rolling] * radius / vx[rolling]))
                                                   if rolling.any() else float("nan"))
-        moving = np.abs(o["p"][:2] / mass).max(axis=0) > 1e-3
+    if at_rest:  # the last time it rolled faster than REST_SPEED
+        moving = np.abs(o["p"][:2] / mass).max(axis=0) > REST_SPEED
         out["at_rest_from_s"] = float(t[np.nonzero(moving)[0][-1]]) if moving.any() else 0.0
-    return out
+    else:
+        left_out["at_rest_from_s"] = "the sphere has not come to rest (see rest_*)"
 
 
 def _first_impact_window(t, z, line):
@@ -121,6 +181,19 @@ def figures(case: int, model, result, out: Path) -> list[Path]:
                     plots.cm_xyz(result, out / "fig6_case2_cm_xyz.png"),
                     plots.momenta(result, out / "fig7_case2_momenta.png")]
     return written
+
+
+def summary_lines(numbers: dict) -> list[str]:
+    """The measured numbers as printed: one per line, then each left-out group with the reason."""
+    lines = []
+    for key, value in numbers.items():
+        if isinstance(value, bool):
+            lines.append(f"  {key}: {'yes' if value else 'no'}")
+        elif isinstance(value, (int, float)):
+            lines.append(f"  {key}: {value + 0.0:.6g}")  # + 0.0: never "-0"
+    for key, why in numbers.get("left_out", {}).items():
+        lines.append(f"  {key}: left out: {why}")
+    return lines
 
 
 def main(argv=None) -> int:
@@ -163,11 +236,8 @@ def _main(args) -> int:
             summary = out / f"case{case}.json"
             atomic_write(summary, (json.dumps(numbers, indent=2) + "\n").encode())
         print(f"wrote {summary}")
-        for key, value in numbers.items():
-            if isinstance(value, bool):
-                print(f"  {key}: {'yes' if value else 'no'}")
-            elif not isinstance(value, list):
-                print(f"  {key}: {value:.6g}")
+        for line in summary_lines(numbers):
+            print(line)
     return 0
 
 
