@@ -133,7 +133,7 @@ def sphere_on_mesh(result, dofs: dict, path: Path, times=(0.0, 1.312), radius: f
     lo[2] = 0.0  # the block's fixed bottom face
     span = hi - lo
     in_mm = FuncFormatter(lambda value, _: f"{value * MM:.0f}")
-    fig = plt.figure(figsize=(6.0 * len(times), 3.4))
+    fig = plt.figure(figsize=(6.0 * len(times), 3.3))
     for panel, k in enumerate(picks):
         ax = fig.add_subplot(1, len(times), panel + 1, projection="3d", computed_zorder=False)
         _draw_top_face(ax, dofs, result.y[rows, k])
@@ -147,7 +147,7 @@ def sphere_on_mesh(result, dofs: dict, path: Path, times=(0.0, 1.312), radius: f
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
         ax.set_zlim(lo[2], hi[2])
-        ax.set_box_aspect(tuple(span), zoom=1.25)
+        ax.set_box_aspect(tuple(span), zoom=1.3)  # more would clip the sphere at the axes
         ax.view_init(elev=22, azim=-62)
         for axis, step in ((ax.xaxis, 0.05), (ax.yaxis, 0.02), (ax.zaxis, 0.02)):
             axis.set_major_locator(MultipleLocator(step))
