@@ -107,3 +107,18 @@ def test_a_bad_scale_names_the_state():
     with pytest.raises(SimulationError, match=r"state 'mass\.p' .* has the tolerance scale 0"):
         model.simulate(1.0)
     assert model.simulate(0.1, scale_atol=False).stats["complete"]
+
+
+def test_a_dict_gives_an_element_its_own_tolerance():
+    model = _module("mass_spring_damper").Model(m=0.01, k=1.0)
+    by_element = model.simulate(1.0, rtol=1e-9, atol={"*": 1e-7, "mass": 1e-5})
+    array = model.simulate(1.0, rtol=1e-9, atol=np.array([1e-5 * 0.01, 1e-7]))  # mass.p scaled by m, spring.q
+    assert by_element.stats["atol"] == {"*": 1e-7, "mass": 1e-5} and by_element.stats["atol_scaled"]
+    assert by_element.stats["nfev"] == array.stats["nfev"]
+    np.testing.assert_array_equal(by_element.y, array.y)
+    with pytest.raises(SimulationError, match=r"atol names 'damper', which has no states"):
+        model.simulate(1.0, atol={"*": 1e-7, "damper": 1e-5})
+    with pytest.raises(SimulationError, match=r"atol: a dict of tolerances needs '\*'"):
+        model.simulate(1.0, atol={"mass": 1e-5})
+    with pytest.raises(SimulationError, match=r"atol\['mass'\] = -1"):
+        model.simulate(1.0, atol={"*": 1e-7, "mass": -1.0})
