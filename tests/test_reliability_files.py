@@ -409,7 +409,9 @@ def test_a_real_sigint_stops_an_in_process_sweep(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "bondgraph.cli", "sweep", str(GENERATED / "mass_spring_damper.py"),
                              "--grid", "k=1:8:8", "--t-end", "8000", "--rtol", "1e-10", "--atol", "1e-12",
                              "--workers", "0", "--out", str(out)],
-                            cwd=ROOT, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+                            cwd=ROOT, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                            # a test run started in the background inherits SIGINT ignored; the child must not
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     lines = []
     for line in proc.stderr:
         lines.append(line)
