@@ -18,7 +18,7 @@ from typing import Any, Sequence
 import numpy as np
 from bondgraph_runtime.settings import describe_atol
 
-from .language.errors import BondGraphError
+from .language.errors import BondGraphError, OutputError
 from .language.files import atomic_write
 from .language.names import one_line
 
@@ -468,7 +468,7 @@ def cmd_run(args) -> int:
         n_eval = int(scene.get("n_eval", 1001))
         units = units_of(module)  # a bad SCENE["units"] is refused before the run
         plotted = _plotted(args, scene, sim)
-        exporters = _exporters(args, module, sim, fresh=is_model)
+        exporters = _exporters(args, module, sim, fresh=is_model, samples=n_eval)
         progress = sys.stderr.isatty() if args.progress is None else args.progress
         try:
             result = sim.simulate(t_end, method=method, rtol=rtol, atol=atol,
@@ -652,10 +652,10 @@ def _sweep_interrupted(args, result) -> int:
     return 130
 
 
-def _exporters(args, module, sim, fresh: bool = False) -> list:
+def _exporters(args, module, sim, fresh: bool = False, samples: int = 1001) -> list:
     """(flag, target, writer) for --vtk and --animate, each checked against the module now, before a long run
     rather than after it (their targets were checked by _check_run_outputs; ``fresh``: the module is this
-    compiler's, from the model file)."""
+    compiler's, from the model file; ``samples``: how many the run will have)."""
     exporters = []
     if args.vtk or args.xdmf or args.animate:
         from .meshdata import FieldError, field_of
@@ -665,11 +665,16 @@ def _exporters(args, module, sim, fresh: bool = False) -> list:
         except FieldError as exc:
             raise UserError(f"{_field_flag(args)}: {exc}") from None
         if args.vtk:
-            from .vtk import write_series
+            from .vtk import check_series_targets, series_paths, write_series
 
             directory = Path(args.vtk)
             stem = module.__name__.removeprefix("_bondgraph_generated_")
             every = args.vtk_every
+            sphere = {"cm", "orientation"} <= set(sim.output_names)  # as sphere_pose
+            try:
+                check_series_targets(directory, series_paths(stem, samples, every, sphere))
+            except OutputError as exc:
+                raise UserError(f"--vtk: {exc}") from None
             exporters.append(("--vtk", directory,
                               lambda result: write_series(directory, field, result, stem, every)))
         if args.xdmf:

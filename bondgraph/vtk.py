@@ -9,7 +9,9 @@ The ``.pvd`` series (``run --vtk DIR``):
     DIR/<stem>_sphere_<k>.vtu       a triangulated sphere surface at the CM, turned by the orientation; its
                                     point data body_coordinates (the body-frame position) shows the roll
 
-Each file is written atomically and the collection last, so a ``.pvd`` only ever lists complete files.
+Each file is written atomically and the collection last, so a ``.pvd`` only ever lists complete files. Each
+carries bondgraph's digest line (as an ``.xdmf`` does, below), and an existing one is replaced only when
+bondgraph wrote it and it is unchanged since (:func:`check_series_targets`).
 
 The XDMF series (``run --xdmf FILE.xdmf``), written by meshio's XDMF ``TimeSeriesWriter`` with its data in
 HDF5 (h5py), gzip-compressed:
@@ -20,7 +22,7 @@ HDF5 (h5py), gzip-compressed:
                                       per sample displacement (the rigid motion since) and body_coordinates
 
 Each pair is written in a scratch folder beside FILE and moved into place, the ``.h5`` first. An existing
-file is replaced only when bondgraph wrote it (:func:`xdmf_problem`): an ``.xdmf`` by the digest in its
+file is replaced only when bondgraph wrote it (:func:`ownership_problem`): an ``.xdmf`` by the digest in its
 second line, an ``.h5`` by the attribute this module puts on its root group.
 """
 
@@ -72,7 +74,29 @@ def write_atomically(path: Path, write) -> None:
 def _write_vtu(path: Path, mesh) -> None:
     import meshio
 
-    write_atomically(path, lambda name: meshio.write(name, mesh, file_format="vtu"))
+    with tempfile.TemporaryDirectory(dir=path.parent, prefix=f".{path.name}.") as scratch:
+        target = Path(scratch) / path.name
+        meshio.write(str(target), mesh, file_format="vtu")
+        atomic_write(path, _sign_xml(target.read_bytes()))
+
+
+def series_paths(stem: str, n_samples: int, every: int = 1, sphere: bool = True) -> list[Path]:
+    """The file names (relative to the folder) that write_series writes for ``n_samples`` samples."""
+    digits = max(5, len(str(n_samples)))
+    parts = ("block", "sphere") if sphere else ("block",)
+    return [Path(f"{stem}.pvd")] + [Path(f"{stem}_{part}_{k:0{digits}d}.vtu")
+                                    for k in _kept(n_samples, every) for part in parts]
+
+
+def check_series_targets(directory: Path, names: list[Path]) -> None:
+    """Refuse (OutputError) to replace any of ``names`` in ``directory`` that exists and is not bondgraph's."""
+    for name in names:
+        path = Path(directory) / name
+        if path.exists():
+            why = ownership_problem(path)
+            if why:
+                raise OutputError(f"'{path}' exists and is not bondgraph's to replace: {why}; remove it or "
+                                  f"choose another --vtk folder")
 
 
 def write_series(directory: Path, field: FemField, result, stem: str, every: int = 1) -> list[Path]:
@@ -81,9 +105,10 @@ def write_series(directory: Path, field: FemField, result, stem: str, every: int
     times."""
     import meshio
 
-    directory.mkdir(parents=True, exist_ok=True)
     data = field.point_data(result)
     pose = field.sphere_pose(result)
+    check_series_targets(directory, series_paths(stem, len(result.t), every, pose is not None))
+    directory.mkdir(parents=True, exist_ok=True)
     unit, triangles = sphere_surface()
     digits = max(5, len(str(len(result.t))))
     entries = []
@@ -111,12 +136,12 @@ def write_series(directory: Path, field: FemField, result, stem: str, every: int
               for t, part, label, name in entries]
     lines += ["  </Collection>", "</VTKFile>", ""]
     collection = directory / f"{stem}.pvd"
-    atomic_write(collection, "\n".join(lines).encode())
+    atomic_write(collection, _sign_xml("\n".join(lines).encode()))
     return [collection]
 
 
 # ------------------------------------------------------------------------------------------------ XDMF
-#: The second line of an XDMF file bondgraph wrote: the sha256 of every byte after that line.
+#: The second line of an XML file (.xdmf, .vtu, .pvd) bondgraph wrote: the sha256 of every byte after it.
 XDMF_MARK = "<!-- bondgraph sha256:"
 #: The root-group attribute of an HDF5 file bondgraph wrote for an XDMF series (its value: the series' name).
 H5_MARK = "bondgraph_xdmf_series"
@@ -130,17 +155,17 @@ def xdmf_paths(target: Path, sphere: bool = True) -> list[Path]:
     return [target.with_name(stem + suffix) for stem in stems for suffix in (target.suffix, ".h5")]
 
 
-def _sign_xdmf(text: bytes) -> bytes:
-    """meshio's XML with the digest line inserted after the XML declaration (or first, without one)."""
+def _sign_xml(text: bytes) -> bytes:
+    """XML (meshio's, or a .pvd) with the digest line inserted after the XML declaration (or first)."""
     head, body = (text.split(b"\n", 1) if text.startswith(b"<?xml") else (b"", text))
     body = body.lstrip(b"\n")
     mark = f"{XDMF_MARK}{hashlib.sha256(body).hexdigest()} -->".encode()
     return (head + b"\n" if head else b"") + mark + b"\n" + body
 
 
-def xdmf_problem(path: Path) -> str | None:
-    """None when ``path`` (an ``.xdmf`` or ``.h5``) is a file this module wrote (an ``.xdmf`` unchanged
-    since); otherwise why not, as a phrase."""
+def ownership_problem(path: Path) -> str | None:
+    """None when ``path`` (an ``.xdmf``, ``.vtu`` or ``.pvd``, or an ``.h5``) is a file this module wrote
+    (an XML file unchanged since); otherwise why not, as a phrase."""
     path = Path(path)
     if path.suffix.lower() == ".h5":
         import h5py
@@ -169,7 +194,7 @@ def check_xdmf_targets(target: Path, sphere: bool = True) -> None:
     """Refuse (OutputError) to replace any of the series' files that exists and is not bondgraph's."""
     for path in xdmf_paths(target, sphere):
         if path.exists():
-            why = xdmf_problem(path)
+            why = ownership_problem(path)
             if why:
                 raise OutputError(f"'{path}' exists and is not bondgraph's to replace: {why}; remove it or "
                                   f"choose another --xdmf")
@@ -211,7 +236,7 @@ def _write_one_series(target: Path, points, cells, times, data) -> list[Path]:
             copy.attrs[H5_MARK] = target.name
         os.chmod(packed, 0o666 & ~_umask())
         os.replace(packed, h5)
-        atomic_write(target, _sign_xdmf((scratch / target.name).read_bytes()))
+        atomic_write(target, _sign_xml((scratch / target.name).read_bytes()))
     return [target, h5]
 
 

@@ -11,7 +11,7 @@ import pytest
 
 from bondgraph.animate import animate, boundary_faces
 from bondgraph.meshdata import field_of
-from bondgraph.vtk import sphere_surface, write_series, write_xdmf, xdmf_problem
+from bondgraph.vtk import sphere_surface, write_series, write_xdmf, ownership_problem
 
 from ._coarse import coarse_module, coarse_module_path
 from .conftest import GENERATED, run_cli
@@ -127,11 +127,11 @@ def test_xdmf_replaces_only_its_own_files(run, tmp_path):
     _, _, field, result = run
     target = tmp_path / "drop.xdmf"
     written = write_xdmf(target, field, result, every=5)
-    assert all(xdmf_problem(p) is None for p in written)
+    assert all(ownership_problem(p) is None for p in written)
     write_xdmf(target, field, result, every=5)  # its own files: replaced
     edited = target.read_text().replace("TimeSeries_meshio", "TimeSeries_mine")
     target.write_text(edited)
-    assert "edited" in xdmf_problem(target)
+    assert "edited" in ownership_problem(target)
     with pytest.raises(OutputError, match="drop.xdmf' exists and is not bondgraph's to replace"):
         write_xdmf(target, field, result)
     assert target.read_text() == edited
@@ -141,6 +141,29 @@ def test_xdmf_replaces_only_its_own_files(run, tmp_path):
     with pytest.raises(OutputError, match="drop_sphere.h5' exists"):
         write_xdmf(target, field, result)
     assert mine.read_bytes() == b"my data" and not target.exists()
+
+
+def test_vtk_replaces_only_its_own_files(run, tmp_path):
+    from bondgraph.language.errors import OutputError
+
+    _, _, field, result = run
+    (pvd,) = write_series(tmp_path, field, result, "drop")
+    written = sorted(tmp_path.glob("drop*"))
+    assert len(written) == 1 + 2 * len(result.t) and all(ownership_problem(p) is None for p in written)
+    write_series(tmp_path, field, result, "drop")  # its own files: replaced
+    block = tmp_path / "drop_block_00003.vtu"
+    edited = block.read_text().replace("displacement", "shift")
+    block.write_text(edited)
+    assert "edited" in ownership_problem(block)
+    with pytest.raises(OutputError, match="drop_block_00003.vtu' exists and is not bondgraph's to replace"):
+        write_series(tmp_path, field, result, "drop")
+    assert block.read_text() == edited
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "drop.pvd").write_text("<my notes/>")
+    with pytest.raises(OutputError, match="drop.pvd' exists and is not bondgraph's"):
+        write_series(mine, field, result, "drop")
+    assert (mine / "drop.pvd").read_text() == "<my notes/>" and not list(mine.glob("*.vtu"))
 
 
 def test_cli_xdmf_and_its_errors(tmp_path):
@@ -207,6 +230,11 @@ def test_cli_vtk_and_its_errors(tmp_path):
                        (["--vtk-every", "2"], "--vtk-every goes with --vtk or --xdmf")):
         proc = run_cli("run", str(coarse_module_path()), "--t-end", "0.004", *bad)
         assert proc.returncode == 2 and proc.stderr.strip() == f"error: {words}", proc.stderr
+    (out / "coarse_drop_sphere_00020.vtu").write_text("<mine/>")  # a user's file where the run would write
+    proc = run_cli("run", str(coarse_module_path()), "--t-end", "0.004", "--vtk", str(out), "--no-progress")
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "simulated" not in proc.stdout
+    assert proc.stderr.startswith("error: --vtk: '") and "coarse_drop_sphere_00020.vtu' exists and is not " \
+        "bondgraph's to replace" in proc.stderr
     wrong = run_cli("run", str(coarse_module_path()), "--animate", str(tmp_path / "drop.avi"))
     assert wrong.returncode == 2 and "must end in .gif or .mp4" in wrong.stderr and "Traceback" not in wrong.stderr
 
