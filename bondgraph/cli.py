@@ -664,13 +664,13 @@ def _exporters(args, module, sim, fresh: bool = False, samples: int = 1001) -> l
             field = field_of(module, sim, recompile_hint=not fresh)
         except FieldError as exc:
             raise UserError(f"{_field_flag(args)}: {exc}") from None
+        sphere = {"cm", "orientation"} <= set(sim.output_names)  # as FemField.sphere_pose
         if args.vtk:
             from .vtk import check_series_targets, series_paths, write_series
 
             directory = Path(args.vtk)
             stem = module.__name__.removeprefix("_bondgraph_generated_")
             every = args.vtk_every
-            sphere = {"cm", "orientation"} <= set(sim.output_names)  # as sphere_pose
             try:
                 check_series_targets(directory, series_paths(stem, samples, every, sphere))
             except OutputError as exc:
@@ -681,7 +681,7 @@ def _exporters(args, module, sim, fresh: bool = False, samples: int = 1001) -> l
             from .vtk import write_xdmf
 
             xdmf = Path(args.xdmf)
-            _check_xdmf_target(xdmf, sphere={"cm", "orientation"} <= set(sim.output_names))  # as sphere_pose
+            _check_xdmf_target(xdmf, sphere=sphere)
             every = args.vtk_every
             exporters.append(("--xdmf", xdmf, lambda result: write_xdmf(xdmf, field, result, every)))
         if args.animate:

@@ -88,15 +88,19 @@ def series_paths(stem: str, n_samples: int, every: int = 1, sphere: bool = True)
                                     for k in _kept(n_samples, every) for part in parts]
 
 
-def check_series_targets(directory: Path, names: list[Path]) -> None:
-    """Refuse (OutputError) to replace any of ``names`` in ``directory`` that exists and is not bondgraph's."""
-    for name in names:
-        path = Path(directory) / name
+def _refuse_foreign(paths, instead: str) -> None:
+    """Refuse (OutputError) to replace any of ``paths`` that exists and is not bondgraph's."""
+    for path in paths:
         if path.exists():
             why = ownership_problem(path)
             if why:
                 raise OutputError(f"'{path}' exists and is not bondgraph's to replace: {why}; remove it or "
-                                  f"choose another --vtk folder")
+                                  f"choose {instead}")
+
+
+def check_series_targets(directory: Path, names: list[Path]) -> None:
+    """Refuse (OutputError) to replace any of ``names`` in ``directory`` that exists and is not bondgraph's."""
+    _refuse_foreign([Path(directory) / name for name in names], "another --vtk folder")
 
 
 def write_series(directory: Path, field: FemField, result, stem: str, every: int = 1) -> list[Path]:
@@ -192,12 +196,7 @@ def ownership_problem(path: Path) -> str | None:
 
 def check_xdmf_targets(target: Path, sphere: bool = True) -> None:
     """Refuse (OutputError) to replace any of the series' files that exists and is not bondgraph's."""
-    for path in xdmf_paths(target, sphere):
-        if path.exists():
-            why = ownership_problem(path)
-            if why:
-                raise OutputError(f"'{path}' exists and is not bondgraph's to replace: {why}; remove it or "
-                                  f"choose another --xdmf")
+    _refuse_foreign(xdmf_paths(target, sphere), "another --xdmf")
 
 
 @contextlib.contextmanager
