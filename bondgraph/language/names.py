@@ -204,3 +204,37 @@ def dot_string(text: Any, line_breaks: bool = False) -> str:
     lines made here; a newline in a name is shown as the two characters of ``\\n`` by one_line first)."""
     parts = str(text).split("\n") if line_breaks else [str(text)]
     return '"' + "\\n".join(one_line(p).replace("\\", "\\\\").replace('"', '\\"') for p in parts) + '"'
+
+
+def c_comment(text: Any) -> str:
+    """``text`` for the inside of a C block comment: :func:`escape`'s one line, with every ``*`` escaped so
+    that no name can end the comment (``\\*`` is an escape :func:`escape` never makes: still injective)."""
+    return escape(text).replace("*", "\\*")
+
+
+def c_string(text: Any) -> str:
+    """``text`` as a C string literal's contents: printable ASCII as is (``"``, ``\\`` and ``?`` escaped, the
+    last against trigraphs), every other byte of its UTF-8 as a three-digit octal escape (a hex escape would
+    swallow the hex digits after it).
+
+    >>> c_string('a"b\\n??/é')
+    'a\\\\"b\\\\012\\\\?\\\\?/\\\\303\\\\251'
+    """
+    out = []
+    for byte in str(text).encode("utf-8", "surrogatepass"):
+        ch = chr(byte)
+        if ch in '"\\?':
+            out.append("\\" + ch)
+        elif 0x20 <= byte < 0x7f:
+            out.append(ch)
+        else:
+            out.append(f"\\{byte:03o}")
+    return "".join(out)
+
+
+def xml_attribute(text: Any) -> str:
+    """``text`` as the value of a double-quoted XML attribute (an FMU's modelDescription.xml): one line as
+    :func:`one_line` shows it (XML 1.0 has no control characters), with ``&``, ``<``, ``>`` and ``"`` as
+    entities."""
+    return (one_line(text).replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+            .replace('"', "&quot;"))

@@ -1,0 +1,296 @@
+"""The model as C99 statements: the backend of an FMU (and of a compiled rhs), from the same prepared
+expressions as the Python module (codegen/generator.py's ModelCode: hoisted constants, folded zeros, shared
+subexpressions).
+
+An expression over lanes becomes one loop over its entries ``i``; a block operator inside it (a sparse
+product, a sum over lanes) is taken out first into a work array or a scalar, so that every loop body is
+element-wise. Work arrays live in the model's struct, allocated once; nothing is allocated per call.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import sympy as sp
+
+from bondgraph.language.errors import ModelError
+from bondgraph.language.names import c_comment, c_string, escape
+from bondgraph.language.symbols import Broadcast, LaneMax, LaneMin, LaneSum, MatVec, Solve, t as TIME
+from bondgraph.passes import EquationSystem
+
+from .cprinter import BLOCK_OPERATORS, CPrinter, c_name
+from .optimize import Full
+from .tolerances import state_scales
+
+
+@dataclass
+class Statements:
+    """Lines of C in one function body, and the scalars that body declares."""
+
+    lines: list[str] = field(default_factory=list)
+
+    def add(self, line: str) -> None:
+        self.lines.append(line)
+
+
+class CKernel:
+    """C code of one model: struct members, constants, rhs and outputs (see templates/model.c.j2)."""
+
+    def __init__(self, system: EquationSystem, code):
+        self.s = system
+        self.code = code
+        self.lanes: set = set(code.print.lanes)
+        self.shapes = {m.symbol.name: m.value.shape for m in system.matrices.values()}
+        self.matrices = {m.symbol.name: m for m in system.matrices.values()}
+        self.sizes: dict[sp.Symbol, int] = dict(system.lanes)
+        self.scalar_params = [p for p in system.parameters.values() if p.lanes == 1]
+        self.lane_params = [p for p in system.parameters.values() if p.lanes > 1]
+        for p in self.lane_params:
+            self.sizes[p.symbol] = p.lanes
+        self.state_refs: dict[sp.Symbol, tuple[int, int]] = {}  # symbol -> (offset, lanes)
+        for block in system.states:
+            for sym in block.symbols:
+                self.state_refs[sym] = (system.offsets[sym], block.lanes)
+                if block.lanes > 1:
+                    self.sizes[sym] = block.lanes
+        self.buffers: dict[str, int] = {}  # struct work arrays: C name -> length
+        self.scalar_constants: list[str] = []  # struct scalars (hoisted constants)
+        self._count = 0
+        self.printer = CPrinter(self.lanes)
+        self.constants = self._constants()
+
+    # ---------------------------------------------------------------- sizes
+    def size_of(self, expr) -> int | None:
+        """Entries of a lane expression (None: a scalar)."""
+        expr = sp.sympify(expr)
+        if isinstance(expr, (MatVec, Solve)):
+            return int(self.shapes[expr.args[0].name][0])
+        if isinstance(expr, Broadcast):
+            return int(expr.args[1])
+        if isinstance(expr, Full):
+            return int(expr.args[0])
+        if isinstance(expr, (LaneSum, LaneMax, LaneMin)):
+            return None
+        for sym in expr.free_symbols:
+            if sym in self.sizes:
+                return self.sizes[sym]
+        for arg in expr.args:
+            n = self.size_of(arg)
+            if n is not None:
+                return n
+        return None
+
+    def _fresh(self, stem: str) -> sp.Symbol:
+        self._count += 1
+        return sp.Symbol(f"_c{stem}{self._count}")
+
+    def _buffer(self, sym: sp.Symbol, n: int) -> None:
+        self.lanes.add(sym)
+        self.sizes[sym] = n
+        self.buffers[c_name(sym)] = n
+
+    # ---------------------------------------------------------------- printing
+    def ref(self, sym: sp.Symbol) -> str:
+        return c_name(sym)
+
+    def expr(self, expr) -> str:
+        return self.printer.doprint(expr)
+
+    def lower(self, expr, out: Statements):
+        """``expr`` with every block operator computed first (into ``out``) and replaced by its result."""
+        expr = sp.sympify(expr)
+        if not expr.has(*BLOCK_OPERATORS):
+            return expr
+        if isinstance(expr, BLOCK_OPERATORS):
+            args = [self.lower(a, out) for a in expr.args]
+            return self._block(expr, args, out)
+        return expr.func(*[self.lower(a, out) for a in expr.args])
+
+    def _block(self, node, args, out: Statements):
+        if isinstance(node, (Broadcast,)):
+            return args[0]  # a scalar: every loop over lanes spreads it
+        if isinstance(node, Full):
+            return args[1]
+        if isinstance(node, Solve):
+            raise ModelError(f"the C backend does not solve with the numeric matrix '{escape(node.args[0])}' "
+                             "(a consistent mass matrix) yet: use a lumped mass")
+        if isinstance(node, MatVec):
+            name = node.args[0].name
+            rows, cols = self.shapes[name]
+            arg = args[1]
+            if not (isinstance(arg, sp.Symbol) and self.sizes.get(arg) == cols and arg not in self.state_refs):
+                tmp = self._fresh("a")
+                self._buffer(tmp, cols)
+                self.loop(tmp, arg, cols, out)
+                arg = tmp
+            result = self._fresh("m")
+            self._buffer(result, rows)
+            out.add(f"bg_csr_mv(&bg_mat_{name}, {self.array(arg)}, {self.array(result)});")
+            return result
+        # a reduction over lanes
+        arg = args[0]
+        n = self.size_of(arg)
+        if n is None:
+            return arg  # of a scalar: the scalar (as the Python printer)
+        result = self._fresh("s")
+        start, step = {LaneSum: ("0.0", "{r} += {v};"), LaneMax: ("-INFINITY", "{r} = fmax({r}, {v});"),
+                       LaneMin: ("INFINITY", "{r} = fmin({r}, {v});")}[type(node)]
+        r = c_name(result)
+        out.add(f"double {r} = {start};")
+        out.add(f"for (i = 0; i < {n}; i++) {step.format(r=r, v=self.expr(arg))}")
+        return result
+
+    def array(self, sym: sp.Symbol) -> str:
+        """The C array a lane symbol is bound to in a function body."""
+        return c_name(sym)
+
+    def loop(self, target: sp.Symbol, expr, n: int, out: Statements, into: str | None = None) -> None:
+        into = into or c_name(target)
+        out.add(f"for (i = 0; i < {n}; i++) {into}[i] = {self.expr(expr)};")
+
+    def assign(self, target: sp.Symbol, expr, out: Statements) -> None:
+        """One assignment: a loop into the target's work array, or a scalar declaration."""
+        lowered = self.lower(expr, out)
+        n = self.sizes.get(target) if target in self.lanes or target in self.sizes else None
+        if n is None and target in self.lanes:
+            n = self.size_of(expr)
+        if n is not None:
+            self._buffer(target, n)
+            self.loop(target, lowered, n, out)
+        else:
+            out.add(f"const double {c_name(target)} = {self.expr(lowered)};")
+
+    # ---------------------------------------------------------------- the model's parts
+    def _constants(self) -> Statements:
+        """The hoisted parameter-only subexpressions, computed when parameters are set."""
+        out = Statements()
+        for sym, expr in self.code.hoist.order:
+            lowered = self.lower(expr, out)
+            n = self.size_of(expr)
+            if n is not None:
+                self._buffer(sym, n)
+                self.loop(sym, lowered, n, out, into=f"M->{c_name(sym)}")
+            else:
+                self.scalar_constants.append(c_name(sym))
+                out.add(f"M->{c_name(sym)} = {self.expr(lowered)};")
+        return out
+
+    def signal_statements(self) -> Statements:
+        """Every causal assignment, grouped and commented by element, as rhs computes them."""
+        out = Statements()
+        current = None
+        for index, (a, expr) in enumerate(self.code.assignments):
+            if a.element != current:
+                out.add(f"/* {c_comment(a.element)} ({a.kind}) */")
+                current = a.element
+            for sym, e in self.code.temporaries.get(index, []):
+                self.assign(sym, e, out)
+            self.assign(a.target, expr, out)
+        return out
+
+    def derivative_statements(self, out: Statements) -> None:
+        start = len(self.code.assignments)
+        for k, (sym, expr, element) in enumerate(self.code.derivative_exprs):
+            for w, e in self.code.temporaries.get(start + k, []):
+                self.assign(w, e, out)
+            offset, lanes = self.state_refs[sym]
+            lowered = self.lower(expr, out)
+            note = f"/* d{sym.name}/dt ({c_comment(element)}) */"
+            if lanes > 1:
+                out.add(f"for (i = 0; i < {lanes}; i++) dx[{offset} + i] = {self.expr(lowered)};  {note}")
+            else:
+                out.add(f"dx[{offset}] = {self.expr(lowered)};  {note}")
+
+    def rhs(self) -> Statements:
+        out = self.signal_statements()
+        self.derivative_statements(out)
+        return out
+
+    def scalar_outputs(self) -> list[tuple[str, sp.Expr]]:
+        """(FMI name, expression) of each output that is one number or a short vector of numbers; outputs
+        over lanes (fields over nodes) are left out."""
+        out = []
+        for name, expr in self.s.outputs.items():
+            items = list(expr) if isinstance(expr, sp.MatrixBase) else [expr]
+            if any(self.size_of(e) is not None for e in items):
+                continue
+            if len(items) == 1 and not isinstance(expr, sp.MatrixBase):
+                out.append((name, items[0]))
+            else:
+                out += [(f"{name}[{k}]", e) for k, e in enumerate(items)]
+        return out
+
+    def outputs(self) -> Statements:
+        outputs = self.scalar_outputs()
+        assigned = {a.target for a in self.s.assignments}
+        reads = any(sp.sympify(e).free_symbols & assigned for _, e in outputs)
+        out = self.signal_statements() if reads else Statements()
+        for k, (name, expr) in enumerate(outputs):
+            lowered = self.lower(expr, out)
+            out.add(f"y[{k}] = {self.expr(lowered)};  /* {c_comment(name)} */")
+        return out
+
+    def atol_scale(self) -> Statements:
+        """The scale of each state's absolute tolerance (codegen/tolerances.py), for the embedded integrator."""
+        out = Statements()
+        for offset, size, element, scale in state_scales(self.s):
+            if scale is None or any(s.name.startswith("_diag_") for s in scale.free_symbols):
+                continue
+            lowered = self.lower(scale, out)
+            n = self.size_of(scale)
+            value = f"fabs({self.expr(lowered)})"
+            if n is None and size > 1:
+                out.add(f"for (i = 0; i < {size}; i++) scale[{offset} + i] = {value};  /* {c_comment(element)} */")
+            elif n is None:
+                out.add(f"scale[{offset}] = {value};  /* {c_comment(element)} */")
+            else:
+                out.add(f"for (i = 0; i < {n}; i++) scale[{offset} + i] = {value};  /* {c_comment(element)} */")
+        return out
+
+    def constraints(self) -> list[tuple[str, str]]:
+        """(C condition that holds when the parameters are valid, message) for each physical condition."""
+        out = []
+        for c in self.s.constraints:
+            if self.size_of(c.expr) is not None or c.expr.has(*BLOCK_OPERATORS):
+                continue  # a condition over lanes is checked at export (the arrays are fixed data)
+            out.append((f"({self.expr(c.expr)}) {c.relation} 0", c_string(c.message)))
+        return out
+
+    # ---------------------------------------------------------------- bindings
+    def parameter_bindings(self) -> list[str]:
+        lines = [f"const double {c_name(p.symbol)} = M->p[{k}];" for k, p in enumerate(self.scalar_params)]
+        lines += [f"const double *{c_name(p.symbol)} = bg_lp_{p.symbol.name};" for p in self.lane_params]
+        return lines
+
+    def constant_bindings(self) -> list[str]:
+        lines = [f"const double {name} = M->{name};" for name in self.scalar_constants]
+        lines += [f"const double *{name} = M->{name};" for name in self._constant_buffers()]
+        return lines
+
+    def _constant_buffers(self) -> list[str]:
+        names = {c_name(sym) for sym, _ in self.code.hoist.order}
+        return [name for name in self.buffers if name in names]
+
+    def work_bindings(self) -> list[str]:
+        constants = set(self._constant_buffers())
+        return [f"double *{name} = M->{name};" for name in self.buffers if name not in constants]
+
+    def state_bindings(self) -> list[str]:
+        lines = []
+        for sym, (offset, lanes) in self.state_refs.items():
+            if lanes > 1:
+                lines.append(f"const double *{c_name(sym)} = x + {offset};")
+            else:
+                lines.append(f"const double {c_name(sym)} = x[{offset}];")
+        return lines
+
+    def lane_parameter_data(self) -> list[tuple[str, np.ndarray]]:
+        return [(f"bg_lp_{p.symbol.name}", np.asarray(p.value, dtype=float).ravel()) for p in self.lane_params]
+
+    def matrix_data(self) -> list[tuple[str, object]]:
+        return [(name, m.value.tocsr()) for name, m in self.matrices.items()]
+
+
+def uses_time(expr) -> bool:
+    return TIME in sp.sympify(expr).free_symbols

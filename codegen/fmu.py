@@ -1,0 +1,297 @@
+"""A Functional Mock-up Unit (FMI 2.0, Model Exchange or Co-Simulation) of a model: the C kernel
+(codegen/ckernel.py), its data, the fixed FMI glue and embedded integrator, compiled by the system's C
+compiler into binaries/<platform>/, beside modelDescription.xml and the sources. It runs without Python.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import platform
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import jinja2
+import numpy as np
+
+from bondgraph.language.errors import BondGraphError, ModelError
+from bondgraph.language.files import zip_members
+from bondgraph.language.names import c_comment, xml_attribute
+from bondgraph.language.version import VERSION
+from bondgraph.passes import EquationSystem
+
+from .ckernel import CKernel
+from .generator import ModelCode, source_hash
+
+FMI_TYPES = ("model-exchange", "co-simulation")
+_FIXED_SOURCES = ("fmi2_types.h", "fmi2_glue.c", "bg_dopri5.c")
+_KERNEL, _DATA = "bondgraph_model.c", "bondgraph_data.h"
+
+
+class BuildError(BondGraphError):
+    """The C compiler is missing or refused the FMU's sources."""
+
+
+_ENV = jinja2.Environment(loader=jinja2.PackageLoader("codegen", "templates"), keep_trailing_newline=True,
+                          trim_blocks=True, lstrip_blocks=True, undefined=jinja2.StrictUndefined)
+_ENV.filters["ctext"] = c_comment
+
+
+def model_identifier(name: str) -> str:
+    """The FMU's modelIdentifier (its binary's and the C symbols' stem): ``name`` with every character that is
+    not an ASCII letter, digit or underscore replaced by ``_``."""
+    ident = re.sub(r"[^A-Za-z0-9_]", "_", name) or "model"
+    return ident if not ident[0].isdigit() else "m_" + ident
+
+
+def platform_folder() -> str:
+    """binaries/<this folder>/ for the platform the FMU is built on (FMI 2.0's names)."""
+    bits = "64" if sys.maxsize > 2**32 else "32"
+    system = platform.system()
+    return {"Linux": "linux", "Darwin": "darwin", "Windows": "win"}.get(system, system.lower()) + bits
+
+
+def _c_double(value: float) -> str:
+    value = float(value)
+    if np.isnan(value):
+        return "NAN"
+    if np.isinf(value):
+        return "INFINITY" if value > 0 else "(-INFINITY)"
+    return repr(value)
+
+
+def _c_array(kind: str, name: str, values, per_line: int = 8) -> list[str]:
+    values = list(values)
+    text = [_c_double(v) if kind == "double" else str(int(v)) for v in values] or ["0"]
+    lines = [f"static const {kind} {name}[{max(len(values), 1)}] = {{"]
+    for k in range(0, len(text), per_line):
+        lines.append("    " + ", ".join(text[k:k + per_line]) + ",")
+    lines.append("};")
+    return lines
+
+
+@dataclass
+class Variable:
+    """One ScalarVariable of modelDescription.xml."""
+
+    name: str
+    vr: int
+    causality: str
+    variability: str
+    initial: str | None
+    start: float | None = None
+    derivative: int | None = None  # 1-based index of the state this is the derivative of
+    description: str = ""
+
+
+class FMUSources:
+    """The FMU's C sources and modelDescription.xml for one model."""
+
+    def __init__(self, system: EquationSystem, *, source_name: str, source_bytes: bytes = b"",
+                 overrides: dict[str, Any] | None = None, scene: dict[str, Any] | None = None,
+                 fmi_type: str = "model-exchange"):
+        if fmi_type not in FMI_TYPES:
+            raise ModelError(f"--fmi-type must be one of {', '.join(FMI_TYPES)}, not '{fmi_type}'")
+        if system.n_states == 0:
+            raise ModelError(f"bond graph '{system.name}' has no states: an FMU needs at least one")
+        self.s = system
+        self.fmi_type = fmi_type
+        self.scene = scene or {}
+        self.identifier = model_identifier(system.name)
+        self.source_hash = source_hash(source_bytes, overrides or {})
+        self.source_name = source_name
+        self.kernel = CKernel(system, ModelCode(system, None))
+        self.rhs = self.kernel.rhs().lines
+        self.outputs = self.kernel.outputs().lines
+        self.atol_scale = self.kernel.atol_scale().lines
+        self.output_names = [name for name, _ in self.kernel.scalar_outputs()]
+        self.files = self._files()
+        self.guid = "{" + _uuid_text(hashlib.sha256(b"".join(self.files[k] for k in sorted(self.files))).digest()) + "}"
+        self.files[_DATA] = self.files[_DATA].replace(b"@GUID@", self.guid.encode())
+        self.variables = self._variables()
+
+    # ---------------------------------------------------------------- C
+    def _files(self) -> dict[str, bytes]:
+        k = self.kernel
+        kernel = _ENV.get_template("model.c.j2").render(
+            digest="@DIGEST@", name=self.s.name, version=VERSION, source_name=self.source_name,
+            source_hash=self.source_hash, n_states=self.s.n_states,
+            parameters=k.scalar_params, output_names=self.output_names, data_file=_DATA,
+            scalar_constants=k.scalar_constants, buffers=sorted(k.buffers.items()),
+            parameter_defaults=", ".join(_c_double(p.value) for p in k.scalar_params) or "0.0",
+            parameter_bindings=k.parameter_bindings(), constraints=k.constraints(),
+            constants=k.constants.lines,
+            bindings=k.parameter_bindings() + k.constant_bindings() + k.work_bindings() + k.state_bindings(),
+            rhs=self.rhs, outputs=self.outputs, atol_scale=self.atol_scale)
+        digest = hashlib.sha256(kernel.split("\n", 1)[1].encode()).hexdigest()
+        kernel = kernel.replace("@DIGEST@", digest, 1)
+        files = {_KERNEL: kernel.encode(), _DATA: self._data().encode()}
+        for name in _FIXED_SOURCES:
+            files[name] = resources.files("codegen").joinpath("templates", name).read_bytes()
+        return files
+
+    def _data(self) -> str:
+        rtol, atol, max_step = self.cs_defaults()
+        x0 = np.concatenate([b.initial for b in self.s.states])
+        lines = [f"/* data of the C kernel of bond graph '{c_comment(self.s.name)}': initial state, per-lane "
+                 "parameters, numeric matrices */",
+                 '#define BG_GUID "@GUID@"',
+                 f"#define BG_CS_RTOL {_c_double(rtol)}", f"#define BG_CS_ATOL {_c_double(atol)}",
+                 f"#define BG_CS_MAX_STEP {_c_double(max_step)}"]
+        lines += _c_array("double", "bg_x0", x0)
+        for name, values in self.kernel.lane_parameter_data():
+            lines += _c_array("double", name, values)
+        for name, matrix in self.kernel.matrix_data():
+            lines += _c_array("int", f"bg_{name}_indptr", matrix.indptr, 16)
+            lines += _c_array("int", f"bg_{name}_indices", matrix.indices, 16)
+            lines += _c_array("double", f"bg_{name}_data", matrix.data)
+            lines.append(f"static const bg_csr bg_mat_{name} = {{{matrix.shape[0]}, {matrix.shape[1]}, "
+                         f"bg_{name}_indptr, bg_{name}_indices, bg_{name}_data}};")
+        return "\n".join(lines) + "\n"
+
+    def cs_defaults(self) -> tuple[float, float, float]:
+        """The embedded integrator's rtol, atol and max_step: the SCENE's where it has them."""
+        scene = self.scene
+        t_end = float(scene.get("t_end", 1.0))
+        return (float(scene.get("rtol", 1e-6)), float(scene.get("atol", 1e-9)),
+                float(scene.get("max_step", t_end / 10 if t_end > 0 else 1.0)))
+
+    # ---------------------------------------------------------------- modelDescription.xml
+    def _variables(self) -> list[Variable]:
+        n = self.s.n_states
+        names = [name for block in self.s.states for name in block.names()]
+        x0 = np.concatenate([b.initial for b in self.s.states])
+        me = self.fmi_type == "model-exchange"
+        out = [Variable(name, k, "local", "continuous", "exact", float(x0[k]), description="state")
+               for k, name in enumerate(names)]
+        if me:
+            out += [Variable(f"der({name})", n + k, "local", "continuous", "calculated", derivative=k + 1)
+                    for k, name in enumerate(names)]
+        base = 2 * n
+        out += [Variable(p.name, base + k, "parameter", "tunable", "exact", float(p.value), description="parameter")
+                for k, p in enumerate(self.kernel.scalar_params)]
+        base += len(self.kernel.scalar_params)
+        out += [Variable(name, base + k, "output", "continuous", None, description="output")
+                for k, name in enumerate(self.output_names)]
+        base += len(self.output_names)
+        if not me:
+            rtol, atol, max_step = self.cs_defaults()
+            out += [Variable("solver.rtol", base, "parameter", "tunable", "exact", rtol,
+                             description="relative tolerance of the embedded Dormand-Prince 5(4) integrator"),
+                    Variable("solver.atol", base + 1, "parameter", "tunable", "exact", atol,
+                             description="absolute tolerance, times each state's scale (a momentum's mass)"),
+                    Variable("solver.max_step", base + 2, "parameter", "tunable", "exact", max_step,
+                             description="largest step of the embedded integrator, s")]
+        seen: dict[str, str] = {}
+        for v in out:
+            if v.name in seen:
+                raise ModelError(f"FMU variable name '{v.name}' is taken twice ({seen[v.name]} and {v.description}): "
+                                 "rename one")
+            seen[v.name] = v.description or "derivative"
+        return out
+
+    def model_description(self) -> str:
+        rtol, _, _ = self.cs_defaults()
+        t_end = float(self.scene.get("t_end", 1.0))
+        kind = ("ModelExchange" if self.fmi_type == "model-exchange" else "CoSimulation")
+        extra = (' canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false"'
+                 if kind == "CoSimulation" else ' completedIntegratorStepNotNeeded="true"')
+        sources = "".join(f'      <File name="{name}"/>\n' for name in ("fmi2_glue.c",))
+        lines = ['<?xml version="1.0" encoding="UTF-8"?>',
+                 f'<fmiModelDescription fmiVersion="2.0" modelName="{xml_attribute(self.s.name)}" '
+                 f'guid="{self.guid}" generationTool="bondgraph {VERSION}" '
+                 f'description="{xml_attribute("bond graph " + self.s.name + " from " + self.source_name)}" '
+                 'variableNamingConvention="flat" numberOfEventIndicators="0">',
+                 f'  <{kind} modelIdentifier="{self.identifier}" canNotUseMemoryManagementFunctions="false" '
+                 f'canGetAndSetFMUstate="false" canSerializeFMUstate="false" '
+                 f'providesDirectionalDerivative="false"{extra}>',
+                 "    <SourceFiles>", sources.rstrip("\n"), "    </SourceFiles>",
+                 f"  </{kind}>",
+                 "  <LogCategories>", '    <Category name="logStatusError"/>', "  </LogCategories>",
+                 f'  <DefaultExperiment startTime="0.0" stopTime="{t_end!r}" tolerance="{rtol!r}"/>',
+                 "  <ModelVariables>"]
+        for v in self.variables:
+            attrs = (f'name="{xml_attribute(v.name)}" valueReference="{v.vr}" causality="{v.causality}" '
+                     f'variability="{v.variability}"')
+            if v.initial:
+                attrs += f' initial="{v.initial}"'
+            if v.description:
+                attrs += f' description="{xml_attribute(v.description)}"'
+            real = []
+            if v.start is not None:
+                real.append(f'start="{_xml_double(v.start)}"')
+            if v.derivative is not None:
+                real.append(f'derivative="{v.derivative}"')
+            lines.append(f"    <ScalarVariable {attrs}><Real {' '.join(real)}/></ScalarVariable>"
+                         .replace("<Real />", "<Real/>"))
+        lines.append("  </ModelVariables>")
+        index = {v.vr: k + 1 for k, v in enumerate(self.variables)}
+        outputs = [index[v.vr] for v in self.variables if v.causality == "output"]
+        derivatives = [index[v.vr] for v in self.variables if v.derivative is not None]
+        lines.append("  <ModelStructure>")
+        if outputs:
+            lines += ["    <Outputs>"] + [f'      <Unknown index="{i}"/>' for i in outputs] + ["    </Outputs>"]
+        if derivatives:
+            lines += ["    <Derivatives>"] + [f'      <Unknown index="{i}"/>' for i in derivatives] + ["    </Derivatives>"]
+        initial = sorted(outputs + derivatives)
+        if initial:
+            lines += (["    <InitialUnknowns>"] + [f'      <Unknown index="{i}"/>' for i in initial]
+                      + ["    </InitialUnknowns>"])
+        lines += ["  </ModelStructure>", "</fmiModelDescription>"]
+        return "\n".join(lines) + "\n"
+
+    # ---------------------------------------------------------------- build
+    def build(self, compiler: str | None = None) -> bytes:
+        """The .fmu (a zip archive): compiled here, with fixed timestamps."""
+        binary = self.compile(compiler)
+        suffix = {"linux": ".so", "darwin": ".dylib", "win": ".dll"}[re.sub(r"\d+$", "", platform_folder())] \
+            if re.sub(r"\d+$", "", platform_folder()) in ("linux", "darwin", "win") else ".so"
+        members = {"modelDescription.xml": self.model_description().encode(),
+                   f"binaries/{platform_folder()}/{self.identifier}{suffix}": binary}
+        members.update({f"sources/{name}": data for name, data in self.files.items()})
+        return zip_members(members)
+
+    def compile(self, compiler: str | None = None) -> bytes:
+        cc = find_compiler(compiler)
+        with tempfile.TemporaryDirectory(prefix="bondgraph-fmu-") as folder:
+            for name, data in self.files.items():
+                Path(folder, name).write_bytes(data)
+            target = Path(folder, "model.so")
+            command = [cc, "-std=c99", "-O2", "-shared", "-fPIC", "-fvisibility=hidden", "-o", str(target),
+                       str(Path(folder, "fmi2_glue.c")), "-lm"]
+            done = subprocess.run(command, capture_output=True, text=True)
+            if done.returncode != 0 or not target.is_file():
+                first = next((line for line in done.stderr.splitlines() if "error" in line), done.stderr.strip())
+                raise BuildError(f"the C compiler '{cc}' failed on the FMU's sources: {first.replace(folder, '')}")
+            return target.read_bytes()
+
+
+def find_compiler(compiler: str | None = None) -> str:
+    """The C compiler: ``compiler``, else $CC, else cc, gcc or clang on PATH."""
+    for candidate in ([compiler] if compiler else []) + ([os.environ["CC"]] if os.environ.get("CC") else []) \
+            + ["cc", "gcc", "clang"]:
+        found = shutil.which(candidate)
+        if found:
+            return found
+    raise BuildError("no C compiler found (set CC, or install cc, gcc or clang): an FMU is compiled at export")
+
+
+def _xml_double(value: float) -> str:
+    value = float(value)
+    if np.isnan(value):
+        return "NaN"
+    if np.isinf(value):
+        return "INF" if value > 0 else "-INF"
+    return repr(value)
+
+
+def _uuid_text(digest: bytes) -> str:
+    h = digest[:16].hex()
+    return f"{h[:8]}-{h[8:12]}-{h[12:16]}-{h[16:20]}-{h[20:32]}"
