@@ -13,6 +13,7 @@ import json
 import sys
 import warnings
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any, Sequence
 
 import numpy as np
@@ -114,6 +115,20 @@ def _parser() -> argparse.ArgumentParser:
     k.add_argument("model", metavar="MODEL.py", help="a model file (defines build(**params))")
     k.add_argument("--set", action="extend", nargs="+", default=[], metavar="NAME=VALUE",
                    help="override parameters of build(): --set a=1 b=2, or --set repeated")
+    x = sub.add_parser("export-fmu", help="write a Functional Mock-up Unit (FMI 2.0) of a model file",
+                       description="Generate C code for MODEL.py, compile it with the system's C compiler "
+                                   "and package it as an FMI 2.0 FMU that runs without Python.")
+    x.add_argument("model", metavar="MODEL.py", help="a model file (defines build(**params))")
+    x.add_argument("-o", "--output", metavar="NAME.fmu", help="the FMU to write (default <model>.fmu)")
+    x.add_argument("--fmi-type", choices=["model-exchange", "co-simulation"], default="model-exchange",
+                   help="Model Exchange (the importer integrates; the default) or Co-Simulation (the FMU "
+                        "steps itself with an embedded Dormand-Prince 5(4) integrator)")
+    x.add_argument("--set", action="extend", nargs="+", default=[], metavar="NAME=VALUE",
+                   help="override parameters of build(): --set a=1 b=2, or --set repeated")
+    x.add_argument("--force", action="store_true", help="overwrite NAME.fmu even if this exporter did not write it")
+    x.add_argument("--cc", metavar="COMPILER", help="the C compiler (default: $CC, else cc, gcc or clang)")
+    x.add_argument("--sources", metavar="DIR",
+                   help="also write the FMU's C sources and modelDescription.xml into DIR, to read")
     _sweep_parser(sub)
     return p
 
@@ -198,7 +213,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         warnings.simplefilter("default")
         try:
             code = {"compile": cmd_compile, "equations": cmd_equations, "run": cmd_run, "check": cmd_check,
-                    "draw": cmd_draw, "sweep": cmd_sweep}[args.command](args)
+                    "draw": cmd_draw, "sweep": cmd_sweep, "export-fmu": cmd_export_fmu}[args.command](args)
         except BondGraphError as exc:
             print(f"error: {one_line(exc)}", file=sys.stderr)
             return EXIT_BAD_INPUT
@@ -342,6 +357,54 @@ def cmd_compile(args) -> int:
         written = module.write(target)
     for path in written:
         print(f"wrote {path}")
+    return 0
+
+
+def cmd_export_fmu(args) -> int:
+    """Every output is checked before the model is loaded: NAME.fmu writable and (unless --force) this
+    exporter's own if it exists, --sources a folder whose files are this exporter's, and a C compiler found."""
+    from codegen.fmu import FMUSources, find_compiler, fmu_problem, source_files_problem
+    from .outputs import check_file, check_folder, units_of, writing
+
+    target = check_file(Path(args.output) if args.output else Path(f"{Path(args.model).stem}.fmu"), "-o",
+                        (".fmu",))
+    sources = check_folder(args.sources, "--sources") if args.sources else None
+
+    def check_ownership():
+        why = fmu_problem(target) if target.exists() and not args.force else None
+        if why:
+            raise UserError(f"-o '{target}' exists and is not the exporter's to replace: {why}; use --force "
+                            f"to overwrite it")
+        why = source_files_problem(sources) if sources is not None and not args.force else None
+        if why:
+            raise UserError(f"--sources '{sources}': {why}; use --force to overwrite, or choose another folder")
+
+    check_ownership()
+    compiler = find_compiler(args.cc)
+    model = _load(args)
+    from .passes import derive
+
+    system = derive(model.graph)
+    units = units_of(SimpleNamespace(OUTPUT_NAMES=list(system.outputs), SCENE=model.scene,
+                                     STRUCTURAL_PARAMETERS=model.structural))
+
+    def unit_of(name):
+        unit = units[name]
+        return None if unit is None else (unit.si, unit.shown, unit.scale)
+
+    fmu = FMUSources(system, source_name=f"{model.path.resolve().parent.name}/{model.path.name}",
+                     source_bytes=model.source, overrides=model.overrides, scene=model.scene,
+                     fmi_type=args.fmi_type, unit_of=unit_of)
+    data = fmu.build(compiler)
+    check_ownership()  # again: a file changed while the FMU was built is the user's now
+    if sources is not None:
+        with writing("--sources", sources):
+            for path in fmu.write_sources(sources):
+                print(f"wrote {path}")
+    with writing("-o", target):
+        atomic_write(target, data)
+    print(f"wrote {target} ({args.fmi_type}, FMI 2.0, {system.n_states} states, "
+          f"{len(fmu.kernel.scalar_params)} parameters, {len(fmu.output_names)} outputs)")
     return 0
 
 

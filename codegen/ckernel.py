@@ -119,7 +119,7 @@ class CKernel:
             name = node.args[0].name
             rows, cols = self.shapes[name]
             arg = args[1]
-            if not (isinstance(arg, sp.Symbol) and self.sizes.get(arg) == cols and arg not in self.state_refs):
+            if not (isinstance(arg, sp.Symbol) and self.sizes.get(arg) == cols):
                 tmp = self._fresh("a")
                 self._buffer(tmp, cols)
                 self.loop(tmp, arg, cols, out)
@@ -176,8 +176,9 @@ class CKernel:
                 out.add(f"M->{c_name(sym)} = {self.expr(lowered)};")
         return out
 
-    def signal_statements(self) -> Statements:
-        """Every causal assignment, grouped and commented by element, as rhs computes them."""
+    def signal_statements(self, fusion=None) -> Statements:
+        """Every causal assignment, grouped and commented by element; ``fusion``: rhs's plan (products with one
+        matrix fused, what no state derivative reads left out: codegen/fusion.py)."""
         out = Statements()
         current = None
         for index, (a, expr) in enumerate(self.code.assignments):
@@ -185,7 +186,12 @@ class CKernel:
                 out.add(f"/* {c_comment(a.element)} ({a.kind}) */")
                 current = a.element
             for sym, e in self.code.temporaries.get(index, []):
-                self.assign(sym, e, out)
+                if fusion is None or sym not in fusion.dead_temporaries:
+                    self.assign(sym, e, out)
+            if fusion is not None and (index in fusion.absorbed or index in fusion.dead):
+                continue
+            if fusion is not None:
+                expr = fusion.replaced.get(index, expr)
             self.assign(a.target, expr, out)
         return out
 
@@ -203,7 +209,7 @@ class CKernel:
                 out.add(f"dx[{offset}] = {self.expr(lowered)};  {note}")
 
     def rhs(self) -> Statements:
-        out = self.signal_statements()
+        out = self.signal_statements(self.code.rhs_fusion([]))
         self.derivative_statements(out)
         return out
 

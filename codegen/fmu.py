@@ -6,6 +6,7 @@ compiler into binaries/<platform>/, beside modelDescription.xml and the sources.
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import platform
 import re
@@ -13,17 +14,18 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import zipfile
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import jinja2
 import numpy as np
 
 from bondgraph.language.errors import BondGraphError, ModelError
-from bondgraph.language.files import zip_members
-from bondgraph.language.names import c_comment, xml_attribute
+from bondgraph.language.files import atomic_write, zip_members
+from bondgraph.language.names import c_comment, one_line, xml_attribute
 from bondgraph.language.version import VERSION
 from bondgraph.passes import EquationSystem
 
@@ -33,6 +35,8 @@ from .generator import ModelCode, source_hash
 FMI_TYPES = ("model-exchange", "co-simulation")
 _FIXED_SOURCES = ("fmi2_types.h", "fmi2_glue.c", "bg_dopri5.c")
 _KERNEL, _DATA = "bondgraph_model.c", "bondgraph_data.h"
+MANIFEST = "bondgraph-sources.json"  # --sources DIR: the digests of the files written there
+SIGNATURE = "resources/bondgraph.json"  # the digest of every other member: proves the file is this exporter's
 
 
 class BuildError(BondGraphError):
@@ -89,6 +93,7 @@ class Variable:
     start: float | None = None
     derivative: int | None = None  # 1-based index of the state this is the derivative of
     description: str = ""
+    unit: tuple[str, str, float] | None = None  # (SI unit, unit to show it in, factor from SI to it)
 
 
 class FMUSources:
@@ -96,7 +101,9 @@ class FMUSources:
 
     def __init__(self, system: EquationSystem, *, source_name: str, source_bytes: bytes = b"",
                  overrides: dict[str, Any] | None = None, scene: dict[str, Any] | None = None,
-                 fmi_type: str = "model-exchange"):
+                 fmi_type: str = "model-exchange",
+                 unit_of: Callable[[str], tuple[str, str, float] | None] | None = None):
+        """``unit_of``: a variable's (SI unit, shown unit, factor) or None (the applications' unit table)."""
         if fmi_type not in FMI_TYPES:
             raise ModelError(f"--fmi-type must be one of {', '.join(FMI_TYPES)}, not '{fmi_type}'")
         if system.n_states == 0:
@@ -116,6 +123,12 @@ class FMUSources:
         self.guid = "{" + _uuid_text(hashlib.sha256(b"".join(self.files[k] for k in sorted(self.files))).digest()) + "}"
         self.files[_DATA] = self.files[_DATA].replace(b"@GUID@", self.guid.encode())
         self.variables = self._variables()
+        if unit_of is not None:
+            for v in self.variables:
+                plain = v.name[4:-1] if v.name.startswith("der(") else v.name
+                unit = unit_of(plain)
+                if unit is not None and unit[0]:
+                    v.unit = unit if not v.name.startswith("der(") else (f"({unit[0]})/s", "", 1.0)
 
     # ---------------------------------------------------------------- C
     def _files(self) -> dict[str, bytes]:
@@ -190,11 +203,12 @@ class FMUSources:
                     Variable("solver.max_step", base + 2, "parameter", "tunable", "exact", max_step,
                              description="largest step of the embedded integrator, s")]
         seen: dict[str, str] = {}
-        for v in out:
-            if v.name in seen:
-                raise ModelError(f"FMU variable name '{v.name}' is taken twice ({seen[v.name]} and {v.description}): "
-                                 "rename one")
-            seen[v.name] = v.description or "derivative"
+        for v in out:  # unique as modelDescription.xml shows them (one line each)
+            shown = one_line(v.name)
+            if shown in seen:
+                raise ModelError(f"FMU variable name '{shown}' is taken twice ({seen[shown]} and "
+                                 f"{v.description or 'derivative'}): rename one")
+            seen[shown] = v.description or "derivative"
         return out
 
     def model_description(self) -> str:
@@ -214,6 +228,7 @@ class FMUSources:
                  f'providesDirectionalDerivative="false"{extra}>',
                  "    <SourceFiles>", sources.rstrip("\n"), "    </SourceFiles>",
                  f"  </{kind}>",
+                 *self._unit_definitions(),
                  "  <LogCategories>", '    <Category name="logStatusError"/>', "  </LogCategories>",
                  f'  <DefaultExperiment startTime="0.0" stopTime="{t_end!r}" tolerance="{rtol!r}"/>',
                  "  <ModelVariables>"]
@@ -229,6 +244,10 @@ class FMUSources:
                 real.append(f'start="{_xml_double(v.start)}"')
             if v.derivative is not None:
                 real.append(f'derivative="{v.derivative}"')
+            if v.unit is not None:
+                real.append(f'unit="{xml_attribute(v.unit[0])}"')
+                if v.unit[1] and v.unit[1] != v.unit[0]:
+                    real.append(f'displayUnit="{xml_attribute(v.unit[1])}"')
             lines.append(f"    <ScalarVariable {attrs}><Real {' '.join(real)}/></ScalarVariable>"
                          .replace("<Real />", "<Real/>"))
         lines.append("  </ModelVariables>")
@@ -247,15 +266,54 @@ class FMUSources:
         lines += ["  </ModelStructure>", "</fmiModelDescription>"]
         return "\n".join(lines) + "\n"
 
+    def _unit_definitions(self) -> list[str]:
+        units: dict[str, dict[str, float]] = {}
+        for v in self.variables:
+            if v.unit is not None:
+                shown = units.setdefault(v.unit[0], {})
+                if v.unit[1] and v.unit[1] != v.unit[0]:
+                    shown[v.unit[1]] = v.unit[2]
+        if not units:
+            return []
+        lines = ["  <UnitDefinitions>"]
+        for si in sorted(units):
+            if units[si]:
+                lines.append(f'    <Unit name="{xml_attribute(si)}">')
+                lines += [f'      <DisplayUnit name="{xml_attribute(d)}" factor="{f!r}"/>'
+                          for d, f in sorted(units[si].items())]
+                lines.append("    </Unit>")
+            else:
+                lines.append(f'    <Unit name="{xml_attribute(si)}"/>')
+        return lines + ["  </UnitDefinitions>"]
+
+    def source_members(self) -> dict[str, bytes]:
+        """What ``--sources DIR`` writes: the C sources and modelDescription.xml."""
+        return {**self.files, "modelDescription.xml": self.model_description().encode()}
+
+    def write_sources(self, folder: Path) -> list[Path]:
+        """Write :meth:`source_members` into ``folder`` atomically, each file, then the manifest that proves
+        them this exporter's (:func:`source_files_problem`)."""
+        members = self.source_members()
+        written = []
+        for name, data in sorted(members.items()):
+            atomic_write(Path(folder, name), data)
+            written.append(Path(folder, name))
+        manifest = {name: hashlib.sha256(data).hexdigest() for name, data in members.items()}
+        atomic_write(Path(folder, MANIFEST), json.dumps({"generator": f"bondgraph {VERSION}", "files": manifest},
+                                                        sort_keys=True, indent=1).encode())
+        return written + [Path(folder, MANIFEST)]
+
     # ---------------------------------------------------------------- build
     def build(self, compiler: str | None = None) -> bytes:
-        """The .fmu (a zip archive): compiled here, with fixed timestamps."""
+        """The .fmu (a zip archive): compiled here, with fixed timestamps, and signed (:func:`fmu_problem`)."""
         binary = self.compile(compiler)
-        suffix = {"linux": ".so", "darwin": ".dylib", "win": ".dll"}[re.sub(r"\d+$", "", platform_folder())] \
-            if re.sub(r"\d+$", "", platform_folder()) in ("linux", "darwin", "win") else ".so"
+        system = re.sub(r"\d+$", "", platform_folder())
+        suffix = {"darwin": ".dylib", "win": ".dll"}.get(system, ".so")
         members = {"modelDescription.xml": self.model_description().encode(),
                    f"binaries/{platform_folder()}/{self.identifier}{suffix}": binary}
         members.update({f"sources/{name}": data for name, data in self.files.items()})
+        members[SIGNATURE] = json.dumps({"generator": f"bondgraph {VERSION}", "digest": _digest(members)},
+                                        sort_keys=True).encode()
         return zip_members(members)
 
     def compile(self, compiler: str | None = None) -> bytes:
@@ -264,19 +322,73 @@ class FMUSources:
             for name, data in self.files.items():
                 Path(folder, name).write_bytes(data)
             target = Path(folder, "model.so")
-            command = [cc, "-std=c99", "-O2", "-shared", "-fPIC", "-fvisibility=hidden", "-o", str(target),
-                       str(Path(folder, "fmi2_glue.c")), "-lm"]
-            done = subprocess.run(command, capture_output=True, text=True)
+            # relative names in the folder: no temporary path gets into the binary (same sources, same bytes)
+            command = [cc, "-std=c99", "-O2", "-shared", "-fPIC", "-fvisibility=hidden", "-o", "model.so",
+                       "fmi2_glue.c", "-lm"]
+            done = subprocess.run(command, capture_output=True, text=True, cwd=folder)
             if done.returncode != 0 or not target.is_file():
                 first = next((line for line in done.stderr.splitlines() if "error" in line), done.stderr.strip())
                 raise BuildError(f"the C compiler '{cc}' failed on the FMU's sources: {first.replace(folder, '')}")
             return target.read_bytes()
 
 
+def _digest(members: dict[str, bytes]) -> str:
+    digest = hashlib.sha256()
+    for name in sorted(members):
+        if name != SIGNATURE:
+            digest.update(name.encode() + b"\0" + hashlib.sha256(members[name]).digest())
+    return digest.hexdigest()
+
+
+def fmu_problem(path: Path) -> str | None:
+    """None when ``path`` is an FMU this exporter wrote and nobody changed since (its signature member holds
+    the digest of every other member); otherwise why not, as a phrase."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            members = {info.filename: archive.read(info) for info in archive.infolist()}
+    except (OSError, zipfile.BadZipFile, RuntimeError, ValueError) as exc:
+        return f"it is not an FMU this exporter wrote ({one_line(exc)})"
+    try:
+        signature = json.loads(members[SIGNATURE])
+    except (KeyError, ValueError):
+        return "it was not written by bondgraph"
+    if not isinstance(signature, dict) or signature.get("digest") != _digest(members):
+        return "it was changed since bondgraph wrote it"
+    return None
+
+
+def source_files_problem(folder: Path) -> str | None:
+    """None when ``--sources`` may write into ``folder``: every file of the names it writes is absent, or is
+    the one its manifest records (so this exporter wrote it and nobody changed it since)."""
+    names = set(_FIXED_SOURCES) | {_KERNEL, _DATA, "modelDescription.xml"}
+    present = [name for name in sorted(names | {MANIFEST}) if Path(folder, name).exists()]
+    if not present:
+        return None
+    try:
+        recorded = json.loads(Path(folder, MANIFEST).read_bytes())["files"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return f"it holds '{present[0]}', which this exporter did not write (no manifest {MANIFEST} proves it)"
+    for name in present:
+        if name == MANIFEST:
+            continue
+        try:
+            digest = hashlib.sha256(Path(folder, name).read_bytes()).hexdigest()
+        except OSError as exc:
+            return f"'{name}' cannot be read ({exc.strerror or exc})"
+        if not isinstance(recorded, dict) or recorded.get(name) != digest:
+            return f"'{name}' was changed since this exporter wrote it"
+    return None
+
+
 def find_compiler(compiler: str | None = None) -> str:
-    """The C compiler: ``compiler``, else $CC, else cc, gcc or clang on PATH."""
-    for candidate in ([compiler] if compiler else []) + ([os.environ["CC"]] if os.environ.get("CC") else []) \
-            + ["cc", "gcc", "clang"]:
+    """The C compiler: ``compiler`` if given, else $CC if set, else the first of cc, gcc and clang on PATH."""
+    if compiler or os.environ.get("CC"):
+        name, where = (compiler, "--cc") if compiler else (os.environ["CC"], "$CC")
+        found = shutil.which(name)
+        if not found:
+            raise BuildError(f"{where} '{one_line(name)}': no such C compiler on PATH")
+        return found
+    for candidate in ("cc", "gcc", "clang"):
         found = shutil.which(candidate)
         if found:
             return found

@@ -207,9 +207,13 @@ def dot_string(text: Any, line_breaks: bool = False) -> str:
 
 
 def c_comment(text: Any) -> str:
-    """``text`` for the inside of a C block comment: :func:`escape`'s one line, with every ``*`` escaped so
-    that no name can end the comment (``\\*`` is an escape :func:`escape` never makes: still injective)."""
-    return escape(text).replace("*", "\\*")
+    """``text`` for the inside of a C block comment: :func:`escape`'s one line, with every ``*/`` broken as
+    ``*\\/`` so that no name can end the comment (:func:`escape` never makes ``\\/``: still injective).
+
+    >>> print(c_comment("a */ b"))
+    a *\/ b
+    """
+    return escape(text).replace("*/", "*\\/")
 
 
 def c_string(text: Any) -> str:

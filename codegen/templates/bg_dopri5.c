@@ -56,8 +56,12 @@ static int bg_dopri_advance(bg_dopri *S, bg_model *M, double *t, double t_end, d
         S->h = fmin(h0, S->max_step);
     }
     while (*t < t_end) {
-        double h = fmin(fmin(S->h, S->max_step), t_end - *t), err = 0.0, factor;
-        int last = (h == t_end - *t);
+        double h = fmin(S->h, S->max_step), err = 0.0, factor;
+        int last = 0;
+        if (*t + 1.01 * h >= t_end) { /* the end, without leaving a sliver of round-off after it */
+            h = t_end - *t;
+            last = 1;
+        }
         if (h < 10.0 * fabs(*t) * 2.220446049250313e-16 + 1e-300) return 1;
         for (s = 1; s < 7; s++) {
             for (i = 0; i < n; i++) {

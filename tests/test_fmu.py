@@ -1,0 +1,221 @@
+"""FMU export (FMI 2.0): every FMU passes fmpy's validation, and fmpy's own simulation of it, of both kinds,
+matches the generated Python module; the C kernel's rhs equals the module's to round-off; the export
+refuses what it must before any work, and no name from a model becomes code in the C or the XML."""
+
+from __future__ import annotations
+
+import ctypes
+import re
+import shutil
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bondgraph.cli import main
+from codegen import compile_file
+
+fmpy = pytest.importorskip("fmpy", reason="fmpy (a test dependency) validates and runs the FMUs")
+from fmpy.validation import validate_fmu  # noqa: E402
+
+pytestmark = pytest.mark.skipif(not any(shutil.which(c) for c in ("cc", "gcc", "clang")),
+                                reason="no C compiler: an FMU is compiled at export")
+
+ROOT = Path(__file__).resolve().parents[1]
+SMALL = ["mass_spring_damper", "dc_motor", "quarter_car"]
+KINDS = ["model-exchange", "co-simulation"]
+
+
+def _export(tmp_path: Path, name: str, kind: str, *extra: str) -> Path:
+    target = tmp_path / f"{name}_{kind}.fmu"
+    assert main(["export-fmu", str(ROOT / "models" / f"{name}.py"), "-o", str(target), "--fmi-type", kind,
+                 *extra]) == 0
+    return target
+
+
+@pytest.fixture(scope="module")
+def small_modules(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("modules")
+    return {name: compile_file(ROOT / "models" / f"{name}.py", folder) for name in SMALL}
+
+
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("name", SMALL)
+def test_small_fmus_validate_and_match_the_python_module(tmp_path, small_modules, name, kind):
+    fmu = _export(tmp_path, name, kind)
+    assert validate_fmu(str(fmu)) == []
+    model = small_modules[name].Model()
+    t_end = float(small_modules[name].SCENE["t_end"])
+    names = model.state_names
+    options = (dict(relative_tolerance=1e-10) if kind == "model-exchange"
+               else dict(start_values={"solver.rtol": 1e-10, "solver.atol": 1e-12}))
+    got = fmpy.simulate_fmu(str(fmu), stop_time=t_end, output=names, output_interval=t_end / 200, **options)
+    ref = model.simulate(t_end, method="DOP853", rtol=1e-12, atol=1e-14, t_eval=got["time"])
+    for k, state in enumerate(names):
+        scale = np.abs(ref.y[k]).max()
+        assert np.abs(got[state] - ref.y[k]).max() <= 1e-6 * scale, state
+
+
+def test_parameters_are_tunable_and_checked(tmp_path, small_modules):
+    fmu = _export(tmp_path, "mass_spring_damper", "co-simulation")
+    got = fmpy.simulate_fmu(str(fmu), stop_time=2.0, output=["spring.q"], output_interval=0.01,
+                            start_values={"k": 400.0, "solver.rtol": 1e-10, "solver.atol": 1e-12})
+    ref = small_modules["mass_spring_damper"].Model(k=400.0).simulate(2.0, method="DOP853", rtol=1e-12,
+                                                                       atol=1e-14, t_eval=got["time"])
+    assert np.abs(got["spring.q"] - ref.y[1]).max() <= 1e-6 * np.abs(ref.y[1]).max()
+    with pytest.raises(Exception, match="fmi2ExitInitializationMode"):
+        fmpy.simulate_fmu(str(fmu), stop_time=0.1, start_values={"m": -1.0})
+
+
+def _kernel_instance(fmu: Path, tmp_path: Path):
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Model
+
+    description = read_model_description(str(fmu))
+    unpacked = extract(str(fmu), unzipdir=str(tmp_path / "unpacked"))
+    instance = FMU2Model(guid=description.guid, unzipDirectory=unpacked,
+                         modelIdentifier=description.modelExchange.modelIdentifier, instanceName="kernel")
+    instance.instantiate()
+    instance.setupExperiment(startTime=0.0)
+    instance.enterInitializationMode()
+    instance.exitInitializationMode()
+    instance.enterContinuousTimeMode()
+    return description, instance
+
+
+def _derivatives(instance, t: float, x: np.ndarray) -> np.ndarray:
+    n = len(x)
+    instance.setTime(t)
+    instance.setContinuousStates((ctypes.c_double * n)(*x), n)
+    dx = (ctypes.c_double * n)()
+    instance.getDerivatives(dx, n)
+    return np.array(dx)
+
+
+def test_sphere_drop_kernel_equals_the_module_in_contact(tmp_path):
+    """The C rhs of the 4153-state scene (sparse matrices, 180 contact lanes) at states along an impact."""
+    module = compile_file(ROOT / "models" / "sphere_drop.py", tmp_path)
+    fmu = _export(tmp_path, "sphere_drop", "model-exchange")
+    assert validate_fmu(str(fmu)) == []
+    description, instance = _kernel_instance(fmu, tmp_path)
+    model = module.Model()
+    run = model.simulate(0.095, t_eval=[0.0, 0.081, 0.088, 0.095])
+    gap = slice(*[(o, o + s) for e, letter, o, s in module.STATE_LAYOUT if e == "contact.gap"][0])
+    assert (run.y[gap, -1] > 0).sum() >= 3  # in contact at the last sample
+    for t, x in zip(run.t, run.y.T):
+        ref = model.rhs(t, x)
+        assert np.abs(_derivatives(instance, t, x) - ref).max() <= 1e-12 * np.abs(ref).max()
+    outputs = {v.name: v.valueReference for v in description.modelVariables if v.causality == "output"}
+    values = instance.getReal([outputs["cm[2]"], outputs["contact_count"]])
+    expected = model.outputs(run.t[-1], run.y[:, -1])
+    assert values[0] == pytest.approx(expected["cm"][2], rel=1e-14)
+    assert values[1] == expected["contact_count"]
+    instance.terminate()
+    instance.freeInstance()
+
+
+def test_sphere_drop_cosimulation_follows_the_module_to_a_hundredth_of_a_millimetre(tmp_path):
+    """The FMU's own integrator with the scene's settings against the module's default run, over the first
+    0.1 s (fall and impact)."""
+    module = compile_file(ROOT / "models" / "sphere_drop.py", tmp_path)
+    fmu = _export(tmp_path, "sphere_drop", "co-simulation")
+    got = fmpy.simulate_fmu(str(fmu), stop_time=0.1, output=["cm[2]", "contact_count"], output_interval=1e-3)
+    ref = module.Model().simulate(0.1, t_eval=got["time"])
+    assert got["contact_count"].max() >= 3
+    assert np.abs(got["cm[2]"] - ref.outputs["cm"][2]).max() <= 1e-5  # 0.01 mm
+
+
+def test_model_description_names_units_and_structure(tmp_path):
+    fmu = _export(tmp_path, "sphere_drop", "model-exchange")
+    with zipfile.ZipFile(fmu) as archive:
+        root = ET.fromstring(archive.read("modelDescription.xml"))
+        assert "binaries/" in " ".join(archive.namelist())
+    variables = root.find("ModelVariables").findall("ScalarVariable")
+    by_name = {v.get("name"): v for v in variables}
+    assert by_name["cm[2]"].get("causality") == "output"
+    assert by_name["cm[2]"].find("Real").get("unit") == "m"
+    assert by_name["cm[2]"].find("Real").get("displayUnit") == "mm"
+    assert by_name["E"].get("causality") == "parameter" and by_name["E"].find("Real").get("unit") == "Pa"
+    n = int(sum(1 for v in variables if v.find("Real").get("derivative")))
+    assert n == 4153
+    assert len(root.find("ModelStructure").find("Derivatives")) == n
+
+
+def test_export_is_deterministic(tmp_path):
+    a = _export(tmp_path / "a", "quarter_car", "co-simulation").read_bytes()
+    b = _export(tmp_path / "b", "quarter_car", "co-simulation").read_bytes()
+    assert a == b
+
+
+def _cli(args, capsys):
+    code = main(args)
+    return code, capsys.readouterr().err.strip().splitlines()
+
+
+def test_export_refuses_before_any_work(tmp_path, capsys):
+    model = str(ROOT / "models" / "mass_spring_damper.py")
+    foreign = tmp_path / "mine.fmu"
+    foreign.write_text("the user's own file")
+    code, err = _cli(["export-fmu", model, "-o", str(foreign)], capsys)
+    assert code == 2 and len(err) == 1 and err[0].startswith("error: -o") and "--force" in err[0]
+    assert foreign.read_text() == "the user's own file"
+    code, err = _cli(["export-fmu", model, "-o", str(tmp_path / "x.zip")], capsys)
+    assert code == 2 and "must end in .fmu" in err[0]
+    code, err = _cli(["export-fmu", model, "-o", str(tmp_path / "y.fmu"), "--cc", "no-such-compiler-here"],
+                     capsys)
+    assert code == 2 and err == ["error: --cc 'no-such-compiler-here': no such C compiler on PATH"]
+    assert not (tmp_path / "y.fmu").exists()
+    code, err = _cli(["export-fmu", model, "-o", str(tmp_path / "z.fmu"), "--set", "m=-1"], capsys)
+    assert code == 2 and len(err) == 1 and "mass" in err[0]
+    # its own FMU is replaced, and --force replaces the user's
+    assert main(["export-fmu", model, "-o", str(foreign), "--force"]) == 0
+    assert main(["export-fmu", model, "-o", str(foreign)]) == 0
+    with zipfile.ZipFile(foreign, "a") as archive:
+        archive.writestr("documentation/notes.txt", "added by the user")
+    code, err = _cli(["export-fmu", model, "-o", str(foreign)], capsys)
+    assert code == 2 and "changed since bondgraph wrote it" in err[0]
+
+
+def test_sources_folder_is_written_and_owned(tmp_path, capsys):
+    model = str(ROOT / "models" / "dc_motor.py")
+    sources = tmp_path / "src"
+    assert main(["export-fmu", model, "-o", str(tmp_path / "m.fmu"), "--sources", str(sources)]) == 0
+    kernel = (sources / "bondgraph_model.c").read_text()
+    assert "/* armature_L (I) */" in kernel and "bg_rhs" in kernel
+    assert main(["export-fmu", model, "-o", str(tmp_path / "m.fmu"), "--sources", str(sources)]) == 0
+    (sources / "fmi2_glue.c").write_text("/* edited */")
+    code, err = _cli(["export-fmu", model, "-o", str(tmp_path / "m.fmu"), "--sources", str(sources)], capsys)
+    assert code == 2 and "'fmi2_glue.c' was changed" in err[0]
+    assert (sources / "fmi2_glue.c").read_text() == "/* edited */"
+
+
+C_HOSTILE = ['x */ int pwned; /*', 'q"); abort(); ("', 'tri??/', 'end\\', 'nl\n#define rhs pwned', 'é*/ū']
+
+
+def _strip_comments_and_strings(source: str) -> str:
+    # one pass, as the C preprocessor reads: whichever of a comment or a string starts first wins
+    return re.sub(r'/\*.*?\*/|"(?:\\.|[^"\\\n])*"', " ", source, flags=re.S)
+
+
+def test_no_name_becomes_code_in_the_c_or_the_xml(tmp_path):
+    from bondgraph.passes import derive
+    from codegen.fmu import FMUSources
+    from tests.test_names import _oscillator
+
+    names = dict(zip(["src", "junction", "mass", "spring", "spring2", "damper"], C_HOSTILE))
+    graph = _oscillator(names, graph_name='g */ evil("x"); /*')
+    fmu = FMUSources(derive(graph), source_name='models/a"b*/.py', fmi_type="co-simulation")
+    kernel = _strip_comments_and_strings(fmu.files["bondgraph_model.c"].decode())
+    for word in ("pwned", "abort", "evil"):  # as a token of its own: inside an identifier it is a name
+        assert not re.search(rf"\b{word}\b", kernel), word
+    assert "#define rhs" not in kernel
+    data = fmu.build()
+    path = tmp_path / "hostile.fmu"
+    path.write_bytes(data)
+    assert validate_fmu(str(path)) == []
+    root = ET.fromstring(fmu.model_description())
+    assert root.get("modelName").startswith("g */ evil")
+    got = fmpy.simulate_fmu(str(path), stop_time=1.0, output_interval=0.1)
+    assert np.all(np.isfinite(got[got.dtype.names[1]]))
