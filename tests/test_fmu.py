@@ -127,6 +127,28 @@ def test_sphere_drop_cosimulation_follows_the_module_to_a_hundredth_of_a_millime
     assert np.abs(got["cm[2]"] - ref.outputs["cm"][2]).max() <= 1e-5  # 0.01 mm
 
 
+def test_sphere_drop_model_exchange_under_scipy_follows_the_module(tmp_path):
+    """The Model Exchange FMU of the scene integrated through fmpy's FMU2Model by scipy's RK45 (fmpy's own
+    solvers are a dense CVODE, a 4153 x 4153 Jacobian per update, and forward Euler, unstable on the block's
+    undamped modes): the CM height within 0.01 mm of the module's run with the same settings."""
+    from scipy.integrate import solve_ivp
+
+    module = compile_file(ROOT / "models" / "sphere_drop.py", tmp_path)
+    fmu = _export(tmp_path, "sphere_drop", "model-exchange")
+    description, instance = _kernel_instance(fmu, tmp_path)
+    model = module.Model()
+    scene = module.SCENE
+    atol = scene["atol"] * model.atol_scale
+    t_eval = np.linspace(0.0, 0.1, 51)
+    got = solve_ivp(lambda t, x: _derivatives(instance, t, x), (0.0, 0.1), model.x0, method="RK45",
+                    rtol=scene["rtol"], atol=atol, max_step=scene["max_step"], t_eval=t_eval)
+    ref = model.simulate(0.1, t_eval=t_eval)
+    z = [o for o, v in enumerate(model.state_names) if v == "ball.position.x[2]"][0]
+    assert got.success and np.abs(got.y[z] - ref.outputs["cm"][2]).max() <= 1e-5
+    instance.terminate()
+    instance.freeInstance()
+
+
 def test_model_description_names_units_and_structure(tmp_path):
     fmu = _export(tmp_path, "sphere_drop", "model-exchange")
     with zipfile.ZipFile(fmu) as archive:

@@ -1,0 +1,125 @@
+"""The FMU's C kernel against the Python module and the hand-written numpy rhs (benchmarks/sphere_reference.py)
+on the sphere scene, in one process: the rhs at states of Case 1 (called through fmpy's ctypes binding, so
+its cost includes that call), and the Co-Simulation FMU's own Dormand-Prince run over the first 0.1 s against
+the module's RK45 with the same settings. Needs fmpy and a C compiler. Writes fmu.md."""
+
+from __future__ import annotations
+
+import ctypes
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .common import ROOT, out_dir, shown, write_atomically
+from .sphere_reference import HandWrittenScene
+from .timing import interleaved_cpu
+
+
+def _export(name: str, kind: str, folder: Path) -> Path:
+    from bondgraph.cli import main
+
+    target = folder / f"{name}_{kind}.fmu"
+    if main(["export-fmu", str(ROOT / "models" / f"{name}.py"), "-o", str(target), "--fmi-type", kind]) != 0:
+        raise SystemExit(f"export-fmu of {name} failed")
+    return target
+
+
+def _instance(fmu: Path, folder: Path):
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Model
+
+    description = read_model_description(str(fmu))
+    instance = FMU2Model(guid=description.guid, unzipDirectory=extract(str(fmu), unzipdir=str(folder / "me")),
+                         modelIdentifier=description.modelExchange.modelIdentifier, instanceName="bench")
+    instance.instantiate()
+    instance.setupExperiment(startTime=0.0)
+    instance.enterInitializationMode()
+    instance.exitInitializationMode()
+    instance.enterContinuousTimeMode()
+    return instance
+
+
+def main(quick: bool = False) -> None:
+    try:
+        import fmpy
+    except ImportError:
+        print("skipped: fmpy is not installed (pip install -e '.[test]')")
+        return
+    if not any(shutil.which(c) for c in ("cc", "gcc", "clang")):
+        print("skipped: no C compiler")
+        return
+    from codegen import compile_file
+
+    folder = Path(tempfile.mkdtemp())
+    module = compile_file(ROOT / "models" / "sphere_drop.py", folder)
+    model = module.Model()
+    reference = HandWrittenScene(module.STATE_LAYOUT)
+    start = time.perf_counter()  # the whole command in a process of its own, as a user runs it
+    subprocess.run([sys.executable, "-m", "bondgraph.cli", "export-fmu", str(ROOT / "models" / "sphere_drop.py"),
+                    "-o", str(folder / "fresh.fmu")], check=True, capture_output=True)
+    export_wall = time.perf_counter() - start
+    me = _export("sphere_drop", "model-exchange", folder)
+    instance = _instance(me, folder)
+    n = len(model.x0)
+    c_x, c_dx = (ctypes.c_double * n)(), (ctypes.c_double * n)()
+
+    def kernel(t, x):
+        ctypes.memmove(c_x, x.ctypes.data, 8 * n)
+        instance.setTime(t)
+        instance.setContinuousStates(c_x, n)
+        instance.getDerivatives(c_dx, n)
+        return np.frombuffer(c_dx, dtype=float)
+
+    instants = (0.05, 0.09) if quick else (0.05, 0.09, 1.5)
+    scene = module.SCENE
+    run = model.simulate(max(instants), rtol=scene["rtol"], atol=scene["atol"], max_step=scene["max_step"],
+                         t_eval=list(instants))
+    gaps = [i for i, name in enumerate(model.state_names) if name.startswith("contact.gap")]
+    lines = ["# The FMU's C kernel on the sphere scene", "",
+             "Regenerate with `./run.sh bench fmu --docs` (needs fmpy and a C compiler). CPU time of one thread, "
+             "batches interleaved, best batch shown; the ratios are medians over rounds of neighbouring batches "
+             "(benchmarks/timing.py). The C kernel is called through fmpy's ctypes binding "
+             "(set time, set states, get derivatives), so its figure includes that call.", "",
+             f"`bondgraph export-fmu models/sphere_drop.py` (derivation, C generation, compilation by the C "
+             f"compiler), in a process of its own: {export_wall:.1f} s wall.", "",
+             "| t (s) | nodes touching | C kernel (ms) | Python module (ms) | hand-written numpy (ms) "
+             "| C / hand-written | C / module | max relative difference C - module |",
+             "|---|---|---|---|---|---|---|---|"]
+    for k, when in enumerate(run.t):
+        x = np.ascontiguousarray(run.y[:, k])
+        ours = model.rhs(0.0, x)
+        difference = np.abs(kernel(0.0, x) - ours).max() / np.abs(ours).max()
+        c, py, hand = interleaved_cpu([lambda: kernel(0.0, x), lambda: model.rhs(0.0, x),
+                                       lambda: reference.rhs(0.0, x)], rounds=10 if quick else 30)
+        lines.append(f"| {when:g} | {int((x[gaps] > 0).sum())} | {c['cpu'] * 1e3:.3f} | {py['cpu'] * 1e3:.3f} | "
+                     f"{hand['cpu'] * 1e3:.3f} | {1 / hand['ratio']:.2f} | {1 / py['ratio']:.2f} | "
+                     f"{difference:.1e} |")
+        print(lines[-1], flush=True)
+    instance.terminate()
+    instance.freeInstance()
+
+    horizon = 0.05 if quick else 0.1
+    cs = _export("sphere_drop", "co-simulation", folder)
+    start = time.thread_time()
+    got = fmpy.simulate_fmu(str(cs), stop_time=horizon, output=["cm[2]"], output_interval=horizon / 100)
+    fmu_cpu = time.thread_time() - start
+    start = time.thread_time()
+    ref = model.simulate(horizon, t_eval=got["time"])
+    module_cpu = time.thread_time() - start
+    drift = np.abs(got["cm[2]"] - ref.outputs["cm"][2]).max() * 1e3
+    lines += ["", f"## Co-Simulation over the first {horizon:g} s", "",
+              f"The scene's settings in both (rtol {scene['rtol']:g}, atol {scene['atol']:g} times each state's "
+              f"scale, max step {scene['max_step']:g} s): the FMU's embedded Dormand-Prince 5(4) under "
+              "`fmpy.simulate_fmu`, and the module's `simulate` (scipy's RK45, the same pair and step control).", "",
+              "| run | CPU s | ratio | CM height: max difference FMU - module |", "|---|---|---|---|",
+              f"| Python module, RK45 | {module_cpu:.2f} | 1 | |",
+              f"| Co-Simulation FMU | {fmu_cpu:.2f} | {module_cpu / fmu_cpu:.1f}x faster | {drift:.2g} mm |"]
+    print("\n".join(lines[-2:]), flush=True)
+    path = out_dir() / "fmu.md"
+    write_atomically(path, "\n".join(lines) + "\n")
+    print(f"wrote {shown(path)}")
