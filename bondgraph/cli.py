@@ -363,7 +363,8 @@ def cmd_compile(args) -> int:
 def cmd_export_fmu(args) -> int:
     """Every output is checked before the model is loaded: NAME.fmu writable and (unless --force) this
     exporter's own if it exists, --sources a folder whose files are this exporter's, and a C compiler found."""
-    from codegen.fmu import FMUSources, find_compiler, fmu_problem, source_files_problem
+    from codegen.cbuild import find_compiler
+    from codegen.fmu import FMUSources, fmu_problem, source_files_problem
     from .outputs import check_file, check_folder, units_of, writing
 
     target = check_file(Path(args.output) if args.output else Path(f"{Path(args.model).stem}.fmu"), "-o",

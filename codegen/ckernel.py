@@ -266,7 +266,7 @@ class CKernel:
     # ---------------------------------------------------------------- bindings
     def parameter_bindings(self) -> list[str]:
         lines = [f"const double {c_name(p.symbol)} = M->p[{k}];" for k, p in enumerate(self.scalar_params)]
-        lines += [f"const double *{c_name(p.symbol)} = bg_lp_{p.symbol.name};" for p in self.lane_params]
+        lines += [f"const double *{c_name(p.symbol)} = M->lp[{k}];" for k, p in enumerate(self.lane_params)]
         return lines
 
     def constant_bindings(self) -> list[str]:

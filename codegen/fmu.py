@@ -7,45 +7,32 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import platform
 import re
-import shutil
-import subprocess
 import sys
-import tempfile
 import zipfile
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any, Callable
 
-import jinja2
 import numpy as np
 
-from bondgraph.language.errors import BondGraphError, ModelError
+from bondgraph.language.errors import ModelError
 from bondgraph.language.files import atomic_write, zip_members
 from bondgraph.language.names import c_comment, one_line, xml_attribute
 from bondgraph.language.version import VERSION
 from bondgraph.passes import EquationSystem
 
-from .ckernel import CKernel
-from .generator import ModelCode, source_hash
+from .cbuild import shared_library
+from .csources import DATA, KERNEL, KernelSources, c_double
+from .generator import source_hash
 
 FMI_TYPES = ("model-exchange", "co-simulation")
 _FIXED_SOURCES = ("fmi2_types.h", "fmi2_glue.c", "bg_dopri5.c")
-_KERNEL, _DATA = "bondgraph_model.c", "bondgraph_data.h"
+_CONFIG = "fmi2_config.h"
 MANIFEST = "bondgraph-sources.json"  # --sources DIR: the digests of the files written there
 SIGNATURE = "resources/bondgraph.json"  # the digest of every other member: proves the file is this exporter's
-
-
-class BuildError(BondGraphError):
-    """The C compiler is missing or refused the FMU's sources."""
-
-
-_ENV = jinja2.Environment(loader=jinja2.PackageLoader("codegen", "templates"), keep_trailing_newline=True,
-                          trim_blocks=True, lstrip_blocks=True, undefined=jinja2.StrictUndefined)
-_ENV.filters["ctext"] = c_comment
 
 
 def model_identifier(name: str) -> str:
@@ -60,25 +47,6 @@ def platform_folder() -> str:
     bits = "64" if sys.maxsize > 2**32 else "32"
     system = platform.system()
     return {"Linux": "linux", "Darwin": "darwin", "Windows": "win"}.get(system, system.lower()) + bits
-
-
-def _c_double(value: float) -> str:
-    value = float(value)
-    if np.isnan(value):
-        return "NAN"
-    if np.isinf(value):
-        return "INFINITY" if value > 0 else "(-INFINITY)"
-    return repr(value)
-
-
-def _c_array(kind: str, name: str, values, per_line: int = 8) -> list[str]:
-    values = list(values)
-    text = [_c_double(v) if kind == "double" else str(int(v)) for v in values] or ["0"]
-    lines = [f"static const {kind} {name}[{max(len(values), 1)}] = {{"]
-    for k in range(0, len(text), per_line):
-        lines.append("    " + ", ".join(text[k:k + per_line]) + ",")
-    lines.append("};")
-    return lines
 
 
 @dataclass
@@ -114,14 +82,14 @@ class FMUSources:
         self.identifier = model_identifier(system.name)
         self.source_hash = source_hash(source_bytes, overrides or {})
         self.source_name = source_name
-        self.kernel = CKernel(system, ModelCode(system, None))
-        self.rhs = self.kernel.rhs().lines
-        self.outputs = self.kernel.outputs().lines
-        self.atol_scale = self.kernel.atol_scale().lines
-        self.output_names = [name for name, _ in self.kernel.scalar_outputs()]
-        self.files = self._files()
+        sources = KernelSources(system, source_name=source_name, source_hash=self.source_hash)
+        self.kernel = sources.kernel
+        self.output_names = sources.output_names
+        self.files = dict(sources.files)
+        for name in _FIXED_SOURCES:
+            self.files[name] = resources.files("codegen").joinpath("templates", name).read_bytes()
         self.guid = "{" + _uuid_text(hashlib.sha256(b"".join(self.files[k] for k in sorted(self.files))).digest()) + "}"
-        self.files[_DATA] = self.files[_DATA].replace(b"@GUID@", self.guid.encode())
+        self.files[_CONFIG] = self._config().encode()
         self.variables = self._variables()
         if unit_of is not None:
             for v in self.variables:
@@ -130,44 +98,12 @@ class FMUSources:
                 if unit is not None and unit[0]:
                     v.unit = unit if not v.name.startswith("der(") else (f"({unit[0]})/s", "", 1.0)
 
-    # ---------------------------------------------------------------- C
-    def _files(self) -> dict[str, bytes]:
-        k = self.kernel
-        kernel = _ENV.get_template("model.c.j2").render(
-            digest="@DIGEST@", name=self.s.name, version=VERSION, source_name=self.source_name,
-            source_hash=self.source_hash, n_states=self.s.n_states,
-            parameters=k.scalar_params, output_names=self.output_names, data_file=_DATA,
-            scalar_constants=k.scalar_constants, buffers=sorted(k.buffers.items()),
-            parameter_defaults=", ".join(_c_double(p.value) for p in k.scalar_params) or "0.0",
-            parameter_bindings=k.parameter_bindings(), constraints=k.constraints(),
-            constants=k.constants.lines,
-            bindings=k.parameter_bindings() + k.constant_bindings() + k.work_bindings() + k.state_bindings(),
-            rhs=self.rhs, outputs=self.outputs, atol_scale=self.atol_scale)
-        digest = hashlib.sha256(kernel.split("\n", 1)[1].encode()).hexdigest()
-        kernel = kernel.replace("@DIGEST@", digest, 1)
-        files = {_KERNEL: kernel.encode(), _DATA: self._data().encode()}
-        for name in _FIXED_SOURCES:
-            files[name] = resources.files("codegen").joinpath("templates", name).read_bytes()
-        return files
-
-    def _data(self) -> str:
+    def _config(self) -> str:
         rtol, atol, max_step = self.cs_defaults()
-        x0 = np.concatenate([b.initial for b in self.s.states])
-        lines = [f"/* data of the C kernel of bond graph '{c_comment(self.s.name)}': initial state, per-lane "
-                 "parameters, numeric matrices */",
-                 '#define BG_GUID "@GUID@"',
-                 f"#define BG_CS_RTOL {_c_double(rtol)}", f"#define BG_CS_ATOL {_c_double(atol)}",
-                 f"#define BG_CS_MAX_STEP {_c_double(max_step)}"]
-        lines += _c_array("double", "bg_x0", x0)
-        for name, values in self.kernel.lane_parameter_data():
-            lines += _c_array("double", name, values)
-        for name, matrix in self.kernel.matrix_data():
-            lines += _c_array("int", f"bg_{name}_indptr", matrix.indptr, 16)
-            lines += _c_array("int", f"bg_{name}_indices", matrix.indices, 16)
-            lines += _c_array("double", f"bg_{name}_data", matrix.data)
-            lines.append(f"static const bg_csr bg_mat_{name} = {{{matrix.shape[0]}, {matrix.shape[1]}, "
-                         f"bg_{name}_indptr, bg_{name}_indices, bg_{name}_data}};")
-        return "\n".join(lines) + "\n"
+        return "\n".join([
+            f"/* the FMU of bond graph '{c_comment(self.s.name)}': its GUID and the embedded integrator's defaults */",
+            f'#define BG_GUID "{self.guid}"', f"#define BG_CS_RTOL {c_double(rtol)}",
+            f"#define BG_CS_ATOL {c_double(atol)}", f"#define BG_CS_MAX_STEP {c_double(max_step)}"]) + "\n"
 
     def cs_defaults(self) -> tuple[float, float, float]:
         """The embedded integrator's rtol, atol and max_step: the SCENE's where it has them."""
@@ -317,19 +253,7 @@ class FMUSources:
         return zip_members(members)
 
     def compile(self, compiler: str | None = None) -> bytes:
-        cc = find_compiler(compiler)
-        with tempfile.TemporaryDirectory(prefix="bondgraph-fmu-") as folder:
-            for name, data in self.files.items():
-                Path(folder, name).write_bytes(data)
-            target = Path(folder, "model.so")
-            # relative names in the folder: no temporary path gets into the binary (same sources, same bytes)
-            command = [cc, "-std=c99", "-O2", "-shared", "-fPIC", "-fvisibility=hidden", "-o", "model.so",
-                       "fmi2_glue.c", "-lm"]
-            done = subprocess.run(command, capture_output=True, text=True, cwd=folder)
-            if done.returncode != 0 or not target.is_file():
-                first = next((line for line in done.stderr.splitlines() if "error" in line), done.stderr.strip())
-                raise BuildError(f"the C compiler '{cc}' failed on the FMU's sources: {first.replace(folder, '')}")
-            return target.read_bytes()
+        return shared_library(self.files, "fmi2_glue.c", compiler, "the FMU's sources")
 
 
 def _digest(members: dict[str, bytes]) -> str:
@@ -360,7 +284,7 @@ def fmu_problem(path: Path) -> str | None:
 def source_files_problem(folder: Path) -> str | None:
     """None when ``--sources`` may write into ``folder``: every file of the names it writes is absent, or is
     the one its manifest records (so this exporter wrote it and nobody changed it since)."""
-    names = set(_FIXED_SOURCES) | {_KERNEL, _DATA, "modelDescription.xml"}
+    names = set(_FIXED_SOURCES) | {KERNEL, DATA, _CONFIG, "modelDescription.xml"}
     present = [name for name in sorted(names | {MANIFEST}) if Path(folder, name).exists()]
     if not present:
         return None
@@ -378,21 +302,6 @@ def source_files_problem(folder: Path) -> str | None:
         if not isinstance(recorded, dict) or recorded.get(name) != digest:
             return f"'{name}' was changed since this exporter wrote it"
     return None
-
-
-def find_compiler(compiler: str | None = None) -> str:
-    """The C compiler: ``compiler`` if given, else $CC if set, else the first of cc, gcc and clang on PATH."""
-    if compiler or os.environ.get("CC"):
-        name, where = (compiler, "--cc") if compiler else (os.environ["CC"], "$CC")
-        found = shutil.which(name)
-        if not found:
-            raise BuildError(f"{where} '{one_line(name)}': no such C compiler on PATH")
-        return found
-    for candidate in ("cc", "gcc", "clang"):
-        found = shutil.which(candidate)
-        if found:
-            return found
-    raise BuildError("no C compiler found (set CC, or install cc, gcc or clang): an FMU is compiled at export")
 
 
 def _xml_double(value: float) -> str:

@@ -8,6 +8,7 @@
 #include <string.h>
 
 #include "fmi2_types.h"
+#include "fmi2_config.h"
 #include "bondgraph_model.c"
 #include "bg_dopri5.c"
 
@@ -56,6 +57,7 @@ static void bg_invalidate(bg_instance *c)
 static void bg_reset_values(bg_instance *c)
 {
     memcpy(c->M->p, bg_parameter_defaults, sizeof(double) * BG_N_PARAMETERS);
+    bg_lane_defaults(c->M);
     memcpy(c->x, bg_x0, sizeof(double) * BG_N_STATES);
     c->S.rtol = BG_CS_RTOL;
     c->S.atol = BG_CS_ATOL;
