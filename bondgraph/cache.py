@@ -191,42 +191,50 @@ def entry_problem(folder: Path, key: str) -> str | None:
     return _verify(folder, key)[0]
 
 
-def _verify(folder: Path, key: str) -> tuple[str | None, dict, bytes]:
-    """(problem or None, the manifest, the module's bytes as verified: the bytes that are then run)."""
+def _verify(folder: Path, key: str) -> tuple[str | None, dict, bytes, bytes | None]:
+    """(problem or None, the manifest, the module's bytes and its compiled rhs's (None: it has none) as
+    verified: the bytes that are then run)."""
+    why, manifest, source, contents = _check(folder, key)
+    return why, manifest, source, contents.get(kernel_name(manifest.get("stem", ""))) if why is None else None
+
+
+def _check(folder: Path, key: str) -> tuple[str | None, dict, bytes, dict]:
     from codegen import sidecar_problem
     from codegen.ownership import sign_module
 
     if folder.is_symlink():
-        return "it is a symbolic link", {}, b""
+        return "it is a symbolic link", {}, b"", {}
     why = folder_problem(folder)
     if why:
-        return why, {}, b""
+        return why, {}, b"", {}
     try:
         manifest = json.loads((folder / MANIFEST).read_text())
         files = dict(manifest["files"])
         stem = str(manifest["stem"])
         if manifest.get("format") != ENTRY_FORMAT or manifest.get("key") != key:
-            return "its manifest names another key", {}, b""
+            return "its manifest names another key", {}, b"", {}
         if not stem or Path(stem).name != stem or stem.startswith("."):
-            return "its manifest names no module", {}, b""
+            return "its manifest names no module", {}, b"", {}
     except (OSError, ValueError, KeyError, TypeError):
-        return "its manifest is missing or unreadable", {}, b""
-    module, npz = folder / f"{stem}.py", folder / f"{stem}.npz"
-    if module.name not in files or not set(files) <= {module.name, npz.name}:
-        return "its manifest lists unexpected files", {}, b""
+        return "its manifest is missing or unreadable", {}, b"", {}
+    module, npz, kernel = folder / f"{stem}.py", folder / f"{stem}.npz", folder / kernel_name(stem)
+    if module.name not in files or not set(files) <= {module.name, npz.name, kernel.name}:
+        return "its manifest lists unexpected files", {}, b"", {}
+    if kernel.name not in files and (kernel.exists() or kernel.is_symlink()):
+        return f"'{kernel.name}' is there but not in its manifest", {}, b"", {}
     if npz.name not in files and (npz.exists() or npz.is_symlink()):
-        return f"'{npz.name}' is there but not in its manifest", {}, b""
+        return f"'{npz.name}' is there but not in its manifest", {}, b"", {}
     contents = {}
     for name, expected in files.items():
         target = folder / name
         if target.is_symlink() or not target.is_file():
-            return f"'{name}' is missing", {}, b""
+            return f"'{name}' is missing", {}, b"", {}
         try:
             contents[name] = target.read_bytes()
         except OSError as exc:
-            return f"'{name}' cannot be read ({exc.strerror or exc})", {}, b""
+            return f"'{name}' cannot be read ({exc.strerror or exc})", {}, b"", {}
         if hashlib.sha256(contents[name]).hexdigest() != expected:
-            return f"'{name}' does not match its recorded sha256", {}, b""
+            return f"'{name}' does not match its recorded sha256", {}, b"", {}
     source = contents[module.name]
     first, _, body = source.partition(b"\n")
     try:
@@ -234,12 +242,12 @@ def _verify(folder: Path, key: str) -> tuple[str | None, dict, bytes]:
     except UnicodeDecodeError:
         signed = False
     if not signed:
-        return f"'{module.name}' has no valid bondgraph digest line", {}, b""
+        return f"'{module.name}' has no valid bondgraph digest line", {}, b"", {}
     if npz.name in files:
         why = sidecar_problem(npz)
         if why:
-            return f"'{npz.name}': {why}", {}, b""
-    return None, manifest, source
+            return f"'{npz.name}': {why}", {}, b"", {}
+    return None, manifest, source, contents
 
 
 # ------------------------------------------------------------------------------------------------- use
@@ -254,6 +262,7 @@ class Obtained:
     source_hash: str
     cached: bool  # the module lives in the cache (it was reused, or stored there for the next run)
     source: bytes  # the module's text as verified (or as just generated): what import_module runs
+    kernel: bytes | None = None  # its compiled rhs (codegen/pykernel.py), as verified, when it was asked for
 
     def note(self, name: str) -> str:
         """One line for the user."""
@@ -286,20 +295,44 @@ def import_module(obtained: Obtained):
     return module
 
 
-def _generate(path: Path, overrides: dict[str, str], load, before_compile):
-    """Load the model and generate its module (nothing written yet): (stem, GeneratedModule)."""
+def kernel_name(stem: str) -> str:
+    """The file name of a module's compiled rhs in its entry."""
+    from codegen.pykernel import SUFFIX
+
+    return f"{stem}.kernel{SUFFIX}"
+
+
+def _generate(path: Path, overrides: dict[str, str], load, before_compile, compiler: str | None):
+    """Load the model and generate its module, and its compiled rhs when ``compiler`` is given (nothing
+    written yet): (stem, GeneratedModule, the library's bytes or None)."""
     from codegen import compile_loaded
+    from codegen.generator import source_hash
+    from codegen.pykernel import kernel_library
 
     from .language.loader import load_model
+    from .passes import derive
 
     loaded = load() if load is not None else load_model(path, overrides)
     if before_compile is not None:
         before_compile(loaded)
-    return loaded.stem, compile_loaded(loaded)
+    system = derive(loaded.graph)
+    generated = compile_loaded(loaded, system)
+    library = None
+    if compiler is not None:
+        library = kernel_library(system, source_name=f"{loaded.path.resolve().parent.name}/{loaded.path.name}",
+                                 source_hash=source_hash(loaded.source, loaded.overrides), compiler=compiler)
+    return loaded.stem, generated, library
+
+
+def _write(folder: Path, stem: str, generated, library: bytes | None) -> None:
+    generated.write(folder / f"{stem}.py")
+    if library is not None:
+        (folder / kernel_name(stem)).write_bytes(library)
 
 
 def _store(tmp: Path, module: Path, key: str) -> None:
-    files = {p.name: _sha256(p) for p in (module, module.with_suffix(".npz")) if p.is_file()}
+    files = {p.name: _sha256(p) for p in (module, module.with_suffix(".npz"), module.with_name(kernel_name(module.stem)))
+             if p.is_file()}
     manifest = {"format": ENTRY_FORMAT, "key": key, "stem": module.stem, "files": files,
                 "source_hash": _source_hash(module.read_bytes())}
     (tmp / MANIFEST).write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
@@ -351,15 +384,18 @@ def _warn(message: str) -> None:
 def compiled_module(path: str | Path, overrides: dict[str, str] | None = None, *, use_cache: bool = True,
                     flags: dict[str, Any] | None = None, load: Callable[[], Any] | None = None,
                     before_compile: Callable[[Any], None] | None = None,
-                    warn: Callable[[str], None] = _warn) -> Iterator[Obtained]:
+                    warn: Callable[[str], None] = _warn, compiler: str | None = None) -> Iterator[Obtained]:
     """The compiled module of model file ``path`` with ``--set`` ``overrides`` (text), for the duration of the
     ``with`` block: a verified cache entry when there is one, else a fresh compile, stored in the cache for
     the next run (unless ``use_cache`` is False or the cache cannot be used: then it is written into a
     temporary folder removed after the block). ``load`` loads the model (default: load_model(path,
     overrides)); ``before_compile(loaded)`` may refuse it before the compile starts. The model's errors are
-    raised as they are; a cache that cannot be used or written is a warning, never an error."""
+    raised as they are; a cache that cannot be used or written is a warning, never an error. ``compiler``
+    (a C compiler's path) also builds the module's compiled rhs (Obtained.kernel)."""
     path = Path(path)
     overrides = dict(overrides or {})
+    if compiler is not None:
+        flags = {**(flags or {}), "kernel": compiler}
     root = cache_dir()
     entries = root / "modules"
     final = key = None
@@ -374,13 +410,17 @@ def compiled_module(path: str | Path, overrides: dict[str, str] | None = None, *
             except OSError:
                 pass  # the model cannot be read: compiling says so properly
     if final is not None and (final.exists() or final.is_symlink()):
-        why, manifest, source = _verify(final, key)
+        why, manifest, source, kernel_bytes = _verify(final, key)
+        stem = manifest.get("stem", "")
+        if why is None and compiler is not None and kernel_name(stem) not in manifest["files"]:
+            why = "it has no compiled rhs"
         if why is None:
-            yield Obtained(final / f"{manifest['stem']}.py", True, None, _source_hash(source), True, source)
+            kernel = kernel_bytes if compiler is not None else None
+            yield Obtained(final / f"{stem}.py", True, None, _source_hash(source), True, source, kernel)
             return
         warn(f"compile cache entry '{final.name}' not used ({why}); compiling afresh")
     started = time.perf_counter()
-    stem, generated = _generate(path, overrides, load, before_compile)
+    stem, generated, library = _generate(path, overrides, load, before_compile, compiler)
     elapsed = time.perf_counter() - started
     text = generated.source.encode()
     where = None
@@ -389,14 +429,15 @@ def compiled_module(path: str | Path, overrides: dict[str, str] | None = None, *
         try:
             _sweep_leftovers(entries)
             tmp = Path(tempfile.mkdtemp(prefix=".tmp-", dir=entries))
-            generated.write(tmp / f"{stem}.py")
+            _write(tmp, stem, generated, library)
             _store(tmp, tmp / f"{stem}.py", key)
             where = _publish(tmp, final, key)
             if where == final:  # ours, or an equal entry another process stored meanwhile: run what verifies
-                why, _, source = _verify(final, key)
+                why, _, source, verified_kernel = _verify(final, key)
                 if why is not None:
                     raise OSError(f"the entry just stored does not verify ({why})")
                 text = source
+                library = verified_kernel if library is not None else None
         except (OSError, BondGraphError) as exc:  # a full disk, say: this run goes on without the cache
             warn(f"compile cache '{root}' not written: {one_line(exc)}")
             if tmp is not None:
@@ -405,12 +446,12 @@ def compiled_module(path: str | Path, overrides: dict[str, str] | None = None, *
     if where is not None:
         module = where / f"{stem}.py"
         try:
-            yield Obtained(module, False, elapsed, _source_hash(text), where == final, text)
+            yield Obtained(module, False, elapsed, _source_hash(text), where == final, text, library)
         finally:
             if where != final:
                 _discard(where)
         return
     with tempfile.TemporaryDirectory() as scratch:
         module = Path(scratch) / f"{stem}.py"
-        generated.write(module)
-        yield Obtained(module, False, elapsed, _source_hash(text), False, text)
+        _write(Path(scratch), stem, generated, library)
+        yield Obtained(module, False, elapsed, _source_hash(text), False, text, library)

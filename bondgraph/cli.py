@@ -108,6 +108,12 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--vtk-every", type=int, default=1, metavar="N",
                    help="with --vtk or --xdmf: write every N-th sample only (and the last)")
     r.add_argument("--animate", metavar="FILE.gif|mp4", help="animate the sphere on the deformed block")
+    r.add_argument("--kernel", choices=["python", "c"], default="python",
+                   help="compute rhs with the module's numpy code (python, the default) or with its C kernel, "
+                        "built by the system's C compiler from a model file and cached (c): the same numbers "
+                        "to round-off")
+    r.add_argument("--cc", metavar="COMPILER", help="the C compiler for --kernel c (default: $CC, else cc, gcc "
+                                                    "or clang)")
     _cache_argument(r)
 
     k = sub.add_parser("check", help="validate the graph and print the causality report",
@@ -502,12 +508,14 @@ def cmd_run(args) -> int:
     is_model = _is_model_file(path)
     _check_run_outputs(args, path, is_model)
     overrides = parse_assignments(args.set)  # a malformed --set is refused before any compile
+    compiler = _kernel_compiler(args, is_model)
     with contextlib.ExitStack() as stack:
         if is_model:
             from .cache import compiled_module
 
             obtained = stack.enter_context(compiled_module(path, overrides, use_cache=not args.no_cache,
-                                                           before_compile=lambda loaded: _check_loaded(args, loaded)))
+                                                           before_compile=lambda loaded: _check_loaded(args, loaded),
+                                                           compiler=compiler))
             print(obtained.note(path.name), flush=True)
             module = _import_obtained(obtained)
             runtime = {}
@@ -518,6 +526,10 @@ def cmd_run(args) -> int:
             sim = module.Model(**runtime)
         except module.ParameterError as exc:
             raise UserError(str(exc)) from None
+        if compiler is not None:
+            from bondgraph_runtime.ckernel import use_compiled_rhs
+
+            use_compiled_rhs(sim, obtained.kernel)
         scene = dict(module.SCENE)
         t_end = args.t_end if args.t_end is not None else scene.get("t_end", 1.0)
         method = args.method or scene.get("method", "RK45")
@@ -543,7 +555,7 @@ def cmd_run(args) -> int:
     name = module.__name__.removeprefix('_bondgraph_generated_')
     if not s.get("complete", True):
         return _stopped(args, result)
-    print(f"simulated {name} to t = {t_end:g} s with {method} "
+    print(f"simulated {name} to t = {t_end:g} s with {method}{' (rhs: C kernel)' if compiler else ''} "
           f"(rtol={rtol:g}, atol={describe_atol(atol)}{'' if s['atol_scaled'] else ' unscaled'}): "
           f"{s['nfev']} rhs evaluations, {s['njev']} Jacobians, "
           f"{s['wall_time']:.3f} s wall")
@@ -565,6 +577,20 @@ def cmd_run(args) -> int:
             run_states(Path(args.plot), result, plotted, units, title=scene.get("title", path.stem))
         print(f"wrote {args.plot}")
     return 0
+
+
+def _kernel_compiler(args, is_model: bool) -> str | None:
+    """The C compiler for ``--kernel c`` (None for the numpy rhs), found before any compile."""
+    if args.kernel != "c":
+        if args.cc:
+            raise UserError("--cc goes with --kernel c")
+        return None
+    if not is_model:
+        raise UserError(f"--kernel c needs a model file (the C kernel is compiled from it), not the generated "
+                        f"module '{args.model}'")
+    from codegen.cbuild import find_compiler
+
+    return find_compiler(args.cc)
 
 
 def _plotted(args, scene: dict, sim) -> list[str]:

@@ -1,11 +1,12 @@
 """The bondgraph runtime: what every generated module runs on (numpy and scipy only; it imports nothing of the
 compiler). The simulate loop, progress, the RosenbrockW integrator, coloured Jacobians, shifted linear
-systems and the sidecar loader.
+systems, the sidecar loader, and the loader of a module's compiled rhs (ctypes).
 
 >>> from bondgraph_runtime import VERSION, require
 >>> require(VERSION.rsplit(".", 1)[0])
 """
 
+from .ckernel import CompiledRhs, KernelError, use_compiled_rhs
 from .colored import ColoredJacobian, LaneTerms
 from .errors import ParameterError, SidecarError, SimulationError
 from .guard import RhsGuard
@@ -21,7 +22,7 @@ from .source import MODULE_IMPORTS, SOURCE_FILES
 from .version import VERSION, require
 
 __version__ = VERSION
-__all__ = ["ColoredJacobian", "CompiledModel", "LaneTerms", "METHODS", "ParameterError", "ProgressBar", "RhsGuard",
+__all__ = ["ColoredJacobian", "CompiledModel", "CompiledRhs", "KernelError", "use_compiled_rhs", "LaneTerms", "METHODS", "ParameterError", "ProgressBar", "RhsGuard",
            "RosenbrockW", "SettingsError", "ShiftedSystem", "SidecarError", "SimulationError", "SimulationResult",
            "VERSION", "ModuleLoadError", "assemble_blocks", "check_integration_settings", "load_module", "load_sidecar",
            "require", "simulate"]

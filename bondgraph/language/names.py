@@ -207,8 +207,8 @@ def dot_string(text: Any, line_breaks: bool = False) -> str:
 
 
 def c_comment(text: Any) -> str:
-    """``text`` for the inside of a C block comment: :func:`escape`'s one line, with every ``*/`` broken as
-    ``*\\/`` so that no name can end the comment (:func:`escape` never makes ``\\/``: still injective).
+    r"""``text`` for the inside of a C block comment: :func:`escape`'s one line, with every ``*/`` broken as
+    ``*\/`` so that no name can end the comment (no text escapes to one holding ``*\/``: still injective).
 
     >>> print(c_comment("a */ b"))
     a *\/ b

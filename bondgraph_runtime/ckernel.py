@@ -1,0 +1,91 @@
+"""A generated module's rhs computed by its C kernel: a shared library built by ``codegen/pykernel.py`` from
+the same equations, loaded with ctypes. It computes real states only: a complex state (the complex-step
+Jacobian) or a call that collects lane terms goes to the module's own rhs, so both give the same numbers to
+round-off and every other method of the model is unchanged."""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import sys
+import tempfile
+
+import numpy
+
+ABI = 1
+
+
+class KernelError(Exception):
+    """The library does not fit the model (another model's, another interface version)."""
+
+
+def _load(library) -> ctypes.CDLL:
+    """Load ``library`` (a path, or the bytes of one) from a private copy: what runs is the very bytes read
+    here (a file swapped after a check is not loaded), and a library rebuilt at the same path is loaded
+    afresh (the dynamic loader hands out a library it has loaded once by its path)."""
+    data = library if isinstance(library, (bytes, bytearray)) else open(library, "rb").read()
+    fd, private = tempfile.mkstemp(prefix="bondgraph-kernel-", suffix=".dll" if sys.platform == "win32" else ".so")
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+        return ctypes.CDLL(private)
+    finally:
+        if sys.platform != "win32":  # Windows keeps a loaded library's file; elsewhere it can go at once
+            os.unlink(private)
+
+
+class CompiledRhs:
+    """``rhs(t, x)`` of ``model`` by the library at ``path``; the model's own rhs for what it does not do."""
+
+    def __init__(self, library, model):
+        path = library if isinstance(library, (str, os.PathLike)) else "the compiled rhs"
+        lib = _load(library)
+        try:
+            if lib.bondgraph_kernel_abi() != ABI:
+                raise KernelError(f"'{path}' is a compiled rhs of another interface version")
+        except AttributeError:
+            raise KernelError(f"'{path}' is not a compiled rhs of bondgraph") from None
+        sizes = (ctypes.c_long * 3)()
+        lib.bondgraph_kernel_sizes(sizes)
+        n, n_scalar, n_lane = sizes
+        values = list(model._p)
+        scalars = [float(v) for v in values if numpy.ndim(v) == 0]
+        self._lanes = [numpy.ascontiguousarray(v, dtype=float) for v in values if numpy.ndim(v) > 0]
+        if (n, n_scalar, n_lane) != (len(model.x0), len(scalars), len(self._lanes)):
+            raise KernelError(f"'{path}' is the compiled rhs of another model ({n} states, {n_scalar} + {n_lane} "
+                              f"parameters; this one has {len(model.x0)}, {len(scalars)} + {len(self._lanes)})")
+        lib.bondgraph_kernel_new.restype = ctypes.c_void_p
+        lib.bondgraph_kernel_free.argtypes = [ctypes.c_void_p]
+        lib.bondgraph_kernel_bind.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+        lib.bondgraph_kernel_rhs.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_void_p, ctypes.c_void_p]
+        lib.bondgraph_kernel_rhs.restype = None
+        handle = lib.bondgraph_kernel_new()
+        if not handle:
+            raise MemoryError("the compiled rhs could not allocate its model")
+        self._lib, self._handle, self._n = lib, handle, n
+        self._scalars = numpy.array(scalars if scalars else [0.0], dtype=float)
+        self._pointers = (ctypes.c_void_p * max(n_lane, 1))(*[a.ctypes.data for a in self._lanes])
+        lib.bondgraph_kernel_bind(handle, self._scalars.ctypes.data, ctypes.addressof(self._pointers))
+        self._call = lib.bondgraph_kernel_rhs
+        self.python_rhs = model.rhs
+
+    def __call__(self, t, x, *args, **kwargs):
+        if args or kwargs or numpy.iscomplexobj(x):
+            return self.python_rhs(t, x, *args, **kwargs)
+        x = numpy.ascontiguousarray(x, dtype=float)
+        dx = numpy.empty(self._n)
+        self._call(self._handle, float(t), x.ctypes.data, dx.ctypes.data)
+        return dx
+
+    def __del__(self):
+        handle, self._handle = getattr(self, "_handle", None), None
+        if handle:
+            self._lib.bondgraph_kernel_free(handle)
+
+
+def use_compiled_rhs(model, library) -> CompiledRhs:
+    """Make ``model.rhs`` the C kernel's in ``library`` (its path, or its bytes): ``simulate`` and every
+    integrator then call it; returns it. ``model.rhs = model.rhs.python_rhs`` goes back."""
+    compiled = CompiledRhs(library, model)
+    model.rhs = compiled
+    return compiled

@@ -1,0 +1,124 @@
+"""The compiled rhs (codegen/pykernel.py, bondgraph_runtime/ckernel.py): the module's C kernel equals its
+numpy rhs to round-off, also with parameters and per-lane parameters overridden, hands back to it what it
+does not compute (complex states, lane terms), refuses another model's library, and is built, cached and
+verified by ``run --kernel c``."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bondgraph.cli import main
+from bondgraph.language.loader import load_model
+from bondgraph.passes import derive
+from bondgraph_runtime import KernelError, use_compiled_rhs
+from codegen import compile_file
+from codegen.generator import source_hash
+from codegen.pykernel import SUFFIX, kernel_library
+
+pytestmark = pytest.mark.skipif(not any(shutil.which(c) for c in ("cc", "gcc", "clang")),
+                                reason="no C compiler: the compiled rhs is built by one")
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _library(name: str, folder: Path, **overrides) -> Path:
+    loaded = load_model(ROOT / "models" / f"{name}.py", {k: str(v) for k, v in overrides.items()})
+    path = folder / f"{name}{SUFFIX}"
+    path.write_bytes(kernel_library(derive(loaded.graph), source_name=f"models/{name}.py",
+                                    source_hash=source_hash(loaded.source, loaded.overrides)))
+    return path
+
+
+@pytest.fixture(scope="module")
+def sphere(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("sphere")
+    module = compile_file(ROOT / "models" / "sphere_drop.py", folder)
+    return module, _library("sphere_drop", folder)
+
+
+def test_sphere_kernel_equals_the_module_along_an_impact(sphere):
+    module, library = sphere
+    model = module.Model()
+    run = model.simulate(0.095, t_eval=[0.0, 0.085, 0.095])
+    compiled = use_compiled_rhs(module.Model(), library)
+    for t, x in zip(run.t, run.y.T):
+        ref = model.rhs(t, x)
+        assert np.abs(compiled(t, x) - ref).max() <= 1e-12 * np.abs(ref).max()
+    # what it hands back: a complex step (the complex-step Jacobian) and a call that collects lane terms
+    x = run.y[:, -1] + 1e-30j
+    assert np.array_equal(compiled(0.095, x), model.rhs(0.095, x))
+    terms = []
+    compiled(0.095, run.y[:, -1], terms)
+    assert terms
+
+
+def test_overridden_parameters_reach_the_kernel(sphere):
+    module, library = sphere
+    weights = module.Model().parameters["block_m1"]
+    model = module.Model(E=2.5e6, mu=0.3, block_m1=weights * 1.5)
+    x = model.x0 + np.random.default_rng(1).normal(scale=1e-5, size=len(model.x0))
+    ref = model.rhs(0.01, x)
+    compiled = use_compiled_rhs(model, library)
+    assert np.abs(compiled(0.01, x) - ref).max() <= 1e-12 * np.abs(ref).max()
+    assert model.rhs is compiled and compiled.python_rhs(0.01, x) is not None
+
+
+@pytest.mark.parametrize("name", ["mass_spring_damper", "quarter_car", "dc_motor"])
+def test_small_models_simulate_alike(tmp_path, name):
+    module = compile_file(ROOT / "models" / f"{name}.py", tmp_path)
+    t_end = float(module.SCENE["t_end"])
+    ref = module.Model().simulate(t_end, method="DOP853", rtol=1e-10, atol=1e-12)
+    model = module.Model()
+    use_compiled_rhs(model, _library(name, tmp_path))
+    got = model.simulate(t_end, method="DOP853", rtol=1e-10, atol=1e-12)
+    assert got.stats["nfev"] == ref.stats["nfev"]
+    assert np.abs(got.y - ref.y).max() <= 1e-12 * np.abs(ref.y).max()
+
+
+def test_another_models_library_is_refused(tmp_path, sphere):
+    module = compile_file(ROOT / "models" / "quarter_car.py", tmp_path)
+    with pytest.raises(KernelError, match="another model"):
+        use_compiled_rhs(module.Model(), sphere[1])
+    not_ours = tmp_path / f"libother{SUFFIX}"
+    not_ours.write_bytes(b"not a shared library")
+    with pytest.raises(OSError):
+        use_compiled_rhs(module.Model(), not_ours)  # not a shared library at all
+
+
+def _run(args, capsys):
+    code = main(args)
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err.strip().splitlines()
+
+
+def test_run_kernel_c_builds_caches_and_verifies(tmp_path, capsys):
+    model = str(ROOT / "models" / "quarter_car.py")
+    code, out, _ = _run(["run", model, "--kernel", "c", "--t-end", "0.5"], capsys)
+    assert code == 0 and "(rhs: C kernel)" in out and "compiled quarter_car.py" in out
+    code, out, _ = _run(["run", model, "--kernel", "c", "--t-end", "0.5"], capsys)
+    assert code == 0 and "reused compiled module" in out
+    numpy_run = _run(["run", model, "--t-end", "0.5"], capsys)[1]
+    assert numpy_run.splitlines()[-1] == out.splitlines()[-1]  # the same final outputs, as printed
+    from bondgraph.cache import cache_dir
+
+    (library,) = list((cache_dir() / "modules").glob(f"*/quarter_car.kernel{SUFFIX}"))
+    library.write_bytes(library.read_bytes() + b"\0")
+    code, out, err = _run(["run", model, "--kernel", "c", "--t-end", "0.5"], capsys)
+    assert code == 0 and "compiled quarter_car.py" in out
+    assert any("does not match its recorded sha256" in line for line in err)
+
+
+def test_run_kernel_flags_are_checked_first(tmp_path, capsys):
+    generated = str(ROOT / "generated" / "quarter_car.py")
+    code, _, err = _run(["run", generated, "--kernel", "c"], capsys)
+    assert code == 2 and err == [f"error: --kernel c needs a model file (the C kernel is compiled from it), not "
+                                 f"the generated module '{generated}'"]
+    code, _, err = _run(["run", str(ROOT / "models" / "quarter_car.py"), "--cc", "gcc"], capsys)
+    assert code == 2 and err == ["error: --cc goes with --kernel c"]
+    code, _, err = _run(["run", str(ROOT / "models" / "quarter_car.py"), "--kernel", "c", "--cc", "no-such-cc"],
+                        capsys)
+    assert code == 2 and err == ["error: --cc 'no-such-cc': no such C compiler on PATH"]
