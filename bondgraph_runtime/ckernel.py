@@ -69,6 +69,13 @@ class CompiledRhs:
         self._call = lib.bondgraph_kernel_rhs
         self.python_rhs = model.rhs
 
+    @property
+    def native_rk45(self):
+        """The OdeSolver that takes scipy's RK45 steps in this library (simulate uses it for "RK45")."""
+        from .native_rk45 import NativeRK45
+
+        return NativeRK45
+
     def __call__(self, t, x, *args, **kwargs):
         if args or kwargs or numpy.iscomplexobj(x):
             return self.python_rhs(t, x, *args, **kwargs)

@@ -61,6 +61,10 @@ def simulate(model, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=
                               + ("" if state.shape != (n_states,) else " with non-finite entries"))
     guard = RhsGuard(model)
     options = {"rtol": rtol, "atol": atol, "max_step": settings["max_step"]}
+    native = getattr(getattr(model, "rhs", None), "native_rk45", None)  # a compiled rhs (ckernel.py) has one
+    if name == "RK45" and native is not None:
+        solver_class = native  # scipy's RK45 step for step, in C: the same steps, no Python call per stage
+        options["kernel"] = model.rhs
     if first_step is not None:
         options["first_step"] = first_step
     if "jac" in inspect.signature(solver_class).parameters:
@@ -129,7 +133,7 @@ def simulate(model, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=
     t = numpy.concatenate([c[0] for c in chunks]) if chunks else numpy.zeros(0)
     y = numpy.hstack([c[1] for c in chunks]) if chunks else numpy.zeros((state.size, 0))
     stats = {"method": name, "rtol": rtol, "atol": given_atol if physical else atol.tolist(),
-             "atol_scaled": bool(scale_atol and physical)}
+             "atol_scaled": bool(scale_atol and physical), "compiled_rhs": native is not None}
     stats.update(solver_counts(solver, options.get("jac")))
     stats.update({"n_steps": steps, "n_points": int(t.size), "wall_time": wall, "complete": stopped_by is None})
     if stopped_by is not None:

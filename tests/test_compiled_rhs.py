@@ -122,3 +122,42 @@ def test_run_kernel_flags_are_checked_first(tmp_path, capsys):
     code, _, err = _run(["run", str(ROOT / "models" / "quarter_car.py"), "--kernel", "c", "--cc", "no-such-cc"],
                         capsys)
     assert code == 2 and err == ["error: --cc 'no-such-cc': no such C compiler on PATH"]
+
+
+@pytest.mark.parametrize("name, exact", [("mass_spring_damper", True), ("quarter_car", True), ("dc_motor", False)])
+def test_rk45_in_c_takes_scipys_steps(tmp_path, name, exact):
+    """simulate(method="RK45") on a compiled rhs runs scipy's RK45 in C: the same steps, rhs calls and samples
+    (dc_motor is stiff: RK45 runs at its stability limit there, where round-off decides a few rejections)."""
+    module = compile_file(ROOT / "models" / f"{name}.py", tmp_path)
+    t_end = float(module.SCENE["t_end"])
+    t_eval = np.linspace(0.0, t_end, 37)
+    ref = module.Model().simulate(t_end, method="RK45", rtol=1e-7, atol=1e-10, t_eval=t_eval)
+    model = module.Model()
+    use_compiled_rhs(model, _library(name, tmp_path))
+    got = model.simulate(t_end, method="RK45", rtol=1e-7, atol=1e-10, t_eval=t_eval)
+    assert got.stats["compiled_rhs"] and not ref.stats["compiled_rhs"]
+    if exact:
+        assert (got.stats["nfev"], got.stats["n_steps"]) == (ref.stats["nfev"], ref.stats["n_steps"])
+        assert np.abs(got.y - ref.y).max() <= 1e-12 * np.abs(ref.y).max()
+    else:
+        assert abs(got.stats["nfev"] - ref.stats["nfev"]) <= 0.01 * ref.stats["nfev"]
+        assert np.abs(got.y - ref.y).max() <= 1e-6 * np.abs(ref.y).max()
+    if exact:
+        first = model.simulate(t_end, method="RK45", rtol=1e-7, atol=1e-10, first_step=1e-4)
+        scipy_first = module.Model().simulate(t_end, method="RK45", rtol=1e-7, atol=1e-10, first_step=1e-4)
+        assert first.t[1] == scipy_first.t[1] == 1e-4  # the first step as given
+        # (later steps agree to round-off in the error estimate only: tiny errors amplify it into the steps)
+        assert abs(first.stats["nfev"] - scipy_first.stats["nfev"]) <= 0.05 * scipy_first.stats["nfev"]
+
+
+def test_rk45_in_c_follows_scipy_through_an_impact(sphere):
+    module, library = sphere
+    t_eval = np.linspace(0.0, 0.1, 21)
+    ref = module.Model().simulate(0.1, t_eval=t_eval)
+    model = module.Model()
+    use_compiled_rhs(model, library)
+    got = model.simulate(0.1, t_eval=t_eval)
+    # the contact's switches make a few rejections a matter of round-off; the trajectory agrees far below atol
+    assert got.stats["compiled_rhs"] and abs(got.stats["nfev"] - ref.stats["nfev"]) <= 0.01 * ref.stats["nfev"]
+    assert np.abs(got.outputs["cm"][2] - ref.outputs["cm"][2]).max() <= 1e-8  # m
+    assert got.outputs["contact_count"].max() >= 3

@@ -49,3 +49,45 @@ BG_EXPORT void bondgraph_kernel_rhs(void *model, double t, const double *x, doub
 }
 
 BG_EXPORT void bondgraph_kernel_free(void *model) { free(model); }
+
+/* ---------------------------------------------------------------- scipy's RK45 in C (bg_rk45.c) */
+#include "bg_rk45.c"
+
+BG_EXPORT void *bondgraph_rk45_new(void *model, double t0, const double *y0, double t_bound, double rtol,
+                                   const double *atol, double max_step, double first_step)
+{
+    return bg_rk45_new((bg_model *)model, t0, y0, t_bound, rtol, atol, max_step, first_step);
+}
+
+/* 0: a step was accepted; 1: the step size fell below round-off */
+BG_EXPORT int bondgraph_rk45_step(void *solver) { return bg_rk45_step((bg_rk45 *)solver); }
+
+/* info: t, t_old, rhs calls, steps, rejected steps, the next step size; y: the state */
+BG_EXPORT void bondgraph_rk45_get(void *solver, double *info, double *y)
+{
+    const bg_rk45 *S = (const bg_rk45 *)solver;
+    info[0] = S->t;
+    info[1] = S->t_old;
+    info[2] = (double)S->nfev;
+    info[3] = (double)S->steps;
+    info[4] = (double)S->rejected;
+    info[5] = S->h_abs;
+    memcpy(y, S->y, sizeof(double) * S->n);
+}
+
+/* the last step's interpolant at ts[0..m-1], into out (n rows, m columns); 1 when out of memory */
+BG_EXPORT int bondgraph_rk45_dense(void *solver, int m, const double *ts, double *out)
+{
+    const bg_rk45 *S = (const bg_rk45 *)solver;
+    double *y = (double *)malloc(sizeof(double) * S->n);
+    int i, k;
+    if (!y) return 1;
+    for (k = 0; k < m; k++) {
+        bg_rk45_dense(S, ts[k], y);
+        for (i = 0; i < S->n; i++) out[(size_t)i * m + k] = y[i];
+    }
+    free(y);
+    return 0;
+}
+
+BG_EXPORT void bondgraph_rk45_free(void *solver) { bg_rk45_free((bg_rk45 *)solver); }
