@@ -29,7 +29,7 @@ from .csources import DATA, KERNEL, KernelSources, c_double
 from .generator import source_hash
 
 FMI_TYPES = ("model-exchange", "co-simulation")
-_FIXED_SOURCES = ("fmi2_types.h", "fmi2_glue.c", "bg_dopri5.c")
+_FIXED_SOURCES = ("fmi2_types.h", "fmi2_glue.c", "bg_rk45.c")
 _CONFIG = "fmi2_config.h"
 MANIFEST = "bondgraph-sources.json"  # --sources DIR: the digests of the files written there
 SIGNATURE = "resources/bondgraph.json"  # the digest of every other member: proves the file is this exporter's
@@ -133,7 +133,7 @@ class FMUSources:
         if not me:
             rtol, atol, max_step = self.cs_defaults()
             out += [Variable("solver.rtol", base, "parameter", "tunable", "exact", rtol,
-                             description="relative tolerance of the embedded Dormand-Prince 5(4) integrator"),
+                             description="relative tolerance of the embedded integrator (scipy's RK45, Dormand-Prince 5(4))"),
                     Variable("solver.atol", base + 1, "parameter", "tunable", "exact", atol,
                              description="absolute tolerance, times each state's scale (a momentum's mass)"),
                     Variable("solver.max_step", base + 2, "parameter", "tunable", "exact", max_step,

@@ -10,7 +10,7 @@
 #include "fmi2_types.h"
 #include "fmi2_config.h"
 #include "bondgraph_model.c"
-#include "bg_dopri5.c"
+#include "bg_rk45.c"
 
 #define BG_VR_DER BG_N_STATES
 #define BG_VR_PAR (2 * BG_N_STATES)
@@ -25,10 +25,11 @@ typedef struct {
     int logging, initialised, terminated;
     double t;
     double x[BG_N_STATES], dx[BG_N_STATES], y[BG_N_OUTPUTS > 0 ? BG_N_OUTPUTS : 1];
-    int dx_valid, y_valid, have_f;
+    int dx_valid, y_valid;
     bg_model *M;
-    bg_dopri S;
-    double *work;
+    double rtol, atol, max_step; /* the Co-Simulation integrator's settings */
+    bg_rk45 *R;                  /* its state between steps (NULL: start afresh at the next step) */
+    double *work;                /* each state's absolute tolerance */
 } bg_instance;
 
 static void bg_log(bg_instance *c, fmi2Status status, const char *category, const char *message)
@@ -51,7 +52,14 @@ static void bg_free(bg_instance *c, void *p)
 
 static void bg_invalidate(bg_instance *c)
 {
-    c->dx_valid = c->y_valid = c->have_f = 0;
+    c->dx_valid = c->y_valid = 0;
+}
+
+/* the integrator starts afresh at the next step (the states, parameters or settings changed) */
+static void bg_restart(bg_instance *c)
+{
+    bg_rk45_free(c->R);
+    c->R = NULL;
 }
 
 static void bg_reset_values(bg_instance *c)
@@ -59,10 +67,10 @@ static void bg_reset_values(bg_instance *c)
     memcpy(c->M->p, bg_parameter_defaults, sizeof(double) * BG_N_PARAMETERS);
     bg_lane_defaults(c->M);
     memcpy(c->x, bg_x0, sizeof(double) * BG_N_STATES);
-    c->S.rtol = BG_CS_RTOL;
-    c->S.atol = BG_CS_ATOL;
-    c->S.max_step = BG_CS_MAX_STEP;
-    c->S.h = 0.0;
+    c->rtol = BG_CS_RTOL;
+    c->atol = BG_CS_ATOL;
+    c->max_step = BG_CS_MAX_STEP;
+    bg_restart(c);
     c->t = 0.0;
     c->initialised = c->terminated = 0;
     bg_constants(c->M);
@@ -117,19 +125,13 @@ FMI2_EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2St
     c->logging = logging;
     c->name = (char *)bg_alloc(c, strlen(name) + 1, 1);
     c->M = (bg_model *)bg_alloc(c, 1, sizeof(bg_model));
-    c->work = (double *)bg_alloc(c, 9 * (size_t)BG_N_STATES + 1, sizeof(double));
+    c->work = (double *)bg_alloc(c, (size_t)BG_N_STATES, sizeof(double));
     if (!c->name || !c->M || !c->work) {
         bg_log(&probe, fmi2Error, "logStatusError", "out of memory");
         bg_free(c, c->name); bg_free(c, c->M); bg_free(c, c->work); bg_free(c, c);
         return NULL;
     }
     strcpy(c->name, name);
-    {
-        int s;
-        for (s = 0; s < 7; s++) c->S.k[s] = c->work + s * BG_N_STATES;
-        c->S.x_new = c->work + 7 * BG_N_STATES;
-        c->S.scale = c->work + 8 * BG_N_STATES;
-    }
     bg_reset_values(c);
     return c;
 }
@@ -138,6 +140,7 @@ FMI2_EXPORT void fmi2FreeInstance(fmi2Component comp)
 {
     bg_instance *c = (bg_instance *)comp;
     if (!c) return;
+    bg_restart(c);
     bg_free(c, c->work);
     bg_free(c, c->M);
     bg_free(c, c->name);
@@ -149,7 +152,7 @@ FMI2_EXPORT fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toler
 {
     bg_instance *c = (bg_instance *)comp;
     (void)stop_defined; (void)stop;
-    if (tolerance_defined && tolerance > 0) c->S.rtol = tolerance;
+    if (tolerance_defined && tolerance > 0) c->rtol = tolerance;
     c->t = start;
     bg_invalidate(c);
     return fmi2OK;
@@ -170,8 +173,8 @@ FMI2_EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component comp)
         return fmi2Error;
     }
     bg_constants(c->M);
-    bg_atol_scale(c->M, c->S.scale);
     c->initialised = 1;
+    bg_restart(c);
     bg_invalidate(c);
     return fmi2OK;
 }
@@ -205,7 +208,7 @@ FMI2_EXPORT fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference 
             bg_output_values(c);
             value[k] = c->y[r - BG_VR_OUT];
         } else if (r < BG_N_VR) {
-            value[k] = r == BG_VR_SOLVER ? c->S.rtol : (r == BG_VR_SOLVER + 1 ? c->S.atol : c->S.max_step);
+            value[k] = r == BG_VR_SOLVER ? c->rtol : (r == BG_VR_SOLVER + 1 ? c->atol : c->max_step);
         } else {
             bg_log(c, fmi2Error, "logStatusError", "fmi2GetReal: unknown value reference");
             return fmi2Error;
@@ -224,7 +227,7 @@ FMI2_EXPORT fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference 
         unsigned int r = vr[k];
         if (r < BG_VR_DER) {
             c->x[r] = value[k];
-            c->S.h = 0.0;
+            bg_restart(c);
         } else if (r >= BG_VR_PAR && r < BG_VR_OUT) {
             c->M->p[r - BG_VR_PAR] = value[k];
             parameters = 1;
@@ -233,9 +236,10 @@ FMI2_EXPORT fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference 
                 bg_log(c, fmi2Error, "logStatusError", "the integrator's rtol, atol and max_step must be > 0");
                 return fmi2Error;
             }
-            if (r == BG_VR_SOLVER) c->S.rtol = value[k];
-            else if (r == BG_VR_SOLVER + 1) c->S.atol = value[k];
-            else c->S.max_step = value[k];
+            if (r == BG_VR_SOLVER) c->rtol = value[k];
+            else if (r == BG_VR_SOLVER + 1) c->atol = value[k];
+            else c->max_step = value[k];
+            bg_restart(c);
         } else {
             bg_log(c, fmi2Error, "logStatusError", "fmi2SetReal: the value reference is not settable");
             return fmi2Error;
@@ -250,7 +254,7 @@ FMI2_EXPORT fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference 
     }
     if (parameters) {
         bg_constants(c->M);
-        bg_atol_scale(c->M, c->S.scale);
+        bg_restart(c);
     }
     bg_invalidate(c);
     return fmi2OK;
@@ -400,21 +404,33 @@ FMI2_EXPORT fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2V
 FMI2_EXPORT fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean no_set_prior)
 {
     bg_instance *c = (bg_instance *)comp;
-    double now = t;
-    int status;
     (void)no_set_prior;
     if (h < 0) return bg_unsupported(c, "fmi2DoStep: the communication step is negative");
-    status = bg_dopri_advance(&c->S, c->M, &now, t + h, c->x, 0);
-    c->t = now;
+    if (c->R && c->R->t != t) bg_restart(c); /* the master went elsewhere in time */
+    if (!c->R) {
+        int i;
+        bg_atol_scale(c->M, c->work);
+        for (i = 0; i < BG_N_STATES; i++) c->work[i] *= c->atol;
+        c->R = bg_rk45_new(c->M, t, c->x, t + h, c->rtol, c->work, c->max_step, 0.0);
+        if (!c->R) {
+            bg_log(c, fmi2Error, "logStatusError", "out of memory");
+            return fmi2Error;
+        }
+    }
+    c->R->t_bound = t + h;
+    while (c->R->t < c->R->t_bound) {
+        if (bg_rk45_step(c->R) != 0) {
+            memcpy(c->x, c->R->y, sizeof(double) * BG_N_STATES);
+            c->t = c->R->t;
+            bg_restart(c);
+            bg_invalidate(c);
+            bg_log(c, fmi2Error, "logStatusError", "the integrator's step size fell below round-off");
+            return fmi2Error;
+        }
+    }
+    memcpy(c->x, c->R->y, sizeof(double) * BG_N_STATES);
+    c->t = c->R->t;
     bg_invalidate(c);
-    if (status == 1) {
-        bg_log(c, fmi2Error, "logStatusError", "the integrator's step size fell below round-off");
-        return fmi2Error;
-    }
-    if (status == 2) {
-        bg_log(c, fmi2Error, "logStatusError", "the rhs is not finite at the start of the step");
-        return fmi2Error;
-    }
     return fmi2OK;
 }
 
