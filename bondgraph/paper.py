@@ -28,18 +28,23 @@ DOCS = ROOT / "docs" / "figures"  # the tracked figures, rewritten only with --d
 
 
 def run_case(case: int, t_end: float | None = None, n_eval_per_s: int = 2000, progress=None, use_cache=True,
-             log=None):
+             log=None, compiler: str | None = None):
     """Compile models/<scene>.py (or reuse its module from the compile cache, unless ``use_cache`` is False:
     bondgraph/cache.py) and simulate its SCENE; return (model, result). ``progress``: as simulate() takes it
-    (True: a bar on stderr); ``log``: a stream for the one line saying whether the module was reused."""
+    (True: a bar on stderr); ``log``: a stream for the one line saying whether the module was reused;
+    ``compiler``: a C compiler, to compute rhs with the module's C kernel (the same steps to round-off)."""
+    from bondgraph_runtime.ckernel import use_compiled_rhs
+
     from .cache import compiled_module, import_module
 
     model_file = ROOT / "models" / f"{CASES[case]}.py"
-    with compiled_module(model_file, use_cache=use_cache) as obtained:
+    with compiled_module(model_file, use_cache=use_cache, compiler=compiler) as obtained:
         if log is not None:
             print(f"case {case} ({CASES[case]}): {obtained.note(model_file.name)}", file=log, flush=True)
         module = import_module(obtained)
         model = module.Model()
+        if compiler is not None:
+            use_compiled_rhs(model, obtained.kernel)
         scene = module.SCENE
         t_end = float(t_end or scene["t_end"])
         t_eval = np.linspace(0.0, t_end, int(round(t_end * n_eval_per_s)) + 1)
@@ -208,6 +213,9 @@ def main(argv=None) -> int:
     parser.add_argument("--t-end", type=float, default=None, help="override the scene's horizon (s)")
     parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                         help="a progress bar on stderr (default: shown when stderr is a terminal)")
+    parser.add_argument("--kernel", choices=["auto", "python", "c"], default="auto",
+                        help="compute rhs with the module's C kernel (c), its numpy code (python), or the C kernel "
+                             "when a C compiler is found (auto, the default): the same steps to round-off")
     parser.add_argument("--no-cache", action="store_true",
                         help="compile the scene afresh, without reading or writing the compile cache "
                              "($BONDGRAPH_CACHE_DIR, default ~/.cache/bondgraph)")
@@ -224,11 +232,13 @@ def _main(args) -> int:
     if args.docs and args.t_end is not None:
         raise BondGraphError("--docs keeps the scenes' own horizons: it does not go with --t-end")
     out = check_folder(DOCS if args.docs else args.out, "--out")  # before minutes of simulation
+    compiler = _compiler(args.kernel)
     for case in cases:
         print(f"case {case} ({CASES[case]}): compiling (unless cached) and simulating ...",
               file=sys.stderr, flush=True)
         progress = sys.stderr.isatty() if args.progress is None else args.progress
-        model, result = run_case(case, args.t_end, progress=progress, use_cache=not args.no_cache, log=sys.stderr)
+        model, result = run_case(case, args.t_end, progress=progress, use_cache=not args.no_cache, log=sys.stderr,
+                                 compiler=compiler)
         numbers = measure(case, model, result)
         with writing("--out", out):
             for path in figures(case, model, result, out):
@@ -239,6 +249,20 @@ def _main(args) -> int:
         for line in summary_lines(numbers):
             print(line)
     return 0
+
+
+def _compiler(kernel: str) -> str | None:
+    """The C compiler for the kernel: required for "c", used if found for "auto", none for "python"."""
+    from codegen.cbuild import BuildError, find_compiler
+
+    if kernel == "python":
+        return None
+    try:
+        return find_compiler()
+    except BuildError:
+        if kernel == "c":
+            raise
+        return None
 
 
 if __name__ == "__main__":
