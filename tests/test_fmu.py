@@ -241,3 +241,4 @@ def test_no_name_becomes_code_in_the_c_or_the_xml(tmp_path):
     assert root.get("modelName").startswith("g */ evil")
     got = fmpy.simulate_fmu(str(path), stop_time=1.0, output_interval=0.1)
     assert np.all(np.isfinite(got[got.dtype.names[1]]))
+
