@@ -126,7 +126,7 @@ class CKernel:
                 arg = tmp
             result = self._fresh("m")
             self._buffer(result, rows)
-            out.add(f"bg_csr_mv(&bg_mat_{name}, {self.array(arg)}, {self.array(result)});")
+            out.add(f"bg_mv_{name}({self.array(arg)}, {self.array(result)});")
             return result
         # a reduction over lanes
         arg = args[0]

@@ -9,6 +9,7 @@ import hashlib
 
 import jinja2
 import numpy as np
+import scipy.sparse as sps
 
 from bondgraph.language.names import c_comment
 from bondgraph.language.version import VERSION
@@ -42,6 +43,42 @@ def c_array(kind: str, name: str, values, per_line: int = 8) -> list[str]:
         lines.append("    " + ", ".join(text[k:k + per_line]) + ",")
     lines.append("};")
     return lines
+
+
+def picked_columns(matrix) -> np.ndarray | None:
+    """Each row's column when every entry is 1 and no row has two (a selection matrix, or its transpose), -1
+    for an empty row; None for any other matrix."""
+    counts = np.diff(matrix.indptr)
+    if counts.max(initial=0) > 1 or not np.all(matrix.data == 1.0):
+        return None
+    column = np.full(matrix.shape[0], -1, dtype=np.int64)
+    column[counts == 1] = matrix.indices[matrix.indptr[:-1][counts == 1]]
+    return column
+
+
+def is_diagonal(matrix) -> bool:
+    """Square, with entries on its diagonal only."""
+    coo = matrix.tocoo()
+    return matrix.shape[0] == matrix.shape[1] and bool(np.all(coo.row == coo.col))
+
+
+def symmetric_blocks(matrix, tolerance: float = 1e-14):
+    """The upper block triangle (BSR, 3 x 3 blocks) of a matrix that is symmetric to round-off (``tolerance``
+    times its largest entry) and made of dense 3 x 3 blocks (a vector field's stiffness); None for any other."""
+    rows, cols = matrix.shape
+    if rows != cols or rows % 3 or matrix.nnz == 0:
+        return None
+    scale = abs(matrix).max()
+    if abs(matrix - matrix.T).max() > tolerance * scale:
+        return None
+    blocks = sps.bsr_matrix(matrix, blocksize=(3, 3))
+    if blocks.data.size > 1.25 * matrix.nnz:  # mostly zeros in its blocks (a diagonal mass): CSR is smaller
+        return None
+    blocks.sort_indices()
+    block_rows = np.repeat(np.arange(rows // 3), np.diff(blocks.indptr))
+    keep = blocks.indices >= block_rows  # whole blocks: a diagonal block keeps its lower entries
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(block_rows[keep], minlength=rows // 3))])
+    return sps.bsr_matrix((blocks.data[keep], blocks.indices[keep], indptr), shape=matrix.shape)
 
 
 class KernelSources:
@@ -80,9 +117,29 @@ class KernelSources:
         for name, values in self.kernel.lane_parameter_data():
             lines += c_array("double", name, values)
         for name, matrix in self.kernel.matrix_data():
-            lines += c_array("int", f"bg_{name}_indptr", matrix.indptr, 16)
-            lines += c_array("int", f"bg_{name}_indices", matrix.indices, 16)
-            lines += c_array("double", f"bg_{name}_data", matrix.data)
-            lines.append(f"static const bg_csr bg_mat_{name} = {{{matrix.shape[0]}, {matrix.shape[1]}, "
-                         f"bg_{name}_indptr, bg_{name}_indices, bg_{name}_data}};")
+            upper = symmetric_blocks(matrix)
+            column = picked_columns(matrix)
+            if column is not None:
+                lines += c_array("int", f"bg_{name}_column", column, 16)
+                lines.append(f"static const bg_pick bg_mat_{name} = {{{matrix.shape[0]}, bg_{name}_column}};")
+                kind = "pick"
+            elif is_diagonal(matrix):
+                lines += c_array("double", f"bg_{name}_diagonal", matrix.diagonal())
+                lines.append(f"static const bg_diag bg_mat_{name} = {{{matrix.shape[0]}, bg_{name}_diagonal}};")
+                kind = "diag"
+            elif upper is not None:  # half the data of CSR, and one index per 9 entries
+                lines += c_array("int", f"bg_{name}_indptr", upper.indptr, 16)
+                lines += c_array("int", f"bg_{name}_indices", upper.indices, 16)
+                lines += c_array("double", f"bg_{name}_data", upper.data.ravel())
+                lines.append(f"static const bg_sym3 bg_mat_{name} = {{{upper.shape[0] // 3}, bg_{name}_indptr, "
+                             f"bg_{name}_indices, bg_{name}_data}};")
+                kind = "sym3"
+            else:
+                lines += c_array("int", f"bg_{name}_indptr", matrix.indptr, 16)
+                lines += c_array("int", f"bg_{name}_indices", matrix.indices, 16)
+                lines += c_array("double", f"bg_{name}_data", matrix.data)
+                lines.append(f"static const bg_csr bg_mat_{name} = {{{matrix.shape[0]}, {matrix.shape[1]}, "
+                             f"bg_{name}_indptr, bg_{name}_indices, bg_{name}_data}};")
+                kind = "csr"
+            lines.append(f"static void bg_mv_{name}(const double *x, double *y) {{ bg_{kind}_mv(&bg_mat_{name}, x, y); }}")
         return "\n".join(lines) + "\n"
