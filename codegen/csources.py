@@ -11,7 +11,7 @@ import jinja2
 import numpy as np
 import scipy.sparse as sps
 
-from bondgraph.language.names import c_comment
+from bondgraph.language.names import c_comment, c_number
 from bondgraph.language.version import VERSION
 from bondgraph.passes import EquationSystem
 
@@ -25,19 +25,9 @@ _ENV = jinja2.Environment(loader=jinja2.PackageLoader("codegen", "templates"), k
 _ENV.filters["ctext"] = c_comment
 
 
-def c_double(value: float) -> str:
-    """A C double literal (NAN and INFINITY from math.h)."""
-    value = float(value)
-    if np.isnan(value):
-        return "NAN"
-    if np.isinf(value):
-        return "INFINITY" if value > 0 else "(-INFINITY)"
-    return repr(value)
-
-
 def c_array(kind: str, name: str, values, per_line: int = 8) -> list[str]:
     values = list(values)
-    text = [c_double(v) if kind == "double" else str(int(v)) for v in values] or ["0"]
+    text = [c_number(v) if kind == "double" else str(int(v)) for v in values] or ["0"]
     lines = [f"static const {kind} {name}[{max(len(values), 1)}] = {{"]
     for k in range(0, len(text), per_line):
         lines.append("    " + ", ".join(text[k:k + per_line]) + ",")
@@ -100,7 +90,7 @@ class KernelSources:
             source_hash=source_hash, n_states=self.s.n_states,
             parameters=k.scalar_params, lane_parameters=k.lane_params, output_names=self.output_names,
             data_file=DATA, scalar_constants=k.scalar_constants, buffers=sorted(k.buffers.items()),
-            parameter_defaults=", ".join(c_double(p.value) for p in k.scalar_params) or "0.0",
+            parameter_defaults=", ".join(c_number(p.value) for p in k.scalar_params) or "0.0",
             lane_defaults=[name for name, _ in k.lane_parameter_data()],
             parameter_bindings=k.parameter_bindings(), constraints=k.constraints(),
             constants=k.constants.lines,

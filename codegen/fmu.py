@@ -20,12 +20,12 @@ import numpy as np
 
 from bondgraph.language.errors import ModelError
 from bondgraph.language.files import atomic_write, zip_members
-from bondgraph.language.names import c_comment, one_line, xml_attribute
+from bondgraph.language.names import c_comment, c_number, one_line, xml_attribute, xml_number
 from bondgraph.language.version import VERSION
 from bondgraph.passes import EquationSystem
 
 from .cbuild import shared_library
-from .csources import DATA, KERNEL, KernelSources, c_double
+from .csources import DATA, KERNEL, KernelSources
 from .generator import source_hash
 
 FMI_TYPES = ("model-exchange", "co-simulation")
@@ -102,8 +102,8 @@ class FMUSources:
         rtol, atol, max_step = self.cs_defaults()
         return "\n".join([
             f"/* the FMU of bond graph '{c_comment(self.s.name)}': its GUID and the embedded integrator's defaults */",
-            f'#define BG_GUID "{self.guid}"', f"#define BG_CS_RTOL {c_double(rtol)}",
-            f"#define BG_CS_ATOL {c_double(atol)}", f"#define BG_CS_MAX_STEP {c_double(max_step)}"]) + "\n"
+            f'#define BG_GUID "{self.guid}"', f"#define BG_CS_RTOL {c_number(rtol)}",
+            f"#define BG_CS_ATOL {c_number(atol)}", f"#define BG_CS_MAX_STEP {c_number(max_step)}"]) + "\n"
 
     def cs_defaults(self) -> tuple[float, float, float]:
         """The embedded integrator's rtol, atol and max_step: the SCENE's where it has them."""
@@ -177,7 +177,7 @@ class FMUSources:
                 attrs += f' description="{xml_attribute(v.description)}"'
             real = []
             if v.start is not None:
-                real.append(f'start="{_xml_double(v.start)}"')
+                real.append(f'start="{xml_number(v.start)}"')
             if v.derivative is not None:
                 real.append(f'derivative="{v.derivative}"')
             if v.unit is not None:
@@ -302,15 +302,6 @@ def source_files_problem(folder: Path) -> str | None:
         if not isinstance(recorded, dict) or recorded.get(name) != digest:
             return f"'{name}' was changed since this exporter wrote it"
     return None
-
-
-def _xml_double(value: float) -> str:
-    value = float(value)
-    if np.isnan(value):
-        return "NaN"
-    if np.isinf(value):
-        return "INF" if value > 0 else "-INF"
-    return repr(value)
 
 
 def _uuid_text(digest: bytes) -> str:

@@ -122,6 +122,26 @@ def escape(text: Any) -> str:
     return "".join(out)
 
 
+def _number(value: float, nan: str, inf: str, minus_inf: str) -> str:
+    """A float as the shortest text that reads back to it, with a language's words for the non-finite ones."""
+    value = float(value)
+    if math.isnan(value):
+        return nan
+    if math.isinf(value):
+        return inf if value > 0 else minus_inf
+    return repr(value)
+
+
+def c_number(value: float) -> str:
+    """A C double literal (NAN and INFINITY from math.h)."""
+    return _number(value, "NAN", "INFINITY", "(-INFINITY)")
+
+
+def xml_number(value: float) -> str:
+    """An xs:double attribute value (an FMU's start values)."""
+    return _number(value, "NaN", "INF", "-INF")
+
+
 def literal(value: Any) -> str:
     """Python source for ``value`` that evaluates back to it: None, bools, numbers (``float('nan')``,
     ``float('inf')``), strings, bytes, and lists, tuples, dicts and numpy arrays of them. Any other object
@@ -133,12 +153,7 @@ def literal(value: Any) -> str:
     if isinstance(value, (int, np.integer)):
         return repr(int(value))
     if isinstance(value, (float, np.floating)):
-        value = float(value)
-        if math.isnan(value):
-            return "float('nan')"
-        if math.isinf(value):
-            return "float('inf')" if value > 0 else "-float('inf')"
-        return repr(value)
+        return _number(value, "float('nan')", "float('inf')", "-float('inf')")
     if isinstance(value, (complex, np.complexfloating)):
         return f"complex({literal(value.real)}, {literal(value.imag)})"
     if isinstance(value, (str, bytes)):
