@@ -39,7 +39,9 @@ def shared_library(files: dict[str, bytes], main: str, compiler: str | None = No
     with tempfile.TemporaryDirectory(prefix="bondgraph-c-") as folder:
         for name, data in files.items():
             Path(folder, name).write_bytes(data)
-        command = [cc, "-std=c99", "-O2", "-shared", "-fPIC", "-fvisibility=hidden", "-o", "library.so", main, "-lm"]
+        # -ffp-contract=off: no fused multiply-adds, so the C RK45 rounds as numpy does (clang fuses by default)
+        command = [cc, "-std=c99", "-O2", "-ffp-contract=off", "-shared", "-fPIC", "-fvisibility=hidden", "-o",
+                   "library.so", main, "-lm"]
         done = subprocess.run(command, capture_output=True, text=True, cwd=folder)
         target = Path(folder, "library.so")
         if done.returncode != 0 or not target.is_file():

@@ -40,7 +40,7 @@ class CKernel:
     def __init__(self, system: EquationSystem, code):
         self.s = system
         self.code = code
-        self.lanes: set = set(code.print.lanes)
+        self.lanes: set = set()  # the symbols that are arrays: exactly those with a size, kept so below
         self.shapes = {m.symbol.name: m.value.shape for m in system.matrices.values()}
         self.matrices = {m.symbol.name: m for m in system.matrices.values()}
         self.sizes: dict[sp.Symbol, int] = dict(system.lanes)
@@ -54,6 +54,7 @@ class CKernel:
                 self.state_refs[sym] = (system.offsets[sym], block.lanes)
                 if block.lanes > 1:
                     self.sizes[sym] = block.lanes
+        self.lanes.update(self.sizes)
         self.buffers: dict[str, int] = {}  # struct work arrays: C name -> length
         self.scalar_constants: list[str] = []  # struct scalars (hoisted constants)
         self._count = 0
@@ -62,8 +63,11 @@ class CKernel:
 
     # ---------------------------------------------------------------- sizes
     def size_of(self, expr) -> int | None:
-        """Entries of a lane expression (None: a scalar)."""
+        """Entries of a lane expression (None: a scalar), from its structure: a sum over lanes is a scalar
+        whatever it sums."""
         expr = sp.sympify(expr)
+        if isinstance(expr, sp.Symbol):
+            return self.sizes.get(expr)
         if isinstance(expr, (MatVec, Solve)):
             return int(self.shapes[expr.args[0].name][0])
         if isinstance(expr, Broadcast):
@@ -72,9 +76,6 @@ class CKernel:
             return int(expr.args[0])
         if isinstance(expr, (LaneSum, LaneMax, LaneMin)):
             return None
-        for sym in expr.free_symbols:
-            if sym in self.sizes:
-                return self.sizes[sym]
         for arg in expr.args:
             n = self.size_of(arg)
             if n is not None:
@@ -132,6 +133,9 @@ class CKernel:
         arg = args[0]
         n = self.size_of(arg)
         if n is None:
+            spread = self.size_of(node.args[0])  # a scalar spread over lanes (lowering made it the scalar)
+            if spread is not None and isinstance(node, LaneSum):
+                return sp.Integer(spread) * arg
             return arg  # of a scalar: the scalar (as the Python printer)
         result = self._fresh("s")
         start, step = {LaneSum: ("0.0", "{r} += {v};"), LaneMax: ("-INFINITY", "{r} = fmax({r}, {v});"),
@@ -152,9 +156,7 @@ class CKernel:
     def assign(self, target: sp.Symbol, expr, out: Statements) -> None:
         """One assignment: a loop into the target's work array, or a scalar declaration."""
         lowered = self.lower(expr, out)
-        n = self.sizes.get(target) if target in self.lanes or target in self.sizes else None
-        if n is None and target in self.lanes:
-            n = self.size_of(expr)
+        n = self.s.lanes.get(target) or self.size_of(expr)
         if n is not None:
             self._buffer(target, n)
             self.loop(target, lowered, n, out)
@@ -170,10 +172,11 @@ class CKernel:
             n = self.size_of(expr)
             if n is not None:
                 self._buffer(sym, n)
-                self.loop(sym, lowered, n, out, into=f"M->{c_name(sym)}")
-            else:
+                self.loop(sym, lowered, n, out)
+            else:  # a local too: a later constant may read it
                 self.scalar_constants.append(c_name(sym))
-                out.add(f"M->{c_name(sym)} = {self.expr(lowered)};")
+                out.add(f"const double {c_name(sym)} = {self.expr(lowered)};")
+                out.add(f"M->{c_name(sym)} = {c_name(sym)};")
         return out
 
     def signal_statements(self, fusion=None) -> Statements:
@@ -277,6 +280,10 @@ class CKernel:
     def _constant_buffers(self) -> list[str]:
         names = {c_name(sym) for sym, _ in self.code.hoist.order}
         return [name for name in self.buffers if name in names]
+
+    def writable_bindings(self) -> list[str]:
+        """bg_constants' bindings: every work array, the constants' own included, writable."""
+        return [f"double *{name} = M->{name};" for name in self.buffers]
 
     def work_bindings(self) -> list[str]:
         constants = set(self._constant_buffers())

@@ -92,7 +92,8 @@ class KernelSources:
             data_file=DATA, scalar_constants=k.scalar_constants, buffers=sorted(k.buffers.items()),
             parameter_defaults=", ".join(c_number(p.value) for p in k.scalar_params) or "0.0",
             lane_defaults=[name for name, _ in k.lane_parameter_data()],
-            parameter_bindings=k.parameter_bindings(), constraints=k.constraints(),
+            parameter_bindings=k.parameter_bindings(), writable_bindings=k.writable_bindings(),
+            constraints=k.constraints(),
             constants=k.constants.lines,
             bindings=k.parameter_bindings() + k.constant_bindings() + k.work_bindings() + k.state_bindings(),
             rhs=self.rhs, outputs=self.outputs, atol_scale=self.atol_scale)
@@ -110,26 +111,26 @@ class KernelSources:
             upper = symmetric_blocks(matrix)
             column = picked_columns(matrix)
             if column is not None:
-                lines += c_array("int", f"bg_{name}_column", column, 16)
-                lines.append(f"static const bg_pick bg_mat_{name} = {{{matrix.shape[0]}, bg_{name}_column}};")
+                lines += c_array("int", f"bg_m_{name}_column", column, 16)
+                lines.append(f"static const bg_pick bg_mat_{name} = {{{matrix.shape[0]}, bg_m_{name}_column}};")
                 kind = "pick"
             elif is_diagonal(matrix):
-                lines += c_array("double", f"bg_{name}_diagonal", matrix.diagonal())
-                lines.append(f"static const bg_diag bg_mat_{name} = {{{matrix.shape[0]}, bg_{name}_diagonal}};")
+                lines += c_array("double", f"bg_m_{name}_diagonal", matrix.diagonal())
+                lines.append(f"static const bg_diag bg_mat_{name} = {{{matrix.shape[0]}, bg_m_{name}_diagonal}};")
                 kind = "diag"
             elif upper is not None:  # half the data of CSR, and one index per 9 entries
-                lines += c_array("int", f"bg_{name}_indptr", upper.indptr, 16)
-                lines += c_array("int", f"bg_{name}_indices", upper.indices, 16)
-                lines += c_array("double", f"bg_{name}_data", upper.data.ravel())
-                lines.append(f"static const bg_sym3 bg_mat_{name} = {{{upper.shape[0] // 3}, bg_{name}_indptr, "
-                             f"bg_{name}_indices, bg_{name}_data}};")
+                lines += c_array("int", f"bg_m_{name}_indptr", upper.indptr, 16)
+                lines += c_array("int", f"bg_m_{name}_indices", upper.indices, 16)
+                lines += c_array("double", f"bg_m_{name}_data", upper.data.ravel())
+                lines.append(f"static const bg_sym3 bg_mat_{name} = {{{upper.shape[0] // 3}, bg_m_{name}_indptr, "
+                             f"bg_m_{name}_indices, bg_m_{name}_data}};")
                 kind = "sym3"
             else:
-                lines += c_array("int", f"bg_{name}_indptr", matrix.indptr, 16)
-                lines += c_array("int", f"bg_{name}_indices", matrix.indices, 16)
-                lines += c_array("double", f"bg_{name}_data", matrix.data)
+                lines += c_array("int", f"bg_m_{name}_indptr", matrix.indptr, 16)
+                lines += c_array("int", f"bg_m_{name}_indices", matrix.indices, 16)
+                lines += c_array("double", f"bg_m_{name}_data", matrix.data)
                 lines.append(f"static const bg_csr bg_mat_{name} = {{{matrix.shape[0]}, {matrix.shape[1]}, "
-                             f"bg_{name}_indptr, bg_{name}_indices, bg_{name}_data}};")
+                             f"bg_m_{name}_indptr, bg_m_{name}_indices, bg_m_{name}_data}};")
                 kind = "csr"
             lines.append(f"static void bg_mv_{name}(const double *x, double *y) {{ bg_{kind}_mv(&bg_mat_{name}, x, y); }}")
         return "\n".join(lines) + "\n"

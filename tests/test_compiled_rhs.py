@@ -161,3 +161,56 @@ def test_rk45_in_c_follows_scipy_through_an_impact(sphere):
     assert got.stats["compiled_rhs"] and abs(got.stats["nfev"] - ref.stats["nfev"]) <= 0.01 * ref.stats["nfev"]
     assert np.abs(got.outputs["cm"][2] - ref.outputs["cm"][2]).max() <= 1e-8  # m
     assert got.outputs["contact_count"].max() >= 3
+
+
+def _tray(variant: str, n: int = 5):
+    """A mass on n nonlinear spring-damper legs (an array component), with a source that reads the legs' sums:
+    scalars made from reductions over lanes, in a hoisted constant and in shared subexpressions."""
+    from bondgraph import C, I, BondGraph, One, R, Se, TF
+    from bondgraph.language.elements import Modulus
+    from bondgraph.language.symbols import LaneMax, LaneSum
+
+    g = BondGraph(f"tray_{variant}")
+    m = g.parameter("m", 2.0)
+    k = g.parameter("k", np.linspace(100.0, 300.0, n))
+    c = g.parameter("c", np.full(n, 0.5))
+    F = g.parameter("F", 3.0)
+    g.add(One("v"))
+    g.add(I("tray", mass=m))
+    g.add(Se("weight", effort=-9.81 * m))
+    g.connect("v", "tray")
+    g.connect("weight", "v")
+    if variant == "two sums":  # the same reduction twice: one shared temporary
+        for name in ("extra", "extra2"):
+            g.add(Se(name, effort=-0.001 * LaneSum(k) * m))
+            g.connect(name, "v")
+    g.add(TF("spread", Modulus.spread(n)))
+    g.connect("v", "spread")
+    with g.array("leg", n):
+        g.add(One("stretch"))
+        g.add(C("spring", effort=lambda q: k * q + 1e3 * q ** 3))
+        g.add(R("damper", r=c))
+        g.connect("stretch", "spring")
+        g.connect("stretch", "damper")
+        if variant == "spread source":  # one scalar effort in every lane: the tray feels n of them
+            g.add(Se("push", effort=F))
+            g.connect("push", "stretch")
+    g.connect("spread", "leg.stretch")
+    if variant == "largest":  # a hoisted constant: a parameter's largest lane
+        g.add(Se("extra", effort=-0.001 * LaneMax(k) * m))
+        g.connect("extra", "v")
+    return g
+
+
+@pytest.mark.parametrize("variant", ["two sums", "largest", "spread source"])
+def test_scalars_made_of_lane_reductions(tmp_path, variant):
+    from tests.conftest import compile_graph
+
+    graph = _tray(variant)
+    module = compile_graph(graph, tmp_path)
+    library = tmp_path / f"tray{SUFFIX}"
+    library.write_bytes(kernel_library(derive(graph), source_name="tests", source_hash="0"))
+    model = module.Model()
+    x = model.x0 + np.random.default_rng(0).normal(scale=0.3, size=len(model.x0))
+    ref = model.rhs(0.5, x)
+    assert np.abs(use_compiled_rhs(module.Model(), library)(0.5, x) - ref).max() <= 1e-12 * np.abs(ref).max()

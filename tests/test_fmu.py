@@ -160,6 +160,8 @@ def test_model_description_names_units_and_structure(tmp_path):
     assert by_name["cm[2]"].find("Real").get("unit") == "m"
     assert by_name["cm[2]"].find("Real").get("displayUnit") == "mm"
     assert by_name["E"].get("causality") == "parameter" and by_name["E"].find("Real").get("unit") == "Pa"
+    assert by_name["max_deformation"].get("causality") == "output"  # a scalar made of a reduction over lanes
+    assert "contact_forces[0]" not in by_name  # a field over the nodes is left out
     n = int(sum(1 for v in variables if v.find("Real").get("derivative")))
     assert n == 4153
     assert len(root.find("ModelStructure").find("Derivatives")) == n
@@ -213,7 +215,8 @@ def test_sources_folder_is_written_and_owned(tmp_path, capsys):
     assert (sources / "fmi2_glue.c").read_text() == "/* edited */"
 
 
-C_HOSTILE = ['x */ int pwned; /*', 'q"); abort(); ("', 'tri??/', 'end\\', 'nl\n#define rhs pwned', 'é*/ū']
+# the mass, springs and damper carry physical conditions: their names reach C strings (the messages) too
+C_HOSTILE = ['x */ int pwned; /*', 'tri??/', 'q"); abort(); ("', 'end\\', 'nl\n#define rhs pwned', 'é*/ū']
 
 
 def _strip_comments_and_strings(source: str) -> str:
@@ -229,10 +232,14 @@ def test_no_name_becomes_code_in_the_c_or_the_xml(tmp_path):
     names = dict(zip(["src", "junction", "mass", "spring", "spring2", "damper"], C_HOSTILE))
     graph = _oscillator(names, graph_name='g */ evil("x"); /*')
     fmu = FMUSources(derive(graph), source_name='models/a"b*/.py', fmi_type="co-simulation")
-    kernel = _strip_comments_and_strings(fmu.files["bondgraph_model.c"].decode())
-    for word in ("pwned", "abort", "evil"):  # as a token of its own: inside an identifier it is a name
-        assert not re.search(rf"\b{word}\b", kernel), word
-    assert "#define rhs" not in kernel
+    for name, text in fmu.files.items():
+        if not name.startswith("bondgraph_") and name != "fmi2_config.h":
+            continue  # the fixed files
+        code = _strip_comments_and_strings(text.decode())
+        for word in ("pwned", "abort", "evil"):  # as a token of its own: inside an identifier it is a name
+            assert not re.search(rf"\b{word}\b", code), (name, word)
+        assert "#define rhs" not in code, name
+    assert 'q\\"); abort(); (\\"' in fmu.files["bondgraph_model.c"].decode()  # the mass's message, escaped
     data = fmu.build()
     path = tmp_path / "hostile.fmu"
     path.write_bytes(data)
