@@ -19,6 +19,8 @@ class NativeRK45(OdeSolver):
 
     def __init__(self, fun, t0, y0, t_bound, *, kernel, rtol=1e-3, atol=1e-6, max_step=numpy.inf, first_step=None,
                  **extraneous):
+        fun(t0, numpy.asarray(y0, dtype=float))  # simulate's guard: its strict first call names a failing x0
+        self._guard = fun
         super().__init__(fun, t0, y0, t_bound, vectorized=False, support_complex=False)
         if self.direction < 0:
             raise ValueError("NativeRK45 integrates forward in time only")
@@ -56,6 +58,7 @@ class NativeRK45(OdeSolver):
 
     def _step_impl(self):
         if self._lib.bondgraph_rk45_step(self._solver) != 0:
+            self._guard(self.t, self.y)  # the guard keeps what fails there, for simulate's message
             return False, _TOO_SMALL
         self.y = numpy.empty(self.n)  # a fresh array: simulate keeps each step's state
         self._pull()

@@ -103,14 +103,32 @@ class FMUSources:
         return "\n".join([
             f"/* the FMU of bond graph '{c_comment(self.s.name)}': its GUID and the embedded integrator's defaults */",
             f'#define BG_GUID "{self.guid}"', f"#define BG_CS_RTOL {c_number(rtol)}",
-            f"#define BG_CS_ATOL {c_number(atol)}", f"#define BG_CS_MAX_STEP {c_number(max_step)}"]) + "\n"
+            f"#define BG_CS_ATOL {c_number(atol)}", f"#define BG_CS_MAX_STEP {c_number(max_step)}",
+            f"#define BG_CS_SCALE_ATOL {int(self.scaled_atol())}",
+            f"#define BG_FMI_TYPE {'fmi2CoSimulation' if self.fmi_type == 'co-simulation' else 'fmi2ModelExchange'}"
+        ]) + "\n"
 
     def cs_defaults(self) -> tuple[float, float, float]:
-        """The embedded integrator's rtol, atol and max_step: the SCENE's where it has them."""
+        """The embedded integrator's rtol, atol and max_step: the SCENE's where it has them, else simulate()'s
+        (1e-6, 1e-9, no limit)."""
         scene = self.scene
-        t_end = float(scene.get("t_end", 1.0))
-        return (float(scene.get("rtol", 1e-6)), float(scene.get("atol", 1e-9)),
-                float(scene.get("max_step", t_end / 10 if t_end > 0 else 1.0)))
+        atol = scene.get("atol", 1e-9)
+        if isinstance(atol, dict):
+            if self.fmi_type == "co-simulation":
+                raise ModelError("SCENE['atol'] is given per element; the Co-Simulation FMU's solver.atol is one "
+                                 "number (times each state's scale): give SCENE a number")
+            atol = atol.get("*", 1e-9)
+        try:
+            values = float(scene.get("rtol", 1e-6)), float(atol), float(scene.get("max_step", float("inf")))
+        except (TypeError, ValueError):
+            raise ModelError("SCENE's rtol, atol and max_step must be numbers for an FMU") from None
+        if not all(v > 0 for v in values):
+            raise ModelError("SCENE's rtol, atol and max_step must be positive for an FMU")
+        return values
+
+    def scaled_atol(self) -> bool:
+        """Whether solver.atol is multiplied by each state's scale (SCENE["scale_atol"], as simulate())."""
+        return bool(self.scene.get("scale_atol", True))
 
     # ---------------------------------------------------------------- modelDescription.xml
     def _variables(self) -> list[Variable]:
@@ -135,7 +153,8 @@ class FMUSources:
             out += [Variable("solver.rtol", base, "parameter", "tunable", "exact", rtol,
                              description="relative tolerance of the embedded integrator (scipy's RK45, Dormand-Prince 5(4))"),
                     Variable("solver.atol", base + 1, "parameter", "tunable", "exact", atol,
-                             description="absolute tolerance, times each state's scale (a momentum's mass)"),
+                             description=("absolute tolerance, times each state's scale (a momentum's mass)"
+                                          if self.scaled_atol() else "absolute tolerance of every state")),
                     Variable("solver.max_step", base + 2, "parameter", "tunable", "exact", max_step,
                              description="largest step of the embedded integrator, s")]
         seen: dict[str, str] = {}
@@ -166,7 +185,7 @@ class FMUSources:
                  f"  </{kind}>",
                  *self._unit_definitions(),
                  "  <LogCategories>", '    <Category name="logStatusError"/>', "  </LogCategories>",
-                 f'  <DefaultExperiment startTime="0.0" stopTime="{t_end!r}" tolerance="{rtol!r}"/>',
+                 f'  <DefaultExperiment startTime="0.0" stopTime="{xml_number(t_end)}" tolerance="{xml_number(rtol)}"/>',
                  "  <ModelVariables>"]
         for v in self.variables:
             attrs = (f'name="{xml_attribute(v.name)}" valueReference="{v.vr}" causality="{v.causality}" '
@@ -215,7 +234,7 @@ class FMUSources:
         for si in sorted(units):
             if units[si]:
                 lines.append(f'    <Unit name="{xml_attribute(si)}">')
-                lines += [f'      <DisplayUnit name="{xml_attribute(d)}" factor="{f!r}"/>'
+                lines += [f'      <DisplayUnit name="{xml_attribute(d)}" factor="{xml_number(f)}"/>'
                           for d, f in sorted(units[si].items())]
                 lines.append("    </Unit>")
             else:

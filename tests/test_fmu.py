@@ -249,3 +249,24 @@ def test_no_name_becomes_code_in_the_c_or_the_xml(tmp_path):
     got = fmpy.simulate_fmu(str(path), stop_time=1.0, output_interval=0.1)
     assert np.all(np.isfinite(got[got.dtype.names[1]]))
 
+
+
+def test_an_fmu_refuses_the_other_kind_and_a_per_element_atol(tmp_path):
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    from bondgraph.language.errors import ModelError
+    from bondgraph.language.loader import load_model
+    from bondgraph.passes import derive
+    from codegen.fmu import FMUSources
+
+    fmu = _export(tmp_path, "mass_spring_damper", "model-exchange")
+    description = read_model_description(str(fmu))
+    slave = FMU2Slave(guid=description.guid, unzipDirectory=extract(str(fmu), unzipdir=str(tmp_path / "u")),
+                      modelIdentifier=description.modelExchange.modelIdentifier, instanceName="wrong kind")
+    with pytest.raises(Exception):
+        slave.instantiate()  # fmi2Instantiate returns NULL for Co-Simulation
+    loaded = load_model(ROOT / "models" / "mass_spring_damper.py")
+    scene = {**loaded.scene, "atol": {"*": 1e-9, "mass": 1e-6}}
+    with pytest.raises(ModelError, match="solver.atol is one number"):
+        FMUSources(derive(loaded.graph), source_name="m.py", scene=scene, fmi_type="co-simulation")

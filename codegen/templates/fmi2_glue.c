@@ -3,6 +3,7 @@
  *
  * Value references: the states [0, N), their derivatives [N, 2N), the parameters [2N, 2N + P), the outputs
  * after them, then the co-simulation integrator's rtol, atol and max_step. */
+#include <float.h>
 #include <stdarg.h>
 #include <stdlib.h>
 #include <string.h>
@@ -118,6 +119,14 @@ FMI2_EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2St
         bg_log(&probe, fmi2Error, "logStatusError", "the GUID does not match this FMU's modelDescription.xml");
         return NULL;
     }
+    if (type != BG_FMI_TYPE) {
+        bg_log(&probe, fmi2Error, "logStatusError", BG_FMI_TYPE == fmi2CoSimulation
+               ? "this FMU was exported for Co-Simulation (bondgraph export-fmu --fmi-type model-exchange makes one "
+                 "for Model Exchange)"
+               : "this FMU was exported for Model Exchange (bondgraph export-fmu --fmi-type co-simulation makes one "
+                 "for Co-Simulation)");
+        return NULL;
+    }
     c = (bg_instance *)bg_alloc(&probe, 1, sizeof(bg_instance));
     if (!c) return NULL;
     memcpy((void *)&c->cb, functions, sizeof(fmi2CallbackFunctions));
@@ -223,6 +232,8 @@ FMI2_EXPORT fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference 
     bg_instance *c = (bg_instance *)comp;
     size_t k;
     int parameters = 0;
+    double before[BG_N_PARAMETERS > 0 ? BG_N_PARAMETERS : 1];
+    memcpy(before, c->M->p, sizeof(double) * BG_N_PARAMETERS); /* restored when the new values are refused */
     for (k = 0; k < nvr; k++) {
         unsigned int r = vr[k];
         if (r < BG_VR_DER) {
@@ -241,6 +252,7 @@ FMI2_EXPORT fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference 
             else c->max_step = value[k];
             bg_restart(c);
         } else {
+            memcpy(c->M->p, before, sizeof(double) * BG_N_PARAMETERS);
             bg_log(c, fmi2Error, "logStatusError", "fmi2SetReal: the value reference is not settable");
             return fmi2Error;
         }
@@ -248,6 +260,7 @@ FMI2_EXPORT fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference 
     if (parameters && c->initialised) {
         const char *problem = bg_check(c->M);
         if (problem) {
+            memcpy(c->M->p, before, sizeof(double) * BG_N_PARAMETERS);
             bg_log(c, fmi2Error, "logStatusError", problem);
             return fmi2Error;
         }
@@ -406,12 +419,15 @@ FMI2_EXPORT fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fm
     bg_instance *c = (bg_instance *)comp;
     (void)no_set_prior;
     if (h < 0) return bg_unsupported(c, "fmi2DoStep: the communication step is negative");
-    if (c->R && c->R->t != t) bg_restart(c); /* the master went elsewhere in time */
+    if (c->R && fabs(c->R->t - t) > 8 * DBL_EPSILON * fmax(1.0, fabs(t))) bg_restart(c); /* the master went
+                                                                                       elsewhere in time */
+    if (c->R) c->R->t = t; /* the master's clock, where it differs by round-off */
     if (!c->R) {
         int i;
+        const double rtol = fmax(c->rtol, 100 * DBL_EPSILON); /* as scipy's smallest rtol */
         bg_atol_scale(c->M, c->work);
-        for (i = 0; i < BG_N_STATES; i++) c->work[i] *= c->atol;
-        c->R = bg_rk45_new(c->M, t, c->x, t + h, c->rtol, c->work, c->max_step, 0.0);
+        for (i = 0; i < BG_N_STATES; i++) c->work[i] = BG_CS_SCALE_ATOL ? c->work[i] * c->atol : c->atol;
+        c->R = bg_rk45_new(c->M, t, c->x, t + h, rtol, c->work, c->max_step, 0.0);
         if (!c->R) {
             bg_log(c, fmi2Error, "logStatusError", "out of memory");
             return fmi2Error;
