@@ -44,6 +44,43 @@ def _instance(fmu: Path, folder: Path):
     return instance
 
 
+def _compiled_rhs_section(module, folder: Path, horizon: float) -> list[str]:
+    """The module's own simulate with its numpy rhs against the same with its compiled rhs (``run --kernel c``:
+    scipy's RK45 then runs in C), side by side."""
+    from bondgraph.language.loader import load_model
+    from bondgraph.passes import derive
+    from bondgraph_runtime import use_compiled_rhs
+    from codegen.generator import source_hash
+    from codegen.pykernel import kernel_library
+
+    loaded = load_model(ROOT / "models" / "sphere_drop.py")
+    library = kernel_library(derive(loaded.graph), source_name="models/sphere_drop.py",
+                             source_hash=source_hash(loaded.source, loaded.overrides))
+    scene = module.SCENE
+    t_eval = np.linspace(0.0, horizon, int(round(horizon * 2000)) + 1)
+    runs = {}
+    for label in ("numpy rhs, scipy's RK45", "compiled rhs, RK45 in C"):
+        model = module.Model()
+        if label.startswith("compiled"):
+            use_compiled_rhs(model, library)
+        start = time.thread_time()
+        result = model.simulate(horizon, method="RK45", rtol=scene["rtol"], atol=scene["atol"],
+                                max_step=scene["max_step"], t_eval=t_eval)
+        runs[label] = (time.thread_time() - start, result)
+    (base, ref), (fast, got) = runs.values()
+    drift = np.abs(got.outputs["cm"][2] - ref.outputs["cm"][2]).max() * 1e3
+    lines = ["", f"## `run --kernel c`: Case 1 over the first {horizon:g} s", "",
+             "The module's `simulate` with the scene's settings and 2000 samples a second (as the paper driver), "
+             "once with its numpy rhs and once with the compiled rhs, where scipy's RK45 runs in C step for step "
+             "(the outputs are the module's, in Python, in both).", "",
+             "| run | CPU s | rhs calls | ratio | CM height: max difference |", "|---|---|---|---|---|"]
+    lines.append(f"| numpy rhs, scipy's RK45 | {base:.2f} | {ref.stats['nfev']} | 1 | |")
+    lines.append(f"| compiled rhs, RK45 in C | {fast:.2f} | {got.stats['nfev']} | {base / fast:.1f}x faster | "
+                 f"{drift:.2g} mm |")
+    print("\n".join(lines[-2:]), flush=True)
+    return lines
+
+
 def main(quick: bool = False) -> None:
     try:
         import fmpy
@@ -120,6 +157,7 @@ def main(quick: bool = False) -> None:
               f"| Python module, RK45 | {module_cpu:.2f} | 1 | |",
               f"| Co-Simulation FMU | {fmu_cpu:.2f} | {module_cpu / fmu_cpu:.1f}x faster | {drift:.2g} mm |"]
     print("\n".join(lines[-2:]), flush=True)
+    lines += _compiled_rhs_section(module, folder, 0.1 if quick else 0.3)
     path = out_dir() / "fmu.md"
     write_atomically(path, "\n".join(lines) + "\n")
     print(f"wrote {shown(path)}")
