@@ -46,9 +46,14 @@ def rhs_location(exc, code):
     return f"rhs line {lineno}"
 
 
+def describe_failure(exc, code, t):
+    """'element E (K) raised ValueError (math domain error) at t = ...': one failed evaluation of rhs."""
+    return f"{rhs_location(exc, code)} raised {type(exc).__name__} ({exc}) at t = {t:.6g}"
+
+
 class RhsGuard:
-    """A math error raised by a line of rhs (a domain error, a division by zero, an overflow) or a non-finite
-    derivative is a failed evaluation: after the first (strict) evaluation it returns NaN, which every
+    """A math error in a line of rhs (a domain error, a division by zero, an overflow: rhs returns NaN and
+    keeps the error, see CompiledModel._failed_evaluation) or a non-finite derivative is a failed evaluation: after the first (strict) evaluation it returns NaN, which every
     integrator treats as a rejected step; the last failure since the last accepted step is kept for the
     message should the run fail. The hot path costs one sum and one finiteness test per call."""
 
@@ -63,11 +68,14 @@ class RhsGuard:
         strict, self.strict = self.strict, False  # the first evaluation (at x0) may not fail
         try:
             dx = self.rhs(t, x)
-        except (ArithmeticError, ValueError) as exc:
-            where = rhs_location(exc, self.code)
-            return self._failed(f"{where} raised {type(exc).__name__} ({exc}) at t = {t:.6g}", x, strict)
+        except (ArithmeticError, ValueError) as exc:  # a module of runtime 1.1, or a wrapped rhs
+            return self._failed(describe_failure(exc, self.code, t), x, strict)
         if numpy.isfinite(dx.sum()):
             return dx
+        error = getattr(self.model, "_rhs_error", None)  # the math error rhs turned into NaN (runtime 1.2)
+        if error is not None:
+            self.model._rhs_error = None
+            return self._failed(describe_failure(error[0], self.code, error[1]), x, strict)
         bad = ~numpy.isfinite(dx)
         if not bad.any():  # the sum overflowed, the entries are fine
             return dx

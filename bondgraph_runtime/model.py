@@ -12,6 +12,7 @@ import scipy.sparse.linalg
 
 from .colored import ColoredJacobian, LaneTerms
 from .errors import ParameterError, SidecarError, SimulationError
+from .guard import describe_failure
 from .limits import DENSE_INVERSE_MAX_SIZE
 from .sidecar import load_sidecar
 from .simulate import simulate
@@ -43,6 +44,7 @@ class CompiledModel:
     lane_outputs = []  # outputs sampled as (n_t, n_lanes[, 3])
     static_outputs = []  # tables returned as outputs, (n_rows, n_columns)
     exact_jacobian = True  # whether jac() exists
+    _rhs_error = None  # (error, t) of the last evaluation of rhs that failed, until read
 
     def _bind(self, overrides, module_file=None, digest=None):
         """Check ``overrides`` against the parameters and merge them into the defaults; with a sidecar (the
@@ -87,6 +89,21 @@ class CompiledModel:
             if "jacobian.term_sizes" in data:
                 self._lane_terms = LaneTerms(*(data[f"jacobian.{key}"] for key in _LANE_TERM_KEYS))
         return values, data
+
+    def _failed_evaluation(self, error, t, x):
+        """What rhs returns when one of its lines raised a math error (a law evaluated outside its domain, such
+        as the sqrt of a negative level): NaN in every entry, which the integrators reject (the step shrinks),
+        where a traceback would end the run. The error is kept for the message: evaluation_failure()."""
+        self._rhs_error = (error, t)
+        return numpy.full(numpy.shape(x), numpy.nan)
+
+    def evaluation_failure(self):
+        """The last failed evaluation of rhs in one line ('element E (K) raised ValueError (math domain error)
+        at t = ...'), or None if there was none since the last call."""
+        if self._rhs_error is None:
+            return None
+        (error, t), self._rhs_error = self._rhs_error, None
+        return describe_failure(error, type(self).rhs.__code__, t)
 
     def table(self, name):
         """A named table as {column: array}; e.g. table("block.dofs") maps field states to mesh nodes."""
