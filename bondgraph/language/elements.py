@@ -415,7 +415,8 @@ class _Storage(Element):
         """Derivative causality: the state as a function of the imposed co-energy variable."""
         if self.modulus is None:
             raise CausalityError(f"{self.kind} '{self.name}' is in derivative causality but its nonlinear law "
-                                 f"cannot be inverted; make it linear or change the graph")
+                                 f"is a vector law or over lanes, which is not inverted; make it linear or "
+                                 f"change the graph")
         if self.modulus.is_numeric:
             raise CausalityError(f"{self.kind} '{self.name}' (a block-level field) is in derivative causality; "
                                  f"this is not eliminated at block level")

@@ -15,6 +15,7 @@ from ..language.graph import Bond, BondGraph, initial_array
 from ..language.names import Namer
 from ..language.symbols import drop_unit_floats, placeholder_element, placeholder_signal, xreplace_memo
 from .causality import CausalityResult
+from .inversion import invert_law
 from .system import Constraint, Ddt, StateBlock
 
 
@@ -142,7 +143,11 @@ class Definitions:
                     self.derivatives.append((s, rate, el.name))
             else:
                 imposed = e if C_like else sigma * f
-                dependent = el.state_from_output(sp.Matrix(imposed))
+                if el.modulus is None and bond.size == 1 and bond.lanes == 1:  # a scalar nonlinear law
+                    values = {p.symbol: p.value for p in self.g.parameters.values()}
+                    dependent = sp.Matrix([invert_law(el, imposed[0], values)])
+                else:
+                    dependent = el.state_from_output(sp.Matrix(imposed))
                 self.state_of[el.name] = dependent
                 rates = sp.Matrix([Ddt(d) for d in dependent])
                 if C_like:
