@@ -93,11 +93,11 @@ BAD_MODELS = {
             g.connect("a", "j"); g.connect("b", "j"); g.connect("j", "r")
             return g
         """, "'j'"),
-    "nonlinear_derivative_causality": ("""
+    "nonlinear_derivative_causality_not_monotone": ("""
         def build():
             g = BondGraph("bad")
             g.add(Se("push", effort=1.0)); g.add(One("j")); g.add(I("m1", mass=1.0))
-            g.add(I("m2", flow=lambda p: p + p**3, energy=lambda p: p**2 / 2 + p**4 / 4))
+            g.add(I("m2", flow=lambda p: p**2 - p, energy=lambda p: p**3 / 3 - p**2 / 2))
             g.connect("push", "j"); g.connect("j", "m1"); g.connect("j", "m2")
             return g
         """, "m2"),
