@@ -40,8 +40,15 @@ def to_text(system: EquationSystem) -> str:
                                            + [f"{name(k)} {v}" for k, v in causality.resistors.items()]))
     if system.eliminated:
         lines.append("Derivative causality eliminated: " + ", ".join(map(name, system.eliminated)))
+    newton = {tuple(loop.elements): loop for loop in system.nonlinear_loops}
     for loop in system.loops:
-        lines.append("Algebraic loop solved through: " + ", ".join(map(name, loop)))
+        if tuple(loop) not in newton:
+            lines.append("Algebraic loop solved through: " + ", ".join(map(name, loop)))
+            continue
+        nl = newton[tuple(loop)]
+        lines.append("Nonlinear algebraic loop through: " + ", ".join(map(name, loop)) + "; solved by Newton on "
+                     + ", ".join(map(str, nl.tears)) + " in the module, the residual")
+        lines += [f"  0 = {r}" for r in nl.residual]
     lines.append("")
     lines.append("Causal assignments:")
     current = None
@@ -89,6 +96,9 @@ def to_json(system: EquationSystem) -> str:
                       "bonds": system.causality.effort_by},
         "eliminated": system.eliminated,
         "loops": system.loops,
+        "nonlinear_loops": [{"elements": nl.elements, "tears": [str(v) for v in nl.tears],
+                             "inputs": [str(v) for v in nl.inputs], "residual": [str(r) for r in nl.residual]}
+                            for nl in system.nonlinear_loops],
         "assignments": [{"element": el, "kind": kind, "equations": rows([a.target for a in items],
                                                                          [a.expr for a in items])}
                         for el, kind, items in element_groups(system.assignments)],

@@ -30,6 +30,7 @@ from bondgraph.language.version import VERSION
 
 from .fusion import Fusion, fuse_products, prune_dead
 from .jacobians import jacobian_strategy
+from .loops import loop_methods
 from .optimize import ConstantHoister
 from .ownership import SIDECAR_KEY, key_member, members_digest, sidecar_problem, sign_module
 from .printer import CodePrinter
@@ -372,7 +373,10 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
         constraints=constraints,
         scene=literal(_plain(scene or {})),
         eliminated=system.eliminated,
-        loops=system.loops,
+        loops=[elements for elements in system.loops
+               if elements not in [loop.elements for loop in system.nonlinear_loops]],
+        nonlinear_loops=loop_methods(system, ctx.print),
+        param_unpack=_unpack([p.symbol.name for p in system.parameters.values()], "self._p"),
         elements=sorted(system.element_kinds.items()),
         tables={name: list(keys) for name, keys in tables.items()},
         table_keys=tables,

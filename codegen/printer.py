@@ -34,6 +34,12 @@ class _Common:
 
         return bool(expr.free_symbols & self.lanes) or expr.has(MatVec, Solve, Full, Broadcast)
 
+    def _print_LoopRoot(self, expr):
+        # a torn variable of a nonlinear loop: the module's Newton solve (codegen/loops.py) at the loop's inputs
+        loop = expr.loop
+        call = f"self.{loop.method}({', '.join(self._print(a) for a in expr.args)})"
+        return call if len(loop.tears) == 1 else f"{call}[{expr.position}]"
+
     def _print_MatVec(self, expr):
         return f"self._mv_{self._print(expr.args[0])}({self._print(expr.args[1])})"
 

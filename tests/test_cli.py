@@ -101,15 +101,6 @@ BAD_MODELS = {
             g.connect("push", "j"); g.connect("j", "m1"); g.connect("j", "m2")
             return g
         """, "m2"),
-    "nonlinear_algebraic_loop": ("""
-        def build():
-            g = BondGraph("bad")
-            g.add(Se("source", effort=1.0)); g.add(One("series")); g.add(R("R1", effort=lambda f: f + f**3))
-            g.add(Zero("mid")); g.add(R("R2", r=2.0)); g.add(One("branch")); g.add(R("R3", r=3.0)); g.add(C("cap", stiffness=1.0))
-            g.chain("source", "series", "mid", "branch", "cap")
-            g.connect("series", "R1"); g.connect("mid", "R2"); g.connect("branch", "R3")
-            return g
-        """, "R1"),
     "resistor_not_invertible": ("""
         def build():
             g = BondGraph("bad")

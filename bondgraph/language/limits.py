@@ -19,3 +19,8 @@ LISTED_STATE_NAMES_MAX = 200
 #: Square matrices up to this size are tested for the form kron(S, I3) (a 3-D field's mass), so that only S
 #: is factorised; larger ones must say so themselves.
 KRON3_TEST_MAX_SIZE = 30000
+
+#: A nonlinear algebraic loop's Newton solve in the generated module: converged when every step is at most
+#: this relative to the torn variable (the error left is then about its square), failed after this many steps.
+NEWTON_RTOL = 1e-12
+NEWTON_MAX_STEPS = 50

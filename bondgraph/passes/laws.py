@@ -38,6 +38,7 @@ class Definitions:
         self.components: dict[sp.Symbol, tuple[str, int, int]] = {}  # component -> (vector, index, size)
         self.kinematic_rates: list[tuple[sp.Symbol, sp.Expr]] = []
         self.labels: dict[str, tuple[str, str, int | None]] = {}
+        self.nonlinear_loops: list = []  # NonlinearLoop, solved by Newton in the module (tearing.py)
         for p in graph.parameters.values():
             if p.lanes > 1:
                 self.lanes[p.symbol] = p.lanes

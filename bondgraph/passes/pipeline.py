@@ -60,6 +60,6 @@ def derive(graph: BondGraph, causality: CausalityResult | None = None) -> Equati
         full_derivatives=full_derivatives, parameters=graph.parameters, matrices=graph.matrices,
         lanes=d.lanes, energy=energy, power_in=power_in, dissipation=dissipation, outputs=outputs,
         constraints=d.constraints, causality=causality, eliminated=eliminated,
-        loops=[sorted({d.owner[v][0] for v in loop}) for loop in loops],
+        loops=[sorted({d.owner[v][0] for v in loop}) for loop in loops], nonlinear_loops=d.nonlinear_loops,
         element_kinds={el.name: el.kind for el in graph.elements}, components=d.components,
         tables=graph.tables, static_outputs=list(graph.static_outputs), signal_labels=d.labels)

@@ -93,6 +93,7 @@ class EquationSystem:
     causality: CausalityResult
     eliminated: list[str] = field(default_factory=list)
     loops: list[list[str]] = field(default_factory=list)
+    nonlinear_loops: list = field(default_factory=list)  # NonlinearLoop: solved by Newton in the module
     element_kinds: dict[str, str] = field(default_factory=dict)
     components: dict[sp.Symbol, tuple[str, int, int]] = field(default_factory=dict)
     tables: dict[str, dict[str, Any]] = field(default_factory=dict)

@@ -1,5 +1,6 @@
-"""A linear algebraic loop solved by tearing: tear variables that cut every cycle, the other loop variables
-expressed through them, and the small linear system for the tear variables solved symbolically."""
+"""An algebraic loop solved by tearing: tear variables that cut every cycle, the other loop variables expressed
+through them, and the small system for the tear variables solved symbolically when it is linear, by Newton in
+the generated module when it is not (nonlinear_loop.py)."""
 
 from __future__ import annotations
 
@@ -8,15 +9,24 @@ import sympy as sp
 
 from ..language.errors import CausalityError
 from .laws import Definitions
+from .nonlinear_loop import nonlinear_loop
+
+
+def linear_system(eqs: list, unknowns: list) -> tuple[sp.Matrix, sp.Matrix] | None:
+    """(A, b) with eqs = 0 as A x = b in the unknowns, or None when eqs are nonlinear in them."""
+    try:
+        return sp.linear_eq_to_matrix(eqs, unknowns)
+    except (sp.PolynomialError, ValueError, NotImplementedError):
+        return None
 
 
 def solve_linear(eqs: list, unknowns: list, *, nonlinear: str, singular: str) -> sp.Matrix:
     """Solve eqs = 0 for unknowns symbolically; CausalityError with the given message if it is nonlinear
     in them or singular."""
-    try:
-        A, b = sp.linear_eq_to_matrix(eqs, unknowns)
-    except (sp.PolynomialError, ValueError, NotImplementedError):
-        raise CausalityError(nonlinear) from None
+    system = linear_system(eqs, unknowns)
+    if system is None:
+        raise CausalityError(nonlinear)
+    A, b = system
     if A.det() == 0:
         raise CausalityError(singular)
     return A.LUsolve(b)
@@ -48,11 +58,19 @@ def solve_loop(deriver: Definitions, loop: list[sp.Symbol]) -> None:
         v = loop[i]
         through[v] = deriver.defs[v].xreplace(through)
     eqs = [v - deriver.defs[v].xreplace(through) for v in tear_syms]
-    solution = solve_linear(
-        eqs, tear_syms,
-        nonlinear="nonlinear algebraic loop through elements " + ", ".join(elements)
-                  + " (variables " + ", ".join(map(str, loop)) + ")",
-        singular="singular algebraic loop through elements " + ", ".join(elements))
+    if linear_system(eqs, tear_syms) is None:
+        solution = _newton(deriver, elements, tear_syms, eqs)
+    else:
+        solution = [sp.factor_terms(sp.cancel(sol)) for sol in solve_linear(
+            eqs, tear_syms, nonlinear="", singular="singular algebraic loop through elements " + ", ".join(elements))]
     for v, sol in zip(tear_syms, solution):
-        deriver.defs[v] = sp.factor_terms(sp.cancel(sol))
+        deriver.defs[v] = sol
         deriver.owner[v] = (deriver.owner[v][0], deriver.owner[v][1], "loop")
+
+
+def _newton(deriver: Definitions, elements: list[str], tears: list[sp.Symbol], residual: list) -> list[sp.Expr]:
+    """A nonlinear loop: its torn variables as the roots the generated module finds by Newton."""
+    parameters = {p.symbol for p in deriver.g.parameters.values()}
+    loop = nonlinear_loop(len(deriver.nonlinear_loops), elements, tears, residual, parameters)
+    deriver.nonlinear_loops.append(loop)
+    return [loop.solution(i) for i in range(len(tears))]

@@ -1,0 +1,92 @@
+"""A nonlinear algebraic loop, solved by Newton in the generated module: the torn variables T are the unknowns of
+the residual r(T, u) = T - (their definitions through the loop), whose Jacobian dr/dT is derived here.
+
+Each torn variable becomes ``LoopRoot<k>(u...)``, a sympy function of the loop's inputs u (the states, signals
+and time the loop reads; parameters are bound in the module): the ordering pass then sees no cycle, the code
+printers print a call of the module's Newton solve, and its derivative is the implicit function theorem's,
+dT/du = -(dr/dT)^-1 dr/du at the root, so that the exact Jacobian of rhs goes through the loop."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import sympy as sp
+
+
+@dataclass(eq=False)
+class NonlinearLoop:
+    """One loop: its number (in the order the loops are found), elements, torn variables, inputs, residual
+    r (one entry per torn variable) and dr/dT."""
+
+    index: int
+    elements: list[str]
+    tears: list[sp.Symbol]
+    inputs: list[sp.Symbol]
+    residual: list[sp.Expr]
+    jacobian: sp.Matrix
+    roots: list[type] = field(default_factory=list)  # the LoopRoot subclass of each torn variable
+    _sensitivity: sp.Matrix | None = None
+
+    @property
+    def method(self) -> str:
+        """The generated module's method that solves it."""
+        return f"_loop{self.index}"
+
+    def solution(self, i: int) -> sp.Expr:
+        """The torn variable ``i`` as a function of the inputs."""
+        return self.roots[i](*self.inputs)
+
+    def sensitivity(self) -> sp.Matrix:
+        """dT/du (tears x inputs) in tears and inputs: -(dr/dT)^-1 dr/du."""
+        if self._sensitivity is None:
+            r = sp.Matrix(self.residual)
+            du = r.jacobian(self.inputs)
+            j = self.jacobian
+            self._sensitivity = -(du / j[0, 0] if j.shape == (1, 1) else j.LUsolve(du))
+        return self._sensitivity
+
+    def describe(self) -> str:
+        return "nonlinear algebraic loop through " + ", ".join(self.elements)
+
+
+class LoopRoot(sp.Function):
+    """A torn variable of a nonlinear loop as a function of the loop's inputs (one subclass per torn variable,
+    made by :func:`nonlinear_loop`, which knows its loop and position)."""
+
+    loop: NonlinearLoop
+    position: int
+
+    def _eval_is_real(self):
+        return True
+
+    def fdiff(self, argindex=1):
+        loop = self.loop
+        at = dict(zip(loop.inputs, self.args))
+        at.update({tear: root(*self.args) for tear, root in zip(loop.tears, loop.roots)})
+        return loop.sensitivity()[self.position, argindex - 1].xreplace(at)
+
+    def _pythoncode(self, printer):  # sympy dispatches a renamed subclass of a function by this name only
+        return printer._print_LoopRoot(self)
+
+    _numpycode = _pythoncode
+
+    def _sympystr(self, printer):
+        tear = self.loop.tears[self.position]
+        return f"newton[{tear}]({', '.join(printer._print(a) for a in self.args)})"
+
+    def _latex(self, printer):
+        tear = printer._print(self.loop.tears[self.position])
+        return rf"\operatorname{{root}}_{{{tear}}}\left({', '.join(printer._print(a) for a in self.args)}\right)"
+
+
+def nonlinear_loop(index: int, elements: list[str], tears: list[sp.Symbol], residual: list[sp.Expr],
+                   parameters: set) -> NonlinearLoop:
+    """The loop of ``residual`` (r = 0 in ``tears``): its inputs are every other symbol it reads but the
+    parameters, in name order (a deterministic signature)."""
+    free = set().union(*(sp.sympify(r).free_symbols for r in residual))
+    inputs = sorted(free - set(tears) - set(parameters), key=lambda s: s.name)
+    jac = sp.Matrix(residual).jacobian(tears)
+    loop = NonlinearLoop(index, elements, list(tears), inputs, [sp.sympify(r) for r in residual], jac)
+    for i, tear in enumerate(tears):
+        loop.roots.append(type(f"LoopRoot{index}_{i}", (LoopRoot,), {"loop": loop, "position": i}))
+    return loop

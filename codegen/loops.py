@@ -1,0 +1,54 @@
+"""The Newton solve of each nonlinear algebraic loop as a method of the generated Model: the residual and its
+Jacobian printed after a CSE, warm-started from the last solution, the last inputs remembered (rhs, its
+Jacobian and power() ask for the same root several times in one evaluation)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import sympy as sp
+
+from bondgraph.language.limits import NEWTON_MAX_STEPS, NEWTON_RTOL
+from bondgraph.language.names import escape, literal
+
+
+def loop_methods(system, printer) -> list[dict[str, Any]]:
+    """What the template needs for each loop's method ``_loop<k>``."""
+    out = []
+    for loop in system.nonlinear_loops:
+        scalar = len(loop.tears) == 1
+        exprs = list(loop.residual) + list(loop.jacobian)
+        repl, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_n"), order="none")
+        k = len(loop.tears)
+        fixed = _invariant(repl, set(loop.tears))
+        residual = [printer(e) for e in reduced[:k]]
+        jac = [printer(e) for e in reduced[k:]]
+        tears = [printer(s) for s in loop.tears]
+        args = [printer(s) for s in loop.inputs]
+        out.append({
+            "method": loop.method,
+            "args": args,
+            "at": "(" + ", ".join(args) + ("," if len(args) == 1 else "") + ")",
+            "tears": tears,
+            "scalar": scalar,
+            "elements": escape(", ".join(loop.elements)),
+            "invariant": [f"{s.name} = {printer(e)}" for s, e in repl if s in fixed],
+            "temporaries": [f"{s.name} = {printer(e)}" for s, e in repl if s not in fixed],
+            "residual": residual[0] if scalar else "numpy.array([" + ", ".join(residual) + "])",
+            "jacobian": jac[0] if scalar else "numpy.array([" + ", ".join(
+                "[" + ", ".join(jac[i * k:(i + 1) * k]) + "]" for i in range(k)) + "])",
+            "residual_text": [escape(f"0 = {r}") for r in loop.residual],
+            "message": literal(f"the {loop.describe()} did not converge in {NEWTON_MAX_STEPS} Newton steps"),
+            "max_steps": NEWTON_MAX_STEPS,
+            "rtol": literal(NEWTON_RTOL),
+        })
+    return out
+
+
+def _invariant(replacements, tears: set) -> set:
+    """The CSE temporaries that do not depend on the torn variables: computed once, before the Newton steps."""
+    varying = set(tears)
+    for sym, expr in replacements:
+        if expr.free_symbols & varying:
+            varying.add(sym)
+    return {sym for sym, _ in replacements if sym not in varying}

@@ -1,0 +1,136 @@
+"""A nonlinear algebraic loop (models/rr_loop_cubic.py: R1's effort k f^3 in the loop of three resistors)
+solved by Newton inside rhs, against scipy's root finding on the circuit's own equations at random states: its
+derivative, its exact Jacobian through the loop (implicit function theorem), its power balance, a run, and a
+solve that fails."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.integrate
+import scipy.optimize
+
+from bondgraph.cli import main
+
+from .conftest import MODELS, power_residual
+
+V, k, R2, R3, Cap = 5.0, 5.0e6, 220.0, 470.0, 1e-3
+
+
+def capacitor_current(q, source=V):
+    """The circuit by hand: the node voltage v between R1 and R2 solves source = k i1^3 + v with
+    i1 = v / R2 + (v - q / Cap) / R3 (brentq); the capacitor's current is (v - q / Cap) / R3."""
+    def kvl(v):
+        return source - k * (v / R2 + (v - q / Cap) / R3) ** 3 - v
+
+    v = scipy.optimize.brentq(kvl, -1e3, 1e3, xtol=1e-14, rtol=4 * np.finfo(float).eps)
+    return (v - q / Cap) / R3
+
+
+@pytest.fixture
+def model(compiled):
+    return compiled("rr_loop_cubic").Model()
+
+
+def random_states(n=20, seed=3):
+    rng = np.random.default_rng(seed)
+    return rng.uniform(-0.02, 0.02, n), rng.uniform(0.01, 1.0, n)  # capacitor voltages within +-20 V
+
+
+def test_rhs_matches_root_finding_at_random_states(model, compiled):
+    for q, t in zip(*random_states()):
+        exact = capacitor_current(q)
+        assert model.rhs(t, np.array([q]))[0] == pytest.approx(exact, rel=1e-11, abs=1e-15)  # warm-started
+        cold = compiled("rr_loop_cubic").Model()
+        assert cold.rhs(t, np.array([q]))[0] == pytest.approx(exact, rel=1e-11, abs=1e-15)  # from zero
+
+
+def test_jacobian_through_the_loop_is_the_derivative_of_the_root(model):
+    for q, t in zip(*random_states(8, seed=5)):
+        h = 1e-6
+        exact = (capacitor_current(q + h) - capacitor_current(q - h)) / (2 * h)
+        assert model.jac(t, np.array([q]))[0, 0] == pytest.approx(exact, rel=1e-6)
+
+
+def test_power_balance_to_the_loops_tolerance(model):
+    for q, t in zip(*random_states(8, seed=9)):
+        residual, allowed = power_residual(model, np.array([q]), t)
+        assert abs(residual) <= allowed
+        p = model.power(t, np.array([q]))
+        assert p["dissipated"] > 0
+
+
+@pytest.mark.parametrize("method", ["RK45", "Radau"])
+def test_run_matches_the_hand_written_circuit(model, method):
+    t = np.linspace(0.0, 2.0, 41)
+    res = model.simulate(t[-1], method=method, rtol=1e-10, atol=1e-13, t_eval=t)
+    ref = scipy.integrate.solve_ivp(lambda _, x: [capacitor_current(x[0])], (0.0, t[-1]), [0.0], method="DOP853",
+                                    rtol=1e-12, atol=1e-15, t_eval=t)
+    assert np.max(np.abs(res.state("cap.q") - ref.y[0])) < 1e-8 * np.max(np.abs(ref.y[0]))
+    assert res.state("cap.q")[-1] > 0
+
+
+def test_a_failed_solve_is_a_rejected_evaluation_naming_the_loop(model):
+    model._loop0_last = float("nan")  # a poisoned warm start: Newton cannot converge from it
+    dx = model.rhs(0.5, np.array([0.001]))
+    assert np.isnan(dx).all()
+    failure = model.evaluation_failure()
+    assert "nonlinear algebraic loop through R1, R2, R3" in failure and "t = 0.5" in failure, failure
+    assert model.rhs(0.5, np.array([0.001]))[0] == pytest.approx(capacitor_current(0.001), rel=1e-11)  # afresh
+
+
+def test_equations_show_the_residual(capsys):
+    assert main(["equations", str(MODELS / "rr_loop_cubic.py")]) == 0
+    out = capsys.readouterr().out
+    assert "Nonlinear algebraic loop through: R1, R2, R3" in out
+    assert "  0 = e_series_mid - e_source + k*((-e_cap + e_series_mid)/R3 + e_series_mid/R2)**3" in out
+
+
+def ladder():
+    """Two cubic resistors in a resistor ladder: a loop that tears into several variables (a vector Newton)."""
+    from bondgraph import C, BondGraph, One, R, Se, Zero, step
+
+    g = BondGraph("ladder")
+    v, kk, r2, r4, r5, cap = g.parameters_from(V=5.0, k=2.0e6, R2=220.0, R4=330.0, R5=470.0, Cap=1e-3)
+    g.add(Se("source", effort=v * step(0)))
+    for name in ("s1", "s2", "s3"):
+        g.add(One(name))
+    g.add(Zero("n1"))
+    g.add(Zero("n2"))
+    g.add(R("R1", effort=lambda f: kk * f ** 3))
+    g.add(R("R2", r=r2))
+    g.add(R("R3", effort=lambda f: kk * f ** 3))
+    g.add(R("R4", r=r4))
+    g.add(R("R5", r=r5))
+    g.add(C("cap", compliance=cap))
+    g.chain("source", "s1", "n1", "s2", "n2", "s3", "cap")
+    for junction, resistor in (("s1", "R1"), ("n1", "R2"), ("s2", "R3"), ("n2", "R4"), ("s3", "R5")):
+        g.connect(junction, resistor)
+    return g
+
+
+def ladder_current(q):
+    """By hand: node voltages v1, v2 from Kirchhoff's current law (scipy.optimize.root); the capacitor's current."""
+    kk, r2, r4, r5, cap = 2.0e6, 220.0, 330.0, 470.0, 1e-3
+
+    def kcl(v):
+        i1, i3 = np.cbrt((V - v[0]) / kk), np.cbrt((v[0] - v[1]) / kk)
+        return [i1 - v[0] / r2 - i3, i3 - v[1] / r4 - (v[1] - q / cap) / r5]
+
+    sol = scipy.optimize.root(kcl, [V / 2, V / 4], method="hybr", tol=1e-14)
+    assert np.max(np.abs(kcl(sol.x))) < 1e-15  # amperes (the currents are ~1e-2)
+    return (sol.x[1] - q / cap) / r5
+
+
+def test_a_loop_of_several_torn_variables(tmp_path):
+    from .conftest import compile_graph
+
+    model = compile_graph(ladder(), tmp_path).Model()
+    for q, t in zip(*random_states(6, seed=11)):
+        x = np.array([q])
+        assert model.rhs(t, x)[0] == pytest.approx(ladder_current(q), rel=1e-9)
+        h = 1e-6
+        exact = (ladder_current(q + h) - ladder_current(q - h)) / (2 * h)
+        assert model.jac(t, x)[0, 0] == pytest.approx(exact, rel=1e-5)
+        residual, allowed = power_residual(model, x, t)
+        assert abs(residual) <= allowed
