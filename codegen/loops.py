@@ -39,6 +39,7 @@ def loop_methods(system, printer) -> list[dict[str, Any]]:
                 "[" + ", ".join(jac[i * k:(i + 1) * k]) + "]" for i in range(k)) + "])",
             "residual_text": [escape(f"0 = {r}") for r in loop.residual],
             "message": literal(f"the {loop.describe()} did not converge in {NEWTON_MAX_STEPS} Newton steps"),
+            "prefix": literal(f"the {loop.describe()} failed: "),
             "max_steps": NEWTON_MAX_STEPS,
             "rtol": literal(NEWTON_RTOL),
         })

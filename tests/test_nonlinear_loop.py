@@ -134,3 +134,44 @@ def test_a_loop_of_several_torn_variables(tmp_path):
         assert model.jac(t, x)[0, 0] == pytest.approx(exact, rel=1e-5)
         residual, allowed = power_residual(model, x, t)
         assert abs(residual) <= allowed
+
+
+SQRT_LOOP = '''
+import sympy as sp
+from bondgraph import C, BondGraph, One, R, Se, Zero, t
+
+
+def build(V=5.0, k=30.0, R2=220.0, R3=470.0, Cap=1e-3):
+    # R1's effort k sqrt(f) is real for a forward current only: once the cosine source falls below the
+    # capacitor's voltage the loop has no real root
+    g = BondGraph("sqrt_loop")
+    V, k, R2, R3, Cap = g.parameters_from(V=V, k=k, R2=R2, R3=R3, Cap=Cap)
+    g.add(Se("source", effort=V * sp.cos(2 * sp.pi * t)))
+    g.add(One("series"))
+    g.add(R("R1", effort=lambda f: k * sp.sqrt(f)))
+    g.add(Zero("mid"))
+    g.add(R("R2", r=R2))
+    g.add(One("branch"))
+    g.add(R("R3", r=R3))
+    g.add(C("cap", compliance=Cap))
+    g.chain("source", "series", "mid", "branch", "cap")
+    g.connect("series", "R1")
+    g.connect("mid", "R2")
+    g.connect("branch", "R3")
+    g.set_initial("cap", -1e-3)
+    return g
+
+
+SCENE = {"t_end": 1.0, "method": "RK45", "rtol": 1e-8, "atol": 1e-12}
+'''
+
+
+def test_a_loop_without_a_root_ends_the_run_in_one_line_naming_it(tmp_path, capsys):
+    path = tmp_path / "sqrt_loop.py"
+    path.write_text(SQRT_LOOP)
+    code = main(["run", str(path), "--no-cache"])
+    lines = capsys.readouterr().err.splitlines()
+    assert code == 2 and len(lines) == 1 and lines[0].startswith("error: "), lines
+    assert "nonlinear algebraic loop through R1, R2, R3" in lines[0], lines[0]
+    when = float(lines[0].split("failed at t = ")[1].split(":")[0])
+    assert 0.0 < when < 0.5  # the source's first descent below the capacitor's voltage
