@@ -5,21 +5,19 @@ the bottom by a short wide pipe, so that both hold one level h.
 
 The cylinder stores A h (pressure rho g q / A, linear); the cone stores c h^3 with c = pi tan^2(half_angle) / 3
 (pressure rho g (q / c)^(1/3), nonlinear). The common pressure puts the cone in derivative causality: the
-compiler inverts its law (q = c (p / (rho g))^3) and eliminates it. From the level h0 at t = 0, the level solves A h + c h^3 = A h0 + c h0^3 + Q t.
+compiler inverts its law (q = c (p / (rho g))^3) and eliminates it. From the level h0 = V0 / A at t = 0, the
+level solves A h + c h^3 = A h0 + c h0^3 + Q t.
 """
-
-import math
 
 import sympy as sp
 
 from bondgraph import C, BondGraph, Sf, Zero
 
 
-def build(A=0.5, half_angle=0.6, rho=1000.0, g=9.81, Q=0.01, h0=0.5):
+def build(A=0.5, half_angle=0.6, rho=1000.0, g=9.81, Q=0.01, V0=0.25):
     gr = BondGraph("vessels")
-    volume = A * h0  # the cylinder's initial state, a number: h0 is structural
-    c = math.pi * math.tan(half_angle) ** 2 / 3  # the cone's volume over h^3
-    A, c, rho, g, Q = gr.parameters_from(A=A, c=c, rho=rho, g=g, Q=Q)
+    A, half_angle, rho, g, Q = gr.parameters_from(A=A, half_angle=half_angle, rho=rho, g=g, Q=Q)
+    c = sp.pi * sp.tan(half_angle) ** 2 / 3  # the cone's volume over h^3
     gr.add(Sf("inflow", flow=Q))
     gr.add(Zero("bottom"))
     gr.add(C("cylinder", compliance=A / (rho * g)))
@@ -27,7 +25,7 @@ def build(A=0.5, half_angle=0.6, rho=1000.0, g=9.81, Q=0.01, h0=0.5):
     gr.connect("inflow", "bottom")
     gr.connect("bottom", "cylinder")
     gr.connect("bottom", "cone")
-    gr.set_initial("cylinder", volume)
+    gr.set_initial("cylinder", V0)  # the cylinder's volume at t = 0 (h0 = V0 / A)
     return gr
 
 
