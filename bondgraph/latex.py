@@ -388,7 +388,8 @@ def document(system: EquationSystem) -> str:
     for loop in system.loops:
         out.append(r"Algebraic loop solved through: " + tex_text(", ".join(loop)) + ".")
     for nl in system.nonlinear_loops:
-        out.append(r"It is nonlinear, solved by Newton in the module on the root of the residual: "
+        what = tex_text(nl.describe()[0].upper() + nl.describe()[1:])
+        out.append(what + r": solved by Newton in the module on the root of the residual "
                    + ", ".join(f"$0 = {p.doprint(r)}$" for r in nl.residual) + ".")
     out += [r"\section*{Causal assignments}", r"\begin{align*}", _assignment_rows(system, p).body("(none)"),
             r"\end{align*}", r"\section*{State equations}", r"\begin{align*}",

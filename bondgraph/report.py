@@ -49,6 +49,11 @@ def to_text(system: EquationSystem) -> str:
         lines.append("Nonlinear algebraic loop through: " + ", ".join(map(name, loop)) + "; solved by Newton on "
                      + ", ".join(map(str, nl.tears)) + " in the module, the residual")
         lines += [f"  0 = {r}" for r in nl.residual]
+    for nl in system.nonlinear_loops:
+        if nl.title is not None:
+            lines.append(f"{one_line(nl.title[0].upper() + nl.title[1:])}: solved by Newton on "
+                         f"{', '.join(map(str, nl.tears))} in the module, the residual")
+            lines += [f"  0 = {r}" for r in nl.residual]
     lines.append("")
     lines.append("Causal assignments:")
     current = None

@@ -32,6 +32,7 @@ def loop_methods(system, printer) -> list[dict[str, Any]]:
             "tears": tears,
             "scalar": scalar,
             "elements": escape(", ".join(loop.elements)),
+            "title": escape(loop.describe()),
             "invariant": [f"{s.name} = {printer(e)}" for s, e in repl if s in fixed],
             "temporaries": [f"{s.name} = {printer(e)}" for s, e in repl if s not in fixed],
             "residual": residual[0] if scalar else "numpy.array([" + ", ".join(residual) + "])",

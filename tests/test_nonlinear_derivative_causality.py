@@ -85,10 +85,29 @@ def test_a_law_that_is_not_monotone_is_refused_naming_the_element():
         derive(graph)
 
 
-def test_a_law_sympy_cannot_invert_is_refused_naming_the_element():
-    graph = rigid_pair(lambda p, v0, p0: v0 * (p / p0 + sp.sin(p / p0) / 2))  # monotone, no closed inverse
-    with pytest.raises(CausalityError, match=r"I 'second' is in derivative causality.*no inverse"):
-        derive(graph)
+def test_a_law_sympy_cannot_invert_is_solved_by_newton(tmp_path):
+    """v = v0 (p / p0 + sin(p / p0) / 2) is monotone but has no closed inverse: the module finds p by Newton.
+    The total momentum F t = m1 v + p(v), with p(v) and v each found by brentq."""
+    graph = rigid_pair(lambda p, v0, p0: v0 * (p / p0 + sp.sin(p / p0) / 2))
+    system = derive(graph)
+    assert system.eliminated == ["second"] and system.nonlinear_loops[0].describe() == "inverse of the law of I 'second'"
+    model = compile_graph(graph, tmp_path).Model()
+    t = np.linspace(0.0, 4.0, 21)
+    res = model.simulate(t[-1], method="Radau", rtol=1e-11, atol=1e-13, t_eval=t)  # Radau: the exact Jacobian
+    m1, F, v0, p0 = 2.0, 3.0, 1.5, 0.8
+
+    def momentum(u):
+        return scipy.optimize.brentq(lambda p: v0 * (p / p0 + math.sin(p / p0) / 2) - u, -50, 50, xtol=1e-15)
+
+    v = [scipy.optimize.brentq(lambda u, tk=tk: m1 * u + momentum(u) - F * tk, -10, 10, xtol=1e-14) for tk in t]
+    assert np.max(np.abs(res.state("first.p") / m1 - v)) < 1e-8
+    x = res.y[:, 10]
+    h = 1e-6
+    fd = (model.rhs(2.0, x + h) - model.rhs(2.0, x - h)) / (2 * h)
+    assert model.jac(2.0, x)[0, 0] == pytest.approx(fd[0], rel=1e-6, abs=1e-9)
+    from bondgraph.report import to_text
+
+    assert "Inverse of the law of I 'second': solved by Newton on p_second" in to_text(system)
 
 
 def test_the_refusal_is_one_error_line(capsys, tmp_path):

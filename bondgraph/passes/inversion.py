@@ -2,7 +2,8 @@
 
 sympy.solve gives the branches; the one kept is the branch that gives x back from Phi(x) at sample states of
 both signs (with the parameters at their defaults): a monotone law has one, and a law that is not monotone
-(two states with one effort) is refused with the element named, as is one whose branches sympy cannot find."""
+(two states with one effort) is refused with the element named. A monotone law whose branches sympy cannot
+find is solved by Newton in the module, as a nonlinear loop of one torn variable (nonlinear_loop.py)."""
 
 from __future__ import annotations
 
@@ -18,9 +19,11 @@ _SAMPLES = np.array([s * m for m in (1e-3, 1e-2, 0.1, 0.3, 1.0, 3.0, 10.0, 100.0
 _ROUND_TRIP = 1e-3
 
 
-def invert_law(el, imposed: sp.Expr, parameters: dict) -> sp.Expr:
+def invert_law(el, imposed: sp.Expr, parameters: dict, newton=None) -> sp.Expr:
     """The state of the scalar storage ``el`` as a function of its ``imposed`` co-energy variable (the effort of
-    a C, the flow of an I). ``parameters``: symbol -> default value, to evaluate the law at samples."""
+    a C, the flow of an I). ``parameters``: symbol -> default value, to evaluate the law at samples.
+    ``newton(residual, x)``: the root of a monotone law that sympy cannot invert (residual = 0 in x), found by
+    Newton in the module; None refuses such a law."""
     word = "effort" if el.kind == "C" else "flow"
     x, y = sp.Dummy("x", real=True), sp.Dummy("y", real=True)
     law = sp.sympify(el.output(sp.Matrix([x]))[0])
@@ -43,6 +46,8 @@ def invert_law(el, imposed: sp.Expr, parameters: dict) -> sp.Expr:
         raise CausalityError(f"{where}, but its law {word} = {law.xreplace({x: sp.Symbol(el.state_letter)})} is "
                              f"not monotone (two states give one {word}): it has no unique inverse")
     kept = [b for b in _candidates(branches) if _gives_back(b.xreplace(values), y, states, outputs)]
+    if not kept and newton is not None:
+        return newton(law - imposed, x)
     if not kept:
         raise CausalityError(f"{where}, but sympy finds no inverse of its law {word} = "
                              f"{law.xreplace({x: sp.Symbol(el.state_letter)})} valid for every state; make it "

@@ -16,6 +16,7 @@ from ..language.names import Namer
 from ..language.symbols import drop_unit_floats, placeholder_element, placeholder_signal, xreplace_memo
 from .causality import CausalityResult
 from .inversion import invert_law
+from .nonlinear_loop import nonlinear_loop
 from .system import Constraint, Ddt, StateBlock
 
 
@@ -146,7 +147,7 @@ class Definitions:
                 imposed = e if C_like else sigma * f
                 if el.modulus is None and bond.size == 1 and bond.lanes == 1:  # a scalar nonlinear law
                     values = {p.symbol: p.value for p in self.g.parameters.values()}
-                    dependent = sp.Matrix([invert_law(el, imposed[0], values)])
+                    dependent = sp.Matrix([invert_law(el, imposed[0], values, lambda r, x: self._newton(el, r, x))])
                 else:
                     dependent = el.state_from_output(sp.Matrix(imposed))
                 self.state_of[el.name] = dependent
@@ -155,6 +156,16 @@ class Definitions:
                     self.define_col(f, sigma * rates, el, "dependent")
                 else:
                     self.define_col(e, rates, el, "dependent")
+
+    def _newton(self, el, residual: sp.Expr, x: sp.Symbol) -> sp.Expr:
+        """The state of storage ``el`` as the root of ``residual`` (its law minus the imposed variable, in x),
+        found by Newton in the module."""
+        state = sp.Symbol(self.fresh(f"{el.state_letter}_{el.name}"), real=True)
+        parameters = {p.symbol for p in self.g.parameters.values()}
+        loop = nonlinear_loop(len(self.nonlinear_loops), [el.name], [state], [residual.xreplace({x: state})],
+                              parameters, title=f"inverse of the law of {el.kind} '{el.name}'")
+        self.nonlinear_loops.append(loop)
+        return loop.solution(0)
 
     def junction(self, el) -> None:
         bonds = self.g.bonds_of(el.name)

@@ -24,6 +24,7 @@ class NonlinearLoop:
     inputs: list[sp.Symbol]
     residual: list[sp.Expr]
     jacobian: sp.Matrix
+    title: str | None = None  # what it is, if not a loop (a storage law inverted by Newton)
     roots: list[type] = field(default_factory=list)  # the LoopRoot subclass of each torn variable
     _sensitivity: sp.Matrix | None = None
 
@@ -46,7 +47,7 @@ class NonlinearLoop:
         return self._sensitivity
 
     def describe(self) -> str:
-        return "nonlinear algebraic loop through " + ", ".join(self.elements)
+        return self.title or "nonlinear algebraic loop through " + ", ".join(self.elements)
 
 
 class LoopRoot(sp.Function):
@@ -80,13 +81,13 @@ class LoopRoot(sp.Function):
 
 
 def nonlinear_loop(index: int, elements: list[str], tears: list[sp.Symbol], residual: list[sp.Expr],
-                   parameters: set) -> NonlinearLoop:
+                   parameters: set, title: str | None = None) -> NonlinearLoop:
     """The loop of ``residual`` (r = 0 in ``tears``): its inputs are every other symbol it reads but the
     parameters, in name order (a deterministic signature)."""
     free = set().union(*(sp.sympify(r).free_symbols for r in residual))
     inputs = sorted(free - set(tears) - set(parameters), key=lambda s: s.name)
     jac = sp.Matrix(residual).jacobian(tears)
-    loop = NonlinearLoop(index, elements, list(tears), inputs, [sp.sympify(r) for r in residual], jac)
+    loop = NonlinearLoop(index, elements, list(tears), inputs, [sp.sympify(r) for r in residual], jac, title)
     for i, tear in enumerate(tears):
         loop.roots.append(type(f"LoopRoot{index}_{i}", (LoopRoot,), {"loop": loop, "position": i}))
     return loop
