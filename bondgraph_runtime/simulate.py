@@ -102,6 +102,8 @@ def simulate(model, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=
                 if solver.status == "failed":
                     raise SimulationError(f"{name} failed at t = {solver.t:.6g}: {message}"
                                           f"{guard.suffix() or guard.limiting(solver.t, solver.y, rtol, atol)}")
+                # the step's end first: a solver that accepts a failed evaluation (LSODA) is named at its step
+                check_finite(model, numpy.array([solver.t]), solver.y[:, None], guard, solver.t_old)
                 if t_eval is None:
                     chunks.append((numpy.array([solver.t]), solver.y.copy()[:, None]))
                 else:
@@ -110,7 +112,6 @@ def simulate(model, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=
                         chunks.append((t_eval[index:stop], solver.dense_output()(t_eval[index:stop])))
                         index = stop
                         check_finite(model, *chunks[-1], guard)
-                check_finite(model, numpy.array([solver.t]), solver.y[:, None], guard)
                 guard.failure = None  # a step was accepted: earlier failed evaluations were rejections
                 reached = solver.t
                 steps += 1
@@ -169,16 +170,18 @@ def state_scales(model):
     return scale
 
 
-def check_finite(model, times, values, guard=None):
-    """Stop at the first non-finite sample or step instead of integrating garbage to the end."""
+def check_finite(model, times, values, guard=None, step_from=None):
+    """Stop at the first non-finite sample or step (``step_from``: where the step began) instead of
+    integrating garbage to the end."""
     if numpy.isfinite(values.sum()):
         return
     bad = ~numpy.isfinite(values)
     if bad.any():
         row, col = numpy.argwhere(bad)[0]
-        raise SimulationError(f"state {describe_state(model, row)} became non-finite "
-                              f"({values[row, col]}) at t = {times[col]:.6g} (the simulation blew up; "
-                              f"try a smaller rtol or an implicit method)"
+        where = (f"in the step from t = {step_from:.6g} to {times[col]:.6g}" if step_from is not None
+                 else f"at t = {times[col]:.6g}")
+        raise SimulationError(f"state {describe_state(model, row)} became non-finite ({values[row, col]}) "
+                              f"{where} (the simulation blew up; try a smaller rtol or an implicit method)"
                               + (guard.suffix() if guard is not None else ""))
 
 

@@ -98,7 +98,8 @@ def test_blow_up_is_detected_at_the_step(msd):
                 self.y = self.y * np.nan
             return ok, message
 
-    with pytest.raises(msd.SimulationError, match=r"state 'mass.p' \(element 'mass', I\) became non-finite \(nan\) at t = 0\.5"):
+    with pytest.raises(msd.SimulationError, match=r"state 'mass.p' \(element 'mass', I\) became non-finite \(nan\) in the "
+                       r"step from t = 0\.[0-9]+ to 0\.5"):
         msd.Model().simulate(2.0, method=Exploding, t_eval=np.linspace(0, 2, 5))
 
 

@@ -74,3 +74,14 @@ def test_a_run_past_the_emptying_instant_is_one_error_line(capsys, method):
     assert "orifice" in lines[0] and "math domain error" in lines[0], lines[0]
     when = float(re.search(r"failed at t = ([0-9.eE+-]+)", lines[0]).group(1))
     assert when == pytest.approx(T_EMPTY, rel=1e-3)
+
+
+def test_lsoda_accepting_the_failed_evaluation_is_named_at_its_step(capsys):
+    """LSODA takes a NaN derivative for a good one: the run stops at the step that did, whose interval holds
+    the emptying instant, and names the orifice (not the first sample inside that step)."""
+    code = main(["run", str(MODELS / "torricelli_tank.py"), "--t-end", str(1.3 * T_EMPTY), "--method", "LSODA",
+                 "--no-cache"])
+    lines = capsys.readouterr().err.splitlines()
+    assert code == 2 and len(lines) == 1 and "orifice" in lines[0], lines
+    start, end = map(float, re.search(r"in the step from t = ([0-9.eE+-]+) to ([0-9.eE+-]+)", lines[0]).groups())
+    assert start < T_EMPTY < end
