@@ -62,7 +62,8 @@ def solve_loop(deriver: Definitions, loop: list[sp.Symbol]) -> None:
         solution = _newton(deriver, elements, tear_syms, eqs)
     else:
         solution = [sp.factor_terms(sp.cancel(sol)) for sol in solve_linear(
-            eqs, tear_syms, nonlinear="", singular="singular algebraic loop through elements " + ", ".join(elements))]
+            eqs, tear_syms, nonlinear="nonlinear algebraic loop through elements " + ", ".join(elements),
+            singular="singular algebraic loop through elements " + ", ".join(elements))]
     for v, sol in zip(tear_syms, solution):
         deriver.defs[v] = sol
         deriver.owner[v] = (deriver.owner[v][0], deriver.owner[v][1], "loop")
