@@ -73,7 +73,7 @@ class RhsGuard:
         if numpy.isfinite(dx.sum()):
             return dx
         error = getattr(self.model, "_rhs_error", None)  # the math error rhs turned into NaN (runtime 1.2)
-        if error is not None:
+        if error is not None and error[2] is x:  # of this very call, not of a probe before it
             self.model._rhs_error = None
             return self._failed(describe_failure(error[0], self.code, error[1]), x, strict)
         bad = ~numpy.isfinite(dx)

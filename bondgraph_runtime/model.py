@@ -44,7 +44,7 @@ class CompiledModel:
     lane_outputs = []  # outputs sampled as (n_t, n_lanes[, 3])
     static_outputs = []  # tables returned as outputs, (n_rows, n_columns)
     exact_jacobian = True  # whether jac() exists
-    _rhs_error = None  # (error, t) of the last evaluation of rhs that failed, until read
+    _rhs_error = None  # (error, t, x) of the last evaluation of rhs that failed, until read
 
     def _bind(self, overrides, module_file=None, digest=None):
         """Check ``overrides`` against the parameters and merge them into the defaults; with a sidecar (the
@@ -94,7 +94,7 @@ class CompiledModel:
         """What rhs returns when one of its lines raised a math error (a law evaluated outside its domain, such
         as the sqrt of a negative level): NaN in every entry, which the integrators reject (the step shrinks),
         where a traceback would end the run. The error is kept for the message: evaluation_failure()."""
-        self._rhs_error = (error, t)
+        self._rhs_error = (error, t, x)
         return numpy.full(numpy.shape(x), numpy.nan)
 
     def evaluation_failure(self):
@@ -102,7 +102,7 @@ class CompiledModel:
         at t = ...'), or None if there was none since the last call."""
         if self._rhs_error is None:
             return None
-        (error, t), self._rhs_error = self._rhs_error, None
+        (error, t, _), self._rhs_error = self._rhs_error, None
         return describe_failure(error, type(self).rhs.__code__, t)
 
     def table(self, name):
