@@ -175,3 +175,14 @@ def test_a_loop_without_a_root_ends_the_run_in_one_line_naming_it(tmp_path, caps
     assert "nonlinear algebraic loop through R1, R2, R3" in lines[0], lines[0]
     when = float(lines[0].split("failed at t = ")[1].split(":")[0])
     assert 0.0 < when < 0.5  # the source's first descent below the capacitor's voltage
+
+
+def test_equations_json_and_latex_carry_the_residual(capsys):
+    import json
+
+    assert main(["equations", str(MODELS / "rr_loop_cubic.py"), "--format", "json"]) == 0
+    loops = json.loads(capsys.readouterr().out)["nonlinear_loops"]
+    assert [loop["tears"] for loop in loops] == [["e_series_mid"]] and loops[0]["inputs"] == ["e_cap", "e_source"]
+    assert loops[0]["residual"][0].startswith("e_series_mid - e_source + k*")
+    assert main(["equations", str(MODELS / "rr_loop_cubic.py"), "--format", "latex"]) == 0
+    assert "solved by Newton in the module on the root of the residual $0 = " in capsys.readouterr().out
