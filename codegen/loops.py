@@ -31,6 +31,7 @@ def loop_methods(system, printer) -> list[dict[str, Any]]:
             "at": "(" + ", ".join(args) + ("," if len(args) == 1 else "") + ")",
             "tears": tears,
             "scalar": scalar,
+            "lanes": system.lanes.get(loop.tears[0]),  # one Newton per lane, vectorized (one torn variable)
             "elements": escape(", ".join(loop.elements)),
             "title": escape(loop.describe()),
             "invariant": [f"{s.name} = {printer(e)}" for s, e in repl if s in fixed],

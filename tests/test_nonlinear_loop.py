@@ -186,3 +186,63 @@ def test_equations_json_and_latex_carry_the_residual(capsys):
     assert loops[0]["residual"][0].startswith("e_series_mid - e_source + k*")
     assert main(["equations", str(MODELS / "rr_loop_cubic.py"), "--format", "latex"]) == 0
     assert "solved by Newton in the module on the root of the residual $0 = " in capsys.readouterr().out
+
+
+def loop_array(n, cubic=True):
+    """The loop of rr_loop_cubic.py (or of rr_loop.py, cubic=False) in an array of n cells, each with its own
+    source voltage: one loop per lane."""
+    from bondgraph import C, BondGraph, One, R, Se, Zero, step
+
+    g = BondGraph("loop_array")
+    kk, r1, r2, r3, cap = g.parameters_from(k=k, R1=100.0, R2=R2, R3=R3, Cap=Cap)
+    volts = g.parameter("V", np.linspace(-8.0, 8.0, n))
+    with g.array("cell", n):
+        g.add(Se("source", effort=volts * step(0)))
+        g.add(One("series"))
+        g.add(R("R1", effort=lambda f: kk * f ** 3) if cubic else R("R1", r=r1))
+        g.add(Zero("mid"))
+        g.add(R("R2", r=r2))
+        g.add(One("branch"))
+        g.add(R("R3", r=r3))
+        g.add(C("cap", compliance=cap))
+        g.chain("source", "series", "mid", "branch", "cap")
+        g.connect("series", "R1")
+        g.connect("mid", "R2")
+        g.connect("branch", "R3")
+    return g
+
+
+def test_a_loop_in_an_array_is_one_newton_per_lane(tmp_path):
+    from .conftest import compile_graph
+
+    n = 7
+    model = compile_graph(loop_array(n), tmp_path).Model()
+    volts = np.linspace(-8.0, 8.0, n)
+    rng = np.random.default_rng(13)
+    for _ in range(4):
+        q = rng.uniform(-0.02, 0.02, n)
+        exact = [capacitor_current(qi, vi) for qi, vi in zip(q, volts)]
+        assert np.allclose(model.rhs(0.3, q), exact, rtol=1e-11, atol=1e-15)
+        jac = model.jac(0.3, q)
+        h = 1e-6
+        fd = [(capacitor_current(qi + h, vi) - capacitor_current(qi - h, vi)) / (2 * h) for qi, vi in zip(q, volts)]
+        assert np.allclose(jac.diagonal(), fd, rtol=1e-6) and jac.nnz == n  # lanes do not couple
+        residual, allowed = power_residual(model, q, 0.3)
+        assert abs(residual) <= allowed
+    res = model.simulate(1.0, method="Radau", rtol=1e-10, atol=1e-13, t_eval=[1.0])
+    for lane, vi in enumerate(volts):
+        ref = scipy.integrate.solve_ivp(lambda _, x, vi=vi: [capacitor_current(x[0], vi)], (0.0, 1.0), [0.0],
+                                        method="DOP853", rtol=1e-12, atol=1e-15, t_eval=[1.0])
+        assert res.y[lane, -1] == pytest.approx(ref.y[0, -1], rel=1e-7, abs=1e-12)
+
+
+def test_a_linear_loop_in_an_array_is_solved_per_lane(tmp_path, compiled):
+    """Refused before (a loop at block level): elementwise, it is the scalar loop's solution in every lane."""
+    from .conftest import compile_graph
+
+    n = 5
+    model = compile_graph(loop_array(n, cubic=False), tmp_path).Model()
+    scalar = compiled("rr_loop")
+    q = np.linspace(-0.01, 0.01, n)
+    for lane, vi in enumerate(np.linspace(-8.0, 8.0, n)):
+        assert model.rhs(0.3, q)[lane] == pytest.approx(scalar.Model(V=vi).rhs(0.3, q[lane:lane + 1])[0], rel=1e-12)

@@ -36,9 +36,9 @@ def solve_loop(deriver: Definitions, loop: list[sp.Symbol]) -> None:
     """Solve a linear algebraic loop by tearing: choose tear variables that cut every cycle, express the
     other loop variables through them, and solve the (small) linear system for the tear variables only."""
     elements = sorted({deriver.owner[v][0] for v in loop})
-    if any(v in deriver.lanes for v in loop):
+    if any(v in deriver.lanes for v in loop) and not _elementwise(deriver, loop):
         raise CausalityError("algebraic loop at block level through " + ", ".join(elements)
-                             + " (not solved at block level yet)")
+                             + " (coupled across lanes: not solved at block level yet)")
     index = {v: i for i, v in enumerate(loop)}
     sub = nx.DiGraph()
     sub.add_nodes_from(range(len(loop)))
@@ -59,6 +59,9 @@ def solve_loop(deriver: Definitions, loop: list[sp.Symbol]) -> None:
         through[v] = deriver.defs[v].xreplace(through)
     eqs = [v - deriver.defs[v].xreplace(through) for v in tear_syms]
     if linear_system(eqs, tear_syms) is None:
+        if len(tear_syms) > 1 and tear_syms[0] in deriver.lanes:
+            raise CausalityError("nonlinear algebraic loop over lanes through " + ", ".join(elements) + " tears "
+                                 "into several variables (" + ", ".join(map(str, tear_syms)) + "): not solved yet")
         solution = _newton(deriver, elements, tear_syms, eqs)
     else:
         solution = [sp.factor_terms(sp.cancel(sol)) for sol in solve_linear(
@@ -75,3 +78,13 @@ def _newton(deriver: Definitions, elements: list[str], tears: list[sp.Symbol], r
     loop = nonlinear_loop(len(deriver.nonlinear_loops), elements, tears, residual, parameters)
     deriver.nonlinear_loops.append(loop)
     return [loop.solution(i) for i in range(len(tears))]
+
+
+def _elementwise(deriver: Definitions, loop: list[sp.Symbol]) -> bool:
+    """Whether a loop over lanes is one loop per lane: every variable a lane of one length, and no definition
+    coupling lanes (a matrix product, a solve, a sum or a spread over lanes)."""
+    from ..language.symbols import Broadcast, LaneSum, MatVec, Solve
+
+    lanes = {deriver.lanes.get(v) for v in loop}
+    return (len(lanes) == 1 and None not in lanes
+            and not any(deriver.defs[v].has(MatVec, Solve, LaneSum, Broadcast) for v in loop))
