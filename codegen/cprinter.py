@@ -119,6 +119,10 @@ class CPrinter(C99CodePrinter):
     def _print_BooleanFalse(self, expr):
         return "0"
 
+    def _print_LoopRoot(self, expr):
+        raise ModelError(f"the C backend has no Newton solve yet: the {expr.loop.describe()} is solved by the "
+                         "Python module only (FMU export and --kernel c take models without one)")
+
     def _refuse(self, expr):
         # the kernel takes these out of an expression before printing it (codegen/ckernel.py)
         raise ModelError(f"internal error: {type(expr).__name__} reached the C printer")

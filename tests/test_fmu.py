@@ -270,3 +270,10 @@ def test_an_fmu_refuses_the_other_kind_and_a_per_element_atol(tmp_path):
     scene = {**loaded.scene, "atol": {"*": 1e-9, "mass": 1e-6}}
     with pytest.raises(ModelError, match="solver.atol is one number"):
         FMUSources(derive(loaded.graph), source_name="m.py", scene=scene, fmi_type="co-simulation")
+
+
+def test_a_model_with_a_newton_loop_is_refused_in_one_line(tmp_path, capsys):
+    code, err = _cli(["export-fmu", str(ROOT / "models" / "rr_loop_cubic.py"), "-o", str(tmp_path / "l.fmu")],
+                     capsys)
+    assert code == 2 and len(err) == 1 and "nonlinear algebraic loop through" in err[0]
+    assert "has no Newton solve yet" in err[0] and not (tmp_path / "l.fmu").exists()

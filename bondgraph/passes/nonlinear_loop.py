@@ -71,6 +71,9 @@ class LoopRoot(sp.Function):
 
     _numpycode = _pythoncode
 
+    def _ccode(self, printer):
+        return printer._print_LoopRoot(self)
+
     def _sympystr(self, printer):
         tear = self.loop.tears[self.position]
         return f"newton[{tear}]({', '.join(printer._print(a) for a in self.args)})"
