@@ -151,8 +151,9 @@ def main(quick: bool = False) -> None:
     drift = np.abs(got["cm[2]"] - ref.outputs["cm"][2]).max() * 1e3
     lines += ["", f"## Co-Simulation over the first {horizon:g} s", "",
               f"The scene's settings in both (rtol {scene['rtol']:g}, atol {scene['atol']:g} times each state's "
-              f"scale, max step {scene['max_step']:g} s): the FMU's embedded Dormand-Prince 5(4) under "
-              "`fmpy.simulate_fmu`, and the module's `simulate` (scipy's RK45, the same pair and step control).", "",
+              f"scale, max step {scene['max_step']:g} s): the FMU's embedded integrator (scipy's RK45 in C, "
+              "`bg_rk45.c`) under `fmpy.simulate_fmu`, and the module's `simulate` (scipy's RK45). The FMU ends a "
+              "step at every communication point (every 1 % of the horizon), so their steps differ a little.", "",
               "| run | CPU s | ratio | CM height: max difference FMU - module |", "|---|---|---|---|",
               f"| Python module, RK45 | {module_cpu:.2f} | 1 | |",
               f"| Co-Simulation FMU | {fmu_cpu:.2f} | {module_cpu / fmu_cpu:.1f}x faster | {drift:.2g} mm |"]
