@@ -9,6 +9,7 @@ import scipy.integrate
 import scipy.sparse
 
 from .errors import SimulationError
+from .events import EventLog
 from .guard import RhsGuard, describe_state
 from .progress import ProgressBar
 from .rosenbrock import RosenbrockW
@@ -21,14 +22,17 @@ SCIPY_METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 
 
 class SimulationResult:
-    """Result of Model.simulate: t (n_t,), y (n_states, n_t), outputs {name: array}, stats {name: value}."""
+    """Result of Model.simulate: t (n_t,), y (n_states, n_t), outputs {name: array}, stats {name: value}, and
+    for a model with events, events {"t", "name", "element", "dissipated"} (an event's time appears twice in t:
+    the state before its jump, then after)."""
 
-    def __init__(self, t, y, outputs, stats, state_names):
+    def __init__(self, t, y, outputs, stats, state_names, events=None):
         self.t = t
         self.y = y
         self.outputs = outputs
         self.stats = stats
         self.state_names = state_names
+        self.events = events
 
     def state(self, name):
         """Trajectory of one state by name."""
@@ -86,15 +90,22 @@ def simulate(model, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=
     steps = 0
     stopped_by = None
     solver = None
+    events = EventLog(model, 0.0, state) if getattr(model, "events", ()) else None
+    spent = {}  # work counters of the integrators that events ended
+
+    def start(t0, x):
+        try:
+            return solver_class(guard, t0, x, t_end, **options)
+        except SimulationError:
+            raise
+        except (ArithmeticError, ValueError) as exc:  # the solver refused its settings or first rhs
+            at = "" if t0 == 0.0 else f" at t = {t0:.6g} (after an event)"
+            raise SimulationError(f"{name} cannot start{at}: {type(exc).__name__}: {exc}") from None
+
     started = time.perf_counter()
     try:
         with numpy.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            try:
-                solver = solver_class(guard, 0.0, state, t_end, **options)
-            except SimulationError:
-                raise
-            except (ArithmeticError, ValueError) as exc:  # the solver refused its settings or first rhs
-                raise SimulationError(f"{name} cannot start: {type(exc).__name__}: {exc}") from None
+            solver = start(0.0, state)
             while solver.status == "running":
                 try:
                     message = solver.step()
@@ -108,14 +119,29 @@ def simulate(model, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=
                                           f"{guard.suffix() or guard.limiting(solver.t, solver.y, rtol, atol)}")
                 # the step's end first: a solver that accepts a failed evaluation (LSODA) is named at its step
                 check_finite(model, numpy.array([solver.t]), solver.y[:, None], guard, solver.t_old)
-                if t_eval is None:
+                dense_step = solver.dense_output() if events is not None else None
+                hit = None if events is None else events.locate(solver.t_old, solver.t, solver.y, dense_step)
+                end = solver.t if hit is None else hit[0]  # an event ends the step where it fires
+                if t_eval is None and hit is None:
                     chunks.append((numpy.array([solver.t]), solver.y.copy()[:, None]))
-                else:
-                    stop = int(numpy.searchsorted(t_eval, solver.t, side="right"))
+                elif t_eval is not None:
+                    stop = int(numpy.searchsorted(t_eval, end, side="right"))
                     if stop > index:
-                        chunks.append((t_eval[index:stop], solver.dense_output()(t_eval[index:stop])))
+                        interpolant = dense_step if dense_step is not None else solver.dense_output()
+                        chunks.append((t_eval[index:stop], interpolant(t_eval[index:stop])))
                         index = stop
                         check_finite(model, *chunks[-1], guard)
+                if hit is not None:  # the jump, then a fresh start of the integrator from the new state
+                    before = dense_step(end)
+                    after = events.jump(hit[1], end, before)
+                    if t_eval is None:
+                        chunks.append((numpy.array([end, end]), numpy.column_stack([before, after])))
+                    for key, value in solver_counts(solver).items():
+                        spent[key] = spent.get(key, 0) + value
+                    if end < t_end:
+                        solver = start(end, after)
+                    else:
+                        solver.status = "finished"
                 guard.failure = None  # a step was accepted: earlier failed evaluations were rejections
                 reached = solver.t
                 steps += 1
@@ -135,13 +161,18 @@ def simulate(model, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=
     y = numpy.hstack([c[1] for c in chunks]) if chunks else numpy.zeros((state.size, 0))
     stats = {"method": name, "rtol": rtol, "atol": given_atol if physical else atol.tolist(),
              "atol_scaled": bool(scale_atol and physical), "compiled_rhs": native is not None}
-    stats.update(solver_counts(solver, options.get("jac")))
+    counts = solver_counts(solver, options.get("jac"))
+    stats.update({key: value + spent.get(key, 0) for key, value in counts.items()})
+    if events is not None:
+        log = events.record()
+        stats.update({"n_events": len(log["t"]), "event_dissipated": float(log["dissipated"].sum())})
     stats.update({"n_steps": steps, "n_points": int(t.size), "wall_time": wall, "complete": stopped_by is None})
     if stopped_by is not None:
         stats.update({"stopped_at": float(reached), "stopped_by": stopped_by})
     if stopped_by == "interrupt":
         stats["interrupted_at"] = float(reached)
-    return SimulationResult(t, y, sampled_outputs(model, t, y, wanted), stats, model.state_names)
+    return SimulationResult(t, y, sampled_outputs(model, t, y, wanted), stats, model.state_names,
+                            events.record() if events is not None else None)
 
 
 def element_tolerances(model, atol):

@@ -28,6 +28,7 @@ from bondgraph.passes.jacobian import JacobianSpec, derivative_program, is_large
 from bondgraph.language.symbols import Broadcast, LaneMax, LaneMin, LaneSum, MatVec, Solve
 from bondgraph.language.version import VERSION
 
+from .events import event_code
 from .fusion import Fusion, fuse_products, prune_dead
 from .jacobians import jacobian_strategy
 from .loops import loop_methods
@@ -103,8 +104,10 @@ _ENV.filters["repr"] = literal  # plain data as a Python literal; nan and inf in
 _ENV.filters["text"] = escape  # user text inside a docstring or comment
 
 
-#: The runtime a generated module is compiled for ("major.minor" of bondgraph_runtime.VERSION).
-RUNTIME_API = ".".join(bondgraph_runtime.VERSION.split(".")[:2])
+#: The runtime a generated module is compiled for ("major.minor" of bondgraph_runtime.VERSION): the oldest
+#: that serves it, so a module keeps its text when the runtime grows what it does not use.
+RUNTIME_API = "1.2"
+EVENTS_RUNTIME_API = "1.3"  # simulate locates events (event_guards, event_jump)
 
 
 def _block_slice(offset: int, size: int) -> str:
@@ -382,7 +385,8 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
         table_keys=tables,
         has_sidecar=bool(sidecar.arrays),
         lane_terms=lane_terms,
-        runtime_version=RUNTIME_API,
+        runtime_version=EVENTS_RUNTIME_API if system.events else RUNTIME_API,
+        events=event_code(system, ctx.print),
         runtime_imports=bondgraph_runtime.MODULE_IMPORTS,
     )
     members = npy_members(sidecar.arrays)  # every array is in by now; serialised once, for the digest and the file

@@ -19,6 +19,7 @@ import sympy as sp
 from .display import latex_of
 from .elements import KINDS, Element, Junction, Modulus, NumericModulus, _TwoPort, is_positive_int
 from .errors import ModelError, ParameterError
+from .events import Event
 from .names import Namer
 from .symbols import placeholder_element, t
 
@@ -100,6 +101,7 @@ class BondGraph:
         self.static_outputs: list[str] = []
         self.requirements: list[tuple[Any, str, str]] = []  # (parameter expression, ">"|">="|"!=", message)
         self.kinematic: dict[str, tuple[np.ndarray, list]] = {}  # name -> (initial, rates)  # named numeric tables for the generated module
+        self.events: dict[str, Event] = {}  # name -> guard and jump (switched bond graphs)
         self._prefix: list[str] = []
         self._lanes: list[int] = []
 
@@ -240,6 +242,23 @@ class BondGraph:
         if init.size != len(rate):
             raise ModelError(f"kinematic state '{name}': {init.size} initial values for {len(rate)} rates")
         self.kinematic[name] = (init, [sp.sympify(r) for r in rate])
+
+    def event(self, name: str, element: str | Element, guard: Any, jump: dict[str, Any]) -> Event:
+        """A state event of ``element``: when ``guard`` (relations of ``state(...)`` placeholders, parameters
+        and time, joined by ``&``) becomes true, each state named in ``jump`` takes its new value, an expression
+        of the state just before (e.g. an impact: ``{"ball": -e * state("ball")}``)."""
+        name = check_name(name, "event")
+        if name in self.events:
+            raise ModelError(f"event '{name}' is declared twice")
+        owner = self._resolve(element)
+        if not isinstance(owner, str) or (owner not in self.nx and owner not in self.kinematic):
+            raise ModelError(f"event '{name}': no element named {owner!r}")
+        if not isinstance(jump, dict) or not jump:
+            raise ModelError(f"event '{name}' ({owner}): jump must be a dict of state name -> new value")
+        event = Event(name, owner, sp.sympify(guard), {self._resolve(k): sp.sympify(v) for k, v in jump.items()})
+        event.conditions()
+        self.events[name] = event
+        return event
 
     def set_initial(self, element: str | Element, value: Any) -> None:
         """Initial state of a storage element (default zero). An element added later is checked by

@@ -8,6 +8,7 @@ from .aliases import eliminate_aliases, substitute_fully
 from .causality import CausalityResult, assign_causality
 from .checks import check_atoms
 from .derivative_causality import eliminate_dependent
+from .events import derive_events
 from .laws import Definitions
 from .ordering import order_definitions
 from .power import energy_and_power, model_outputs
@@ -54,6 +55,7 @@ def derive(graph: BondGraph, causality: CausalityResult | None = None) -> Equati
 
     energy, power_in, dissipation = energy_and_power(graph, d, full, alias)
     outputs = model_outputs(graph, d, alias)
+    events = derive_events(graph, d.states, d.state_of)
     check_atoms(graph, d, assignments, derivatives, energy + power_in + dissipation, outputs)
     return EquationSystem(
         name=graph.name, states=d.states, assignments=assignments, derivatives=derivatives,
@@ -62,4 +64,4 @@ def derive(graph: BondGraph, causality: CausalityResult | None = None) -> Equati
         constraints=d.constraints, causality=causality, eliminated=eliminated,
         loops=[sorted({d.owner[v][0] for v in loop}) for loop in loops], nonlinear_loops=d.nonlinear_loops,
         element_kinds={el.name: el.kind for el in graph.elements}, components=d.components,
-        tables=graph.tables, static_outputs=list(graph.static_outputs), signal_labels=d.labels)
+        tables=graph.tables, static_outputs=list(graph.static_outputs), signal_labels=d.labels, events=events)

@@ -100,6 +100,7 @@ class EquationSystem:
     static_outputs: list[str] = field(default_factory=list)
     #: symbol name -> (letter, the element or bond it belongs to, component or None): for printing
     signal_labels: dict[str, tuple[str, str, int | None]] = field(default_factory=dict)
+    events: list = field(default_factory=list)  # EventEquations (events.py): guards and jumps
 
     @functools.cached_property
     def offsets(self) -> dict[sp.Symbol, int]:

@@ -1,0 +1,55 @@
+"""State events of a switched bond graph: find where a guard becomes true inside a step, from the step's dense
+output (as solve_ivp does: a root of the guard between t_old and t), apply the event's jump there, and keep
+the record (times, names, the energy each jump took out of the stored energy)."""
+
+import numpy
+import scipy.optimize
+
+_XTOL = 4 * numpy.finfo(float).eps  # the located time is exact to round-off (relative)
+
+
+class EventLog:
+    """The model's events (``model.events``: (name, element) pairs, ``model.event_guards(t, x)``: each guard
+    as a number >= 0 where it holds, ``model.event_jump(k, t, x)``: the state after event k) during one run."""
+
+    def __init__(self, model, t0, x0):
+        self.model = model
+        self.names = [name for name, _ in model.events]
+        self.elements = [element for _, element in model.events]
+        self.times, self.fired, self.dissipated = [], [], []
+        self.last = self._guards(t0, x0)
+
+    def _guards(self, t, x):
+        return numpy.asarray(self.model.event_guards(t, x), dtype=float)
+
+    def locate(self, t_old, t, y, dense):
+        """(time, event index) of the first guard that becomes true in the step [t_old, t] (false at its
+        start, true at its end), or None; the step's end becomes the start of the next otherwise. A guard
+        already true at the step's start (left so by a jump) fires only once it has been false again."""
+        now = self._guards(t, y)
+        rising = numpy.flatnonzero((self.last < 0) & (now >= 0))
+        if rising.size == 0:
+            self.last = now
+            return None
+        hits = []
+        for k in rising:
+            def guard(s, k=k):
+                return self._guards(s, dense(s))[k]
+            tol = _XTOL * max(abs(t_old), abs(t))
+            root = t_old if guard(t_old) >= 0 else scipy.optimize.brentq(guard, t_old, t, xtol=tol, rtol=_XTOL)
+            hits.append((root, int(k)))
+        return min(hits)
+
+    def jump(self, k, t, x):
+        """The state after event k at (t, x), recorded with the stored energy the jump removed."""
+        after = numpy.asarray(self.model.event_jump(k, t, x), dtype=float)
+        self.times.append(float(t))
+        self.fired.append(k)
+        self.dissipated.append(self.model.energy(x) - self.model.energy(after))
+        self.last = self._guards(t, after)
+        return after
+
+    def record(self):
+        """{"t": times, "name": event names, "element": their elements, "dissipated": joules removed by each jump}."""
+        return {"t": numpy.array(self.times), "name": [self.names[k] for k in self.fired],
+                "element": [self.elements[k] for k in self.fired], "dissipated": numpy.array(self.dissipated)}
