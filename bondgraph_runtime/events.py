@@ -5,7 +5,10 @@ the record (times, names, the energy each jump took out of the stored energy).""
 import numpy
 import scipy.optimize
 
+from .errors import SimulationError
+
 _XTOL = 4 * numpy.finfo(float).eps  # the located time is exact to round-off (relative)
+_ZENO = 1024 * numpy.finfo(float).eps  # an event firing again within this (relative) time: they accumulate
 
 
 class EventLog:
@@ -42,6 +45,14 @@ class EventLog:
 
     def jump(self, k, t, x):
         """The state after event k at (t, x), recorded with the stored energy the jump removed."""
+        for time, fired in zip(reversed(self.times), reversed(self.fired)):
+            if fired == k:
+                if t - time <= _ZENO * max(1.0, abs(t)):
+                    raise SimulationError(
+                        f"event '{self.names[k]}' ({self.elements[k]}) fires again at t = {t:.15g} with no time "
+                        f"passed: its events accumulate (a Zeno point; the mode after it is not modelled yet), "
+                        f"{len(self.times)} events so far")
+                break
         after = numpy.asarray(self.model.event_jump(k, t, x), dtype=float)
         self.times.append(float(t))
         self.fired.append(k)

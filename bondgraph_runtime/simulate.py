@@ -94,8 +94,9 @@ def simulate(model, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=
     spent = {}  # work counters of the integrators that events ended
 
     def start(t0, x):
+        given = options if t0 == 0.0 else {k: v for k, v in options.items() if k != "first_step"}  # once only
         try:
-            return solver_class(guard, t0, x, t_end, **options)
+            return solver_class(guard, t0, x, t_end, **given)
         except SimulationError:
             raise
         except (ArithmeticError, ValueError) as exc:  # the solver refused its settings or first rhs

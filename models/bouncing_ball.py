@@ -5,7 +5,8 @@
 In flight the ball falls freely. The impact is an event of the ball: when the height reaches zero while the
 ball moves down (h <= 0 & p < 0) its momentum jumps to -e p, and (1 - e^2) of its kinetic energy is lost. From
 rest at h0: the k-th apex is e^(2k) h0, the first impact at sqrt(2 h0 / g), the k-th flight lasts
-2 e^k sqrt(2 h0 / g); the bounces accumulate at t = sqrt(2 h0 / g) (1 + e) / (1 - e) (2.04 s here).
+2 e^k sqrt(2 h0 / g); the bounces accumulate at t = sqrt(2 h0 / g) (1 + e) / (1 - e) (4.06 s here), where
+a run ends with one line saying so (the resting mode after it needs a switched junction, not modelled yet).
 """
 
 from bondgraph import BondGraph, I, One, Se, state
