@@ -559,6 +559,8 @@ def cmd_run(args) -> int:
           f"(rtol={rtol:g}, atol={describe_atol(atol)}{'' if s['atol_scaled'] else ' unscaled'}): "
           f"{s['nfev']} rhs evaluations, {s['njev']} Jacobians, "
           f"{s['wall_time']:.3f} s wall")
+    if "n_events" in s:  # a switched model: its located events and the energy their jumps took
+        print(f"events: {s['n_events']} located, {s['event_dissipated']:.6g} J taken out by their jumps")
     print(accuracy_note(scene, method, rtol, atol, s["atol_scaled"]))
     print(describe_final(result, module, units))
     if args.out:
@@ -802,9 +804,12 @@ def _stopped(args, result) -> int:
 
 
 def write_results(path: Path, result) -> None:
-    """Results as .npz, written atomically: t, y, state_names, out.<name>, stats (JSON)."""
+    """Results as .npz, written atomically: t, y, state_names, out.<name>, stats (JSON), and a switched
+    model's events.t, events.name, events.element, events.dissipated."""
     arrays = {"t": result.t, "y": result.y, "state_names": np.array(result.state_names),
               "stats": np.array(json.dumps(result.stats))}
+    for key, value in (getattr(result, "events", None) or {}).items():
+        arrays[f"events.{key}"] = np.asarray(value)
     for key, value in result.outputs.items():
         arrays[f"out.{key}"] = np.asarray(value)
     buffer = io.BytesIO()

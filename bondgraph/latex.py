@@ -397,6 +397,13 @@ def document(system: EquationSystem) -> str:
     if system.assignments and _substituted_is_short(system, p):
         out += [r"\section*{State equations in the states}", r"\begin{align*}",
                 _derivative_rows(system, p, substituted=True).body("(no states)"), r"\end{align*}"]
+    if system.events:
+        out.append(r"\section*{Events}")
+        for ev in system.events:
+            guard = r" \wedge ".join(p.doprint(rel) for rel, _ in ev.conditions)
+            jumps = ", ".join(f"{p.doprint(sym)} \mapsto {p.doprint(expr)}" for sym, expr, _ in ev.jumps)
+            out.append(rf"\paragraph{{{tex_text(ev.name)}}} ({tex_text(ev.element)}): when ${guard}$, ${jumps}$ "
+                       r"(read from the state before the event).")
     out.append(r"\end{document}")
     return "\n".join(out) + "\n"
 

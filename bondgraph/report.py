@@ -70,6 +70,12 @@ def to_text(system: EquationSystem) -> str:
     exprs = [e for _, e, _ in system.derivatives]
     for target, expr, _ in vector_rows(system, syms, exprs):
         lines.append(f"  d{target}/dt = {_str(expr)}")
+    if system.events:
+        lines.append("")
+        lines.append("Events (located in the module; each jump reads the state before it):")
+        for ev in system.events:
+            lines.append(f"  {name(ev.name)} ({name(ev.element)}): when {ev.guard_text()}")
+            lines += [f"    {sym} -> {expr}" for sym, expr, _ in ev.jumps]
     return "\n".join(lines) + "\n"
 
 
@@ -108,6 +114,9 @@ def to_json(system: EquationSystem) -> str:
                                                                          [a.expr for a in items])}
                         for el, kind, items in element_groups(system.assignments)],
         "state_equations": rows([s for s, _, _ in system.derivatives], [e for _, e, _ in system.derivatives]),
+        "events": [{"name": ev.name, "element": ev.element, "guard": [str(rel) for rel, _ in ev.conditions],
+                    "jumps": [{"target": str(sym), "expr": str(expr), "state": element}
+                              for sym, expr, element in ev.jumps]} for ev in system.events],
     }
     return json.dumps(data, indent=2, sort_keys=False, default=str) + "\n"
 

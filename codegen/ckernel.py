@@ -15,7 +15,7 @@ import numpy as np
 import sympy as sp
 
 from bondgraph.language.errors import ModelError
-from bondgraph.language.names import c_comment, c_string, escape
+from bondgraph.language.names import c_comment, c_string, escape, one_line
 from bondgraph.language.symbols import Broadcast, LaneMax, LaneMin, LaneSum, MatVec, Solve, t as TIME
 from bondgraph.passes import EquationSystem
 
@@ -38,6 +38,10 @@ class CKernel:
     """C code of one model: struct members, constants, rhs and outputs (see templates/model.c.j2)."""
 
     def __init__(self, system: EquationSystem, code):
+        if system.events:  # the C integrators locate no events yet
+            ev = system.events[0]
+            raise ModelError(f"the C backend has no events yet: event '{one_line(ev.name)}' ({one_line(ev.element)}) "
+                             "is located by the Python module only (FMU export and --kernel c take models without one)")
         self.s = system
         self.code = code
         self.lanes: set = set()  # the symbols that are arrays: exactly those with a size, kept so below

@@ -16,6 +16,6 @@ def event_code(system: EquationSystem, print_) -> list[dict[str, Any]]:
         margins = [print_(m) for _, m in ev.conditions]
         guard = margins[0] if len(margins) == 1 else f"min({', '.join(margins)})"
         out.append({"name": ev.name, "element": ev.element, "guard": guard,
-                    "guard_text": " & ".join(text for text, _ in ev.conditions),
+                    "guard_text": ev.guard_text(),
                     "jumps": [(offsets[sym], print_(expr), element) for sym, expr, element in ev.jumps]})
     return out

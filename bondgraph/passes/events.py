@@ -22,8 +22,11 @@ class EventEquations:
 
     name: str
     element: str
-    conditions: list[tuple[str, sp.Expr]]  # (the relation as written, its margin)
+    conditions: list[tuple[sp.Rel, sp.Expr]]  # (the relation in state symbols, its margin)
     jumps: list[tuple[sp.Symbol, sp.Expr, str]]  # (state symbol, new value, state's element)
+
+    def guard_text(self) -> str:
+        return " & ".join(str(rel) for rel, _ in self.conditions)
 
 
 def derive_events(graph: BondGraph, states: list[StateBlock], state_of: dict) -> list[EventEquations]:
@@ -52,7 +55,7 @@ def derive_events(graph: BondGraph, states: list[StateBlock], state_of: dict) ->
                                  f"and time)")
             return expr
 
-        conditions = [(str(rel), resolve(margin(rel), "guard")) for rel in ev.conditions()]
+        conditions = [(resolve(rel, "guard"), resolve(margin(rel), "guard")) for rel in ev.conditions()]
         jumps = []
         for target, value in ev.jump.items():
             col = state_of.get(target)
