@@ -401,7 +401,7 @@ def document(system: EquationSystem) -> str:
         out.append(r"\section*{Events}")
         for ev in system.events:
             guard = r" \wedge ".join(p.doprint(rel) for rel, _ in ev.conditions)
-            jumps = ", ".join(f"{p.doprint(sym)} \mapsto {p.doprint(expr)}" for sym, expr, _ in ev.jumps)
+            jumps = ", ".join(rf"{p.doprint(sym)} \mapsto {p.doprint(expr)}" for sym, expr, _ in ev.jumps)
             out.append(rf"\paragraph{{{tex_text(ev.name)}}} ({tex_text(ev.element)}): when ${guard}$, ${jumps}$ "
                        r"(read from the state before the event).")
     out.append(r"\end{document}")

@@ -36,6 +36,7 @@ from bondgraph_runtime.source import runtime_globals
 GENERATED_GLOBALS = frozenset("""
     t x self numpy scipy Model PARAMETERS LANE_PARAMETERS STRUCTURAL_PARAMETERS SCENE TABLES ELEMENTS STATE_LAYOUT
     N_STATES GENERATOR_VERSION RUNTIME_VERSION SOURCE_HASH SIDECAR_DIGEST LANE_OUTPUTS STATIC_OUTPUTS OUTPUT_NAMES
+    EVENTS
 """.split()) | runtime_globals()
 
 #: The sidecar's own key prefixes: a matrix (whose keys start with its identifier) never takes one.
