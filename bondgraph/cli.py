@@ -255,8 +255,11 @@ def cmd_check(args) -> int:
     model = _load(args)
     model.graph.validate()
     causality = assign_causality(model.graph)
-    derive(model.graph, causality)  # loops and derivative causality are resolved (or reported) here
+    system = derive(model.graph, causality)  # loops and derivative causality are resolved (or reported) here
     print("\n".join(map(one_line, causality.report(model.graph).splitlines())))  # names are shown escaped
+    if system.events:  # a state event jumps the state; it switches no bond, so one causality serves
+        print("Events (one causality: they jump the state, switch no bond): "
+              + ", ".join(f"{one_line(ev.name)} ({one_line(ev.element)})" for ev in system.events))
     print("ok: the graph is valid and its equations can be derived")
     return 0
 

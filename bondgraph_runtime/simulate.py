@@ -137,9 +137,9 @@ def simulate(model, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=
                     after = events.jump(hit[1], end, before)
                     if t_eval is None:
                         chunks.append((numpy.array([end, end]), numpy.column_stack([before, after])))
-                    for key, value in solver_counts(solver).items():
-                        spent[key] = spent.get(key, 0) + value
                     if end < t_end:
+                        for key, value in solver_counts(solver).items():
+                            spent[key] = spent.get(key, 0) + value
                         solver = start(end, after)
                     else:
                         solver.status = "finished"

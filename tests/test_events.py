@@ -154,3 +154,19 @@ def test_the_standalone_module_locates_events(tmp_path):
 
     res = load_module(path).Model().simulate(4.0, rtol=1e-9, atol=1e-12)
     assert res.events["name"] == ["right wall", "left wall"]
+
+
+def test_check_lists_the_events():
+    done = run_cli("check", str(MODELS / "bouncing_ball.py"))
+    assert done.returncode == 0 and "Events (one causality: they jump the state, switch no bond): impact (ball)" \
+        in done.stdout
+
+
+def test_work_counters_add_up_over_the_restarts(compiled):
+    model = compiled("bouncing_ball").Model()
+    calls = []
+    rhs = model.rhs
+    model.rhs = lambda t, x: (calls.append(t), rhs(t, x))[1]
+    res = model.simulate(1.8, rtol=1e-10, atol=1e-12)
+    assert res.stats["n_events"] == 3 and res.stats["nfev"] == len(calls)
+    assert res.stats["n_steps"] == np.unique(res.t).size - 1  # each step ends at a sample or an event
