@@ -44,6 +44,7 @@ class CompiledModel:
     lane_outputs = []  # outputs sampled as (n_t, n_lanes[, 3])
     static_outputs = []  # tables returned as outputs, (n_rows, n_columns)
     exact_jacobian = True  # whether jac() exists
+    events = ()  # (name, element) of each event; a module with events also has event_guards and event_jump
     _rhs_error = None  # (error, t, x) of the last evaluation of rhs that failed, until read
 
     def _bind(self, overrides, module_file=None, digest=None):

@@ -170,3 +170,23 @@ def test_work_counters_add_up_over_the_restarts(compiled):
     res = model.simulate(1.8, rtol=1e-10, atol=1e-12)
     assert res.stats["n_events"] == 3 and res.stats["nfev"] == len(calls)
     assert res.stats["n_steps"] == np.unique(res.t).size - 1  # each step ends at a sample or an event
+
+
+def test_a_time_guard_that_stays_true_fires_once(tmp_path):
+    """A kick at t >= 1 (a guard in time only, true from then on): one jump p -> p + J, at t = 1 exactly."""
+    import sympy as sp
+
+    from bondgraph import t as time
+
+    g = BondGraph("kick")
+    m, J = g.parameters_from(m=2.0, J=3.0)
+    g.add(Se("push", effort=0.5))
+    g.add(One("v"))
+    g.add(I("mass", mass=m))
+    g.connect("push", "v")
+    g.connect("v", "mass")
+    g.event("kick", "mass", guard=sp.GreaterThan(time, 1), jump={"mass": state("mass") + J})
+    res = _load(g, tmp_path).Model().simulate(3.0, rtol=1e-10, atol=1e-12, max_step=10.0)
+    assert res.events["t"] == pytest.approx([1.0], abs=1e-14) and res.stats["n_events"] == 1
+    assert res.y[0, -1] == pytest.approx(0.5 * 3.0 + 3.0, rel=1e-12)  # F t + J
+    assert res.events["dissipated"][0] == pytest.approx(-(3.5 ** 2 - 0.5 ** 2) / (2 * 2.0), rel=1e-12)  # work in
