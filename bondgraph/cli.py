@@ -255,8 +255,11 @@ def cmd_check(args) -> int:
     model = _load(args)
     model.graph.validate()
     causality = assign_causality(model.graph)
-    derive(model.graph, causality)  # loops and derivative causality are resolved (or reported) here
+    system = derive(model.graph, causality)  # loops and derivative causality are resolved (or reported) here
     print("\n".join(map(one_line, causality.report(model.graph).splitlines())))  # names are shown escaped
+    if system.events:  # a state event jumps the state; it switches no bond, so one causality serves
+        print("Events (one causality: they jump the state, switch no bond): "
+              + ", ".join(f"{one_line(ev.name)} ({one_line(ev.element)})" for ev in system.events))
     print("ok: the graph is valid and its equations can be derived")
     return 0
 
@@ -559,6 +562,8 @@ def cmd_run(args) -> int:
           f"(rtol={rtol:g}, atol={describe_atol(atol)}{'' if s['atol_scaled'] else ' unscaled'}): "
           f"{s['nfev']} rhs evaluations, {s['njev']} Jacobians, "
           f"{s['wall_time']:.3f} s wall")
+    if "n_events" in s:  # a switched model: its located events and the energy their jumps took
+        print(f"events: {s['n_events']} located, {s['event_dissipated']:.6g} J taken out by their jumps")
     print(accuracy_note(scene, method, rtol, atol, s["atol_scaled"]))
     print(describe_final(result, module, units))
     if args.out:
@@ -802,9 +807,12 @@ def _stopped(args, result) -> int:
 
 
 def write_results(path: Path, result) -> None:
-    """Results as .npz, written atomically: t, y, state_names, out.<name>, stats (JSON)."""
+    """Results as .npz, written atomically: t, y, state_names, out.<name>, stats (JSON), and a switched
+    model's events.t, events.name, events.element, events.dissipated."""
     arrays = {"t": result.t, "y": result.y, "state_names": np.array(result.state_names),
               "stats": np.array(json.dumps(result.stats))}
+    for key, value in (getattr(result, "events", None) or {}).items():
+        arrays[f"events.{key}"] = np.asarray(value)
     for key, value in result.outputs.items():
         arrays[f"out.{key}"] = np.asarray(value)
     buffer = io.BytesIO()
