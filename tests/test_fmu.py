@@ -94,17 +94,29 @@ def _derivatives(instance, t: float, x: np.ndarray) -> np.ndarray:
     return np.array(dx)
 
 
-def test_sphere_drop_kernel_equals_the_module_in_contact(tmp_path):
+SPHERE_T = np.linspace(0.0, 0.1, 51)  # the fall and the first impact, every 2 ms
+
+
+@pytest.fixture(scope="module")
+def sphere(tmp_path_factory):
+    """sphere_drop once for the tests below: its module, both FMUs, and the module's default run to 0.1 s."""
+    folder = tmp_path_factory.mktemp("sphere")
+    module = compile_file(ROOT / "models" / "sphere_drop.py", folder)
+    fmus = {kind: _export(folder, "sphere_drop", kind) for kind in KINDS}
+    reference = module.Model().simulate(0.1, t_eval=SPHERE_T)
+    return module, fmus, reference
+
+
+def test_sphere_drop_kernel_equals_the_module_in_contact(tmp_path, sphere):
     """The C rhs of the 4153-state scene (sparse matrices, 180 contact lanes) at states along an impact."""
-    module = compile_file(ROOT / "models" / "sphere_drop.py", tmp_path)
-    fmu = _export(tmp_path, "sphere_drop", "model-exchange")
-    assert validate_fmu(str(fmu)) == []
-    description, instance = _kernel_instance(fmu, tmp_path)
+    module, fmus, run = sphere
+    assert validate_fmu(str(fmus["model-exchange"])) == [] and validate_fmu(str(fmus["co-simulation"])) == []
+    description, instance = _kernel_instance(fmus["model-exchange"], tmp_path)
     model = module.Model()
-    run = model.simulate(0.095, t_eval=[0.0, 0.081, 0.088, 0.095])
     gap = slice(*[(o, o + s) for e, letter, o, s in module.STATE_LAYOUT if e == "contact.gap"][0])
     assert (run.y[gap, -1] > 0).sum() >= 3  # in contact at the last sample
-    for t, x in zip(run.t, run.y.T):
+    for k in (0, 41, 44, 47, 50):
+        t, x = run.t[k], run.y[:, k]
         ref = model.rhs(t, x)
         assert np.abs(_derivatives(instance, t, x) - ref).max() <= 1e-12 * np.abs(ref).max()
     outputs = {v.name: v.valueReference for v in description.modelVariables if v.causality == "output"}
@@ -116,41 +128,38 @@ def test_sphere_drop_kernel_equals_the_module_in_contact(tmp_path):
     instance.freeInstance()
 
 
-def test_sphere_drop_cosimulation_follows_the_module_to_a_hundredth_of_a_millimetre(tmp_path):
+def test_sphere_drop_cosimulation_follows_the_module_to_a_hundredth_of_a_millimetre(sphere):
     """The FMU's own integrator with the scene's settings against the module's default run, over the first
     0.1 s (fall and impact)."""
-    module = compile_file(ROOT / "models" / "sphere_drop.py", tmp_path)
-    fmu = _export(tmp_path, "sphere_drop", "co-simulation")
-    got = fmpy.simulate_fmu(str(fmu), stop_time=0.1, output=["cm[2]", "contact_count"], output_interval=1e-3)
-    ref = module.Model().simulate(0.1, t_eval=got["time"])
+    module, fmus, ref = sphere
+    got = fmpy.simulate_fmu(str(fmus["co-simulation"]), stop_time=0.1, output=["cm[2]", "contact_count"],
+                            output_interval=SPHERE_T[1])
+    assert np.allclose(got["time"], SPHERE_T, rtol=0, atol=1e-12)
     assert got["contact_count"].max() >= 3
     assert np.abs(got["cm[2]"] - ref.outputs["cm"][2]).max() <= 1e-5  # 0.01 mm
 
 
-def test_sphere_drop_model_exchange_under_scipy_follows_the_module(tmp_path):
+def test_sphere_drop_model_exchange_under_scipy_follows_the_module(tmp_path, sphere):
     """The Model Exchange FMU of the scene integrated through fmpy's FMU2Model by scipy's RK45 (fmpy's own
     solvers are a dense CVODE, a 4153 x 4153 Jacobian per update, and forward Euler, unstable on the block's
     undamped modes): the CM height within 0.01 mm of the module's run with the same settings."""
     from scipy.integrate import solve_ivp
 
-    module = compile_file(ROOT / "models" / "sphere_drop.py", tmp_path)
-    fmu = _export(tmp_path, "sphere_drop", "model-exchange")
-    description, instance = _kernel_instance(fmu, tmp_path)
+    module, fmus, ref = sphere
+    description, instance = _kernel_instance(fmus["model-exchange"], tmp_path)
     model = module.Model()
     scene = module.SCENE
     atol = scene["atol"] * model.atol_scale
-    t_eval = np.linspace(0.0, 0.1, 51)
     got = solve_ivp(lambda t, x: _derivatives(instance, t, x), (0.0, 0.1), model.x0, method="RK45",
-                    rtol=scene["rtol"], atol=atol, max_step=scene["max_step"], t_eval=t_eval)
-    ref = model.simulate(0.1, t_eval=t_eval)
+                    rtol=scene["rtol"], atol=atol, max_step=scene["max_step"], t_eval=SPHERE_T)
     z = [o for o, v in enumerate(model.state_names) if v == "ball.position.x[2]"][0]
     assert got.success and np.abs(got.y[z] - ref.outputs["cm"][2]).max() <= 1e-5
     instance.terminate()
     instance.freeInstance()
 
 
-def test_model_description_names_units_and_structure(tmp_path):
-    fmu = _export(tmp_path, "sphere_drop", "model-exchange")
+def test_model_description_names_units_and_structure(sphere):
+    fmu = sphere[1]["model-exchange"]
     with zipfile.ZipFile(fmu) as archive:
         root = ET.fromstring(archive.read("modelDescription.xml"))
         assert "binaries/" in " ".join(archive.namelist())
