@@ -16,7 +16,7 @@ import sympy as sp
 
 from bondgraph.language.errors import ModelError
 from bondgraph.language.names import c_comment, c_string, escape, one_line
-from bondgraph.language.symbols import Broadcast, LaneMax, LaneMin, LaneSum, MatVec, Solve, t as TIME
+from bondgraph.language.symbols import Broadcast, LaneMax, LaneMin, LaneSum, MatVec, Solve
 from bondgraph.passes import EquationSystem
 
 from .cprinter import BLOCK_OPERATORS, CPrinter, c_name
@@ -96,9 +96,6 @@ class CKernel:
         self.buffers[c_name(sym)] = n
 
     # ---------------------------------------------------------------- printing
-    def ref(self, sym: sp.Symbol) -> str:
-        return c_name(sym)
-
     def expr(self, expr) -> str:
         return self.printer.doprint(expr)
 
@@ -153,9 +150,8 @@ class CKernel:
         """The C array a lane symbol is bound to in a function body."""
         return c_name(sym)
 
-    def loop(self, target: sp.Symbol, expr, n: int, out: Statements, into: str | None = None) -> None:
-        into = into or c_name(target)
-        out.add(f"for (i = 0; i < {n}; i++) {into}[i] = {self.expr(expr)};")
+    def loop(self, target: sp.Symbol, expr, n: int, out: Statements) -> None:
+        out.add(f"for (i = 0; i < {n}; i++) {c_name(target)}[i] = {self.expr(expr)};")
 
     def assign(self, target: sp.Symbol, expr, out: Statements) -> None:
         """One assignment: a loop into the target's work array, or a scalar declaration."""
@@ -308,6 +304,3 @@ class CKernel:
     def matrix_data(self) -> list[tuple[str, object]]:
         return [(name, m.value.tocsr()) for name, m in self.matrices.items()]
 
-
-def uses_time(expr) -> bool:
-    return TIME in sp.sympify(expr).free_symbols
