@@ -89,10 +89,14 @@ def source_hash(text: bytes, overrides: dict[str, Any]) -> str:
     return digest.hexdigest()[:16]
 
 
+class _Lines(str):
+    """A macro's rendered lines (templates/model_bodies.j2): each of its values was checked by _single_line."""
+
+
 def _single_line(value: Any) -> Any:
     """jinja2's finalize: every value put into the module is one printable line (user text went through
     bondgraph.language.names). A line break here would be an injection."""
-    if isinstance(value, str) and not value.isprintable():
+    if isinstance(value, str) and not isinstance(value, _Lines) and not value.isprintable():
         raise RuntimeError(f"internal error: unescaped text would reach the generated module: {escape(value)[:200]}")
     return value
 
@@ -102,12 +106,19 @@ _ENV = jinja2.Environment(loader=jinja2.PackageLoader("codegen", "templates"), k
                           finalize=_single_line)
 _ENV.filters["repr"] = literal  # plain data as a Python literal; nan and inf included
 _ENV.filters["text"] = escape  # user text inside a docstring or comment
+_ENV.filters["lines"] = _Lines  # a macro's output: lines made of checked values
 
 
 #: The runtime a generated module is compiled for ("major.minor" of bondgraph_runtime.VERSION): the oldest
 #: that serves it, so a module keeps its text when the runtime grows what it does not use.
 RUNTIME_API = "1.2"
 EVENTS_RUNTIME_API = "1.3"  # simulate locates events (event_guards, event_jump)
+
+
+#: What the per-mode method bodies (templates/model_bodies.j2) read: one set for a model, one per mode for a
+#: switched model.
+MODE_KEYS = ("preamble", "rhs_blocks", "n_states", "derivatives", "lane_terms", "assignments", "energy",
+             "power_in", "dissipation", "outputs", "outputs_use_signals")
 
 
 def _block_slice(offset: int, size: int) -> str:
@@ -389,6 +400,7 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
         events=event_code(system, ctx.print),
         runtime_imports=bondgraph_runtime.MODULE_IMPORTS,
     )
+    context["top"] = {key: context[key] for key in MODE_KEYS}
     members = npy_members(sidecar.arrays)  # every array is in by now; serialised once, for the digest and the file
     digest = members_digest(members) if sidecar.arrays else None
     source = sign_module(template.render(**context, sidecar_digest=digest))
