@@ -11,11 +11,11 @@ Declare a model as a :class:`BondGraph` of elements joined by (vector) bonds, th
 from .language.elements import C, GY, I, MGY, MTF, One, R, Se, Sf, TF, Zero  # noqa: E402
 from .language.errors import BondGraphError, CausalityError, ModelError, ParameterError  # noqa: E402
 from .language.graph import Bond, BondGraph  # noqa: E402
-from .language.symbols import state, step, t  # noqa: E402
+from .language.symbols import effort, flow, state, step, t  # noqa: E402
 from .language.version import VERSION as __version__  # noqa: E402
 from . import latex as _latex  # noqa: E402,F401  (registers how Jupyter shows graphs and equations)
 
 __all__ = [
     "BondGraph", "Bond", "Se", "Sf", "C", "I", "R", "TF", "MTF", "GY", "MGY", "Zero", "One",
-    "state", "step", "t", "BondGraphError", "ModelError", "ParameterError", "CausalityError", "__version__",
+    "state", "effort", "flow", "step", "t", "BondGraphError", "ModelError", "ParameterError", "CausalityError", "__version__",
 ]

@@ -10,6 +10,7 @@ import json
 import sympy as sp
 
 from .passes import EquationSystem
+from .passes.modes import readable
 from .latex import document, equations_latex
 from .language.limits import LISTED_STATE_NAMES_MAX
 from .language.names import one_line
@@ -35,6 +36,33 @@ def to_text(system: EquationSystem) -> str:
     if system.matrices:
         lines.append("Numeric matrices: " + ", ".join(f"{name(m.name)} {m.value.shape[0]}x{m.value.shape[1]}"
                                                        for m in system.matrices.values()))
+    if system.switched is not None:
+        return "\n".join(lines + _modes_text(system)) + "\n"
+    lines += _equations_text(system)
+    return "\n".join(lines) + "\n"
+
+
+def _modes_text(system: EquationSystem) -> list[str]:
+    """A switched graph's equations, mode by mode, with the guards that leave it and the jump into it."""
+    name = one_line
+    sw = system.switched
+    lines = ["Switched junctions: " + ", ".join(f"{name(s.junction)} ({s.kind}-junction, initially "
+                                                f"{'on' if s.initially else 'off'})" for s in sw.switches)]
+    for mode in sw.modes:
+        lines += ["", f"Mode {mode.index}: {name(mode.name)}" + (" (initial)" if mode.index == sw.initial else "")]
+        lines += ["  " + line if line else line for line in _equations_text(mode.system)]
+        lines.append("  Leaves when:")
+        for s, on, (relation, _) in zip(sw.switches, mode.setting, mode.guards):
+            lines.append(f"    {name(s.junction)} turns {'off' if on else 'on'}: {name(readable(relation))}")
+        lines.append("  Entering it:")
+        lines += [f"    {sym} -> {expr}" for sym, expr, _ in mode.enter]
+    return lines
+
+
+def _equations_text(system: EquationSystem) -> list[str]:
+    """Causality, loops, causal assignments, state equations and events of one system (or mode)."""
+    name = one_line
+    lines = []
     causality = system.causality
     lines.append("Causality: " + ", ".join([f"{name(k)} {v}" for k, v in causality.storage.items()]
                                            + [f"{name(k)} {v}" for k, v in causality.resistors.items()]))
@@ -76,7 +104,7 @@ def to_text(system: EquationSystem) -> str:
         for ev in system.events:
             lines.append(f"  {name(ev.name)} ({name(ev.element)}): when {ev.guard_text()}")
             lines += [f"    {sym} -> {expr}" for sym, expr, _ in ev.jumps]
-    return "\n".join(lines) + "\n"
+    return lines
 
 
 def _str(expr) -> str:
@@ -95,6 +123,21 @@ def to_json(system: EquationSystem) -> str:
         return [{"target": str(t), "expr": _str(e), "form": form or "scalar"}
                 for t, e, form in vector_rows(system, targets, exprs)]
 
+    def equations(system):
+        return {
+            "causality": {"storage": system.causality.storage, "resistors": system.causality.resistors,
+                          "bonds": system.causality.effort_by},
+            "eliminated": system.eliminated,
+            "loops": system.loops,
+            "nonlinear_loops": [{"elements": nl.elements, "tears": [str(v) for v in nl.tears],
+                                 "inputs": [str(v) for v in nl.inputs], "residual": [str(r) for r in nl.residual]}
+                                for nl in system.nonlinear_loops],
+            "assignments": [{"element": el, "kind": kind, "equations": rows([a.target for a in items],
+                                                                             [a.expr for a in items])}
+                            for el, kind, items in element_groups(system.assignments)],
+            "state_equations": rows([s for s, _, _ in system.derivatives], [e for _, e, _ in system.derivatives]),
+        }
+
     data = {
         "name": system.name,
         "n_states": system.n_states,
@@ -103,21 +146,22 @@ def to_json(system: EquationSystem) -> str:
         "parameters": {p.name: (p.value if p.lanes == 1 else list(map(float, p.value)))
                        for p in system.parameters.values()},
         "matrices": {m.name: list(m.value.shape) for m in system.matrices.values()},
-        "causality": {"storage": system.causality.storage, "resistors": system.causality.resistors,
-                      "bonds": system.causality.effort_by},
-        "eliminated": system.eliminated,
-        "loops": system.loops,
-        "nonlinear_loops": [{"elements": nl.elements, "tears": [str(v) for v in nl.tears],
-                             "inputs": [str(v) for v in nl.inputs], "residual": [str(r) for r in nl.residual]}
-                            for nl in system.nonlinear_loops],
-        "assignments": [{"element": el, "kind": kind, "equations": rows([a.target for a in items],
-                                                                         [a.expr for a in items])}
-                        for el, kind, items in element_groups(system.assignments)],
-        "state_equations": rows([s for s, _, _ in system.derivatives], [e for _, e, _ in system.derivatives]),
+        **equations(system),
         "events": [{"name": ev.name, "element": ev.element, "guard": [str(rel) for rel, _ in ev.conditions],
                     "jumps": [{"target": str(sym), "expr": str(expr), "state": element}
                               for sym, expr, element in ev.jumps]} for ev in system.events],
     }
+    sw = system.switched
+    if sw is not None:
+        data["switches"] = [{"junction": s.junction, "kind": s.kind, "on": readable(s.on), "off": readable(s.off),
+                             "initially": s.initially} for s in sw.switches]
+        data["modes"] = [{"index": mode.index, "name": mode.name, "initial": mode.index == sw.initial,
+                          **equations(mode.system),
+                          "leaves": [{"junction": s.junction, "turns": "off" if on else "on",
+                                      "when": readable(relation), "margin": str(m)}
+                                     for s, on, (relation, m) in zip(sw.switches, mode.setting, mode.guards)],
+                          "enter": [{"target": str(sym), "expr": str(expr), "state": element}
+                                    for sym, expr, element in mode.enter]} for mode in sw.modes]
     return json.dumps(data, indent=2, sort_keys=False, default=str) + "\n"
 
 

@@ -19,10 +19,11 @@ from .settings import SettingsError, check_integration_settings
 from .sidecar import load_sidecar
 from .simulate import METHODS, SimulationResult, simulate
 from .source import MODULE_IMPORTS, SOURCE_FILES
+from .switched import SwitchedModel
 from .version import VERSION, require
 
 __version__ = VERSION
 __all__ = ["ColoredJacobian", "CompiledModel", "CompiledRhs", "KernelError", "use_compiled_rhs", "LaneTerms", "METHODS", "ParameterError", "ProgressBar", "RhsGuard",
-           "RosenbrockW", "SettingsError", "ShiftedSystem", "SidecarError", "SimulationError", "SimulationResult",
+           "RosenbrockW", "SettingsError", "ShiftedSystem", "SidecarError", "SimulationError", "SimulationResult", "SwitchedModel",
            "VERSION", "ModuleLoadError", "assemble_blocks", "check_integration_settings", "load_module", "load_sidecar",
            "require", "simulate"]

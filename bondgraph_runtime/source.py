@@ -5,7 +5,8 @@ import importlib
 
 #: The runtime's files in dependency order: each imports only files before it.
 SOURCE_FILES = ("version.py", "errors.py", "limits.py", "settings.py", "sidecar.py", "linear.py", "colored.py", "rosenbrock.py",
-                "progress.py", "guard.py", "events.py", "simulate.py", "model.py", "loading.py")
+                "progress.py", "guard.py", "events.py", "simulate.py", "model.py", "switched.py",
+                "loading.py")
 
 #: What a generated module imports from the runtime.
 MODULE_IMPORTS = ("CompiledModel", "METHODS", "ParameterError", "SidecarError", "SimulationError",

@@ -24,6 +24,7 @@ from bondgraph.language.files import atomic_write, npy_members, zip_members
 from bondgraph.language.limits import JACOBIAN_STRUCTURE_MIN_STATES, KRON3_TEST_MAX_SIZE, LISTED_STATE_NAMES_MAX
 from bondgraph.language.names import escape, literal
 from bondgraph.passes import EquationSystem
+from bondgraph.passes.modes import readable
 from bondgraph.passes.jacobian import JacobianSpec, derivative_program, is_large, jacobian
 from bondgraph.language.symbols import Broadcast, LaneMax, LaneMin, LaneSum, MatVec, Solve
 from bondgraph.language.version import VERSION
@@ -113,6 +114,7 @@ _ENV.filters["lines"] = _Lines  # a macro's output: lines made of checked values
 #: that serves it, so a module keeps its text when the runtime grows what it does not use.
 RUNTIME_API = "1.2"
 EVENTS_RUNTIME_API = "1.3"  # simulate locates events (event_guards, event_jump)
+SWITCHED_RUNTIME_API = "1.4"  # SwitchedModel: one set of methods per mode of the switched junctions
 
 
 #: What the per-mode method bodies (templates/model_bodies.j2) read: one set for a model, one per mode for a
@@ -130,12 +132,13 @@ class ModelCode:
     subexpressions shared), and their code lines grouped by element for rhs, signals, energy, power and
     outputs. The Jacobian's code is codegen/jacobians.py's, the sidecar's arrays codegen/sidecar.py's."""
 
-    def __init__(self, system: EquationSystem, jac: JacobianSpec | None):
+    def __init__(self, system: EquationSystem, jac: JacobianSpec | None, hoist: ConstantHoister | None = None):
         self.s = system
         self.jac = jac
         self.print = CodePrinter(set(system.lanes) | {p.symbol for p in system.parameters.values() if p.lanes > 1},
                                  {m.symbol.name: m.value.shape for m in system.matrices.values()})
-        self.hoist = ConstantHoister({p.symbol for p in system.parameters.values()})
+        # a switched model's modes share one hoister: their constants are computed once, in __init__
+        self.hoist = hoist or ConstantHoister({p.symbol for p in system.parameters.values()})
         self.assignments = [(a, self._broadcast(a.target, a.expr, self.hoist(a.expr))) for a in system.assignments]
         self.derivative_exprs = [(sym, self.hoist(expr), el) for sym, expr, el in system.derivatives]
         self._fold_zeros()
@@ -321,9 +324,13 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
     """Render the simulator module for ``system``. ``exact_jacobian=False`` (or ``"jacobian": False`` in a
     model's SCENE) leaves the Jacobian out: its ``jac`` then says so, and implicit methods are refused."""
     overrides = overrides or {}
+    switched = system.switched
+    if switched is not None:
+        exact_jacobian = False  # each mode would need its own; implicit methods are refused for now
     program = exact_jacobian and system.is_block_level and is_large(system)
     ctx = ModelCode(system, derivative_program(system) if program else (jacobian(system) if exact_jacobian
                                                                         else None))
+    mode_codes = [ModelCode(mode.system, None, ctx.hoist) for mode in switched.modes] if switched else []
     sidecar = SidecarArrays(system)
     matrices = sidecar.matrices()
     matvecs = sidecar.matvec_methods()
@@ -347,6 +354,7 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
                                _unpack(ctx.constant_names(), "self._k")) if line]
     matrix_unpack = [_unpack(matrices, "self._m")] if matrices else []
     state_unpack = ctx.state_unpack()
+    modes = [_mode_context(mode, code, bound) for mode, code in zip(switched.modes, mode_codes)] if switched else []
     template = _ENV.get_template("model.py.j2")
     context = dict(
         version=VERSION,
@@ -396,15 +404,43 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
         table_keys=tables,
         has_sidecar=bool(sidecar.arrays),
         lane_terms=lane_terms,
-        runtime_version=EVENTS_RUNTIME_API if system.events else RUNTIME_API,
+        runtime_version=(SWITCHED_RUNTIME_API if switched else EVENTS_RUNTIME_API if system.events
+                         else RUNTIME_API),
         events=event_code(system, ctx.print),
-        runtime_imports=bondgraph_runtime.MODULE_IMPORTS,
+        runtime_imports=bondgraph_runtime.MODULE_IMPORTS + (("SwitchedModel",) if switched else ()),
+        modes=modes,
+        switches=[(s.junction, system.offsets[sym]) for s, sym in zip(switched.switches, switched.switch_states)]
+        if switched else [],
+        initial_mode=switched.initial if switched else None,
     )
     context["top"] = {key: context[key] for key in MODE_KEYS}
     members = npy_members(sidecar.arrays)  # every array is in by now; serialised once, for the digest and the file
     digest = members_digest(members) if sidecar.arrays else None
     source = sign_module(template.render(**context, sidecar_digest=digest))
     return GeneratedModule(system.name, source, sidecar.arrays, members)
+
+
+def _mode_context(mode, code: ModelCode, bound: list[str]) -> dict[str, Any]:
+    """What the per-mode methods of a switched module print (MODE_KEYS, its guards and its entry jump)."""
+    power_in, dissipation = code.power_lines()
+    offsets = mode.system.offsets
+    return dict(
+        name=mode.name,
+        eliminated=sorted(mode.system.dependent_states),
+        preamble=bound + code.state_unpack(),
+        rhs_blocks=code.assignment_blocks(fusion=code.rhs_fusion([])),
+        n_states=mode.system.n_states,
+        derivatives=code.derivative_lines(),
+        lane_terms=[],
+        assignments=[line for _, lines in code.assignment_blocks() for line in lines],
+        energy=code.energy_lines(),
+        power_in=power_in,
+        dissipation=dissipation,
+        outputs=code.output_lines(),
+        outputs_use_signals=code.outputs_use_signals(),
+        guards=[(code.print(m), readable(rel)) for rel, m in mode.guards],
+        enter=[(offsets[sym], code.print(expr), element) for sym, expr, element in mode.enter],
+    )
 
 
 def _is_zero(expr: sp.Expr) -> bool:

@@ -20,6 +20,7 @@ from .display import latex_of
 from .elements import KINDS, Element, Junction, Modulus, NumericModulus, _TwoPort, is_positive_int
 from .errors import ModelError, ParameterError
 from .events import Event
+from .switches import MAX_SWITCHES, Switch, check_guard
 from .names import Namer
 from .symbols import placeholder_element, t
 
@@ -102,6 +103,7 @@ class BondGraph:
         self.requirements: list[tuple[Any, str, str]] = []  # (parameter expression, ">"|">="|"!=", message)
         self.kinematic: dict[str, tuple[np.ndarray, list]] = {}  # name -> (initial, rates)  # named numeric tables for the generated module
         self.events: dict[str, Event] = {}  # name -> guard and jump (switched bond graphs)
+        self.switches: dict[str, Switch] = {}  # junction -> its guards (modes, each with its own causality)
         self._prefix: list[str] = []
         self._lanes: list[int] = []
 
@@ -259,6 +261,30 @@ class BondGraph:
         event.conditions()
         self.events[name] = event
         return event
+
+    def switch(self, junction: str | Element, *, on: Any, off: Any, initially: bool = True) -> Switch:
+        """Make the 0- or 1-junction ``junction`` switched: it turns off when ``off`` becomes true and on when
+        ``on`` does (each one relation of ``effort(bond)``, ``flow(bond)``, ``state(...)``, parameters and
+        time, read in the mode it is evaluated in). Off, a 1-junction holds every bond's flow at zero and a
+        0-junction every bond's effort; the compiler derives each mode, and the jump into a mode that
+        constrains a storage element (derivative causality) keeps the momenta and charges that mode conserves."""
+        name = self._resolve(junction)
+        if not isinstance(name, str) or name not in self.nx:
+            raise ModelError(f"switch: no element named {name!r}")
+        el = self.element(name)
+        if not isinstance(el, Junction):
+            raise ModelError(f"switch '{name}': {el.kind} '{name}' is not a 0- or 1-junction")
+        if el.lanes != 1:
+            raise ModelError(f"switch '{name}': a junction inside an array cannot be switched yet")
+        if name in self.switches:
+            raise ModelError(f"switch '{name}' is declared twice")
+        if len(self.switches) >= MAX_SWITCHES:
+            raise ModelError(f"switch '{name}': at most {MAX_SWITCHES} switched junctions (2^n modes are derived)")
+        if not isinstance(initially, bool):
+            raise ModelError(f"switch '{name}': initially must be True (on) or False (off), got {initially!r}")
+        made = Switch(name, el.kind, check_guard(name, "on", on), check_guard(name, "off", off), initially)
+        self.switches[name] = made
+        return made
 
     def set_initial(self, element: str | Element, value: Any) -> None:
         """Initial state of a storage element (default zero). An element added later is checked by

@@ -37,6 +37,7 @@ class Definitions:
         self.derivatives: list[tuple[sp.Symbol, sp.Expr, str]] = []
         self.constraints: list[Constraint] = []
         self.components: dict[sp.Symbol, tuple[str, int, int]] = {}  # component -> (vector, index, size)
+        self.probes: dict[str, sp.Expr] = {}  # label -> expression to resolve in states (derive(probes=...))
         self.kinematic_rates: list[tuple[sp.Symbol, sp.Expr]] = []
         self.labels: dict[str, tuple[str, str, int | None]] = {}
         self.nonlinear_loops: list = []  # NonlinearLoop, solved by Newton in the module (tearing.py)
@@ -261,6 +262,7 @@ class Definitions:
         for name, value in self.g.outputs.items():
             exprs = value if isinstance(value, (list, tuple, sp.MatrixBase)) else [value]
             users += [(f"output '{name}'", sp.sympify(e)) for e in exprs]
+        users += [(label, sp.sympify(e)) for label, e in self.probes.items()]
         for user, expr in users:
             for sym in expr.free_symbols:
                 if not isinstance(sym, sp.Symbol) or sym in mapping:

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import functools
+
+import sympy as sp
+
 from ..language.elements import Junction, _TwoPort
 from ..language.graph import BondGraph
 from .aliases import eliminate_aliases, substitute_fully
@@ -16,12 +20,20 @@ from .system import EquationSystem
 from .tearing import solve_loop
 
 
-def derive(graph: BondGraph, causality: CausalityResult | None = None) -> EquationSystem:
-    """Validate, assign causality and derive the state equations of ``graph``."""
+def derive(graph: BondGraph, causality: CausalityResult | None = None, probes: dict | None = None
+           ) -> EquationSystem:
+    """Validate, assign causality and derive the state equations of ``graph``. ``probes``: expressions of
+    placeholders (efforts, flows, states) to be returned in states, parameters and time (a switch's guards).
+    A graph with switched junctions is derived once per mode (modes.py)."""
+    if graph.switches:
+        from .modes import derive_switched
+
+        return derive_switched(graph)
     if causality is None:
         graph.validate()
         causality = assign_causality(graph)
     d = Definitions(graph, causality)
+    d.probes = dict(probes or {})
     d.physical_constraints()
     d.bond_symbols()
     d.storage_states()
@@ -56,6 +68,10 @@ def derive(graph: BondGraph, causality: CausalityResult | None = None) -> Equati
     energy, power_in, dissipation = energy_and_power(graph, d, full, alias)
     outputs = model_outputs(graph, d, alias)
     events = derive_events(graph, d.states, d.state_of)
+    in_states = functools.partial(_in_states, full)
+    probed = {name: in_states(sp.sympify(expr).xreplace(d.placeholder_map).xreplace(alias))
+              for name, expr in d.probes.items()}
+    dependent = {name: [in_states(e) for e in d.state_of[name]] for name in eliminated}
     check_atoms(graph, d, assignments, derivatives, energy + power_in + dissipation, outputs)
     return EquationSystem(
         name=graph.name, states=d.states, assignments=assignments, derivatives=derivatives,
@@ -64,4 +80,21 @@ def derive(graph: BondGraph, causality: CausalityResult | None = None) -> Equati
         constraints=d.constraints, causality=causality, eliminated=eliminated,
         loops=[sorted({d.owner[v][0] for v in loop}) for loop in loops], nonlinear_loops=d.nonlinear_loops,
         element_kinds={el.name: el.kind for el in graph.elements}, components=d.components,
-        tables=graph.tables, static_outputs=list(graph.static_outputs), signal_labels=d.labels, events=events)
+        tables=graph.tables, static_outputs=list(graph.static_outputs), signal_labels=d.labels, events=events,
+        probes=probed, dependent_states=dependent)
+
+
+def _in_states(full, expr: sp.Expr) -> sp.Expr:
+    """``expr`` with every assigned variable replaced by its expression in states, parameters and time."""
+    for _ in range(64):
+        rule = {}
+        for sym in expr.free_symbols:
+            try:
+                rule[sym] = full[sym]
+            except KeyError:
+                pass
+        rule = {k: v for k, v in rule.items() if v != k}
+        if not rule:
+            return expr
+        expr = expr.xreplace(rule)
+    raise RuntimeError(f"internal error: {expr} does not resolve to states")

@@ -101,6 +101,9 @@ class EquationSystem:
     #: symbol name -> (letter, the element or bond it belongs to, component or None): for printing
     signal_labels: dict[str, tuple[str, str, int | None]] = field(default_factory=dict)
     events: list = field(default_factory=list)  # EventEquations (events.py): guards and jumps
+    probes: dict = field(default_factory=dict)  # derive(probes=...) in states, parameters and time
+    dependent_states: dict = field(default_factory=dict)  # storage in derivative causality -> its state
+    switched: Any = None  # a switched graph's modes (modes.py SwitchedModes); this system is its initial mode
 
     @functools.cached_property
     def offsets(self) -> dict[sp.Symbol, int]:
