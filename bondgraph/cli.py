@@ -254,6 +254,15 @@ def cmd_check(args) -> int:
 
     model = _load(args)
     model.graph.validate()
+    if model.graph.switches:  # a switched graph: each mode has its own causality, assigned and checked
+        system = derive(model.graph)
+        for mode in system.switched.modes:
+            dependent = mode.system.dependent_states
+            print(f"mode {mode.index} ({one_line(mode.name)}): "
+                  + ("derivative causality for " + ", ".join(map(one_line, sorted(dependent))) if dependent
+                     else "every storage element in integral causality"))
+        print("ok: the graph is valid and the equations of every mode can be derived")
+        return 0
     causality = assign_causality(model.graph)
     system = derive(model.graph, causality)  # loops and derivative causality are resolved (or reported) here
     print("\n".join(map(one_line, causality.report(model.graph).splitlines())))  # names are shown escaped

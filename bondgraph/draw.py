@@ -44,7 +44,7 @@ MIN_BOND = 0.55  # shortest visible bond, inches (room for the arrow, the stroke
 
 FILL = {"Se": "#fbe3de", "Sf": "#fbe3de", "C": "#dce9f7", "I": "#dce9f7", "R": "#fcebd2", "TF": "#e3f1da",
         "MTF": "#e3f1da", "GY": "#e3f1da", "MGY": "#e3f1da", "0": "#ececec", "1": "#ececec",
-        "array": "#efe3f5"}
+        "array": "#efe3f5", "switched": "#fff1b8"}
 
 
 @dataclass
@@ -57,6 +57,7 @@ class Node:
     members: list[str]
     width: float = 0.0  # box size, inches
     height: float = 0.0
+    switched: bool = False  # a switched junction (a hybrid bond graph's mode switch)
 
 
 @dataclass
@@ -138,7 +139,7 @@ def diagram(graph: BondGraph, *, collapse: bool = True) -> Diagram:
 
     graph.validate()
     try:
-        effort_by = assign_causality(graph).effort_by
+        effort_by = assign_causality(_initial_mode(graph)).effort_by
         error = None
     except CausalityError as exc:
         effort_by, error = {}, str(exc)
@@ -162,6 +163,10 @@ def diagram(graph: BondGraph, *, collapse: bool = True) -> Diagram:
             if el.kind in ("0", "1"):
                 lanes = max((b.lanes for b in graph.bonds_of(el.name)), default=1)
             nodes[key] = Node(key, _element_label(el, lanes), el.kind, [el.name])
+            switch = graph.switches.get(el.name)
+            if switch is not None:
+                nodes[key].label += f"\nswitched, initially {'on' if switch.initially else 'off'}"
+                nodes[key].switched = True
     edges = []
     for bond in graph.bonds.values():
         src, dst = node_of.get(bond.src, bond.src), node_of.get(bond.dst, bond.dst)
@@ -353,6 +358,16 @@ def _overlap(a, b) -> float:
     return w * h if w > 0 and h > 0 else 0.0
 
 
+def _initial_mode(graph: BondGraph) -> BondGraph:
+    """The graph whose causality the strokes show: a switched graph's initial mode (its off junctions as zero
+    sources), otherwise the graph itself."""
+    if not graph.switches:
+        return graph
+    from .passes.modes import _mode_graph
+
+    return _mode_graph(graph, [s.junction for s in graph.switches.values() if not s.initially])
+
+
 def render(d: Diagram):
     """Draw a laid-out diagram on a new matplotlib Figure (no pyplot: no global state, no display)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -363,6 +378,8 @@ def render(d: Diagram):
 
     legend = ["half-arrow: the direction of positive power", "red stroke: the end that receives effort",
               "thick bond: a vector (size n, or n×lanes)"]
+    if any(node.switched for node in d.nodes.values()):
+        legend.append("yellow, dash-dot: a switched junction (strokes of the initial mode)")
     if d.causality_error:
         legend = textwrap.wrap("no causal strokes: " + one_line(d.causality_error), 110)
     key_prop = FontProperties(size=FONT_SIZE - 2)
@@ -387,9 +404,12 @@ def render(d: Diagram):
         taken.append((x - node.width / 2, y - node.height / 2, x + node.width / 2, y + node.height / 2))
         ax.add_patch(FancyBboxPatch((x - node.width / 2 + PAD, y - node.height / 2 + PAD),
                                     node.width - 2 * PAD, node.height - 2 * PAD,
-                                    boxstyle=f"round,pad={PAD}", facecolor=FILL.get(node.kind, "white"),
-                                    edgecolor="#555555", linewidth=1.4 if node.kind == "array" else 0.7,
-                                    linestyle="--" if node.kind == "array" else "-", zorder=3))
+                                    boxstyle=f"round,pad={PAD}",
+                                    facecolor=FILL["switched" if node.switched else node.kind] if (
+                                        node.switched or node.kind in FILL) else "white",
+                                    edgecolor="#555555", linewidth=1.4 if node.kind == "array" or node.switched
+                                    else 0.7, linestyle="--" if node.kind == "array" else "-." if node.switched
+                                    else "-", zorder=3))
         ax.text(x, y, _escape(node.label), ha="center", va="center", fontsize=FONT_SIZE, zorder=4,
                 multialignment="center", gid=f"node:{one_line(key)}")
     prop = FontProperties(size=FONT_SIZE - 1)
@@ -473,8 +493,9 @@ def to_dot(d: Diagram) -> str:
         where = d.positions.get(key)
         pos = None if where is None else f"{72 * float(where[0]):.1f},{72 * float(where[1]):.1f}"
         lines.append(f"  {dot_string(key)}" + _dot_attributes(
-            label=node.label, fillcolor=FILL.get(node.kind, "white"),
-            style="rounded,filled,dashed" if node.kind == "array" else None, pos=pos,
+            label=node.label, fillcolor=FILL["switched"] if node.switched else FILL.get(node.kind, "white"),
+            style="rounded,filled,dashed" if node.kind == "array" else "rounded,filled,bold" if node.switched
+            else None, pos=pos,
             width=float(node.width) if node.width else None, height=float(node.height) if node.height else None)
             + ";")
     for e in d.edges:

@@ -56,7 +56,7 @@ class EventLog:
         after = numpy.asarray(self.model.event_jump(k, t, x), dtype=float)
         self.times.append(float(t))
         self.fired.append(k)
-        self.dissipated.append(self.model.energy(x) - self.model.energy(after))
+        self.dissipated.append(self.model.energy(x, t) - self.model.energy(after, t))
         self.last = self._guards(t, after)
         return after
 

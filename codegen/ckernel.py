@@ -38,6 +38,10 @@ class CKernel:
     """C code of one model: struct members, constants, rhs and outputs (see templates/model.c.j2)."""
 
     def __init__(self, system: EquationSystem, code):
+        if system.switched is not None:  # the C integrators switch no modes yet
+            junction = system.switched.switches[0].junction
+            raise ModelError(f"the C backend has no switched junctions yet: switch '{one_line(junction)}' is "
+                             "handled by the Python module only (FMU export and --kernel c take models without one)")
         if system.events:  # the C integrators locate no events yet
             ev = system.events[0]
             raise ModelError(f"the C backend has no events yet: event '{one_line(ev.name)}' ({one_line(ev.element)}) "

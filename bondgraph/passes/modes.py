@@ -27,7 +27,7 @@ from ..language.errors import BondGraphError, ModelError
 from ..language.events import margin
 from ..language.graph import BondGraph
 from ..language.switches import Switch
-from ..language.symbols import t
+from ..language.symbols import LaneSum, t
 from .laws import _initial_value
 from .system import EquationSystem, StateBlock
 
@@ -213,6 +213,8 @@ def _projection(mode: str, graph, derived, system, blocks) -> list[tuple[sp.Symb
         block = next(b for b in blocks if b.element == element)
         energy = next(e for other in derived for name, e in other.energy if name == element
                       and block.symbols[0] in other.state_symbols)
+        if block.lanes == 1:  # a scalar state's energy is written as a sum over one lane
+            energy = energy.replace(lambda e: isinstance(e, LaneSum), lambda e: e.args[0])
         hessian = sp.hessian(energy, block.symbols)
         if hessian.free_symbols & set(owner):
             raise ModelError(f"mode '{mode}': entering it constrains {graph.element(element).kind} '{element}', "
