@@ -257,6 +257,10 @@ def cmd_check(args) -> int:
     if model.graph.switches:  # a switched graph: each mode has its own causality, assigned and checked
         system = derive(model.graph)
         for mode in system.switched.modes:
+            if mode.system is None:
+                print(f"mode {mode.index} ({one_line(mode.name)}): causal conflict, a run that enters it stops "
+                      f"there: {one_line(mode.conflict)}")
+                continue
             dependent = mode.system.dependent_states
             print(f"mode {mode.index} ({one_line(mode.name)}): "
                   + ("derivative causality for " + ", ".join(map(one_line, sorted(dependent))) if dependent

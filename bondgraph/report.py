@@ -50,6 +50,9 @@ def _modes_text(system: EquationSystem) -> list[str]:
                                                 f"{'on' if s.initially else 'off'})" for s in sw.switches)]
     for mode in sw.modes:
         lines += ["", f"Mode {mode.index}: {name(mode.name)}" + (" (initial)" if mode.index == sw.initial else "")]
+        if mode.system is None:
+            lines.append(f"  Causal conflict (a run that enters it stops there): {name(mode.conflict)}")
+            continue
         lines += ["  " + line if line else line for line in _equations_text(mode.system)]
         lines.append("  Leaves when:")
         for s, on, (relation, _) in zip(sw.switches, mode.setting, mode.guards):
@@ -155,7 +158,9 @@ def to_json(system: EquationSystem) -> str:
     if sw is not None:
         data["switches"] = [{"junction": s.junction, "kind": s.kind, "on": readable(s.on), "off": readable(s.off),
                              "initially": s.initially} for s in sw.switches]
-        data["modes"] = [{"index": mode.index, "name": mode.name, "initial": mode.index == sw.initial,
+        data["modes"] = [{"index": mode.index, "name": mode.name, "conflict": mode.conflict}
+                         if mode.system is None else
+                         {"index": mode.index, "name": mode.name, "initial": mode.index == sw.initial,
                           **equations(mode.system),
                           "leaves": [{"junction": s.junction, "turns": "off" if on else "on",
                                       "when": readable(relation), "margin": str(m)}

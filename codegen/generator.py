@@ -330,7 +330,8 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
     program = exact_jacobian and system.is_block_level and is_large(system)
     ctx = ModelCode(system, derivative_program(system) if program else (jacobian(system) if exact_jacobian
                                                                         else None))
-    mode_codes = [ModelCode(mode.system, None, ctx.hoist) for mode in switched.modes] if switched else []
+    mode_codes = [ModelCode(mode.system, None, ctx.hoist) if mode.system is not None else None
+                  for mode in switched.modes] if switched else []
     sidecar = SidecarArrays(system)
     matrices = sidecar.matrices()
     matvecs = sidecar.matvec_methods()
@@ -422,6 +423,8 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
 
 def _mode_context(mode, code: ModelCode, bound: list[str]) -> dict[str, Any]:
     """What the per-mode methods of a switched module print (MODE_KEYS, its guards and its entry jump)."""
+    if mode.system is None:
+        return dict(name=mode.name, eliminated=[], conflict=f"mode '{mode.name}' cannot be entered: {mode.conflict}")
     power_in, dissipation = code.power_lines()
     offsets = mode.system.offsets
     return dict(
@@ -440,6 +443,7 @@ def _mode_context(mode, code: ModelCode, bound: list[str]) -> dict[str, Any]:
         outputs_use_signals=code.outputs_use_signals(),
         guards=[(code.print(m), readable(rel)) for rel, m in mode.guards],
         enter=[(offsets[sym], code.print(expr), element) for sym, expr, element in mode.enter],
+        conflict=None,
     )
 
 

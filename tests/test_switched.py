@@ -12,6 +12,8 @@ import scipy.optimize
 
 from bondgraph import C, BondGraph, CausalityError, ModelError, One, R, Se, Zero, t
 from bondgraph.passes import derive
+from bondgraph.passes.modes import ModeConflictWarning
+from bondgraph_runtime import SimulationError
 
 from .conftest import compile_graph, run_cli
 
@@ -116,19 +118,29 @@ def test_equations_show_every_mode_its_guards_and_its_jump(tmp_path):
     assert check.returncode == 0 and "mode 0 (slip off): derivative causality for mass" in check.stdout
 
 
-def test_a_mode_whose_causality_conflicts_is_named():
+def clash(initially: bool) -> BondGraph:
     """On, the switch joins a second effort source to the 0-junction of the first: that mode cannot be."""
     g = BondGraph("clash")
     g.add(Se("a", effort=1.0))
     g.add(Se("b", effort=2.0))
     g.add(Zero("z"))
     g.add(C("c", compliance=1.0))
+    g.add(R("r", r=1.0))
     g.add(One("j"))
     g.chain("a", "z", "c")
+    g.connect("z", "r")
     g.chain("z", "j", "b")
-    g.switch("j", on=t >= 1, off=t >= 2, initially=False)
-    with pytest.raises(CausalityError, match=r"^mode 'j on': ") as info:
-        derive(g)
+    g.switch("j", on=t >= 0.5, off=t >= 2, initially=initially)
+    return g
+
+
+def test_a_mode_whose_causality_conflicts_is_named_and_stops_a_run_that_enters_it(tmp_path):
+    with pytest.warns(ModeConflictWarning, match=r"^mode 'j on' has a causal conflict, so a run that enters it"):
+        model = compile_graph(clash(False), tmp_path).Model()
+    with pytest.raises(SimulationError, match=r"^mode 'j on' cannot be entered: .* \(at t = 0\.5\)$"):
+        model.simulate(1.0)
+    with pytest.raises(CausalityError, match=r"^mode 'j on' \(the initial mode\): ") as info:
+        derive(clash(True))
     assert "\n" not in str(info.value)
 
 

@@ -17,19 +17,24 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 import sympy as sp
 
 from ..language.elements import STORAGE, Se, Sf
-from ..language.errors import BondGraphError, ModelError
+from ..language.errors import BondGraphError, CausalityError, ModelError
 from ..language.events import margin
 from ..language.graph import BondGraph
 from ..language.switches import Switch
 from ..language.symbols import LaneSum, t
 from .laws import _initial_value
 from .system import EquationSystem, StateBlock
+
+
+class ModeConflictWarning(UserWarning):
+    """A mode of the switched junctions has a causal conflict: the module refuses to enter it."""
 
 
 @dataclass
@@ -40,9 +45,10 @@ class Mode:
     index: int  # switch k on adds 2**k
     setting: tuple[bool, ...]
     name: str
-    system: EquationSystem
+    system: EquationSystem | None  # None: its causality conflicts (``conflict`` says how)
     guards: list[tuple[sp.Rel, sp.Expr]]
     enter: list[tuple[sp.Symbol, sp.Expr, str]]  # (state, its value after entering, the state's element)
+    conflict: str | None = None
 
 
 @dataclass
@@ -71,7 +77,8 @@ def derive_switched(graph: BondGraph) -> EquationSystem:
             if bond.size != 1 or bond.lanes != 1:
                 raise ModelError(f"switch '{s.junction}': {bond.label()} is a vector bond or a lane array; only "
                                  f"scalar bonds can be switched yet")
-    derived = []
+    initial = sum(1 << k for k, s in enumerate(switches) if s.initially)
+    derived, conflicts = [], {}
     for index in range(2 ** len(switches)):
         setting = tuple(bool(index >> k & 1) for k in range(len(switches)))
         name = mode_name(switches, setting)
@@ -79,20 +86,29 @@ def derive_switched(graph: BondGraph) -> EquationSystem:
         probes = {_guard_label(s, not on): margin(s.guard(not on)) for s, on in zip(switches, setting)}
         try:
             system = derive(_mode_graph(graph, off), probes=probes)
+        except CausalityError as exc:  # a mode that may never occur: refused only if a run enters it
+            if index == initial:
+                raise CausalityError(f"mode '{name}' (the initial mode): {exc}") from None
+            conflicts[index] = str(exc)
+            warnings.warn(ModeConflictWarning(f"mode '{name}' has a causal conflict, so a run that enters it "
+                                              f"stops there: {exc}"))
+            system = None
         except BondGraphError as exc:
             raise type(exc)(f"mode '{name}': {exc}") from None
         derived.append(system)
-    blocks, switch_states = _shared_layout(graph, switches, derived)
+    blocks, switch_states = _shared_layout(graph, switches, [s for s in derived if s is not None])
     modes = []
     for index, system in enumerate(derived):
         setting = tuple(bool(index >> k & 1) for k in range(len(switches)))
         name = mode_name(switches, setting)
+        if system is None:
+            modes.append(Mode(index, setting, name, None, [], [], conflicts[index]))
+            continue
         shared = _in_shared_layout(graph.name, system, blocks, switches, switch_states)
         guards = [(s.guard(not on), system.probes[_guard_label(s, not on)]) for s, on in zip(switches, setting)]
-        enter = _projection(name, graph, derived, system, blocks)
+        enter = _projection(name, graph, [s for s in derived if s is not None], system, blocks)
         enter += [(sym, sp.Integer(int(on)), s.junction) for s, on, sym in zip(switches, setting, switch_states)]
         modes.append(Mode(index, setting, name, shared, guards, enter))
-    initial = sum(1 << k for k, s in enumerate(switches) if s.initially)
     first = modes[initial].system
     first.switched = SwitchedModes(switches, modes, initial, switch_states)
     return first
