@@ -48,12 +48,17 @@ def _modes_text(system: EquationSystem) -> list[str]:
     sw = system.switched
     lines = ["Switched junctions: " + ", ".join(f"{name(s.junction)} ({s.kind}-junction, initially "
                                                 f"{'on' if s.initially else 'off'})" for s in sw.switches)]
+    if system.events:
+        lines.append("Events in every mode (each jump reads the state before it, then meets the mode's constraints):")
+        for ev in system.events:
+            lines.append(f"  {name(ev.name)} ({name(ev.element)}): when {ev.guard_text()}")
+            lines += [f"    {sym} -> {expr}" for sym, expr, _ in ev.jumps]
     for mode in sw.modes:
         lines += ["", f"Mode {mode.index}: {name(mode.name)}" + (" (initial)" if mode.index == sw.initial else "")]
         if mode.system is None:
             lines.append(f"  Causal conflict (a run that enters it stops there): {name(mode.conflict)}")
             continue
-        lines += ["  " + line if line else line for line in _equations_text(mode.system)]
+        lines += ["  " + line if line else line for line in _equations_text(mode.system, events=False)]
         lines.append("  Leaves when:")
         for s, on, (relation, _) in zip(sw.switches, mode.setting, mode.guards):
             lines.append(f"    {name(s.junction)} turns {'off' if on else 'on'}: {name(readable(relation))}")
@@ -62,8 +67,8 @@ def _modes_text(system: EquationSystem) -> list[str]:
     return lines
 
 
-def _equations_text(system: EquationSystem) -> list[str]:
-    """Causality, loops, causal assignments, state equations and events of one system (or mode)."""
+def _equations_text(system: EquationSystem, events: bool = True) -> list[str]:
+    """Causality, loops, causal assignments, state equations and (``events``) events of one system or mode."""
     name = one_line
     lines = []
     causality = system.causality
@@ -101,7 +106,7 @@ def _equations_text(system: EquationSystem) -> list[str]:
     exprs = [e for _, e, _ in system.derivatives]
     for target, expr, _ in vector_rows(system, syms, exprs):
         lines.append(f"  d{target}/dt = {_str(expr)}")
-    if system.events:
+    if system.events and events:
         lines.append("")
         lines.append("Events (located in the module; each jump reads the state before it):")
         for ev in system.events:

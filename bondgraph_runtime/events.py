@@ -8,6 +8,7 @@ import scipy.optimize
 from .errors import SimulationError
 
 _XTOL = 4 * numpy.finfo(float).eps  # the located time is exact to round-off (relative)
+_INSIDE = 3  # points inside each step where the guards are also read (dense output)
 _ZENO = 1024 * numpy.finfo(float).eps  # an event firing again within this (relative) time: they accumulate
 
 
@@ -27,20 +28,28 @@ class EventLog:
 
     def locate(self, t_old, t, y, dense):
         """(time, event index) of the first guard that becomes true in the step [t_old, t] (false at its
-        start, true at its end), or None; the step's end becomes the start of the next otherwise. A guard
+        start, true at its end or at one of a few points inside, so a guard true only in a window shorter than
+        the step is seen too), or None; the step's end becomes the start of the next otherwise. A guard
         already true at the step's start (left so by a jump) fires only once it has been false again."""
         now = self._guards(t, y)
-        rising = numpy.flatnonzero((self.last < 0) & (now >= 0))
-        if rising.size == 0:
-            self.last = now
-            return None
+        inside = [t_old + (t - t_old) * j / (_INSIDE + 1) for j in range(1, _INSIDE + 1)]
+        times = [t_old] + inside + [t]
+        values = [self.last] + [self._guards(s, dense(s)) for s in inside] + [now]
         hits = []
-        for k in rising:
+        for k in range(now.size):
+            rise = next((j for j in range(1, len(times)) if values[j - 1][k] < 0 <= values[j][k]), None)
+            if rise is None:
+                continue
+            lo, hi = times[rise - 1], times[rise]
+
             def guard(s, k=k):
                 return self._guards(s, dense(s))[k]
             tol = _XTOL * max(abs(t_old), abs(t))
-            root = t_old if guard(t_old) >= 0 else scipy.optimize.brentq(guard, t_old, t, xtol=tol, rtol=_XTOL)
+            root = lo if guard(lo) >= 0 else scipy.optimize.brentq(guard, lo, hi, xtol=tol, rtol=_XTOL)
             hits.append((root, int(k)))
+        if not hits:
+            self.last = now
+            return None
         return min(hits)
 
     def jump(self, k, t, x):

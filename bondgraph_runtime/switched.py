@@ -2,7 +2,9 @@
 ``_signals_<k>``, ``_power_<k>``, ``_outputs_<k>``, ``_guards_<k>``, ``_enter_<k>``), the mode read from the
 switch states in x. Each switch is two events (turning on, turning off); the guard of the one that cannot
 happen in the current mode is -1. A jump flips the switch, enters the new mode and, while a guard of the new
-mode already holds, flips that switch too (each at most once per event)."""
+mode already holds, flips that switch too (each at most once per event). The graph's own events
+(``user_events``, ``_user_guards``, ``_user_jump``) follow the switches' and hold in every mode: their jump is
+projected onto the current mode's constraints, and may flip switches the same way."""
 
 import numpy
 
@@ -18,6 +20,7 @@ class SwitchedModel(CompiledModel):
     switches = ()  # (junction, offset of its state in x)
     mode_names = ()  # mode k: switch j is on where bit j of k is set
     initial_mode = 0
+    user_events = ()  # the graph's own events, (name, element)
 
     def mode(self, x):
         """The index of the mode that the switch states of x select."""
@@ -28,7 +31,8 @@ class SwitchedModel(CompiledModel):
 
     @property
     def events(self):
-        return [(f"{junction} {turn}", junction) for junction, _ in self.switches for turn in ("on", "off")]
+        return [(f"{junction} {turn}", junction) for junction, _ in self.switches
+                for turn in ("on", "off")] + list(self.user_events)
 
     @property
     def x0(self):
@@ -63,13 +67,19 @@ class SwitchedModel(CompiledModel):
         out = numpy.full(2 * len(self.switches), _NOT_NOW)
         for k in range(len(self.switches)):
             out[2 * k + (mode >> k & 1)] = margins[k]
+        if self.user_events:
+            out = numpy.concatenate([out, self._user_guards(t, x)])
         return out
 
     def event_jump(self, event, t, x):
         """The state after switch event ``event`` at (t, x): the new mode entered (its constraints met), and
         any switch whose guard already holds there flipped as well."""
-        flipped = {event // 2}
-        mode = self.mode(x) ^ (1 << (event // 2))
+        if event >= 2 * len(self.switches):  # one of the graph's own events: its jump, kept in the mode
+            x = self._user_jump(event - 2 * len(self.switches), t, x)
+            flipped, mode = set(), self.mode(x)
+        else:
+            flipped = {event // 2}
+            mode = self.mode(x) ^ (1 << (event // 2))
         while True:
             x = self._in_mode("enter", mode)(t, x)
             margins = self._in_mode("guards", mode)(t, x)

@@ -152,7 +152,7 @@ def test_refusals_name_the_switch():
     g.chain("s", "j", "r")
     with pytest.raises(ModelError, match=r"switch 'r': R 'r' is not a 0- or 1-junction"):
         g.switch("r", on=t >= 1, off=t >= 2)
-    with pytest.raises(ModelError, match=r"switch 'j': its on guard must be one relation"):
+    with pytest.raises(ModelError, match=r"switch 'j': its on guard must be a relation"):
         g.switch("j", on=t + 1, off=t >= 2)
     with pytest.raises(ModelError, match=r"switch: no element named 'nowhere'"):
         g.switch("nowhere", on=t >= 1, off=t >= 2)
@@ -166,3 +166,20 @@ def test_the_c_backend_refuses_a_switched_model(tmp_path):
     assert out.returncode == 2
     assert out.stderr.strip().splitlines()[-1].startswith("error: the C backend has no switched junctions yet: "
                                                           "switch 'slip'")
+
+
+def test_the_ball_comes_to_rest_at_its_first_impact_slower_than_v_rest(compiled):
+    """bouncing_ball_rest.py: the impact event (restitution) and the floor's switch (rest) together."""
+    m, g, h0, e, v_rest = 0.5, 9.81, 1.0, 0.8, 0.5
+    t1, v0 = math.sqrt(2 * h0 / g), math.sqrt(2 * g * h0)
+    last = next(k for k in range(100) if e ** k * v0 < v_rest)  # the impact that ends in rest
+    times = t1 + np.concatenate([[0.0], np.cumsum(2 * e ** np.arange(1, last + 1) * t1)])
+    model = compiled("bouncing_ball_rest").Model()
+    res = model.simulate(4.0, rtol=1e-10, atol=1e-12, max_step=1e-3)
+    assert res.events["name"] == ["impact"] * last + ["floor off"]
+    np.testing.assert_allclose(res.events["t"], times, rtol=0, atol=1e-12)
+    # entering rest takes the last kinetic energy; the floor then carries the weight
+    assert res.events["dissipated"][-1] == pytest.approx(m * (e ** last * v0) ** 2 / 2, rel=1e-9)
+    rest = res.state("floor.on") == 0
+    np.testing.assert_allclose(res.outputs["floor force"][rest], m * g, rtol=1e-12)
+    assert np.all(res.state("ball.p")[rest] == 0) and np.max(np.abs(res.state("height.x")[rest])) < 1e-12

@@ -11,7 +11,7 @@ from typing import Any
 import sympy as sp
 
 from .errors import ModelError
-from .events import RELATIONS
+from .events import RELATIONS, margin
 
 #: At most this many switches (2**n modes, each derived in full).
 MAX_SWITCHES = 6
@@ -24,18 +24,28 @@ class Switch:
 
     junction: str
     kind: str  # "0" or "1"
-    on: sp.Rel
-    off: sp.Rel
+    on: sp.Basic  # a relation, or a conjunction of relations
+    off: sp.Basic
     initially: bool
 
-    def guard(self, turning_on: bool) -> sp.Rel:
+    def guard(self, turning_on: bool) -> sp.Basic:
         return self.on if turning_on else self.off
 
 
-def check_guard(junction: str, which: str, guard: Any) -> sp.Rel:
-    """One relation (<, <=, >, >=) of efforts, flows, states, parameters and time, or refused naming it."""
+def check_guard(junction: str, which: str, guard: Any) -> sp.Basic:
+    """A relation (<, <=, >, >=) of efforts, flows, states, parameters and time, or a conjunction (&) of
+    them; refused naming the switch otherwise."""
     guard = sp.sympify(guard)
-    if not isinstance(guard, RELATIONS):
-        raise ModelError(f"switch '{junction}': its {which} guard must be one relation (<, <=, >, >=) of efforts, "
-                         f"flows, states, parameters and time, got {guard!r}")
+    for part in (guard.args if isinstance(guard, sp.And) else [guard]):
+        if not isinstance(part, RELATIONS):
+            raise ModelError(f"switch '{junction}': its {which} guard must be a relation (<, <=, >, >=) of "
+                             f"efforts, flows, states, parameters and time, or a conjunction (&) of them, got "
+                             f"{part!r}")
     return guard
+
+
+def guard_margin(guard: sp.Basic) -> sp.Expr:
+    """The guard as one number, >= 0 where it holds: the least margin of its relations."""
+    parts = guard.args if isinstance(guard, sp.And) else [guard]
+    margins = [margin(part) for part in parts]
+    return margins[0] if len(margins) == 1 else sp.Min(*margins)

@@ -25,9 +25,9 @@ import sympy as sp
 
 from ..language.elements import STORAGE, Se, Sf
 from ..language.errors import BondGraphError, CausalityError, ModelError
-from ..language.events import margin
 from ..language.graph import BondGraph
-from ..language.switches import Switch
+from ..language.switches import Switch, guard_margin
+from .events import derive_events
 from ..language.symbols import LaneSum, t
 from .laws import _initial_value
 from .system import EquationSystem, StateBlock
@@ -46,7 +46,7 @@ class Mode:
     setting: tuple[bool, ...]
     name: str
     system: EquationSystem | None  # None: its causality conflicts (``conflict`` says how)
-    guards: list[tuple[sp.Rel, sp.Expr]]
+    guards: list[tuple[sp.Basic, sp.Expr]]
     enter: list[tuple[sp.Symbol, sp.Expr, str]]  # (state, its value after entering, the state's element)
     conflict: str | None = None
 
@@ -69,9 +69,6 @@ def derive_switched(graph: BondGraph) -> EquationSystem:
 
     graph.validate()
     switches = list(graph.switches.values())
-    if graph.events:
-        raise ModelError(f"event '{next(iter(graph.events))}': a graph with switched junctions takes no other "
-                         f"events yet (switch '{switches[0].junction}')")
     for s in switches:
         for bond in graph.bonds_of(s.junction):
             if bond.size != 1 or bond.lanes != 1:
@@ -83,7 +80,7 @@ def derive_switched(graph: BondGraph) -> EquationSystem:
         setting = tuple(bool(index >> k & 1) for k in range(len(switches)))
         name = mode_name(switches, setting)
         off = [s.junction for s, on in zip(switches, setting) if not on]
-        probes = {_guard_label(s, not on): margin(s.guard(not on)) for s, on in zip(switches, setting)}
+        probes = {_guard_label(s, not on): guard_margin(s.guard(not on)) for s, on in zip(switches, setting)}
         try:
             system = derive(_mode_graph(graph, off), probes=probes)
         except CausalityError as exc:  # a mode that may never occur: refused only if a run enters it
@@ -111,6 +108,9 @@ def derive_switched(graph: BondGraph) -> EquationSystem:
         modes.append(Mode(index, setting, name, shared, guards, enter))
     first = modes[initial].system
     first.switched = SwitchedModes(switches, modes, initial, switch_states)
+    # the graph's own events read and reset the shared states, in every mode (the jump is then projected onto
+    # the mode's constraints)
+    first.events = derive_events(graph, blocks, {b.element: b.symbols for b in blocks})
     return first
 
 
@@ -123,6 +123,7 @@ def _mode_graph(graph: BondGraph, off: list[str]) -> BondGraph:
     for a 1-junction, an effort source for a 0-junction), each bond keeping its name and direction."""
     g = copy.deepcopy(graph)
     g.switches = {}
+    g.events = {}  # the shared layout's (derive_switched)
     g.initial = {}  # a storage in derivative causality in this mode takes none; the shared layout has them
     for junction in off:
         zero = Sf if g.element(junction).kind == "1" else Se
@@ -253,7 +254,7 @@ def _projection(mode: str, graph, derived, system, blocks) -> list[tuple[sp.Symb
     return [(s, sp.simplify(e), owner[s]) for s, e in zip(z, after) if sp.simplify(e - s) != 0]
 
 
-def readable(relation: sp.Rel) -> str:
+def readable(relation: sp.Basic) -> str:
     """A guard as its author wrote it: placeholders shown as effort(bond), flow(bond) and state(element)."""
     from ..language.symbols import placeholder_element, placeholder_signal
 
