@@ -213,5 +213,13 @@ def _xreplace(expr, rule, memo):
             value, hit = _xreplace(a, rule, memo)
             args.append(value)
             changed |= hit
-        memo[expr] = (expr.func(*args), True) if changed else (expr, False)
+        memo[expr] = (_rebuild(expr.func, args), True) if changed else (expr, False)
     return memo[expr]
+
+
+def _rebuild(func, args):
+    """``func(*args)``; a Max or Min of expressions that are not all numbers is kept as it is: sympy's evaluation
+    compares every pair of its arguments (seconds for a contact law), and they were compared when first built."""
+    if func in (sp.Max, sp.Min) and len(args) == len(set(args)) and not any(a.is_number for a in args):
+        return func(*args, evaluate=False)
+    return func(*args)

@@ -289,7 +289,10 @@ def _switch_derivative(expr: sp.Expr, s: sp.Symbol, memo: Memo) -> sp.Expr:
         if d.is_zero:
             continue
         step = this - other if isinstance(expr, sp.Max) else other - this
-        terms.append(sp.Heaviside(memo.restore(step)) * d)
+        step = memo.restore(step)
+        # a symbolic step is left unevaluated: sympy's evaluation asks its sign of the whole expression (seconds
+        # for a contact lane's), and answers nothing for an expression of free symbols
+        terms.append((sp.Heaviside(step) if step.is_number else sp.Heaviside(step, evaluate=False)) * d)
     return sp.Add(*terms)
 
 
