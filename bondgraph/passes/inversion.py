@@ -29,7 +29,7 @@ def invert_law(el, imposed: sp.Expr, parameters: dict, newton=None) -> sp.Expr:
     law = sp.sympify(el.output(sp.Matrix([x]))[0])
     where = f"{el.kind} '{el.name}' is in derivative causality (its {el.state_letter} depends on other states)"
     try:
-        branches = sp.solve(sp.Eq(law, y), x)
+        branches = [] if _mixed(law, x) else sp.solve(sp.Eq(law, y), x)
     except (NotImplementedError, ValueError, TypeError):
         branches = []
     values = {sym: float(np.ravel(v)[0]) for sym, v in parameters.items()}
@@ -53,6 +53,15 @@ def invert_law(el, imposed: sp.Expr, parameters: dict, newton=None) -> sp.Expr:
                              f"{law.xreplace({x: sp.Symbol(el.state_letter)})} valid for every state; make it "
                              f"linear or change the graph")
     return kept[0].xreplace({y: imposed})
+
+
+def _mixed(law: sp.Expr, x: sp.Symbol) -> bool:
+    """Whether x appears inside a function (sin, exp, ...) and also outside it or inside another: such a law
+    has no closed inverse, and sympy.solve can take many seconds to find that out."""
+    inside = {f for f in law.atoms(sp.Function) if x in f.free_symbols}
+    if not inside:
+        return False
+    return len(inside) > 1 or x in law.xreplace({f: sp.Dummy() for f in inside}).free_symbols
 
 
 def _candidates(branches: list) -> list:
