@@ -404,8 +404,30 @@ def document(system: EquationSystem) -> str:
             jumps = ", ".join(rf"{p.doprint(sym)} \mapsto {p.doprint(expr)}" for sym, expr, _ in ev.jumps)
             out.append(rf"\paragraph{{{tex_text(ev.name)}}} ({tex_text(ev.element)}): when ${guard}$, ${jumps}$ "
                        r"(read from the state before the event).")
+    if system.switched is not None:
+        out += _modes_latex(system, p)
     out.append(r"\end{document}")
     return "\n".join(out) + "\n"
+
+
+def _modes_latex(system: EquationSystem, p) -> list[str]:
+    """A switched graph's modes: each one's state equations in the states, the guards that leave it (as
+    margins, >= 0 where they hold) and the jump into it. The sections above are the initial mode's."""
+    sw = system.switched
+    out = [r"\section*{Modes of the switched junctions}",
+           "The sections above are the initial mode's (" + tex_text(sw.modes[sw.initial].name) + ")."]
+    for mode in sw.modes:
+        out.append(rf"\paragraph{{Mode {mode.index}: {tex_text(mode.name)}.}}")
+        if mode.system is None:
+            out.append("Causal conflict (a run that enters it stops there): " + tex_text(mode.conflict) + ".")
+            continue
+        out += [r"\begin{align*}", _derivative_rows(mode.system, p, substituted=True).body("(no states)"),
+                r"\end{align*}"]
+        leaves = [f"{tex_text(s.junction)} turns {'off' if on else 'on'} when ${p.doprint(m)} \\geq 0$"
+                  for s, on, (_, m) in zip(sw.switches, mode.setting, mode.guards)]
+        jumps = ", ".join(rf"{p.doprint(sym)} \mapsto {p.doprint(expr)}" for sym, expr, _ in mode.enter)
+        out.append("Leaves: " + "; ".join(leaves) + ". Entering it: $" + jumps + "$.")
+    return out
 
 
 def _block_symbol(system: EquationSystem, block) -> sp.Symbol:

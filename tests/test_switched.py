@@ -4,6 +4,7 @@ power balance in every mode, the jump into a mode, and the refusals, each naming
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -114,6 +115,11 @@ def test_equations_show_every_mode_its_guards_and_its_jump(tmp_path):
     assert "Derivative causality eliminated: J2" in text
     assert "slip turns off: t >= t_lock" in text
     assert "p_J1 -> J1*(p_J1 + p_J2)/(J1 + J2)" in text
+    latex = run_cli("equations", "models/clutch_lock.py", "--format", "latex")
+    assert latex.returncode == 0 and r"\paragraph{Mode 0: slip off.}" in latex.stdout
+    data = json.loads(run_cli("equations", "models/clutch_lock.py", "--format", "json").stdout)
+    assert [m["name"] for m in data["modes"]] == ["slip off", "slip on"]
+    assert data["modes"][0]["eliminated"] == ["J2"] and data["switches"][0]["off"] == "t >= t_lock"
     check = run_cli("check", "models/belt_stick_slip.py")
     assert check.returncode == 0 and "mode 0 (slip off): derivative causality for mass" in check.stdout
 

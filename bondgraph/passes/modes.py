@@ -194,6 +194,7 @@ def _in_shared_layout(name, system, blocks, switches, switch_states) -> Equation
     time derivative, a switch state stays constant."""
     derivatives = list(system.derivatives)
     independent = set(system.state_symbols)
+    full = {sym: system.full_derivatives[sym] for sym in system.state_symbols}
     for element, exprs in system.dependent_states.items():
         shared = next((b for b in blocks if b.element == element), None)
         if shared is None:
@@ -202,11 +203,16 @@ def _in_shared_layout(name, system, blocks, switches, switch_states) -> Equation
             rate = sp.diff(phi, t) + sp.Add(*[sp.diff(phi, s) * system.full_derivatives[s]
                                               for s in sorted(phi.free_symbols & independent, key=str)])
             derivatives.append((sym, sp.simplify(rate), element))
+            full[sym] = derivatives[-1][1]
     derivatives += [(sym, sp.Integer(0), s.junction) for s, sym in zip(switches, switch_states)]
+    full.update({sym: sp.Integer(0) for sym in switch_states})
     order = {s: k for k, s in enumerate(s for b in blocks for s in b.symbols)}
     derivatives.sort(key=lambda d: order[d[0]])
     return dataclasses.replace(system, name=name, states=[dataclasses.replace(b) for b in blocks],
-                               derivatives=derivatives)
+                               derivatives=derivatives, full_derivatives=full,
+                               signal_labels={**system.signal_labels,
+                                              **{sym.name: ("on", s.junction, None)
+                                                 for s, sym in zip(switches, switch_states)}})
 
 
 def _projection(mode: str, graph, derived, system, blocks) -> list[tuple[sp.Symbol, sp.Expr, str]]:
