@@ -7,11 +7,12 @@ from __future__ import annotations
 
 import argparse
 
-from . import calibration, chain, common, fem, fmu, rest_stability, scaling, speed_target, sphere, trimming, work_precision
+from . import calibration, chain, common, contact_switches, fem, fmu, rest_stability, scaling, speed_target, sphere, trimming, work_precision
 
 SUITES = {"chain": chain.main, "fem": fem.main, "sphere": sphere.main, "calibration": calibration.main,
           "scaling": scaling.main, "trimming": trimming.main, "work_precision": work_precision.main,
-          "speed_target": speed_target.main, "rest_stability": rest_stability.main, "fmu": fmu.main}
+          "speed_target": speed_target.main, "rest_stability": rest_stability.main, "fmu": fmu.main,
+          "contact_switches": contact_switches.main}
 DEFAULT = ("chain", "fem", "sphere")  # the others take from ten minutes to an hour: run them by name
 
 
