@@ -128,7 +128,9 @@ def _mode_graph(graph: BondGraph, off: list[str]) -> BondGraph:
     for junction in off:
         zero = Sf if g.element(junction).kind == "1" else Se
         for bond in g.bonds_of(junction):
-            name = f"{junction} (off, {bond.name})"
+            name, k = f"{junction} (off, {bond.name})", 2
+            while name in g.nx:  # a user's element may have that name
+                name, k = f"{junction} (off, {bond.name}) #{k}", k + 1
             g.add(zero(name, 0))
             g.nx.remove_edge(bond.src, bond.dst, key=bond.name)
             if bond.src == junction:
