@@ -12,9 +12,9 @@ total angular momentum is kept through it.
 from bondgraph import I, BondGraph, One, R, Zero, flow, t
 
 
-def build(J1=0.2, J2=0.05, b=0.01, t_lock=0.5, w1=10.0):
+def build(J1=0.2, J2=0.05, b=0.01, t_lock=0.5, p1=2.0):
+    """p1: J1's initial angular momentum (J2 starts at rest)."""
     g = BondGraph("clutch_lock")
-    p1 = J1 * w1  # J1's initial angular momentum
     J1, J2, b, t_lock = g.parameters_from(J1=J1, J2=J2, b=b, t_lock=t_lock)
     g.add(One("w1"))
     g.add(I("J1", mass=J1))
