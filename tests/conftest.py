@@ -79,9 +79,11 @@ def power_residual(model, x, t=0.1, scale=1.0) -> tuple[float, float]:
 
     dx = model.rhs(t, x)
     h = scale * 1e-3 * (np.linalg.norm(x) + 1e-3) / (np.linalg.norm(dx) + 1e-30)
+    if model.energy(x, t) != model.energy(x, t + 1e-3):  # H depends on t too: a step short against its changes
+        h = min(h, 1e-6)
 
-    def central(step):
-        return (model.energy(x + step * dx, t) - model.energy(x - step * dx, t)) / (2 * step)
+    def central(step):  # along the motion, time included (a constrained storage follows a source of time)
+        return (model.energy(x + step * dx, t + step) - model.energy(x - step * dx, t - step)) / (2 * step)
 
     dH = (4 * central(h / 2) - central(h)) / 3
     p = model.power(t, x)

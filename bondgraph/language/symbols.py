@@ -218,8 +218,10 @@ def _xreplace(expr, rule, memo):
 
 
 def _rebuild(func, args):
-    """``func(*args)``; a Max or Min of expressions that are not all numbers is kept as it is: sympy's evaluation
-    compares every pair of its arguments (seconds for a contact law), and they were compared when first built."""
-    if func in (sp.Max, sp.Min) and len(args) == len(set(args)) and not any(a.is_number for a in args):
+    """``func(*args)``, except that a Max or Min of distinct expressions, none a number or itself a Max or Min, is
+    kept as it is: sympy's evaluation compares every pair of its arguments (seconds for a contact law), and
+    would only drop an argument that another dominates everywhere."""
+    if func in (sp.Max, sp.Min) and len(args) == len(set(args)) and not any(
+            a.is_number or isinstance(a, (sp.Max, sp.Min)) for a in args):
         return func(*args, evaluate=False)
     return func(*args)
