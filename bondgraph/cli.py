@@ -577,7 +577,7 @@ def cmd_run(args) -> int:
           f"{s['wall_time']:.3f} s wall")
     if "n_events" in s:  # a switched model: its located events and the energy their jumps took
         print(f"events: {s['n_events']} located, {s['event_dissipated']:.6g} J taken out by their jumps")
-    print(accuracy_note(scene, method, rtol, atol, s["atol_scaled"]))
+    print(accuracy_note(scene, method, rtol, atol, s["atol_scaled"], changed=sorted(overrides)))
     print(describe_final(result, module, units))
     if args.out:
         with writing("--out", args.out):
@@ -675,12 +675,16 @@ def _check_loaded(args, loaded) -> None:
         raise UserError(f"SCENE of '{loaded.path.name}': unknown method {method!r} (known: {', '.join(METHODS)})")
 
 
-def accuracy_note(scene: dict, method: str, rtol: float, atol, scaled: bool = True) -> str:
+def accuracy_note(scene: dict, method: str, rtol: float, atol, scaled: bool = True, changed=()) -> str:
     """Which error class a run was chosen for: the scene's defaults come from the work-precision table
-    (docs/benchmarks/work_precision.md), and say so in SCENE["accuracy"]; other settings are the user's."""
+    (docs/benchmarks/work_precision.md), and say so in SCENE["accuracy"]; other settings are the user's.
+    ``changed``: the parameters --set gave (the measured class is the default parameters')."""
     claim = scene.get("accuracy")
     if not claim:
         return "error class: not measured for this scene (no SCENE['accuracy'])"
+    if changed:
+        return (f"error class: not measured with {', '.join(map(one_line, changed))} set; the scene's defaults were "
+                f"measured for: {claim}")
     if (method, rtol, atol) == (scene.get("method"), scene.get("rtol"), scene.get("atol")) \
             and scaled == scene.get("scale_atol", True):
         return f"error class: {claim}"

@@ -276,6 +276,8 @@ def test_run_says_which_error_class_its_settings_were_chosen_for():
     assert accuracy_note(scene, "RosenbrockW", 1e-4, 1e-7) == "error class: CM within 0.1 mm"
     assert "not the scene's default" in accuracy_note(scene, "RK45", 1e-4, 1e-7)
     assert "not measured" in accuracy_note({}, "RK45", 1e-6, 1e-9)
+    assert accuracy_note(scene, "RosenbrockW", 1e-4, 1e-7, changed=["nx"]).startswith(
+        "error class: not measured with nx set; the scene's defaults were measured for: CM within 0.1 mm")
     proc = run_cli("run", str(MODELS / "mass_spring_damper.py"), "--t-end", "1", "--method", "RosenbrockW")
     assert proc.returncode == 0, proc.stderr
     assert "with RosenbrockW" in proc.stdout and "error class:" in proc.stdout
