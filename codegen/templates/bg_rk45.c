@@ -5,6 +5,7 @@
 
 #include <float.h>
 #include <stdlib.h>
+#include <string.h>
 
 static const double bg_rk_c[6] = {0.0, 1.0 / 5, 3.0 / 10, 4.0 / 5, 8.0 / 9, 1.0};
 static const double bg_rk_a[6][5] = {
@@ -45,6 +46,25 @@ static double bg_rms(const double *v, int n)
     int i;
     for (i = 0; i < n; i++) s += v[i] * v[i];
     return sqrt(s) / sqrt((double)n);
+}
+
+/* out = sum of c[j] k[j] over the first ``terms`` stages (1 to 7), added up in the order of j from 0.0, as
+ * scipy's dot; one sweep over the states, the stages' test hoisted out of the loop by the branch predictor */
+static void bg_stage_sum(int n, int terms, const double *c, double *const *k, double *restrict out)
+{
+    const double *k0 = k[0], *k1 = k[1], *k2 = k[2], *k3 = k[3], *k4 = k[4], *k5 = k[5], *k6 = k[6];
+    int i;
+    for (i = 0; i < n; i++) {
+        double v = 0.0;
+        v += k0[i] * c[0];
+        if (terms > 1) v += k1[i] * c[1];
+        if (terms > 2) v += k2[i] * c[2];
+        if (terms > 3) v += k3[i] * c[3];
+        if (terms > 4) v += k4[i] * c[4];
+        if (terms > 5) v += k5[i] * c[5];
+        if (terms > 6) v += k6[i] * c[6];
+        out[i] = v;
+    }
 }
 
 static void bg_rk45_f(bg_rk45 *S, double t, const double *y, double *f)
@@ -140,23 +160,18 @@ static int bg_rk45_step(bg_rk45 *S)
         h_abs = fabs(h);
         memcpy(k[0], S->f, sizeof(double) * n);
         for (s = 1; s < 6; s++) {
-            for (i = 0; i < n; i++) {
-                double dy = 0.0;
-                for (j = 0; j < s; j++) dy += k[j][i] * bg_rk_a[s][j];
-                S->work[i] = S->y[i] + dy * h;
-            }
+            bg_stage_sum(n, s, bg_rk_a[s], k, S->work);
+            for (i = 0; i < n; i++) S->work[i] = S->y[i] + S->work[i] * h;
             bg_rk45_f(S, t + bg_rk_c[s] * h, S->work, k[s]);
         }
-        for (i = 0; i < n; i++) {
-            double dy = 0.0;
-            for (j = 0; j < 6; j++) dy += k[j][i] * bg_rk_b[j];
-            S->y_new[i] = S->y[i] + h * dy;
-        }
+        bg_stage_sum(n, 6, bg_rk_b, k, S->y_new);
+        for (i = 0; i < n; i++) S->y_new[i] = S->y[i] + h * S->y_new[i];
         bg_rk45_f(S, t + h, S->y_new, k[6]);
+        bg_stage_sum(n, 7, bg_rk_e, k, S->work);
         for (i = 0; i < n; i++) {
-            double e = 0.0, scale = S->atol[i] + fmax(fabs(S->y[i]), fabs(S->y_new[i])) * S->rtol;
-            for (j = 0; j < 7; j++) e += k[j][i] * bg_rk_e[j];
-            S->work[i] = e * h / scale;
+            const double u = fabs(S->y[i]), v = fabs(S->y_new[i]);
+            const double larger = (u > v || u != u) ? u : v; /* np.maximum: a NaN wins */
+            S->work[i] = S->work[i] * h / (S->atol[i] + larger * S->rtol);
         }
         error = bg_rms(S->work, n);
         if (error < 1) {
