@@ -110,7 +110,15 @@ class KernelSources:
         for name, matrix in self.kernel.matrix_data():
             upper = symmetric_blocks(matrix)
             column = picked_columns(matrix)
-            if column is not None:
+            if column is not None and 2 * np.count_nonzero(column >= 0) < matrix.shape[0]:
+                # mostly empty rows (a selection's transpose): zeros, then the few picked entries written
+                rows = np.flatnonzero(column >= 0)
+                lines += c_array("int", f"bg_m_{name}_row", rows, 16)
+                lines += c_array("int", f"bg_m_{name}_column", column[rows], 16)
+                lines.append(f"static const bg_scatter bg_mat_{name} = {{{matrix.shape[0]}, {rows.size}, "
+                             f"bg_m_{name}_row, bg_m_{name}_column}};")
+                kind = "scatter"
+            elif column is not None:
                 lines += c_array("int", f"bg_m_{name}_column", column, 16)
                 lines.append(f"static const bg_pick bg_mat_{name} = {{{matrix.shape[0]}, bg_m_{name}_column}};")
                 kind = "pick"
