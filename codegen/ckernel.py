@@ -19,19 +19,126 @@ from bondgraph.language.names import c_comment, c_string, escape, one_line
 from bondgraph.language.symbols import Broadcast, LaneMax, LaneMin, LaneSum, MatVec, Solve
 from bondgraph.passes import EquationSystem
 
-from .cprinter import BLOCK_OPERATORS, CPrinter, c_name
+from .cprinter import BLOCK_OPERATORS, PREFIX, CPrinter, c_name
 from .optimize import Full
 from .tolerances import state_scales
 
 
+def _names(expr) -> set[str]:
+    """The C names an expression reads (for the order of statements only: every symbol, prefixed)."""
+    return {PREFIX + sym.name for sym in sp.sympify(expr).free_symbols}
+
+
+@dataclass
+class _Item:
+    """One statement of a function body: a plain line (``kind`` "line", never moved), an element's comment,
+    a scalar statement or a block operator's call ("scalar", "call": lines that may move before a loop they
+    do not depend on), or one loop body over ``n`` entries ("loop": element-wise, entry i reads entry i)."""
+
+    kind: str
+    text: str
+    reads: set = field(default_factory=set)
+    writes: set = field(default_factory=set)
+    n: int | None = None
+    note: str = ""
+    accumulates: set = field(default_factory=set)  # the scalars a loop sums into (complete after the loop)
+    comment: str | None = None
+
+
+@dataclass
+class _Loop:
+    n: int
+    body: list = field(default_factory=list)
+    reads: set = field(default_factory=set)
+    writes: set = field(default_factory=set)
+    accumulates: set = field(default_factory=set)
+
+
 @dataclass
 class Statements:
-    """Lines of C in one function body, and the scalars that body declares."""
+    """The statements of one function body, and its lines of C (:attr:`lines`): consecutive loops over the
+    same number of entries are fused into one loop (their bodies in order, commented by element), and a
+    scalar or a block operator's call that no loop before it feeds is moved above that loop, so that a
+    chain of element-wise lane assignments runs as one sweep over the lanes. Each entry's arithmetic is
+    unchanged: a fused body computes entry i exactly as the separate loops did."""
 
-    lines: list[str] = field(default_factory=list)
+    items: list = field(default_factory=list)
+    fuse: bool = True
 
     def add(self, line: str) -> None:
-        self.lines.append(line)
+        self.items.append(_Item("line", line))
+
+    def comment(self, text: str) -> None:
+        self.items.append(_Item("comment", text))
+
+    def scalar(self, line: str, reads: set, writes: set) -> None:
+        self.items.append(_Item("scalar", line, set(reads), set(writes)))
+
+    def call(self, line: str, reads: set, writes: set) -> None:
+        self.items.append(_Item("call", line, set(reads), set(writes)))
+
+    def loop(self, n: int, body: str, reads: set, writes: set, note: str = "", accumulates=()) -> None:
+        self.items.append(_Item("loop", body, set(reads), set(writes), int(n), note, set(accumulates)))
+
+    @property
+    def lines(self) -> list[str]:
+        out: list[str] = []
+        shown = [None]  # the element comment last printed at the top level
+        pending: list[_Loop] = []
+
+        def show(comment):
+            if comment is not None and comment != shown[0]:
+                out.append(comment)
+                shown[0] = comment
+
+        def flush():
+            if not pending:
+                return
+            loop = pending.pop()
+            head = f"for (i = 0; i < {loop.n}; i++)"
+            if len(loop.body) == 1:
+                item = loop.body[0]
+                show(item.comment)
+                out.append(f"{head} {item.text}" + (f"  {item.note}" if item.note else ""))
+                return
+            out.append(head + " {")
+            last = shown[0]
+            for item in loop.body:
+                if item.comment is not None and item.comment != last:
+                    out.append("    " + item.comment)
+                    last = item.comment
+                out.append("    " + item.text + (f"  {item.note}" if item.note else ""))
+            out.append("}")
+            shown[0] = None  # the next statement names its element again
+
+        comment = None
+        for item in self.items:
+            if item.kind == "comment":
+                comment = item.text
+                continue
+            item.comment = comment
+            loop = pending[0] if pending else None
+            if item.kind == "loop":
+                if (self.fuse and loop is not None and loop.n == item.n and not item.reads & loop.accumulates):
+                    loop.body.append(item)
+                else:
+                    flush()
+                    pending.append(_Loop(item.n, [item]))
+                    loop = pending[0]
+                loop.reads |= item.reads
+                loop.writes |= item.writes
+                loop.accumulates |= item.accumulates
+            elif item.kind in ("scalar", "call"):
+                if loop is not None and (item.reads & loop.writes or item.writes & (loop.reads | loop.writes)):
+                    flush()
+                show(item.comment)
+                out.append(item.text)
+            else:
+                flush()
+                show(item.comment)
+                out.append(item.text)
+        flush()
+        return out
 
 
 class CKernel:
@@ -128,7 +235,7 @@ class CKernel:
                 arg = tmp
             result = self._fresh("m")
             self._buffer(result, rows)
-            out.add(f"bg_mv_{name}({self.array(arg)}, {self.array(result)});")
+            out.call(f"bg_mv_{name}({self.array(arg)}, {self.array(result)});", {self.array(arg)}, {self.array(result)})
             return result
         # a reduction over lanes
         arg = args[0]
@@ -142,8 +249,8 @@ class CKernel:
         start, step = {LaneSum: ("0.0", "{r} += {v};"), LaneMax: ("-INFINITY", "{r} = fmax({r}, {v});"),
                        LaneMin: ("INFINITY", "{r} = fmin({r}, {v});")}[type(node)]
         r = c_name(result)
-        out.add(f"double {r} = {start};")
-        out.add(f"for (i = 0; i < {n}; i++) {step.format(r=r, v=self.expr(arg))}")
+        out.scalar(f"double {r} = {start};", set(), {r})
+        out.loop(n, step.format(r=r, v=self.expr(arg)), _names(arg) | {r}, {r}, accumulates={r})
         return result
 
     def array(self, sym: sp.Symbol) -> str:
@@ -151,7 +258,7 @@ class CKernel:
         return c_name(sym)
 
     def loop(self, target: sp.Symbol, expr, n: int, out: Statements) -> None:
-        out.add(f"for (i = 0; i < {n}; i++) {c_name(target)}[i] = {self.expr(expr)};")
+        out.loop(n, f"{c_name(target)}[i] = {self.expr(expr)};", _names(expr), {c_name(target)})
 
     def assign(self, target: sp.Symbol, expr, out: Statements) -> None:
         """One assignment: a loop into the target's work array, or a scalar declaration."""
@@ -161,7 +268,7 @@ class CKernel:
             self._buffer(target, n)
             self.loop(target, lowered, n, out)
         else:
-            out.add(f"const double {c_name(target)} = {self.expr(lowered)};")
+            out.scalar(f"const double {c_name(target)} = {self.expr(lowered)};", _names(lowered), {c_name(target)})
 
     # ---------------------------------------------------------------- the model's parts
     def _constants(self) -> Statements:
@@ -186,7 +293,7 @@ class CKernel:
         current = None
         for index, (a, expr) in enumerate(self.code.assignments):
             if a.element != current:
-                out.add(f"/* {c_comment(a.element)} ({a.kind}) */")
+                out.comment(f"/* {c_comment(a.element)} ({a.kind}) */")
                 current = a.element
             for sym, e in self.code.temporaries.get(index, []):
                 if fusion is None or sym not in fusion.dead_temporaries:
@@ -207,9 +314,9 @@ class CKernel:
             lowered = self.lower(expr, out)
             note = f"/* d{sym.name}/dt ({c_comment(element)}) */"
             if lanes > 1:
-                out.add(f"for (i = 0; i < {lanes}; i++) dx[{offset} + i] = {self.expr(lowered)};  {note}")
+                out.loop(lanes, f"dx[{offset} + i] = {self.expr(lowered)};", _names(lowered), {f"dx@{offset}"}, note)
             else:
-                out.add(f"dx[{offset}] = {self.expr(lowered)};  {note}")
+                out.scalar(f"dx[{offset}] = {self.expr(lowered)};  {note}", _names(lowered), {f"dx@{offset}"})
 
     def rhs(self) -> Statements:
         out = self.signal_statements(self.code.rhs_fusion([]))
@@ -237,7 +344,7 @@ class CKernel:
         out = self.signal_statements() if reads else Statements()
         for k, (name, expr) in enumerate(outputs):
             lowered = self.lower(expr, out)
-            out.add(f"y[{k}] = {self.expr(lowered)};  /* {c_comment(name)} */")
+            out.scalar(f"y[{k}] = {self.expr(lowered)};  /* {c_comment(name)} */", _names(lowered), {f"y@{k}"})
         return out
 
     def atol_scale(self) -> Statements:
