@@ -68,6 +68,13 @@ class CompiledRhs:
         lib.bondgraph_kernel_bind(handle, self._scalars.ctypes.data, ctypes.addressof(self._pointers))
         self._call = lib.bondgraph_kernel_rhs
         self.python_rhs = model.rhs
+        try:  # a library without it (built before it existed) samples outputs in Python
+            lib.bondgraph_kernel_n_outputs.restype = ctypes.c_long
+            self._n_outputs = int(lib.bondgraph_kernel_n_outputs())
+            lib.bondgraph_kernel_outputs.argtypes = [ctypes.c_void_p, ctypes.c_long] + [ctypes.c_void_p] * 3
+            lib.bondgraph_kernel_outputs.restype = None
+        except AttributeError:
+            self._n_outputs = -1
 
     @property
     def native_rk45(self):
@@ -75,6 +82,37 @@ class CompiledRhs:
         from .native_rk45 import NativeRK45
 
         return NativeRK45
+
+    def sampled_outputs(self, model, t, y, names, chunk=256):
+        """The outputs ``names`` of ``model`` at the samples (t[k], y[:, k]), computed by the kernel, laid out
+        as simulate's sampled_outputs lays out the module's own (fields time-first, the rest time-last); None
+        when the kernel cannot (then the module's outputs do it). The module's outputs at the first sample give
+        each output's shape and type; the kernel computes every sample, ``chunk`` samples per call."""
+        if self._n_outputs <= 0 or not names or not t.size or numpy.iscomplexobj(y):
+            return None
+        first = model.outputs(t[0], y[:, 0], None)
+        layout, offset = {}, 0
+        for key in model.output_names:
+            shape = numpy.shape(first[key])
+            layout[key] = (offset, shape, numpy.asarray(first[key]).dtype)
+            offset += int(numpy.prod(shape, dtype=int))
+        if offset != self._n_outputs:
+            return None
+        m = t.size
+        times = numpy.ascontiguousarray(t, dtype=float)
+        values = numpy.empty((m, offset))
+        for start in range(0, m, chunk):
+            stop = min(start + chunk, m)
+            states = numpy.ascontiguousarray(y[:, start:stop].T, dtype=float)
+            self._lib.bondgraph_kernel_outputs(self._handle, stop - start, times[start:].ctypes.data,
+                                               states.ctypes.data, values[start:].ctypes.data)
+        outputs = {}
+        for key in names:
+            start, shape, dtype = layout[key]
+            size = int(numpy.prod(shape, dtype=int))
+            stacked = values[:, start:start + size].reshape((m,) + shape).astype(dtype, copy=False)
+            outputs[key] = stacked if key in model.lane_outputs else stacked.T
+        return outputs
 
     def __call__(self, t, x, *args, **kwargs):
         if args or kwargs or numpy.iscomplexobj(x):

@@ -225,6 +225,12 @@ def sampled_outputs(model, t, y, wanted):
     """The wanted outputs at every sample; lane fields time-first, scalars and vectors time-last like y."""
     outputs = {}
     names = [key for key in model.output_names if wanted is None or key in wanted]
+    compiled = getattr(getattr(model, "rhs", None), "sampled_outputs", None)  # a compiled rhs (ckernel.py)
+    if names and t.size and compiled is not None:
+        fast = compiled(model, t, y, names)
+        if fast is not None:
+            outputs.update(fast)
+            names = []
     if names and t.size:
         samples = [model.outputs(tk, y[:, k], names) for k, tk in enumerate(t)]
         for key in names:

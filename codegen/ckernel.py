@@ -80,6 +80,19 @@ class Statements:
     def loop(self, n: int, body: str, reads: set, writes: set, note: str = "", accumulates=()) -> None:
         self.items.append(_Item("loop", body, set(reads), set(writes), int(n), note, set(accumulates)))
 
+    def prune(self, is_result) -> None:
+        """Drop the statements whose values reach no result (``is_result(name)`` of what a statement writes),
+        going backward: a function that needs a few signals computes those only."""
+        needed: set = set()
+        kept = []
+        for item in reversed(self.items):
+            if item.kind in ("scalar", "call", "loop") and not any(is_result(w) for w in item.writes) \
+                    and not item.writes & needed:
+                continue
+            needed |= item.reads
+            kept.append(item)
+        self.items = kept[::-1]
+
     @property
     def lines(self) -> list[str]:
         out: list[str] = []
@@ -346,6 +359,33 @@ class CKernel:
             lowered = self.lower(expr, out)
             out.scalar(f"y[{k}] = {self.expr(lowered)};  /* {c_comment(name)} */", _names(lowered), {f"y@{k}"})
         return out
+
+    def sampled_outputs(self) -> tuple[Statements, int]:
+        """Every time-varying output, in the module's order (its OUTPUT_NAMES), flattened as numpy lays it out:
+        a scalar, a vector's entries, a field's lanes, a field of vectors lane by lane (entry ``k i + c``); and
+        how many numbers that is. What a compiled rhs samples outputs with (bondgraph_runtime/ckernel.py)."""
+        assigned = {a.target for a in self.s.assignments}
+        items = {name: list(e) if isinstance(e, sp.MatrixBase) else [e] for name, e in self.s.outputs.items()}
+        reads = any(sp.sympify(e).free_symbols & assigned for entries in items.values() for e in entries)
+        out = self.signal_statements() if reads else Statements()
+        offset = 0
+        for name, expr in self.s.outputs.items():
+            entries = items[name]
+            sizes = [self.size_of(e) for e in entries]
+            lanes = next((n for n in sizes if n is not None), None)
+            note = f"/* {c_comment(name)} */"
+            for c, entry in enumerate(entries):
+                lowered = self.lower(entry, out)
+                value = self.expr(lowered)
+                if lanes is None:
+                    out.scalar(f"y[{offset + c}] = {value};  {note}", _names(lowered), {f"y@{offset + c}"})
+                    continue
+                slot = f"{offset} + i" if len(entries) == 1 and not isinstance(expr, sp.MatrixBase) else \
+                    f"{offset} + {len(entries)}*i + {c}"
+                out.loop(lanes, f"y[{slot}] = {value};", _names(lowered), {f"y@{offset}.{c}"}, note)
+            offset += len(entries) * (lanes or 1)
+        out.prune(lambda name: name.startswith("y@"))
+        return out, offset
 
     def atol_scale(self) -> Statements:
         """The scale of each state's absolute tolerance (codegen/tolerances.py), for the embedded integrator."""

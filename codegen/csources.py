@@ -11,6 +11,7 @@ import jinja2
 import numpy as np
 import scipy.sparse as sps
 
+from bondgraph.language.errors import ModelError
 from bondgraph.language.names import c_comment, c_number
 from bondgraph.language.version import VERSION
 from bondgraph.passes import EquationSystem
@@ -81,6 +82,11 @@ class KernelSources:
         self.outputs = self.kernel.outputs().lines
         self.atol_scale = self.kernel.atol_scale().lines
         self.output_names = [name for name, _ in self.kernel.scalar_outputs()]
+        try:  # every output, fields included, for a compiled rhs's samples; none when C cannot express one
+            sampled, self.n_sampled = self.kernel.sampled_outputs()
+            self.sampled = sampled.lines
+        except ModelError:
+            self.sampled, self.n_sampled = [], -1
         self.files = {KERNEL: self._kernel(source_name, source_hash).encode(), DATA: self._data().encode()}
 
     def _kernel(self, source_name: str, source_hash: str) -> str:
@@ -96,7 +102,8 @@ class KernelSources:
             constraints=k.constraints(),
             constants=k.constants.lines,
             bindings=k.parameter_bindings() + k.constant_bindings() + k.work_bindings() + k.state_bindings(),
-            rhs=self.rhs, outputs=self.outputs, atol_scale=self.atol_scale)
+            rhs=self.rhs, outputs=self.outputs, atol_scale=self.atol_scale, sampled=self.sampled,
+            n_sampled=self.n_sampled)
         digest = hashlib.sha256(text.split("\n", 1)[1].encode()).hexdigest()
         return text.replace("@DIGEST@", digest, 1)
 

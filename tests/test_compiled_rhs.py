@@ -56,6 +56,25 @@ def test_sphere_kernel_equals_the_module_along_an_impact(sphere):
     assert terms
 
 
+def test_outputs_sampled_by_the_kernel_equal_the_modules(sphere):
+    """simulate samples a compiled rhs's outputs in C (fields over lanes included): the module's numbers, shapes
+    and types to round-off, at states in free fall and in contact."""
+    from bondgraph_runtime.simulate import sampled_outputs
+
+    module, library = sphere
+    model = module.Model()
+    run = model.simulate(0.095, t_eval=[0.0, 0.085, 0.09, 0.095])
+    compiled = module.Model()
+    use_compiled_rhs(compiled, library)
+    got = compiled.rhs.sampled_outputs(compiled, run.t, run.y, list(compiled.output_names))
+    ref = sampled_outputs(model, run.t, run.y, None)
+    assert got is not None and set(got) == set(ref) - set(model.static_outputs)
+    for key, value in got.items():
+        assert value.shape == ref[key].shape and value.dtype == ref[key].dtype, key
+        assert np.abs(value - ref[key]).max() <= 1e-12 * max(np.abs(ref[key]).max(), 1e-300), key
+    assert ref["contact_count"].max() > 0
+
+
 def test_overridden_parameters_reach_the_kernel(sphere):
     module, library = sphere
     weights = module.Model().parameters["block_m1"]

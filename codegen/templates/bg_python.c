@@ -3,6 +3,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#define BG_SAMPLED_OUTPUTS
 #include "bondgraph_model.c"
 
 #if defined(_WIN32)
@@ -49,6 +50,18 @@ BG_EXPORT void bondgraph_kernel_rhs(void *model, double t, const double *x, doub
 }
 
 BG_EXPORT void bondgraph_kernel_free(void *model) { free(model); }
+
+/* how many numbers bondgraph_kernel_outputs writes per sample (< 0: the kernel cannot compute every output) */
+BG_EXPORT long bondgraph_kernel_n_outputs(void) { return BG_N_SAMPLED; }
+
+/* every time-varying output at m samples: t[m], x[m][BG_N_STATES] into y[m][bondgraph_kernel_n_outputs()] */
+BG_EXPORT void bondgraph_kernel_outputs(void *model, long m, const double *t, const double *x, double *y)
+{
+    long k;
+    if (BG_N_SAMPLED <= 0) return;
+    for (k = 0; k < m; k++)
+        bg_sampled_outputs((bg_model *)model, t[k], x + (size_t)k * BG_N_STATES, y + (size_t)k * BG_N_SAMPLED);
+}
 
 /* ---------------------------------------------------------------- scipy's RK45 in C (bg_rk45.c) */
 #include "bg_rk45.c"
