@@ -81,6 +81,81 @@ def _compiled_rhs_section(module, folder: Path, horizon: float) -> list[str]:
     return lines
 
 
+def main_job(t_end: float | None = None) -> dict:
+    """The paper driver's Case 1 (``./run.sh``, ``python -m bondgraph.paper --case 1``) in this process, without
+    the compile cache, split into its parts: CPU and wall seconds of the compile (module and compiled rhs), the
+    simulation (RK45 in C), the sampling of the outputs and the measures and figures; the rhs calls and the
+    paper's two indentations."""
+    import importlib
+
+    from bondgraph import paper
+    from bondgraph.cache import compiled_module, import_module
+    from bondgraph_runtime import use_compiled_rhs
+    from codegen.cbuild import find_compiler
+
+    simulate_module = importlib.import_module("bondgraph_runtime.simulate")  # the module, not its function
+    spent = {}
+
+    def timed(key, fn, *args):
+        c0, w0 = time.process_time(), time.perf_counter()
+        try:
+            return fn(*args)
+        finally:
+            c, w = spent.get(key, (0.0, 0.0))
+            spent[key] = (c + time.process_time() - c0, w + time.perf_counter() - w0)
+
+    plain = simulate_module.sampled_outputs
+    simulate_module.sampled_outputs = lambda *a: timed("outputs", plain, *a)
+    compiler = find_compiler()
+    folder = Path(tempfile.mkdtemp())
+    try:
+        c0, w0 = time.process_time(), time.perf_counter()
+        with compiled_module(ROOT / "models" / "sphere_drop.py", use_cache=False, compiler=compiler) as obtained:
+            module = import_module(obtained)
+            model = module.Model()
+            kernel = use_compiled_rhs(model, obtained.kernel)
+            spent["compile"] = (time.process_time() - c0, time.perf_counter() - w0)
+            scene = module.SCENE
+            t_end = float(t_end or scene["t_end"])
+            t_eval = np.linspace(0.0, t_end, int(round(t_end * 2000)) + 1)
+            result = timed("simulate", model.simulate, t_end, scene["method"], scene["rtol"], scene["atol"], t_eval,
+                           None, scene.get("max_step", np.inf))
+            result.stats["compile_time"], result.stats["compiled_module_reused"] = 0.0, False
+            numbers = timed("figures", lambda: (paper.measure(1, model, result),
+                                                paper.figures(1, model, result, folder))[0])
+            x = np.ascontiguousarray(result.y[:, np.searchsorted(result.t, 0.09)])
+            per_call = interleaved_cpu([lambda: kernel(0.09, x)], rounds=10)[0]["cpu"]
+    finally:
+        simulate_module.sampled_outputs = plain
+        shutil.rmtree(folder, ignore_errors=True)
+    simulation = tuple(a - b for a, b in zip(spent["simulate"], spent["outputs"]))
+    return {"compile": spent["compile"], "simulation": simulation, "outputs": spent["outputs"],
+            "figures": spent["figures"], "nfev": result.stats["nfev"], "rhs_call": per_call,
+            "first_impact_mm": numbers.get("first_impact_indentation_mm"),
+            "rest_mm": numbers.get("rest_indentation_mm")}
+
+
+def _main_job_section(quick: bool) -> list[str]:
+    got = main_job(0.3 if quick else None)
+    total = [sum(v[k] for v in (got["compile"], got["simulation"], got["outputs"], got["figures"])) for k in (0, 1)]
+    lines = ["", "## The main job: `./run.sh` (Case 1, 3 s, compiled rhs), without the compile cache", "",
+             "`python -m bondgraph.paper --case 1 --no-cache`, its parts run in this process (benchmarks/fmu.py "
+             "main_job): the compile (module, sidecar and compiled rhs), the simulation (scipy's RK45 in C on the "
+             "compiled rhs), the sampling of the outputs at 2000 samples a second (in C by the compiled rhs) and "
+             "the paper's measures and figures. Python's start and imports (about 2 s) come on top.", "",
+             "| part | CPU s | wall s |", "|---|---|---|"]
+    for key, label in (("compile", "compile"), ("simulation", f"simulation ({got['nfev']} rhs calls)"),
+                       ("outputs", "outputs sampled"), ("figures", "measures and figures")):
+        lines.append(f"| {label} | {got[key][0]:.2f} | {got[key][1]:.2f} |")
+    lines += [f"| total | {total[0]:.2f} | {total[1]:.2f} |", "",
+              f"One rhs call of the compiled kernel at t = 0.09 s (through ctypes): {got['rhs_call'] * 1e6:.1f} us. "
+              f"First impact {got['first_impact_mm']:.6g} mm, rest {got['rest_mm']:.6g} mm."
+              if got["rest_mm"] is not None else
+              f"One rhs call of the compiled kernel at t = 0.09 s (through ctypes): {got['rhs_call'] * 1e6:.1f} us."]
+    print("\n".join(lines[-8:]), flush=True)
+    return lines
+
+
 def main(quick: bool = False) -> None:
     try:
         import fmpy
@@ -159,6 +234,7 @@ def main(quick: bool = False) -> None:
               f"| Co-Simulation FMU | {fmu_cpu:.2f} | {module_cpu / fmu_cpu:.1f}x faster | {drift:.2g} mm |"]
     print("\n".join(lines[-2:]), flush=True)
     lines += _compiled_rhs_section(module, folder, 0.1 if quick else 0.3)
+    lines += _main_job_section(quick)
     path = out_dir() / "fmu.md"
     write_atomically(path, "\n".join(lines) + "\n")
     print(f"wrote {shown(path)}")
