@@ -289,8 +289,22 @@ def _switch_derivative(expr: sp.Expr, s: sp.Symbol, memo: Memo) -> sp.Expr:
         if d.is_zero:
             continue
         step = this - other if isinstance(expr, sp.Max) else other - this
-        terms.append(sp.Heaviside(memo.restore(step)) * d)
+        terms.append(_step(memo.restore(step)) * d)
     return sp.Add(*terms)
+
+
+def _step(arg: sp.Expr) -> sp.Expr:
+    """sp.Heaviside(arg), less sympy's check that ``arg`` is real: that check splits the argument into real and
+    imaginary parts (seconds for a contact law's large argument) and can only raise, so the step is the same."""
+    if arg.is_extended_negative:
+        return sp.S.Zero
+    if arg.is_extended_positive:
+        return sp.S.One
+    if arg.is_zero:
+        return sp.S.Half
+    if arg is sp.S.NaN:
+        return sp.S.NaN
+    return sp.Heaviside(arg, evaluate=False)
 
 
 def lane_derivative(expr: sp.Expr, s: sp.Symbol, row_lane: bool = True, memo: Memo | None = None) -> Op | None:
