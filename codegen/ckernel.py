@@ -9,6 +9,7 @@ element-wise. Work arrays live in the model's struct, allocated once; nothing is
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -93,36 +94,14 @@ class Statements:
             kept.append(item)
         self.items = kept[::-1]
 
-    @property
-    def lines(self) -> list[str]:
-        out: list[str] = []
-        shown = [None]  # the element comment last printed at the top level
+    def _blocks(self) -> list:
+        """The items in their final order, each loop joined with the loops fused into it (a _Loop)."""
+        blocks: list = []
         pending: list[_Loop] = []
 
-        def show(comment):
-            if comment is not None and comment != shown[0]:
-                out.append(comment)
-                shown[0] = comment
-
         def flush():
-            if not pending:
-                return
-            loop = pending.pop()
-            head = f"for (i = 0; i < {loop.n}; i++)"
-            if len(loop.body) == 1:
-                item = loop.body[0]
-                show(item.comment)
-                out.append(f"{head} {item.text}" + (f"  {item.note}" if item.note else ""))
-                return
-            out.append(head + " {")
-            last = shown[0]
-            for item in loop.body:
-                if item.comment is not None and item.comment != last:
-                    out.append("    " + item.comment)
-                    last = item.comment
-                out.append("    " + item.text + (f"  {item.note}" if item.note else ""))
-            out.append("}")
-            shown[0] = None  # the next statement names its element again
+            if pending:
+                blocks.append(pending.pop())
 
         comment = None
         for item in self.items:
@@ -132,7 +111,7 @@ class Statements:
             item.comment = comment
             loop = pending[0] if pending else None
             if item.kind == "loop":
-                if (self.fuse and loop is not None and loop.n == item.n and not item.reads & loop.accumulates):
+                if self.fuse and loop is not None and loop.n == item.n and not item.reads & loop.accumulates:
                     loop.body.append(item)
                 else:
                     flush()
@@ -141,17 +120,69 @@ class Statements:
                 loop.reads |= item.reads
                 loop.writes |= item.writes
                 loop.accumulates |= item.accumulates
-            elif item.kind in ("scalar", "call"):
-                if loop is not None and (item.reads & loop.writes or item.writes & (loop.reads | loop.writes)):
-                    flush()
-                show(item.comment)
-                out.append(item.text)
             else:
-                flush()
-                show(item.comment)
-                out.append(item.text)
+                if item.kind not in ("scalar", "call") or (loop is not None and (
+                        item.reads & loop.writes or item.writes & (loop.reads | loop.writes))):
+                    flush()
+                blocks.append(item)
         flush()
-        return out
+        return blocks
+
+    def render(self) -> tuple[list[str], set[str]]:
+        """(the lines of C, the work arrays that became locals): an array that one fused loop writes and only
+        that loop reads is a local of the loop's body, entry i's value held in a register, not stored."""
+        blocks = self._blocks()
+        read_by: dict[str, set[int]] = {}
+        for k, block in enumerate(blocks):
+            for name in block.reads:
+                read_by.setdefault(name, set()).add(k)
+        local: set[str] = set()
+        for k, block in enumerate(blocks):
+            if isinstance(block, _Loop) and len(block.body) > 1:
+                local |= {item.text.split("[", 1)[0] for item in block.body
+                          if not item.accumulates and item.text.startswith(PREFIX) and item.writes
+                          and read_by.get(next(iter(item.writes)), set()) <= {k}}
+        pattern = re.compile("|".join(re.escape(n) + r"\[i\]" for n in sorted(local))) if local else None
+
+        def localised(text: str) -> str:
+            if pattern is None:
+                return text
+            head = text.split(" = ", 1)[0]
+            if head.endswith("[i]") and head[:-3] in local:
+                text = "const double " + head[:-3] + " = " + text.split(" = ", 1)[1]
+            return pattern.sub(lambda m: m.group(0)[:-3], text)
+
+        out: list[str] = []
+        shown = None  # the element comment last printed at the top level
+        for block in blocks:
+            if not isinstance(block, _Loop):
+                if block.comment is not None and block.comment != shown:
+                    out.append(block.comment)
+                    shown = block.comment
+                out.append(block.text)
+                continue
+            head = f"for (i = 0; i < {block.n}; i++)"
+            if len(block.body) == 1:
+                item = block.body[0]
+                if item.comment is not None and item.comment != shown:
+                    out.append(item.comment)
+                    shown = item.comment
+                out.append(f"{head} {item.text}" + (f"  {item.note}" if item.note else ""))
+                continue
+            out.append(head + " {")
+            last = shown
+            for item in block.body:
+                if item.comment is not None and item.comment != last:
+                    out.append("    " + item.comment)
+                    last = item.comment
+                out.append("    " + localised(item.text) + (f"  {item.note}" if item.note else ""))
+            out.append("}")
+            shown = None  # the next statement names its element again
+        return out, local
+
+    @property
+    def lines(self) -> list[str]:
+        return self.render()[0]
 
 
 class CKernel:
@@ -432,9 +463,10 @@ class CKernel:
         """bg_constants' bindings: every work array, the constants' own included, writable."""
         return [f"double *{name} = M->{name};" for name in self.buffers]
 
-    def work_bindings(self) -> list[str]:
+    def work_bindings(self, local=frozenset()) -> list[str]:
+        """The work arrays' bindings, less the constants' and those of ``local`` (a function's loop locals)."""
         constants = set(self._constant_buffers())
-        return [f"double *{name} = M->{name};" for name in self.buffers if name not in constants]
+        return [f"double *{name} = M->{name};" for name in self.buffers if name not in constants | set(local)]
 
     def state_bindings(self) -> list[str]:
         lines = []

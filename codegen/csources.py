@@ -78,15 +78,15 @@ class KernelSources:
     def __init__(self, system: EquationSystem, *, source_name: str, source_hash: str):
         self.s = system
         self.kernel = CKernel(system, ModelCode(system, None))
-        self.rhs = self.kernel.rhs().lines
-        self.outputs = self.kernel.outputs().lines
+        self.rhs, self.rhs_locals = self.kernel.rhs().render()
+        self.outputs, self.outputs_locals = self.kernel.outputs().render()
         self.atol_scale = self.kernel.atol_scale().lines
         self.output_names = [name for name, _ in self.kernel.scalar_outputs()]
         try:  # every output, fields included, for a compiled rhs's samples; none when C cannot express one
             sampled, self.n_sampled = self.kernel.sampled_outputs()
-            self.sampled = sampled.lines
+            self.sampled, self.sampled_locals = sampled.render()
         except ModelError:
-            self.sampled, self.n_sampled = [], -1
+            self.sampled, self.n_sampled, self.sampled_locals = [], -1, set()
         self.files = {KERNEL: self._kernel(source_name, source_hash).encode(), DATA: self._data().encode()}
 
     def _kernel(self, source_name: str, source_hash: str) -> str:
@@ -101,11 +101,18 @@ class KernelSources:
             parameter_bindings=k.parameter_bindings(), writable_bindings=k.writable_bindings(),
             constraints=k.constraints(),
             constants=k.constants.lines,
-            bindings=k.parameter_bindings() + k.constant_bindings() + k.work_bindings() + k.state_bindings(),
+            rhs_bindings=self._bindings(self.rhs_locals), output_bindings=self._bindings(self.outputs_locals),
+            sampled_bindings=self._bindings(self.sampled_locals),
             rhs=self.rhs, outputs=self.outputs, atol_scale=self.atol_scale, sampled=self.sampled,
             n_sampled=self.n_sampled)
         digest = hashlib.sha256(text.split("\n", 1)[1].encode()).hexdigest()
         return text.replace("@DIGEST@", digest, 1)
+
+    def _bindings(self, local: set[str]) -> list[str]:
+        """A function's bindings of parameters, constants, work arrays and states, less the work arrays it keeps
+        as locals of a fused loop."""
+        k = self.kernel
+        return k.parameter_bindings() + k.constant_bindings() + k.work_bindings(local) + k.state_bindings()
 
     def _data(self) -> str:
         x0 = np.concatenate([b.initial for b in self.s.states])

@@ -147,7 +147,7 @@ static int bg_rk45_step(bg_rk45 *S)
     const double t = S->t;
     const double min_step = 10 * fabs(nextafter(t, INFINITY) - t);
     double h_abs = S->h_abs, h, t_new = t, error;
-    int rejected = 0, i, s, j;
+    int rejected = 0, i, s;
     double **k = S->k;
     if (S->h_abs > S->max_step) h_abs = S->max_step;
     else if (S->h_abs < min_step) h_abs = min_step;
