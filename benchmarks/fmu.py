@@ -6,6 +6,7 @@ the module's RK45 with the same settings. Needs fmpy and a C compiler. Writes fm
 from __future__ import annotations
 
 import ctypes
+import os
 import shutil
 import subprocess
 import sys
@@ -96,25 +97,28 @@ def main_job(t_end: float | None = None) -> dict:
     simulate_module = importlib.import_module("bondgraph_runtime.simulate")  # the module, not its function
     spent = {}
 
+    def cpu():  # this process and the C compiler it ran
+        return sum(os.times()[:4])
+
     def timed(key, fn, *args):
-        c0, w0 = time.process_time(), time.perf_counter()
+        c0, w0 = cpu(), time.perf_counter()
         try:
             return fn(*args)
         finally:
             c, w = spent.get(key, (0.0, 0.0))
-            spent[key] = (c + time.process_time() - c0, w + time.perf_counter() - w0)
+            spent[key] = (c + cpu() - c0, w + time.perf_counter() - w0)
 
     plain = simulate_module.sampled_outputs
     simulate_module.sampled_outputs = lambda *a: timed("outputs", plain, *a)
     compiler = find_compiler()
     folder = Path(tempfile.mkdtemp())
     try:
-        c0, w0 = time.process_time(), time.perf_counter()
+        c0, w0 = cpu(), time.perf_counter()
         with compiled_module(ROOT / "models" / "sphere_drop.py", use_cache=False, compiler=compiler) as obtained:
             module = import_module(obtained)
             model = module.Model()
             kernel = use_compiled_rhs(model, obtained.kernel)
-            spent["compile"] = (time.process_time() - c0, time.perf_counter() - w0)
+            spent["compile"] = (cpu() - c0, time.perf_counter() - w0)
             scene = module.SCENE
             t_end = float(t_end or scene["t_end"])
             t_eval = np.linspace(0.0, t_end, int(round(t_end * 2000)) + 1)
