@@ -73,7 +73,8 @@ def _compiled_rhs_section(module, folder: Path, horizon: float) -> list[str]:
     lines = ["", f"## `run --kernel c`: Case 1 over the first {horizon:g} s", "",
              "The module's `simulate` with the scene's settings and 2000 samples a second (as the paper driver), "
              "once with its numpy rhs and once with the compiled rhs, where scipy's RK45 runs in C step for step "
-             "(the outputs are the module's, in Python, in both).", "",
+             "(the outputs are sampled by the module in Python with the numpy rhs, by the kernel in C with the "
+             "compiled one).", "",
              "| run | CPU s | rhs calls | ratio | CM height: max difference |", "|---|---|---|---|---|"]
     lines.append(f"| numpy rhs, scipy's RK45 | {base:.2f} | {ref.stats['nfev']} | 1 | |")
     lines.append(f"| compiled rhs, RK45 in C | {fast:.2f} | {got.stats['nfev']} | {base / fast:.1f}x faster | "
