@@ -157,7 +157,10 @@ def _main_job_section(quick: bool) -> list[str]:
               f"First impact {got['first_impact_mm']:.6g} mm, rest {got['rest_mm']:.6g} mm."
               if got["rest_mm"] is not None else
               f"One rhs call of the compiled kernel at t = 0.09 s (through ctypes): {got['rhs_call'] * 1e6:.1f} us."]
-    print("\n".join(lines[-8:]), flush=True)
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    lines += ["", f"The machine's load average at the end of the run: {load:.1f} on {os.cpu_count()} cores (a shared "
+              "machine: wall time, and to a lesser degree CPU time, grows with the load)."]
+    print("\n".join(lines[-10:]), flush=True)
     return lines
 
 

@@ -4,7 +4,9 @@ subexpressions).
 
 An expression over lanes becomes one loop over its entries ``i``; a block operator inside it (a sparse
 product, a sum over lanes) is taken out first into a work array or a scalar, so that every loop body is
-element-wise. Work arrays live in the model's struct, allocated once; nothing is allocated per call.
+element-wise. Consecutive loops over as many lanes are then fused into one (Statements.lines), and an array
+only that loop reads becomes a local of its body. Work arrays live in the model's struct, allocated once;
+nothing is allocated per call.
 """
 
 from __future__ import annotations
