@@ -67,6 +67,7 @@ class Statements:
 
     items: list = field(default_factory=list)
     fuse: bool = True
+    keep: bool = False  # every array stored (a function whose arrays other functions read: the constants)
 
     def add(self, line: str) -> None:
         self.items.append(_Item("line", line))
@@ -139,7 +140,7 @@ class Statements:
             for name in block.reads:
                 read_by.setdefault(name, set()).add(k)
         local: set[str] = set()
-        for k, block in enumerate(blocks):
+        for k, block in enumerate([] if self.keep else blocks):
             if isinstance(block, _Loop) and len(block.body) > 1:
                 local |= {item.text.split("[", 1)[0] for item in block.body
                           if not item.accumulates and item.text.startswith(PREFIX) and item.writes
@@ -319,7 +320,7 @@ class CKernel:
     # ---------------------------------------------------------------- the model's parts
     def _constants(self) -> Statements:
         """The hoisted parameter-only subexpressions, computed when parameters are set."""
-        out = Statements()
+        out = Statements(keep=True)  # rhs and the outputs read them
         for sym, expr in self.code.hoist.order:
             lowered = self.lower(expr, out)
             n = self.size_of(expr)

@@ -184,7 +184,8 @@ def test_rk45_in_c_follows_scipy_through_an_impact(sphere):
 
 def _tray(variant: str, n: int = 5):
     """A mass on n nonlinear spring-damper legs (an array component), with a source that reads the legs' sums:
-    scalars made from reductions over lanes, in a hoisted constant and in shared subexpressions."""
+    scalars made from reductions over lanes, in a hoisted constant and in shared subexpressions; or legs whose
+    laws divide by the mass (per-lane constants computed once, each kept for rhs to read)."""
     from bondgraph import C, I, BondGraph, One, R, Se, TF
     from bondgraph.language.elements import Modulus
     from bondgraph.language.symbols import LaneMax, LaneSum
@@ -207,8 +208,12 @@ def _tray(variant: str, n: int = 5):
     g.connect("v", "spread")
     with g.array("leg", n):
         g.add(One("stretch"))
-        g.add(C("spring", effort=lambda q: k * q + 1e3 * q ** 3))
-        g.add(R("damper", r=c))
+        if variant == "lane constants":  # two hoisted per-lane constants, k/m and c/m: one fused loop in C
+            g.add(C("spring", effort=lambda q: q * k / m + 1e3 * q ** 3))
+            g.add(R("damper", r=c / m))
+        else:
+            g.add(C("spring", effort=lambda q: k * q + 1e3 * q ** 3))
+            g.add(R("damper", r=c))
         g.connect("stretch", "spring")
         g.connect("stretch", "damper")
         if variant == "spread source":  # one scalar effort in every lane: the tray feels n of them
@@ -221,7 +226,7 @@ def _tray(variant: str, n: int = 5):
     return g
 
 
-@pytest.mark.parametrize("variant", ["two sums", "largest", "spread source"])
+@pytest.mark.parametrize("variant", ["two sums", "largest", "spread source", "lane constants"])
 def test_scalars_made_of_lane_reductions(tmp_path, variant):
     from tests.conftest import compile_graph
 
