@@ -4,11 +4,14 @@ subexpressions).
 
 An expression over lanes becomes one loop over its entries ``i``; a block operator inside it (a sparse
 product, a sum over lanes) is taken out first into a work array or a scalar, so that every loop body is
-element-wise. Work arrays live in the model's struct, allocated once; nothing is allocated per call.
+element-wise. Consecutive loops over as many lanes are then fused into one (Statements.lines), and an array
+only that loop reads becomes a local of its body. Work arrays live in the model's struct, allocated once;
+nothing is allocated per call.
 """
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -19,19 +22,170 @@ from bondgraph.language.names import c_comment, c_string, escape, one_line
 from bondgraph.language.symbols import Broadcast, LaneMax, LaneMin, LaneSum, MatVec, Solve
 from bondgraph.passes import EquationSystem
 
-from .cprinter import BLOCK_OPERATORS, CPrinter, c_name
+from .cprinter import BLOCK_OPERATORS, PREFIX, CPrinter, c_name
 from .optimize import Full
 from .tolerances import state_scales
 
 
+def _names(expr) -> set[str]:
+    """The C names an expression reads (for the order of statements only: every symbol, prefixed)."""
+    return {PREFIX + sym.name for sym in sp.sympify(expr).free_symbols}
+
+
+@dataclass
+class _Item:
+    """One statement of a function body: a plain line (``kind`` "line", never moved), an element's comment,
+    a scalar statement or a block operator's call ("scalar", "call": lines that may move before a loop they
+    do not depend on), or one loop body over ``n`` entries ("loop": element-wise, entry i reads entry i)."""
+
+    kind: str
+    text: str
+    reads: set = field(default_factory=set)
+    writes: set = field(default_factory=set)
+    n: int | None = None
+    note: str = ""
+    accumulates: set = field(default_factory=set)  # the scalars a loop sums into (complete after the loop)
+    comment: str | None = None
+
+
+@dataclass
+class _Loop:
+    n: int
+    body: list = field(default_factory=list)
+    reads: set = field(default_factory=set)
+    writes: set = field(default_factory=set)
+    accumulates: set = field(default_factory=set)
+
+
 @dataclass
 class Statements:
-    """Lines of C in one function body, and the scalars that body declares."""
+    """The statements of one function body, and its lines of C (:attr:`lines`): consecutive loops over the
+    same number of entries are fused into one loop (their bodies in order, commented by element), and a
+    scalar or a block operator's call that no loop before it feeds is moved above that loop, so that a
+    chain of element-wise lane assignments runs as one sweep over the lanes. Each entry's arithmetic is
+    unchanged: a fused body computes entry i exactly as the separate loops did."""
 
-    lines: list[str] = field(default_factory=list)
+    items: list = field(default_factory=list)
+    fuse: bool = True
+    keep: bool = False  # every array stored (a function whose arrays other functions read: the constants)
 
     def add(self, line: str) -> None:
-        self.lines.append(line)
+        self.items.append(_Item("line", line))
+
+    def comment(self, text: str) -> None:
+        self.items.append(_Item("comment", text))
+
+    def scalar(self, line: str, reads: set, writes: set) -> None:
+        self.items.append(_Item("scalar", line, set(reads), set(writes)))
+
+    def call(self, line: str, reads: set, writes: set) -> None:
+        self.items.append(_Item("call", line, set(reads), set(writes)))
+
+    def loop(self, n: int, body: str, reads: set, writes: set, note: str = "", accumulates=()) -> None:
+        self.items.append(_Item("loop", body, set(reads), set(writes), int(n), note, set(accumulates)))
+
+    def prune(self, is_result) -> None:
+        """Drop the statements whose values reach no result (``is_result(name)`` of what a statement writes),
+        going backward: a function that needs a few signals computes those only."""
+        needed: set = set()
+        kept = []
+        for item in reversed(self.items):
+            if item.kind in ("scalar", "call", "loop") and not any(is_result(w) for w in item.writes) \
+                    and not item.writes & needed:
+                continue
+            needed |= item.reads
+            kept.append(item)
+        self.items = kept[::-1]
+
+    def _blocks(self) -> list:
+        """The items in their final order, each loop joined with the loops fused into it (a _Loop)."""
+        blocks: list = []
+        pending: list[_Loop] = []
+
+        def flush():
+            if pending:
+                blocks.append(pending.pop())
+
+        comment = None
+        for item in self.items:
+            if item.kind == "comment":
+                comment = item.text
+                continue
+            item.comment = comment
+            loop = pending[0] if pending else None
+            if item.kind == "loop":
+                if self.fuse and loop is not None and loop.n == item.n and not item.reads & loop.accumulates:
+                    loop.body.append(item)
+                else:
+                    flush()
+                    pending.append(_Loop(item.n, [item]))
+                    loop = pending[0]
+                loop.reads |= item.reads
+                loop.writes |= item.writes
+                loop.accumulates |= item.accumulates
+            else:
+                if item.kind not in ("scalar", "call") or (loop is not None and (
+                        item.reads & loop.writes or item.writes & (loop.reads | loop.writes))):
+                    flush()
+                blocks.append(item)
+        flush()
+        return blocks
+
+    def render(self) -> tuple[list[str], set[str]]:
+        """(the lines of C, the work arrays that became locals): an array that one fused loop writes and only
+        that loop reads is a local of the loop's body, entry i's value held in a register, not stored."""
+        blocks = self._blocks()
+        read_by: dict[str, set[int]] = {}
+        for k, block in enumerate(blocks):
+            for name in block.reads:
+                read_by.setdefault(name, set()).add(k)
+        local: set[str] = set()
+        for k, block in enumerate([] if self.keep else blocks):
+            if isinstance(block, _Loop) and len(block.body) > 1:
+                local |= {item.text.split("[", 1)[0] for item in block.body
+                          if not item.accumulates and item.text.startswith(PREFIX) and item.writes
+                          and read_by.get(next(iter(item.writes)), set()) <= {k}}
+        pattern = re.compile("|".join(re.escape(n) + r"\[i\]" for n in sorted(local))) if local else None
+
+        def localised(text: str) -> str:
+            if pattern is None:
+                return text
+            head = text.split(" = ", 1)[0]
+            if head.endswith("[i]") and head[:-3] in local:
+                text = "const double " + head[:-3] + " = " + text.split(" = ", 1)[1]
+            return pattern.sub(lambda m: m.group(0)[:-3], text)
+
+        out: list[str] = []
+        shown = None  # the element comment last printed at the top level
+        for block in blocks:
+            if not isinstance(block, _Loop):
+                if block.comment is not None and block.comment != shown:
+                    out.append(block.comment)
+                    shown = block.comment
+                out.append(block.text)
+                continue
+            head = f"for (i = 0; i < {block.n}; i++)"
+            if len(block.body) == 1:
+                item = block.body[0]
+                if item.comment is not None and item.comment != shown:
+                    out.append(item.comment)
+                    shown = item.comment
+                out.append(f"{head} {item.text}" + (f"  {item.note}" if item.note else ""))
+                continue
+            out.append(head + " {")
+            last = shown
+            for item in block.body:
+                if item.comment is not None and item.comment != last:
+                    out.append("    " + item.comment)
+                    last = item.comment
+                out.append("    " + localised(item.text) + (f"  {item.note}" if item.note else ""))
+            out.append("}")
+            shown = None  # the next statement names its element again
+        return out, local
+
+    @property
+    def lines(self) -> list[str]:
+        return self.render()[0]
 
 
 class CKernel:
@@ -132,7 +286,7 @@ class CKernel:
                 arg = tmp
             result = self._fresh("m")
             self._buffer(result, rows)
-            out.add(f"bg_mv_{name}({self.array(arg)}, {self.array(result)});")
+            out.call(f"bg_mv_{name}({self.array(arg)}, {self.array(result)});", {self.array(arg)}, {self.array(result)})
             return result
         # a reduction over lanes
         arg = args[0]
@@ -146,8 +300,8 @@ class CKernel:
         start, step = {LaneSum: ("0.0", "{r} += {v};"), LaneMax: ("-INFINITY", "{r} = fmax({r}, {v});"),
                        LaneMin: ("INFINITY", "{r} = fmin({r}, {v});")}[type(node)]
         r = c_name(result)
-        out.add(f"double {r} = {start};")
-        out.add(f"for (i = 0; i < {n}; i++) {step.format(r=r, v=self.expr(arg))}")
+        out.scalar(f"double {r} = {start};", set(), {r})
+        out.loop(n, step.format(r=r, v=self.expr(arg)), _names(arg) | {r}, {r}, accumulates={r})
         return result
 
     def array(self, sym: sp.Symbol) -> str:
@@ -155,7 +309,7 @@ class CKernel:
         return c_name(sym)
 
     def loop(self, target: sp.Symbol, expr, n: int, out: Statements) -> None:
-        out.add(f"for (i = 0; i < {n}; i++) {c_name(target)}[i] = {self.expr(expr)};")
+        out.loop(n, f"{c_name(target)}[i] = {self.expr(expr)};", _names(expr), {c_name(target)})
 
     def assign(self, target: sp.Symbol, expr, out: Statements) -> None:
         """One assignment: a loop into the target's work array, or a scalar declaration."""
@@ -165,12 +319,12 @@ class CKernel:
             self._buffer(target, n)
             self.loop(target, lowered, n, out)
         else:
-            out.add(f"const double {c_name(target)} = {self.expr(lowered)};")
+            out.scalar(f"const double {c_name(target)} = {self.expr(lowered)};", _names(lowered), {c_name(target)})
 
     # ---------------------------------------------------------------- the model's parts
     def _constants(self) -> Statements:
         """The hoisted parameter-only subexpressions, computed when parameters are set."""
-        out = Statements()
+        out = Statements(keep=True)  # rhs and the outputs read them
         for sym, expr in self.code.hoist.order:
             lowered = self.lower(expr, out)
             n = self.size_of(expr)
@@ -190,7 +344,7 @@ class CKernel:
         current = None
         for index, (a, expr) in enumerate(self.code.assignments):
             if a.element != current:
-                out.add(f"/* {c_comment(a.element)} ({a.kind}) */")
+                out.comment(f"/* {c_comment(a.element)} ({a.kind}) */")
                 current = a.element
             for sym, e in self.code.temporaries.get(index, []):
                 if fusion is None or sym not in fusion.dead_temporaries:
@@ -211,9 +365,9 @@ class CKernel:
             lowered = self.lower(expr, out)
             note = f"/* d{sym.name}/dt ({c_comment(element)}) */"
             if lanes > 1:
-                out.add(f"for (i = 0; i < {lanes}; i++) dx[{offset} + i] = {self.expr(lowered)};  {note}")
+                out.loop(lanes, f"dx[{offset} + i] = {self.expr(lowered)};", _names(lowered), {f"dx@{offset}"}, note)
             else:
-                out.add(f"dx[{offset}] = {self.expr(lowered)};  {note}")
+                out.scalar(f"dx[{offset}] = {self.expr(lowered)};  {note}", _names(lowered), {f"dx@{offset}"})
 
     def rhs(self) -> Statements:
         out = self.signal_statements(self.code.rhs_fusion([]))
@@ -241,8 +395,35 @@ class CKernel:
         out = self.signal_statements() if reads else Statements()
         for k, (name, expr) in enumerate(outputs):
             lowered = self.lower(expr, out)
-            out.add(f"y[{k}] = {self.expr(lowered)};  /* {c_comment(name)} */")
+            out.scalar(f"y[{k}] = {self.expr(lowered)};  /* {c_comment(name)} */", _names(lowered), {f"y@{k}"})
         return out
+
+    def sampled_outputs(self) -> tuple[Statements, int]:
+        """Every time-varying output, in the module's order (its OUTPUT_NAMES), flattened as numpy lays it out:
+        a scalar, a vector's entries, a field's lanes, a field of vectors lane by lane (entry ``k i + c``); and
+        how many numbers that is. What a compiled rhs samples outputs with (bondgraph_runtime/ckernel.py)."""
+        assigned = {a.target for a in self.s.assignments}
+        items = {name: list(e) if isinstance(e, sp.MatrixBase) else [e] for name, e in self.s.outputs.items()}
+        reads = any(sp.sympify(e).free_symbols & assigned for entries in items.values() for e in entries)
+        out = self.signal_statements() if reads else Statements()
+        offset = 0
+        for name, expr in self.s.outputs.items():
+            entries = items[name]
+            sizes = [self.size_of(e) for e in entries]
+            lanes = next((n for n in sizes if n is not None), None)
+            note = f"/* {c_comment(name)} */"
+            for c, entry in enumerate(entries):
+                lowered = self.lower(entry, out)
+                value = self.expr(lowered)
+                if lanes is None:
+                    out.scalar(f"y[{offset + c}] = {value};  {note}", _names(lowered), {f"y@{offset + c}"})
+                    continue
+                slot = f"{offset} + i" if len(entries) == 1 and not isinstance(expr, sp.MatrixBase) else \
+                    f"{offset} + {len(entries)}*i + {c}"
+                out.loop(lanes, f"y[{slot}] = {value};", _names(lowered), {f"y@{offset}.{c}"}, note)
+            offset += len(entries) * (lanes or 1)
+        out.prune(lambda name: name.startswith("y@"))
+        return out, offset
 
     def atol_scale(self) -> Statements:
         """The scale of each state's absolute tolerance (codegen/tolerances.py), for the embedded integrator."""
@@ -289,9 +470,10 @@ class CKernel:
         """bg_constants' bindings: every work array, the constants' own included, writable."""
         return [f"double *{name} = M->{name};" for name in self.buffers]
 
-    def work_bindings(self) -> list[str]:
+    def work_bindings(self, local=frozenset()) -> list[str]:
+        """The work arrays' bindings, less the constants' and those of ``local`` (a function's loop locals)."""
         constants = set(self._constant_buffers())
-        return [f"double *{name} = M->{name};" for name in self.buffers if name not in constants]
+        return [f"double *{name} = M->{name};" for name in self.buffers if name not in constants | set(local)]
 
     def state_bindings(self) -> list[str]:
         lines = []

@@ -56,6 +56,25 @@ def test_sphere_kernel_equals_the_module_along_an_impact(sphere):
     assert terms
 
 
+def test_outputs_sampled_by_the_kernel_equal_the_modules(sphere):
+    """simulate samples a compiled rhs's outputs in C (fields over lanes included): the module's numbers, shapes
+    and types to round-off, at states in free fall and in contact."""
+    from bondgraph_runtime.simulate import sampled_outputs
+
+    module, library = sphere
+    model = module.Model()
+    run = model.simulate(0.095, t_eval=[0.0, 0.085, 0.09, 0.095])
+    compiled = module.Model()
+    use_compiled_rhs(compiled, library)
+    got = compiled.rhs.sampled_outputs(compiled, run.t, run.y, list(compiled.output_names))
+    ref = sampled_outputs(model, run.t, run.y, None)
+    assert got is not None and set(got) == set(ref) - set(model.static_outputs)
+    for key, value in got.items():
+        assert value.shape == ref[key].shape and value.dtype == ref[key].dtype, key
+        assert np.abs(value - ref[key]).max() <= 1e-12 * max(np.abs(ref[key]).max(), 1e-300), key
+    assert ref["contact_count"].max() > 0
+
+
 def test_overridden_parameters_reach_the_kernel(sphere):
     module, library = sphere
     weights = module.Model().parameters["block_m1"]
@@ -165,7 +184,8 @@ def test_rk45_in_c_follows_scipy_through_an_impact(sphere):
 
 def _tray(variant: str, n: int = 5):
     """A mass on n nonlinear spring-damper legs (an array component), with a source that reads the legs' sums:
-    scalars made from reductions over lanes, in a hoisted constant and in shared subexpressions."""
+    scalars made from reductions over lanes, in a hoisted constant and in shared subexpressions; or legs whose
+    laws divide by the mass (per-lane constants computed once, each kept for rhs to read)."""
     from bondgraph import C, I, BondGraph, One, R, Se, TF
     from bondgraph.language.elements import Modulus
     from bondgraph.language.symbols import LaneMax, LaneSum
@@ -188,8 +208,12 @@ def _tray(variant: str, n: int = 5):
     g.connect("v", "spread")
     with g.array("leg", n):
         g.add(One("stretch"))
-        g.add(C("spring", effort=lambda q: k * q + 1e3 * q ** 3))
-        g.add(R("damper", r=c))
+        if variant == "lane constants":  # two hoisted per-lane constants, k/m and c/m: one fused loop in C
+            g.add(C("spring", effort=lambda q: q * k / m + 1e3 * q ** 3))
+            g.add(R("damper", r=c / m))
+        else:
+            g.add(C("spring", effort=lambda q: k * q + 1e3 * q ** 3))
+            g.add(R("damper", r=c))
         g.connect("stretch", "spring")
         g.connect("stretch", "damper")
         if variant == "spread source":  # one scalar effort in every lane: the tray feels n of them
@@ -202,7 +226,7 @@ def _tray(variant: str, n: int = 5):
     return g
 
 
-@pytest.mark.parametrize("variant", ["two sums", "largest", "spread source"])
+@pytest.mark.parametrize("variant", ["two sums", "largest", "spread source", "lane constants"])
 def test_scalars_made_of_lane_reductions(tmp_path, variant):
     from tests.conftest import compile_graph
 
