@@ -398,7 +398,7 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
         eliminated=system.eliminated,
         loops=[elements for elements in system.loops
                if elements not in [loop.elements for loop in system.nonlinear_loops]],
-        nonlinear_loops=loop_methods(system, ctx.print),
+        nonlinear_loops=loop_methods(system, ctx.print, ctx._mark_lane),
         param_unpack=_unpack([p.symbol.name for p in system.parameters.values()], "self._p"),
         elements=sorted(system.element_kinds.items()),
         tables={name: list(keys) for name, keys in tables.items()},

@@ -40,6 +40,12 @@ class _Common:
         call = f"self.{loop.method}({', '.join(self._print(a) for a in expr.args)})"
         return call if len(loop.tears) == 1 else f"{call}[{expr.position}]"
 
+    def _print_LoopSensitivity(self, expr):
+        # dT_i/du_j of a loop over lanes with several torn variables: the module's solve at the root
+        loop = expr.loop
+        return (f"self.{loop.method}_sensitivity({', '.join(self._print(a) for a in expr.args)})"
+                f"[{expr.position}, {expr.input}]")
+
     def _print_MatVec(self, expr):
         return f"self._mv_{self._print(expr.args[0])}({self._print(expr.args[1])})"
 

@@ -109,15 +109,15 @@ def ladder():
     return g
 
 
-def ladder_current(q):
+def ladder_current(q, source=V):
     """By hand: node voltages v1, v2 from Kirchhoff's current law (scipy.optimize.root); the capacitor's current."""
     kk, r2, r4, r5, cap = 2.0e6, 220.0, 330.0, 470.0, 1e-3
 
     def kcl(v):
-        i1, i3 = np.cbrt((V - v[0]) / kk), np.cbrt((v[0] - v[1]) / kk)
+        i1, i3 = np.cbrt((source - v[0]) / kk), np.cbrt((v[0] - v[1]) / kk)
         return [i1 - v[0] / r2 - i3, i3 - v[1] / r4 - (v[1] - q / cap) / r5]
 
-    sol = scipy.optimize.root(kcl, [V / 2, V / 4], method="hybr", tol=1e-14)
+    sol = scipy.optimize.root(kcl, [source / 2, source / 4], method="hybr", tol=1e-14)
     assert np.max(np.abs(kcl(sol.x))) < 1e-15  # amperes (the currents are ~1e-2)
     return (sol.x[1] - q / cap) / r5
 
@@ -246,3 +246,52 @@ def test_a_linear_loop_in_an_array_is_solved_per_lane(tmp_path, compiled):
     q = np.linspace(-0.01, 0.01, n)
     for lane, vi in enumerate(np.linspace(-8.0, 8.0, n)):
         assert model.rhs(0.3, q)[lane] == pytest.approx(scalar.Model(V=vi).rhs(0.3, q[lane:lane + 1])[0], rel=1e-12)
+
+
+def ladder_array(n):
+    """The ladder in an array of n cells, each with its own source voltage: a loop per lane that tears into
+    several variables (one vector Newton per lane, all lanes at once)."""
+    from bondgraph import C, BondGraph, One, R, Se, Zero, step
+
+    g = BondGraph("ladder_array")
+    kk, r2, r4, r5, cap = g.parameters_from(k=2.0e6, R2=220.0, R4=330.0, R5=470.0, Cap=1e-3)
+    volts = g.parameter("V", np.linspace(-8.0, 8.0, n))
+    with g.array("cell", n):
+        g.add(Se("source", effort=volts * step(0)))
+        for name in ("s1", "s2", "s3"):
+            g.add(One(name))
+        g.add(Zero("n1"))
+        g.add(Zero("n2"))
+        g.add(R("R1", effort=lambda f: kk * f ** 3))
+        g.add(R("R2", r=r2))
+        g.add(R("R3", effort=lambda f: kk * f ** 3))
+        g.add(R("R4", r=r4))
+        g.add(R("R5", r=r5))
+        g.add(C("cap", compliance=cap))
+        g.chain("source", "s1", "n1", "s2", "n2", "s3", "cap")
+        for junction, resistor in (("s1", "R1"), ("n1", "R2"), ("s2", "R3"), ("n2", "R4"), ("s3", "R5")):
+            g.connect(junction, resistor)
+    return g
+
+
+def test_a_loop_of_several_torn_variables_in_an_array(tmp_path):
+    """Refused before (several torn variables over lanes): each lane is the scalar ladder's root, the exact
+    Jacobian through the loop (dT/du solved per lane at the root) is diagonal and the root's derivative."""
+    from .conftest import compile_graph
+
+    n = 5
+    compiled = compile_graph(ladder_array(n), tmp_path)
+    assert "_loop0_sensitivity" in (tmp_path / "ladder_array.py").read_text()
+    model = compiled.Model()
+    volts = np.linspace(-8.0, 8.0, n)
+    rng = np.random.default_rng(17)
+    for _ in range(3):
+        q = rng.uniform(-0.02, 0.02, n)
+        exact = [ladder_current(qi, vi) for qi, vi in zip(q, volts)]
+        assert np.allclose(model.rhs(0.3, q), exact, rtol=1e-9, atol=1e-15)
+        jac = model.jac(0.3, q)
+        h = 1e-6
+        fd = [(ladder_current(qi + h, vi) - ladder_current(qi - h, vi)) / (2 * h) for qi, vi in zip(q, volts)]
+        assert np.allclose(jac.diagonal(), fd, rtol=1e-5) and jac.nnz == n  # lanes do not couple
+        residual, allowed = power_residual(model, q, 0.3)
+        assert abs(residual) <= allowed

@@ -59,9 +59,8 @@ def solve_loop(deriver: Definitions, loop: list[sp.Symbol]) -> None:
         through[v] = deriver.defs[v].xreplace(through)
     eqs = [v - deriver.defs[v].xreplace(through) for v in tear_syms]
     if linear_system(eqs, tear_syms) is None:
-        if len(tear_syms) > 1 and tear_syms[0] in deriver.lanes:
-            raise CausalityError("nonlinear algebraic loop over lanes through " + ", ".join(elements) + " tears "
-                                 "into several variables (" + ", ".join(map(str, tear_syms)) + "): not solved yet")
+        if tear_syms[0] in deriver.lanes:
+            eqs = _hoist_block_operations(deriver, eqs, elements[0], deriver.lanes[tear_syms[0]])
         solution = _newton(deriver, elements, tear_syms, eqs)
     else:
         solution = [sp.factor_terms(sp.cancel(sol)) for sol in solve_linear(
@@ -72,19 +71,45 @@ def solve_loop(deriver: Definitions, loop: list[sp.Symbol]) -> None:
         deriver.owner[v] = (deriver.owner[v][0], deriver.owner[v][1], "loop")
 
 
+def _hoist_block_operations(deriver: Definitions, eqs: list, element: str, lanes: int) -> list:
+    """The residual of a loop over lanes with each block operation in it (a matrix product, solve, lane sum or
+    spread, which reads only the loop's inputs: _elementwise) replaced by a new variable defined before the
+    loop, so that the loop's inputs are lane (or scalar) variables: its Newton solve is per lane, and the
+    Jacobian goes from the loop's inputs to the states through the operation's own (block-level) derivative."""
+    from ..language.symbols import Broadcast, LaneSum, MatVec, Solve
+
+    calls = set().union(*(sp.sympify(e).atoms(MatVec, Solve, LaneSum, Broadcast) for e in eqs))
+    outermost = sorted((c for c in calls if not any(o != c and o.has(c) for o in calls)), key=sp.default_sort_key)
+    replace = {}
+    for call in outermost:
+        var = sp.Symbol(deriver.fresh(f"w_{element}_input"), real=True)
+        deriver.defs[var] = call
+        deriver.owner[var] = (element, "loop input", "loop input")
+        if not isinstance(call, LaneSum):
+            deriver.lanes[var] = lanes
+        replace[call] = var
+    return [sp.sympify(e).xreplace(replace) for e in eqs] if replace else eqs
+
+
 def _newton(deriver: Definitions, elements: list[str], tears: list[sp.Symbol], residual: list) -> list[sp.Expr]:
     """A nonlinear loop: its torn variables as the roots the generated module finds by Newton."""
-    parameters = {p.symbol for p in deriver.g.parameters.values()}
-    loop = nonlinear_loop(len(deriver.nonlinear_loops), elements, tears, residual, parameters)
+    # parameters and numeric matrices are bound in the module: not inputs of the solve
+    parameters = {p.symbol for p in deriver.g.parameters.values()} | {m.symbol for m in deriver.g.matrices.values()}
+    loop = nonlinear_loop(len(deriver.nonlinear_loops), elements, tears, residual, parameters,
+                          lanes=deriver.lanes.get(tears[0]))
     deriver.nonlinear_loops.append(loop)
     return [loop.solution(i) for i in range(len(tears))]
 
 
 def _elementwise(deriver: Definitions, loop: list[sp.Symbol]) -> bool:
     """Whether a loop over lanes is one loop per lane: every variable a lane of one length, and no definition
-    coupling lanes (a matrix product, a solve, a sum or a spread over lanes)."""
+    coupling lanes through the loop (a matrix product, a solve, a sum or a spread over lanes of an expression
+    that reads a loop variable). One that reads only the loop's inputs (a contact's normal, made of the soft
+    body's displacements picked by a selection matrix) is computed before the loop, the same for each solve."""
     from ..language.symbols import Broadcast, LaneSum, MatVec, Solve
 
     lanes = {deriver.lanes.get(v) for v in loop}
+    members = set(loop)
     return (len(lanes) == 1 and None not in lanes
-            and not any(deriver.defs[v].has(MatVec, Solve, LaneSum, Broadcast) for v in loop))
+            and not any(call.free_symbols & members for v in loop
+                        for call in deriver.defs[v].atoms(MatVec, Solve, LaneSum, Broadcast)))
