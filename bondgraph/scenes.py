@@ -114,13 +114,15 @@ def _check_mirror(divisions, size, start, velocity, marker, push, contact_nodes)
 def sphere_on_block(name: str, *, divisions=(35, 4, 3), size=(0.2, 0.04, 0.03), E=1.75971e6, rho=1148.0,
                     nu=0.45, alpha=0.0, beta=0.0, lumped=True, radius=0.02, mass=2.0, start=(0.1, 0.02, 0.08),
                     velocity=(0.0, 0.0, 0.0), g_acc=9.81, k_n=2e4, c_n=5.0, contact_exponent=1.0, k_m=None,
-                    tau_m=0.01, mu=None, k_t=None, c_t=0.0, eta=1.0, push: Push | None = None,
+                    tau_m=0.01, mu=None, k_t=None, c_t=0.0, eta=1.0, stick_law="spring",
+                    push: Push | None = None,
                     controllers: Controllers | None = None, marker=(1.0, 0.0, 0.0),
                     contact_nodes: str = "top", mirror: bool = False) -> BondGraph:
     """The sphere-on-block graph; every number that a run may change is a run-time parameter of the same name:
     the normal spring k_n g^e (e = ``contact_exponent``) and damper c_n, a Maxwell branch k_m, tau_m (None: none),
-    friction mu (None: none) with stick spring k_t, tangential damper c_t and slip viscosity eta (the laws:
-    :func:`bondgraph.components.add_sphere_contact`).
+    friction mu (None: none) with stick spring k_t, tangential damper c_t and slip viscosity eta, the damper
+    beside the spring-slip branch or, with ``stick_law`` "kelvin-voigt", parallel to the spring inside it (the
+    laws: :func:`bondgraph.components.add_sphere_contact`).
     ``contact_nodes`` is "top" (the scenes: only the top face can be touched) or "boundary" (every surface node
     a contact candidate, for comparison); ``mirror`` models half of a scene symmetric about y = width / 2."""
     if contact_nodes not in ("top", "boundary"):
@@ -158,7 +160,7 @@ def sphere_on_block(name: str, *, divisions=(35, 4, 3), size=(0.2, 0.04, 0.03), 
     friction_args = {}
     if mu is not None:
         friction_args = dict(friction=symbols["mu"], stick_stiffness=symbols["k_t"],
-                             stick_damping=symbols["c_t"], slip_viscosity=symbols["eta"])
+                             stick_damping=symbols["c_t"], slip_viscosity=symbols["eta"], stick_law=stick_law)
     contact = add_sphere_contact(g, "contact", sphere, R, block, top, stiffness=symbols["k_n"],
                                  damping=symbols["c_n"], exponent=contact_exponent,
                                  relaxation_stiffness=symbols.get("k_m"),

@@ -12,7 +12,9 @@ Chosen or calibrated here (how: docs/calibration.md):
 * k_n, c_n, contact_exponent: per node a Hertz-like spring k_n g^1.5 and a light Hunt-Crossley damper.
 * k_m, tau_m: a one-sided Maxwell branch that dissipates the fast first impact without making the ODE stiff.
 * mu, k_t, eta: stick-slip friction (mu of silicone on steel: 0.4-1); without it the resting sphere sits on
-  a ridge of nodes.
+  a ridge of nodes. stick_law "spring" (the default): the stick spring in series with the slip element, the
+  tangential damper c_t (off: 0) beside them; "kelvin-voigt" (the paper's): spring parallel damper c_t, in
+  series with the slip element, a Newton loop per node (run it with the numpy rhs: the C kernel has no Newton).
 """
 
 from bondgraph.scenes import sphere_on_block
@@ -24,10 +26,12 @@ TAU_M = 1e-3  # s: short against an impact, so a roll loses little
 
 
 def build(nx=35, ny=4, nz=3, E=1.75971e6, rho=1148.0, nu=0.45, alpha=100.0, beta=1e-4, height=0.08, k_n=K_N,
-          c_n=C_N, contact_exponent=1.5, k_m=K_M, tau_m=TAU_M, mu=0.5, k_t=2e4, eta=1.0, lumped=True):
+          c_n=C_N, contact_exponent=1.5, k_m=K_M, tau_m=TAU_M, mu=0.5, k_t=2e4, eta=1.0, c_t=0.0,
+          stick_law="spring", lumped=True):
     return sphere_on_block("sphere_drop", divisions=(nx, ny, nz), E=E, rho=rho, nu=nu, alpha=alpha, beta=beta,
                            lumped=lumped, start=(0.1, 0.02, height), k_n=k_n, c_n=c_n,
-                           contact_exponent=contact_exponent, k_m=k_m, tau_m=tau_m, mu=mu, k_t=k_t, eta=eta)
+                           contact_exponent=contact_exponent, k_m=k_m, tau_m=tau_m, mu=mu, k_t=k_t, eta=eta,
+                           c_t=c_t, stick_law=stick_law)
 
 
 # The fastest run within 0.1 mm of the reference in docs/benchmarks/work_precision.md. Explicit: only explicit

@@ -30,6 +30,10 @@ from ..language.symbols import effort, state
 from .rigid_body import RigidBody, quaternion_matrix, skew
 
 
+#: Where the tangential damper sits in the friction branch (add_sphere_contact's ``stick_law``).
+STICK_LAWS = ("spring", "kelvin-voigt")
+
+
 @dataclass
 class SphereContact:
     """Handle of a contact array: its name, the nodes and the expressions of its geometry."""
@@ -59,7 +63,7 @@ def _add_relaxation(graph: BondGraph, name: str, n: int, gap_state, k_m, tau) ->
 def add_sphere_contact(graph: BondGraph, name: str, body: RigidBody, radius, soft: SoftBody, junction: str,
                        *, stiffness, damping, exponent=1, relaxation_stiffness=None, relaxation_time=0.01,
                        friction=None, stick_stiffness=None, stick_damping=0, slip_viscosity=1e-3,
-                       share=None) -> SphereContact:
+                       stick_law="spring", share=None) -> SphereContact:
     """Contact between ``body`` (a sphere of ``radius``) and the soft-body nodes attached at ``junction``.
 
     The normal law per node is a spring k g^e (``exponent`` e; 1 is the paper's linear penalty, 1.5 a
@@ -88,11 +92,25 @@ def add_sphere_contact(graph: BondGraph, name: str, body: RigidBody, radius, sof
     for the paper's moving frame (eqs. 7-9), so the projection gives the same force for isotropic friction
     and has no division by zero when the sliding velocity vanishes.
 
+    ``stick_law`` says where the tangential damper sits. "spring" (the default, as above): the stick spring
+    alone is in series with the slip element and the damper acts beside the whole branch, so the Coulomb limit
+    bounds the spring force only. "kelvin-voigt" (the paper's, after its refs. 8-9): the spring and the
+    damper in parallel (a Kelvin-Voigt element, one 1-junction: a common velocity) in series with the slip
+    element (a 0-junction: a common force), so the limit bounds the whole tangential force, damping included:
+    |F_t| = mu N + ``slip_viscosity`` |v_slip| while slipping. The slip element's flow law cannot be inverted
+    (it is zero over the stick range), so its force is the Kelvin-Voigt element's, k_t s + c_t (v - v_slip),
+    which depends on v_slip: a nonlinear algebraic loop of 3 torn variables per node, solved by Newton in the
+    generated module (one 3 x 3 Newton per lane, all lanes at once). With ``stick_damping`` 0 the two laws are
+    the same.
+
     ``share`` (one number per node in (0, 1], default all 1) is the part of each node's contact this model
     carries: 1/2 on a plane of mirror symmetry, whose other half is the mirror image. Every coefficient of
     the lane (k, c, k_m, k_t, the tangential damping and the slip viscosity) is scaled by it, so the lane's
     states follow the whole node's (the slip rate is a ratio of two scaled forces) while its forces and
     energies are the share."""
+    if stick_law not in STICK_LAWS:
+        raise ModelError(f"contact '{name}': stick_law must be one of {', '.join(map(repr, STICK_LAWS))}, "
+                         f"got {stick_law!r}")
     nodes, _ = soft.selections[junction]
     n = len(nodes)
     radius, k, c, power = (sp.sympify(v) for v in (radius, stiffness, damping, exponent))
@@ -177,11 +195,18 @@ def add_sphere_contact(graph: BondGraph, name: str, body: RigidBody, radius, sof
         graph.connect(rel, f"{name}.tangent")
         graph.connect(f"{name}.tangent", f"{name}.slide")
         graph.connect(f"{name}.slide", f"{name}.friction")
-        graph.connect(f"{name}.friction", f"{name}.stick")
+        if stick_law == "kelvin-voigt":  # spring parallel damper (common velocity), in series with the slip
+            graph.add(One(f"{name}.kelvin_voigt", size=3, lanes=n))
+            graph.connect(f"{name}.friction", f"{name}.kelvin_voigt")
+            graph.connect(f"{name}.kelvin_voigt", f"{name}.stick")
+            stick_end = f"{name}.kelvin_voigt"
+        else:  # the spring alone in series with the slip; the damper beside the whole branch
+            graph.connect(f"{name}.friction", f"{name}.stick")
+            stick_end = f"{name}.slide"
         graph.connect(f"{name}.friction", f"{name}.slip")
         if c_t != 0:
             graph.add(R(f"{name}.tangential_damping", r=c_t, size=3, lanes=n))
-            graph.connect(f"{name}.slide", f"{name}.tangential_damping")
+            graph.connect(stick_end, f"{name}.tangential_damping")
     # the gap state starts at the geometric gap of the initial configuration (undeformed block)
     c0 = graph.kinematic[f"{body.name}.position"][0]
     r0 = float(sp.sympify(radius).evalf(subs={p.symbol: p.value for p in graph.parameters.values()
