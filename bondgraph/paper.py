@@ -1,7 +1,7 @@
 """Reproduce the paper's scenes: compile and run Case 1 (drop) and Case 2 (roll), write Figs. 4-7, the
 contact-force map and the measured figures.
 
-    python -m bondgraph.paper [--case 1|2|both] [--docs | --out DIR] [--t-end T]
+    python -m bondgraph.paper [--case 1|2|both] [--docs | --out DIR] [--t-end T] [--set NAME=VALUE ...]
 
 Each run's measured numbers go to ``<out>/case<N>.json``; the figures are PNGs beside them. The folder is
 out/figures/ (git-ignored) unless --docs asks for the tracked docs/figures/.
@@ -28,17 +28,18 @@ DOCS = ROOT / "docs" / "figures"  # the tracked figures, rewritten only with --d
 
 
 def run_case(case: int, t_end: float | None = None, n_eval_per_s: int = 2000, progress=None, use_cache=True,
-             log=None, compiler: str | None = None):
+             log=None, compiler: str | None = None, overrides: dict[str, str] | None = None):
     """Compile models/<scene>.py (or reuse its module from the compile cache, unless ``use_cache`` is False:
     bondgraph/cache.py) and simulate its SCENE; return (model, result). ``progress``: as simulate() takes it
     (True: a bar on stderr); ``log``: a stream for the one line saying whether the module was reused;
-    ``compiler``: a C compiler, to compute rhs with the module's C kernel (the same steps to round-off)."""
+    ``compiler``: a C compiler, to compute rhs with the module's C kernel (the same steps to round-off);
+    ``overrides``: the model's parameters as ``--set`` gives them (text), e.g. {"stick_law": "kelvin-voigt"}."""
     from bondgraph_runtime.ckernel import use_compiled_rhs
 
     from .cache import compiled_module, import_module
 
     model_file = ROOT / "models" / f"{CASES[case]}.py"
-    with compiled_module(model_file, use_cache=use_cache, compiler=compiler) as obtained:
+    with compiled_module(model_file, overrides, use_cache=use_cache, compiler=compiler) as obtained:
         if log is not None:
             print(f"case {case} ({CASES[case]}): {obtained.note(model_file.name)}", file=log, flush=True)
         module = import_module(obtained)
@@ -216,6 +217,9 @@ def main(argv=None) -> int:
     parser.add_argument("--kernel", choices=["auto", "python", "c"], default="auto",
                         help="compute rhs with the module's C kernel (c), its numpy code (python), or the C kernel "
                              "when a C compiler is found (auto, the default): the same steps to round-off")
+    parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                        help="a model parameter for both cases, as bondgraph compile --set takes it (e.g. "
+                             "stick_law=kelvin-voigt); --docs refuses it, so the tracked numbers are the defaults")
     parser.add_argument("--no-cache", action="store_true",
                         help="compile the scene afresh, without reading or writing the compile cache "
                              "($BONDGRAPH_CACHE_DIR, default ~/.cache/bondgraph)")
@@ -231,6 +235,14 @@ def _main(args) -> int:
     cases = [1, 2] if args.case == "both" else [int(args.case)]
     if args.docs and args.t_end is not None:
         raise BondGraphError("--docs keeps the scenes' own horizons: it does not go with --t-end")
+    if args.docs and args.set:
+        raise BondGraphError("--docs keeps the scenes' own parameters: it does not go with --set")
+    overrides = {}
+    for item in args.set:
+        name, sep, value = item.partition("=")
+        if not sep or not name:
+            raise BondGraphError(f"--set takes NAME=VALUE, got {item!r}")
+        overrides[name.strip()] = value.strip()
     out = check_folder(DOCS if args.docs else args.out, "--out")  # before minutes of simulation
     compiler = _compiler(args.kernel)
     for case in cases:
@@ -238,7 +250,7 @@ def _main(args) -> int:
               file=sys.stderr, flush=True)
         progress = sys.stderr.isatty() if args.progress is None else args.progress
         model, result = run_case(case, args.t_end, progress=progress, use_cache=not args.no_cache, log=sys.stderr,
-                                 compiler=compiler)
+                                 compiler=compiler, overrides=overrides)
         numbers = measure(case, model, result)
         with writing("--out", out):
             for path in figures(case, model, result, out):
