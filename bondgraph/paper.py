@@ -232,6 +232,8 @@ def main(argv=None) -> int:
 
 
 def _main(args) -> int:
+    from codegen.cprinter import NoNewtonInC
+
     cases = [1, 2] if args.case == "both" else [int(args.case)]
     if args.docs and args.t_end is not None:
         raise BondGraphError("--docs keeps the scenes' own horizons: it does not go with --t-end")
@@ -249,8 +251,15 @@ def _main(args) -> int:
         print(f"case {case} ({CASES[case]}): compiling (unless cached) and simulating ...",
               file=sys.stderr, flush=True)
         progress = sys.stderr.isatty() if args.progress is None else args.progress
-        model, result = run_case(case, args.t_end, progress=progress, use_cache=not args.no_cache, log=sys.stderr,
-                                 compiler=compiler, overrides=overrides)
+        try:
+            model, result = run_case(case, args.t_end, progress=progress, use_cache=not args.no_cache,
+                                     log=sys.stderr, compiler=compiler, overrides=overrides)
+        except NoNewtonInC as exc:  # a Newton loop (stick_law=kelvin-voigt): --kernel auto takes the numpy rhs
+            if args.kernel != "auto":
+                raise
+            print(f"case {case}: {one_line(exc)}; computing rhs with the numpy module", file=sys.stderr)
+            model, result = run_case(case, args.t_end, progress=progress, use_cache=not args.no_cache,
+                                     log=sys.stderr, compiler=None, overrides=overrides)
         numbers = measure(case, model, result)
         with writing("--out", out):
             for path in figures(case, model, result, out):

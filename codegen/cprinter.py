@@ -19,6 +19,11 @@ from bondgraph.language.symbols import Broadcast, LaneMax, LaneMin, LaneSum, Mat
 
 from .optimize import Full
 
+
+class NoNewtonInC(ModelError):
+    """The model has a Newton solve (a nonlinear loop), which the C backend does not have: the numpy module
+    computes it (a driver that picks the C kernel when it can falls back to numpy on this)."""
+
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 PREFIX = "b_"
 
@@ -120,7 +125,7 @@ class CPrinter(C99CodePrinter):
         return "0"
 
     def _print_LoopRoot(self, expr):
-        raise ModelError(f"the C backend has no Newton solve yet: the {expr.loop.describe()} is solved by the "
+        raise NoNewtonInC(f"the C backend has no Newton solve yet: the {expr.loop.describe()} is solved by the "
                          "Python module only (FMU export and --kernel c take models without one)")
 
     def _refuse(self, expr):
