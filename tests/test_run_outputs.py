@@ -60,6 +60,35 @@ def test_paper_writes_out_by_default_and_docs_on_request(tmp_path, monkeypatch, 
     assert "--docs" in capsys.readouterr().err
 
 
+def test_paper_set_passes_parameters_and_auto_falls_back_to_numpy_for_a_newton_loop(tmp_path, monkeypatch,
+                                                                                     capsys):
+    from bondgraph import paper
+    from codegen.cprinter import NoNewtonInC
+
+    calls = []
+
+    def run_case(case, t_end=None, compiler=None, overrides=None, **_):
+        calls.append((compiler, overrides))
+        if compiler is not None:
+            raise NoNewtonInC("the C backend has no Newton solve yet: the nonlinear algebraic loop through x")
+        return None, None
+
+    monkeypatch.setattr(paper, "run_case", run_case)
+    monkeypatch.setattr(paper, "_compiler", lambda kernel: None if kernel == "python" else "cc")
+    monkeypatch.setattr(paper, "measure", lambda case, model, result: {"first_impact_indentation_mm": 7.7})
+    monkeypatch.setattr(paper, "figures", lambda case, model, result, out: [])
+    out = str(tmp_path / "out")
+    assert paper.main(["--out", out, "--set", "stick_law=kelvin-voigt", "--set", "c_t=1"]) == 0
+    assert calls == [("cc", {"stick_law": "kelvin-voigt", "c_t": "1"}), (None, {"stick_law": "kelvin-voigt",
+                                                                              "c_t": "1"})]
+    assert "computing rhs with the numpy module" in capsys.readouterr().err
+    assert paper.main(["--out", out, "--kernel", "c", "--set", "stick_law=kelvin-voigt"]) == 2  # asked for C
+    assert "no Newton solve" in capsys.readouterr().err
+    assert paper.main(["--docs", "--set", "c_t=1"]) == 2  # the tracked numbers are the defaults'
+    assert paper.main(["--out", out, "--set", "c_t"]) == 2
+    assert "NAME=VALUE" in capsys.readouterr().err
+
+
 def test_bench_writes_out_by_default_and_docs_on_request(tmp_path, monkeypatch):
     from benchmarks import __main__ as bench
     from benchmarks import chain, common
