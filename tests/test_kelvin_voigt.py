@@ -84,6 +84,27 @@ def test_the_newton_root_is_the_return_map(kv, states):
     assert stuck > 0 and slipping > 0  # both regimes were met
 
 
+def test_a_lane_whose_inputs_did_not_move_keeps_its_root_bit_for_bit(kv, states):
+    """What coloured differences rely on: moving one node changes no other node's friction force, and the
+    roots do not depend on the warm start (a fresh module finds the same bits)."""
+    x = states[-3]
+    names = kv.state_names
+    before = kv.signals(0.0, x)
+    e = np.zeros(len(x))
+    e[names.index("block.stiffness.q[150]")] = 1e-9
+    after = kv.signals(0.0, x + e)
+    moved = np.zeros(27, dtype=bool)
+    for key in before:
+        if key.startswith("w_contact"):  # the loop's inputs picked out of the block's displacements
+            moved |= np.asarray(before[key] != after[key])
+    for a in range(3):
+        same = before[f"e_contact_slip_{a}"] == after[f"e_contact_slip_{a}"]
+        assert np.all(same[~moved])
+    fresh = type(kv)()
+    for a in range(3):
+        assert np.array_equal(fresh.signals(0.0, x)[f"e_contact_slip_{a}"], kv.signals(0.0, x)[f"e_contact_slip_{a}"])
+
+
 def test_the_whole_tangential_force_is_within_the_coulomb_limit(kv, states):
     """|F_t| = mu N + eta |v_slip,t| while slipping, <= mu N while sticking: the damping is inside the bound."""
     for x in states:
