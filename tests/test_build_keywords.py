@@ -74,6 +74,10 @@ def fingerprint(graph) -> tuple:
     return elements, parameters, rest
 
 
+#: A different value of each text keyword the models have (the contact's stick_law).
+OTHER_TEXT = {"spring": "kelvin-voigt"}
+
+
 def other_value(value):
     """A different value of a keyword's type, in range for every model."""
     if isinstance(value, bool):
@@ -82,6 +86,8 @@ def other_value(value):
         return value + 2  # keeps the parity: a mirrored block needs an even ny
     if isinstance(value, float):
         return value * 0.9 if value else 0.1
+    if value in OTHER_TEXT:
+        return OTHER_TEXT[value]
     raise TypeError(f"no other value for {value!r}: extend other_value")
 
 
