@@ -11,6 +11,7 @@ import scipy.sparse
 from .errors import SimulationError
 from .events import EventLog
 from .guard import RhsGuard, describe_state
+from .limits import newton_tolerance
 from .progress import ProgressBar
 from .rosenbrock import RosenbrockW
 from .settings import SettingsError, check_integration_settings
@@ -103,6 +104,9 @@ def simulate(model, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=
             at = "" if t0 == 0.0 else f" at t = {t0:.6g} (after an event)"
             raise SimulationError(f"{name} cannot start{at}: {type(exc).__name__}: {exc}") from None
 
+    loop_rtol = getattr(model, "loop_rtol", None)  # a module with Newton solves: tied to this run's rtol
+    if loop_rtol is not None:
+        model.loop_rtol = newton_tolerance(rtol)
     started = time.perf_counter()
     try:
         with numpy.errstate(over="ignore", invalid="ignore", divide="ignore"):
@@ -157,6 +161,8 @@ def simulate(model, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=
     finally:
         if isinstance(report, ProgressBar):
             report.close()
+        if loop_rtol is not None:
+            model.loop_rtol = loop_rtol
     wall = time.perf_counter() - started
     t = numpy.concatenate([c[0] for c in chunks]) if chunks else numpy.zeros(0)
     y = numpy.hstack([c[1] for c in chunks]) if chunks else numpy.zeros((state.size, 0))

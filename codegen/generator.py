@@ -21,7 +21,8 @@ import scipy.sparse as sps
 import sympy as sp
 
 from bondgraph.language.files import atomic_write, npy_members, zip_members
-from bondgraph.language.limits import JACOBIAN_STRUCTURE_MIN_STATES, KRON3_TEST_MAX_SIZE, LISTED_STATE_NAMES_MAX
+from bondgraph.language.limits import (JACOBIAN_STRUCTURE_MIN_STATES, KRON3_TEST_MAX_SIZE, LISTED_STATE_NAMES_MAX,
+                                       NEWTON_RTOL)
 from bondgraph.language.names import escape, literal
 from bondgraph.passes import EquationSystem
 from bondgraph.passes.modes import readable
@@ -399,6 +400,7 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
         loops=[elements for elements in system.loops
                if elements not in [loop.elements for loop in system.nonlinear_loops]],
         nonlinear_loops=loop_methods(system, ctx.print, ctx._mark_lane),
+        newton_rtol=literal(NEWTON_RTOL),
         param_unpack=_unpack([p.symbol.name for p in system.parameters.values()], "self._p"),
         elements=sorted(system.element_kinds.items()),
         tables={name: list(keys) for name, keys in tables.items()},

@@ -50,7 +50,7 @@ def loop_methods(system, printer, mark_lane=None) -> list[dict[str, Any]]:
             "message": literal(f"the {loop.describe()} did not converge in {NEWTON_MAX_STEPS} Newton steps"),
             "prefix": literal(f"the {loop.describe()} failed: "),
             "max_steps": NEWTON_MAX_STEPS,
-            "rtol": literal(NEWTON_RTOL),
+            "rtol": "self.loop_rtol",  # NEWTON_RTOL, or what simulate ties to its own rtol
             "sensitivity": _sensitivity(loop, printer, mark_lane) if loop.numeric_sensitivity else None,
         })
     return out

@@ -295,3 +295,12 @@ def test_a_loop_of_several_torn_variables_in_an_array(tmp_path):
         assert np.allclose(jac.diagonal(), fd, rtol=1e-5) and jac.nnz == n  # lanes do not couple
         residual, allowed = power_residual(model, q, 0.3)
         assert abs(residual) <= allowed
+
+
+def test_the_newton_tolerance_follows_the_run(model):
+    """During a run the Newton solves stop at a thousandth of its rtol; after it, at the module's own."""
+    seen = []
+    model.simulate(0.01, rtol=1e-5, atol=1e-9, progress=lambda t, t_end: seen.append(model.loop_rtol))
+    assert seen and set(seen) == {1e-8} and model.loop_rtol == 1e-12
+    model.simulate(0.01, rtol=1e-13, atol=1e-15, progress=lambda t, t_end: seen.append(model.loop_rtol))
+    assert seen[-1] == 1e-14 and model.loop_rtol == 1e-12
