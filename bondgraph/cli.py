@@ -265,7 +265,10 @@ def cmd_check(args) -> int:
             print(f"mode {mode.index} ({one_line(mode.name)}): "
                   + ("derivative causality for " + ", ".join(map(one_line, sorted(dependent))) if dependent
                      else "every storage element in integral causality"))
-        print("ok: the graph is valid and the equations of every mode can be derived")
+        conflicting = sum(mode.system is None for mode in system.switched.modes)
+        print("ok: the graph is valid and the equations of every mode can be derived" if not conflicting else
+              f"ok: the graph is valid; {conflicting} of its {len(system.switched.modes)} modes have causal "
+              f"conflicts (a run that enters one stops there), the others can be derived")
         return 0
     causality = assign_causality(model.graph)
     system = derive(model.graph, causality)  # loops and derivative causality are resolved (or reported) here

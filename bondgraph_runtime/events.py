@@ -22,6 +22,7 @@ class EventLog:
         self.elements = [element for _, element in model.events]
         self.times, self.fired, self.dissipated = [], [], []
         self.last = self._guards(t0, x0)
+        self.together = []  # the guards that rose at the instant of the event just located
 
     def _guards(self, t, x):
         return numpy.asarray(self.model.event_guards(t, x), dtype=float)
@@ -36,6 +37,7 @@ class EventLog:
         times = [t_old] + inside + [t]
         values = [self.last] + [self._guards(s, dense(s)) for s in inside] + [now]
         hits = []
+        tol = _XTOL * max(abs(t_old), abs(t))
         for k in range(now.size):
             rise = next((j for j in range(1, len(times)) if values[j - 1][k] < 0 <= values[j][k]), None)
             if rise is None:
@@ -44,12 +46,12 @@ class EventLog:
 
             def guard(s, k=k):
                 return self._guards(s, dense(s))[k]
-            tol = _XTOL * max(abs(t_old), abs(t))
             root = lo if guard(lo) >= 0 else scipy.optimize.brentq(guard, lo, hi, xtol=tol, rtol=_XTOL)
             hits.append((root, int(k)))
         if not hits:
             self.last = now
             return None
+        self.together = [k for root, k in hits if root <= min(hits)[0] + 2 * tol]  # all rising at that instant
         return min(hits)
 
     def jump(self, k, t, x):
@@ -67,6 +69,10 @@ class EventLog:
         self.fired.append(k)
         self.dissipated.append(self.model.energy(x, t) - self.model.energy(after, t))
         self.last = self._guards(t, after)
+        for other in self.together:  # rose at this instant too: it fires next, at once, if it still holds
+            if other != k:
+                self.last[other] = -numpy.inf
+        self.together = []
         return after
 
     def record(self):

@@ -64,6 +64,8 @@ def simulate(model, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=
     if state.shape != (n_states,) or not numpy.all(numpy.isfinite(state)):
         raise SimulationError(f"x0 must be {n_states} finite numbers, got shape {state.shape}"
                               + ("" if state.shape != (n_states,) else " with non-finite entries"))
+    if x0 is not None and hasattr(model, "consistent"):  # a switched model: x0 meets its mode's constraints
+        state = model.consistent(0.0, state)
     guard = RhsGuard(model)
     options = {"rtol": rtol, "atol": atol, "max_step": settings["max_step"]}
     native = getattr(getattr(model, "rhs", None), "native_rk45", None)  # a compiled rhs (ckernel.py) has one
@@ -74,7 +76,9 @@ def simulate(model, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=
         options["first_step"] = first_step
     if "jac" in inspect.signature(solver_class).parameters:
         if not model.exact_jacobian:
-            raise SimulationError(f"{name} needs the exact Jacobian, which this module was compiled without")
+            why = ("a switched model has none yet: use an explicit method" if hasattr(model, "consistent")
+                   else "which this module was compiled without")
+            raise SimulationError(f"{name} needs the exact Jacobian, {why}")
         # the project's integrators (METHODS) take the structured approximation, scipy's the exact one
         options["jac"] = model.jacobian_approximation() if name in METHODS else model.jac
         if name == "LSODA":  # LSODA takes a dense Jacobian only

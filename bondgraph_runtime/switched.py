@@ -36,8 +36,14 @@ class SwitchedModel(CompiledModel):
 
     @property
     def x0(self):
-        """The initial state, projected onto the initial mode's constraints."""
-        return self._in_mode("enter", self.initial_mode)(0.0, self._x0.copy())
+        """The initial state in the initial mode, its constraints met, and any switch whose guard holds at t = 0
+        flipped (each at most once)."""
+        return self.consistent(0.0, self._x0.copy(), self.initial_mode)
+
+    def consistent(self, t, x, mode=None):
+        """x in ``mode`` (default: the one its switch states select), its constraints met; a switch whose
+        guard holds there (a margin >= 0) flips, each at most once. simulate applies it to a given x0."""
+        return self._settle(self.mode(x) if mode is None else mode, t, x, set(), lambda m: m >= 0)
 
     def rhs(self, t, x):
         """dx/dt at time t and state x in its mode (all NaN where a law fails: a rejected step)."""
@@ -76,14 +82,18 @@ class SwitchedModel(CompiledModel):
         any switch whose guard already holds there flipped as well."""
         if event >= 2 * len(self.switches):  # one of the graph's own events: its jump, kept in the mode
             x = self._user_jump(event - 2 * len(self.switches), t, x)
-            flipped, mode = set(), self.mode(x)
-        else:
-            flipped = {event // 2}
-            mode = self.mode(x) ^ (1 << (event // 2))
+            return self._settle(self.mode(x), t, x, set(), lambda m: m > 0)
+        k = event // 2
+        return self._settle(self.mode(x) ^ (1 << k), t, x, {k}, lambda m: m > 0)
+
+    def _settle(self, mode, t, x, flipped, holds):
+        """Enter ``mode``; while the guard of a switch not in ``flipped`` holds there, flip it and enter again.
+        A guard that rises at this very instant but is not clearly positive yet is left to the event log,
+        which fires it next (EventLog.jump)."""
         while True:
             x = self._in_mode("enter", mode)(t, x)
             margins = self._in_mode("guards", mode)(t, x)
-            more = [k for k in range(len(self.switches)) if k not in flipped and margins[k] > 0]
+            more = [k for k in range(len(self.switches)) if k not in flipped and holds(margins[k])]
             if not more:
                 return x
             flipped.add(more[0])

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import scipy.optimize
 
-from bondgraph import C, BondGraph, CausalityError, ModelError, One, R, Se, Zero, t
+from bondgraph import C, I, BondGraph, BondGraphError, CausalityError, ModelError, One, R, Se, Zero, state, t
 from bondgraph.passes import derive
 from bondgraph.passes.modes import ModeConflictWarning
 from bondgraph_runtime import SimulationError
@@ -189,3 +189,53 @@ def test_the_ball_comes_to_rest_at_its_first_impact_slower_than_v_rest(compiled)
     rest = res.state("floor.on") == 0
     np.testing.assert_allclose(res.outputs["floor force"][rest], m * g, rtol=1e-12)
     assert np.all(res.state("ball.p")[rest] == 0) and np.max(np.abs(res.state("height.x")[rest])) < 1e-12
+
+
+def brakes(tmp_path, **switch):
+    """Two masses, each braked by its own switched damper from t = 0.3 (the review's case)."""
+    g = BondGraph("two brakes")
+    for s in ("A", "B"):
+        g.add(One(f"m{s}"))
+        g.add(I(f"M{s}", mass=1.0))
+        g.add(One(f"sw{s}"))
+        g.add(R(f"R{s}", r=1.0))
+        g.connect(f"m{s}", f"M{s}")
+        g.connect(f"m{s}", f"sw{s}")
+        g.connect(f"sw{s}", f"R{s}")
+        g.set_initial(f"M{s}", 1.0)
+        g.switch(f"sw{s}", **switch)
+    return g
+
+
+def test_two_switches_whose_guards_rise_at_one_instant_both_flip(tmp_path):
+    model = compile_graph(brakes(tmp_path, off=t >= 0.3, on=t < 0), tmp_path).Model()
+    res = model.simulate(1.0, rtol=1e-10, atol=1e-12)
+    assert sorted(res.events["name"]) == ["swA off", "swB off"]
+    np.testing.assert_allclose(res.events["t"], 0.3, rtol=1e-12)
+    assert model.mode_names[model.mode(res.y[:, -1])] == "swA off, swB off"
+
+
+def test_a_guard_that_holds_at_the_start_flips_its_switch_there(compiled, tmp_path):
+    model = compiled("clutch_lock").Model(t_lock=0.0)
+    x0 = model.x0
+    assert model.mode_names[model.mode(x0)] == "slip off"
+    assert x0[0] + x0[1] == pytest.approx(2.0) and x0[0] / 0.2 == pytest.approx(x0[1] / 0.05)
+    # a given x0 is made consistent with its mode too: locked, the two flywheels turn together
+    locked = compiled("clutch_lock").Model(t_lock=0.0)
+    res = locked.simulate(0.2, x0=[2.0, 0.0, 0.0], rtol=1e-10, atol=1e-12)
+    assert res.y[0, 0] / 0.2 == pytest.approx(res.y[1, 0] / 0.05, rel=1e-12)
+
+
+def test_deriving_a_switched_graph_twice_gives_the_same_module(tmp_path):
+    from codegen import generate
+
+    g = brakes(tmp_path, off=t >= 0.3, on=t < 0)
+    assert generate(derive(g), source_name="g").source == generate(derive(g), source_name="g").source
+
+
+def test_a_guard_naming_no_storage_element_is_refused_at_compile_time():
+    g = brakes(None, off=t >= 0.3, on=t < 0)
+    g.switches["swB"].on = state("RB") > 0
+    with pytest.raises(BondGraphError,
+                       match=r"^mode 'swA (on|off), swB off': state\(RB\) is used by switch 'swB' \(its on guard\)"):
+        derive(g)

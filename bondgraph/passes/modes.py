@@ -27,6 +27,7 @@ from ..language.elements import STORAGE, Se, Sf
 from ..language.errors import BondGraphError, CausalityError, ModelError
 from ..language.graph import BondGraph
 from ..language.switches import Switch, guard_margin
+from .causality import assign_causality
 from .events import derive_events
 from ..language.symbols import LaneSum, t
 from .laws import _initial_value
@@ -81,15 +82,22 @@ def derive_switched(graph: BondGraph) -> EquationSystem:
         name = mode_name(switches, setting)
         off = [s.junction for s, on in zip(switches, setting) if not on]
         probes = {_guard_label(s, not on): guard_margin(s.guard(not on)) for s, on in zip(switches, setting)}
+        mode_graph = _mode_graph(graph, off)
         try:
-            system = derive(_mode_graph(graph, off), probes=probes)
+            mode_graph.validate()
+            causality = assign_causality(mode_graph)
         except CausalityError as exc:  # a mode that may never occur: refused only if a run enters it
             if index == initial:
                 raise CausalityError(f"mode '{name}' (the initial mode): {exc}") from None
             conflicts[index] = str(exc)
             warnings.warn(ModeConflictWarning(f"mode '{name}' has a causal conflict, so a run that enters it "
                                               f"stops there: {exc}"))
-            system = None
+            derived.append(None)
+            continue
+        except BondGraphError as exc:
+            raise type(exc)(f"mode '{name}': {exc}") from None
+        try:  # anything else that fails in a mode (a guard's bad reference, a law) is refused now
+            system = derive(mode_graph, causality, probes=probes)
         except BondGraphError as exc:
             raise type(exc)(f"mode '{name}': {exc}") from None
         derived.append(system)
@@ -110,7 +118,8 @@ def derive_switched(graph: BondGraph) -> EquationSystem:
     first.switched = SwitchedModes(switches, modes, initial, switch_states)
     # the graph's own events read and reset the shared states, in every mode (the jump is then projected onto
     # the mode's constraints)
-    first.events = derive_events(graph, blocks, {b.element: b.symbols for b in blocks})
+    storage = [b for b in blocks if b.letter != "on"]  # an event reads and resets states, not switches
+    first.events = derive_events(graph, storage, {b.element: b.symbols for b in storage})
     return first
 
 
@@ -165,11 +174,12 @@ def _shared_layout(graph, switches, derived):
             blocks.append(dataclasses.replace(b, offset=offset))
             offset += b.size
     taken = {s.name for system in derived for s in _all_symbols(system)}
+    namer = copy.deepcopy(graph.namer)  # the graph's own stays as it was: deriving it again gives the same names
     switch_states = []
     for s in switches:
-        ident = graph.namer.fresh(f"on_{s.junction}")
+        ident = namer.fresh(f"on_{s.junction}")
         while ident in taken:
-            ident = graph.namer.fresh(f"on_{s.junction}")
+            ident = namer.fresh(f"on_{s.junction}")
         sym = sp.Symbol(ident, real=True)
         switch_states.append(sym)
         blocks.append(StateBlock(s.junction, "on", [sym], 1, offset, np.array([float(s.initially)])))
