@@ -49,10 +49,8 @@ def _modes_text(system: EquationSystem) -> list[str]:
     lines = ["Switched junctions: " + ", ".join(f"{name(s.junction)} ({s.kind}-junction, initially "
                                                 f"{'on' if s.initially else 'off'})" for s in sw.switches)]
     if system.events:
-        lines.append("Events in every mode (each jump reads the state before it, then meets the mode's constraints):")
-        for ev in system.events:
-            lines.append(f"  {name(ev.name)} ({name(ev.element)}): when {ev.guard_text()}")
-            lines += [f"    {sym} -> {expr}" for sym, expr, _ in ev.jumps]
+        lines += _events_text(system, "Events in every mode (each jump reads the state before it, then meets the "
+                                      "mode's constraints):")
     for mode in sw.modes:
         lines += ["", f"Mode {mode.index}: {name(mode.name)}" + (" (initial)" if mode.index == sw.initial else "")]
         if mode.system is None:
@@ -108,10 +106,15 @@ def _equations_text(system: EquationSystem, events: bool = True) -> list[str]:
         lines.append(f"  d{target}/dt = {_str(expr)}")
     if system.events and events:
         lines.append("")
-        lines.append("Events (located in the module; each jump reads the state before it):")
-        for ev in system.events:
-            lines.append(f"  {name(ev.name)} ({name(ev.element)}): when {ev.guard_text()}")
-            lines += [f"    {sym} -> {expr}" for sym, expr, _ in ev.jumps]
+        lines += _events_text(system, "Events (located in the module; each jump reads the state before it):")
+    return lines
+
+
+def _events_text(system: EquationSystem, heading: str) -> list[str]:
+    lines = [heading]
+    for ev in system.events:
+        lines.append(f"  {one_line(ev.name)} ({one_line(ev.element)}): when {ev.guard_text()}")
+        lines += [f"    {sym} -> {expr}" for sym, expr, _ in ev.jumps]
     return lines
 
 

@@ -16,7 +16,7 @@ from bondgraph.passes import derive
 from bondgraph.passes.modes import ModeConflictWarning
 from bondgraph_runtime import SimulationError
 
-from .conftest import compile_graph, run_cli
+from .conftest import compile_graph, power_residual, run_cli
 
 
 def belt_cycle(m=1.0, k=100.0, v_b=0.1, mu_s=0.6, mu_k=0.4, g=9.81):
@@ -93,17 +93,9 @@ def test_power_balance_in_every_mode(compiled, name, states):
     """dH/dt along rhs (t included: a constrained storage follows its source) equals P_in - P_dissipated."""
     model = compiled(name).Model()
     for x in map(np.array, states):
-        x = model._in_mode("enter", model.mode(x))(0.0013, x)  # a state that meets its mode's constraints
-        t0 = 0.0013
-        dx = model.rhs(t0, x)
-        h = 1e-6
-
-        def energy(s):
-            return model.energy(x + s * dx, t0 + s)
-
-        dH = (energy(-2 * h) - 8 * energy(-h) + 8 * energy(h) - energy(2 * h)) / (12 * h)
-        p = model.power(t0, x)
-        assert dH == pytest.approx(p["in"] - p["dissipated"], rel=1e-7, abs=1e-9), model.mode_names[model.mode(x)]
+        x = model.consistent(0.0013, x)  # a state that meets its mode's constraints
+        residual, allowed = power_residual(model, x, 0.0013)
+        assert abs(residual) <= allowed, model.mode_names[model.mode(x)]
 
 
 def test_equations_show_every_mode_its_guards_and_its_jump(tmp_path):
