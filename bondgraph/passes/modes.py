@@ -258,9 +258,10 @@ def _projection(mode: str, graph, derived, system, blocks) -> list[tuple[sp.Symb
             raise ModelError(f"mode '{mode}': {graph.element(element).kind} '{element}' stores no energy in its "
                              f"state, so the jump into this mode is not defined")
         rows = [z.index(s) for s in block.symbols]
+        compliance = hessian.inv()
         for i, row in enumerate(rows):
             for j, col in enumerate(rows):
-                inverse[row, col] = hessian.inv()[i, j]
+                inverse[row, col] = compliance[i, j]
     residual = sp.Matrix([s - phi for s, phi in constraints])
     G = residual.jacobian(z)
     if G.free_symbols & set(owner):
