@@ -76,12 +76,12 @@ class CompiledRhs:
         except AttributeError:
             self._n_outputs = -1
 
-    @property
-    def native_rk45(self):
-        """The OdeSolver that takes scipy's RK45 steps in this library (simulate uses it for "RK45")."""
-        from .native_rk45 import NativeRK45
+    def native_solver(self, method):
+        """The OdeSolver that takes ``method``'s steps in this library ("RK45": scipy's, "RKC": rkc.py's), or
+        None when it has none for that method (simulate then steps in Python)."""
+        from .native import NativeRK45, NativeRKC
 
-        return NativeRK45
+        return {"RK45": NativeRK45, "RKC": NativeRKC}.get(method)
 
     def sampled_outputs(self, model, t, y, names, chunk=256):
         """The outputs ``names`` of ``model`` at the samples (t[k], y[:, k]), computed by the kernel, laid out

@@ -20,8 +20,9 @@ rejection does not grow.
 import numpy
 import scipy.linalg
 import scipy.sparse
-from scipy.integrate import DenseOutput, OdeSolver
+from scipy.integrate import OdeSolver
 
+from .hermite import HermiteStep
 from .limits import DENSE_LU_MAX_STATES
 from .linear import ShiftedSystem
 
@@ -206,26 +207,6 @@ class RosenbrockW(OdeSolver):
                 or self._age >= self.reuse)
 
     def _dense_output_impl(self):
+        # Hermite, not the formula's own continuous extension: that one is second order only with the exact A
         y_old, f_old = self._ends
-        return _Extension(self.t_old, self.t, y_old, f_old, self.y, self.f)
-
-
-class _Extension(DenseOutput):
-    """Cubic Hermite interpolation between the step's ends. The formula's own continuous extension is
-    second order only with the exact Jacobian; this one needs none (f at both ends is computed anyway)."""
-
-    def __init__(self, t_old, t, y_old, f_old, y_new, f_new):
-        super().__init__(t_old, t)
-        self.hs = t - t_old
-        self.y_old, self.y_new = y_old, y_new
-        self.slope_old, self.slope_new = self.hs * f_old, self.hs * f_new
-
-    def _call_impl(self, t):
-        s = (numpy.asarray(t) - self.t_old) / self.hs
-        s2, s3 = s * s, s * s * s
-        c_y0, c_f0 = 2 * s3 - 3 * s2 + 1, s3 - 2 * s2 + s
-        c_y1, c_f1 = 3 * s2 - 2 * s3, s3 - s2
-        if numpy.ndim(s) == 0:
-            return c_y0 * self.y_old + c_f0 * self.slope_old + c_y1 * self.y_new + c_f1 * self.slope_new
-        return (numpy.outer(self.y_old, c_y0) + numpy.outer(self.slope_old, c_f0)
-                + numpy.outer(self.y_new, c_y1) + numpy.outer(self.slope_new, c_f1))
+        return HermiteStep(self.t_old, self.t, y_old, f_old, self.y, self.f)

@@ -13,12 +13,13 @@ from .events import EventLog
 from .guard import RhsGuard, describe_state
 from .limits import newton_tolerance
 from .progress import ProgressBar
+from .rkc import RKC
 from .rosenbrock import RosenbrockW
 from .settings import SettingsError, check_integration_settings
 
 #: Integrators beyond scipy's, for simulate(method=name): name -> scipy.integrate.OdeSolver subclass, built
 #: as cls(rhs, t0, x0, t_end, rtol=, atol=, max_step=[, first_step=]) plus jac=jacobian_approximation().
-METHODS = {"RosenbrockW": RosenbrockW}
+METHODS = {"RKC": RKC, "RosenbrockW": RosenbrockW}
 SCIPY_METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 
 
@@ -68,9 +69,9 @@ def simulate(model, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=
         state = model.consistent(0.0, state)
     guard = RhsGuard(model)
     options = {"rtol": rtol, "atol": atol, "max_step": settings["max_step"]}
-    native = getattr(getattr(model, "rhs", None), "native_rk45", None)  # a compiled rhs (ckernel.py) has one
-    if name == "RK45" and native is not None:
-        solver_class = native  # scipy's RK45 step for step, in C: the same steps, no Python call per stage
+    native = getattr(getattr(model, "rhs", None), "native_solver", None)  # a compiled rhs (ckernel.py) has it
+    if native is not None and isinstance(method, str) and native(name) is not None:
+        solver_class = native(name)  # the same steps in C (RK45: scipy's; RKC: rkc.py's), no Python per stage
         options["kernel"] = model.rhs
     if first_step is not None:
         options["first_step"] = first_step

@@ -4,7 +4,8 @@ define at module level (which a user's identifier must not take)."""
 import importlib
 
 #: The runtime's files in dependency order: each imports only files before it.
-SOURCE_FILES = ("version.py", "errors.py", "limits.py", "settings.py", "sidecar.py", "linear.py", "colored.py", "rosenbrock.py",
+SOURCE_FILES = ("version.py", "errors.py", "limits.py", "settings.py", "sidecar.py", "linear.py", "colored.py", "hermite.py",
+                "rosenbrock.py", "rkc.py",
                 "progress.py", "guard.py", "events.py", "simulate.py", "model.py", "switched.py",
                 "loading.py")
 

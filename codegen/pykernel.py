@@ -19,6 +19,6 @@ def kernel_library(system: EquationSystem, *, source_name: str, source_hash: str
                    compiler: str | None = None) -> bytes:
     """The bytes of the compiled-rhs library of ``system`` (BuildError when the compiler fails or is missing)."""
     files = dict(KernelSources(system, source_name=source_name, source_hash=source_hash).files)
-    for name in ("bg_python.c", "bg_rk45.c"):
+    for name in ("bg_python.c", "bg_rk45.c", "bg_rkc.c"):
         files[name] = resources.files("codegen").joinpath("templates", name).read_bytes()
     return shared_library(files, "bg_python.c", compiler, "the compiled rhs")

@@ -182,6 +182,35 @@ def test_rk45_in_c_follows_scipy_through_an_impact(sphere):
     assert got.outputs["contact_count"].max() >= 3
 
 
+@pytest.mark.parametrize("name", ["mass_spring_damper", "quarter_car", "dc_motor"])
+def test_rkc_in_c_takes_the_python_rkcs_steps(tmp_path, name):
+    """simulate(method="RKC") on a compiled rhs runs rkc.py's RKC in C: the same steps, rhs calls, spectral
+    radius estimates and samples (dc_motor is stiff: RKC takes many stages there)."""
+    module = compile_file(ROOT / "models" / f"{name}.py", tmp_path)
+    t_end = float(module.SCENE["t_end"])
+    t_eval = np.linspace(0.0, t_end, 37)
+    ref = module.Model().simulate(t_end, method="RKC", rtol=1e-6, atol=1e-9, t_eval=t_eval)
+    model = module.Model()
+    use_compiled_rhs(model, _library(name, tmp_path))
+    got = model.simulate(t_end, method="RKC", rtol=1e-6, atol=1e-9, t_eval=t_eval)
+    assert got.stats["compiled_rhs"] and not ref.stats["compiled_rhs"]
+    assert (got.stats["nfev"], got.stats["n_steps"], got.stats["n_rejected"]) == (
+        ref.stats["nfev"], ref.stats["n_steps"], ref.stats["n_rejected"])
+    assert np.abs(got.y - ref.y).max() <= 1e-9 * np.abs(ref.y).max()
+
+
+def test_rkc_in_c_follows_python_through_an_impact(sphere):
+    module, library = sphere
+    t_eval = np.linspace(0.0, 0.1, 21)
+    ref = module.Model().simulate(0.1, method="RKC", rtol=1e-2, atol=1e-5, max_step=2e-4, t_eval=t_eval)
+    model = module.Model()
+    use_compiled_rhs(model, library)
+    got = model.simulate(0.1, method="RKC", rtol=1e-2, atol=1e-5, max_step=2e-4, t_eval=t_eval)
+    assert got.stats["compiled_rhs"] and abs(got.stats["nfev"] - ref.stats["nfev"]) <= 0.01 * ref.stats["nfev"]
+    assert np.abs(got.outputs["cm"][2] - ref.outputs["cm"][2]).max() <= 1e-8  # m
+    assert got.outputs["contact_count"].max() >= 3
+
+
 def _tray(variant: str, n: int = 5):
     """A mass on n nonlinear spring-damper legs (an array component), with a source that reads the legs' sums:
     scalars made from reductions over lanes, in a hoisted constant and in shared subexpressions; or legs whose

@@ -104,3 +104,50 @@ BG_EXPORT int bondgraph_rk45_dense(void *solver, int m, const double *ts, double
 }
 
 BG_EXPORT void bondgraph_rk45_free(void *solver) { bg_rk45_free((bg_rk45 *)solver); }
+
+/* ---------------------------------------------------------------- Runge-Kutta-Chebyshev in C (bg_rkc.c) */
+#include "bg_rkc.c"
+
+BG_EXPORT void *bondgraph_rkc_new(void *model, double t0, const double *y0, double t_bound, double rtol,
+                                  const double *atol, double max_step, double first_step, int norm_max)
+{
+    return bg_rkc_new((bg_model *)model, t0, y0, t_bound, rtol, atol, max_step, first_step, norm_max);
+}
+
+/* 0: a step was accepted; 1: the step size fell below round-off */
+BG_EXPORT int bondgraph_rkc_step(void *solver) { return bg_rkc_step((bg_rkc *)solver); }
+
+/* info: t, t_old, rhs calls, steps, rejected steps, the next step size, spectral radius estimates, their rhs
+ * calls, the most stages, the spectral radius; y: the state */
+BG_EXPORT void bondgraph_rkc_get(void *solver, double *info, double *y)
+{
+    const bg_rkc *S = (const bg_rkc *)solver;
+    info[0] = S->t;
+    info[1] = S->t_old;
+    info[2] = (double)S->nfev;
+    info[3] = (double)S->steps;
+    info[4] = (double)S->rejected;
+    info[5] = S->h;
+    info[6] = (double)S->n_spectral;
+    info[7] = (double)S->nfev_spectral;
+    info[8] = (double)S->most_stages;
+    info[9] = S->rho;
+    memcpy(y, S->y, sizeof(double) * S->n);
+}
+
+/* the last step's interpolant at ts[0..m-1], into out (n rows, m columns); 1 when out of memory */
+BG_EXPORT int bondgraph_rkc_dense(void *solver, int m, const double *ts, double *out)
+{
+    const bg_rkc *S = (const bg_rkc *)solver;
+    double *y = (double *)malloc(sizeof(double) * S->n);
+    int i, k;
+    if (!y) return 1;
+    for (k = 0; k < m; k++) {
+        bg_rkc_dense(S, ts[k], y);
+        for (i = 0; i < S->n; i++) out[(size_t)i * m + k] = y[i];
+    }
+    free(y);
+    return 0;
+}
+
+BG_EXPORT void bondgraph_rkc_free(void *solver) { bg_rkc_free((bg_rkc *)solver); }
