@@ -36,7 +36,7 @@ def rkc_coefficients(s):
         Y_1 = y + mu_tilde_1 h f(y)
         Y_j = (1 - mu_j - nu_j) y + mu_j Y_{j-1} + nu_j Y_{j-2} + mu_tilde_j h f(Y_{j-1}) + gamma_tilde_j h f(y)
 
-    and c_j, the time of stage j in units of h.
+    (the integrator runs it on Y_j - y), and c_j, the time of stage j in units of h.
 
     >>> mu, nu, mu_tilde, gamma_tilde, c = rkc_coefficients(4)
     >>> round(float(c[4]), 12), bool(rkc_stability(4, -9.8) < 1)
@@ -162,15 +162,17 @@ class RKC(OdeSolver):
         return RKC_RHO_SAFETY * max(estimate, 1e-300)
 
     def _stage_sweep(self, t, y, f0, h, s):
-        """The new state after one step of s stages."""
+        """The new state after one step of s stages, the recurrence run on the increments D_j = Y_j - y:
+        a state whose rate is zero stays exactly where it is (the affine combination of Y_j would move it by
+        round-off, which breaks a scene's mirror symmetry in the sphere's absolute position)."""
         mu, nu, mu_tilde, gamma_tilde, c = rkc_coefficients(s)
         hf0 = h * f0
-        before, last = y, y + mu_tilde[1] * hf0
+        before, last = 0.0, mu_tilde[1] * hf0
         for j in range(2, s + 1):
-            f_last = self.fun(t + c[j - 1] * h, last)
-            before, last = last, ((1.0 - mu[j] - nu[j]) * y + mu[j] * last + nu[j] * before
-                                  + (mu_tilde[j] * h) * f_last + gamma_tilde[j] * hf0)
-        return last
+            f_last = self.fun(t + c[j - 1] * h, y + last)
+            before, last = last, (mu[j] * last + nu[j] * before + (mu_tilde[j] * h) * f_last
+                                  + gamma_tilde[j] * hf0)
+        return y + last
 
     def _step_impl(self):
         t, y, f0 = self.t, self.y, self.f

@@ -205,36 +205,39 @@ static void bg_rkc_free(bg_rkc *S)
     free(S);
 }
 
-/* the state after one step of s stages from (t, y, f), into y_new; the stage values rotate through a, b and
- * y_old (the last step's dense output is spent once a new step starts), f of the last stage sits in work */
+/* the state after one step of s stages from (t, y, f), into y_new, as rkc.py's _stage_sweep: the recurrence on
+ * the increments D_j = Y_j - y, which rotate through a, b and y_old; the stage's state y + D_j sits in f_old
+ * and its rate in work (the last step's dense output is spent once a new step starts) */
 static void bg_rkc_sweep(bg_rkc *S, double t, double h, int s)
 {
     const int n = S->n;
     double *const spare[3] = {S->a, S->b, S->y_old};
-    const double *before = S->y;
-    double *last = spare[0], *f_last = S->work;
+    double *before = NULL, *last = spare[0], *f_last = S->work, *probe = S->f_old;
     int i, j, k;
     bg_rkc_coefficients(S, s);
     for (i = 0; i < n; i++) {
         S->hf0[i] = h * S->f[i];
-        last[i] = S->y[i] + S->mu_tilde[1] * S->hf0[i];
+        last[i] = S->mu_tilde[1] * S->hf0[i];
     }
     for (j = 2; j <= s; j++) {
-        const double keep = 1.0 - S->mu[j] - S->nu[j], mu = S->mu[j], nu = S->nu[j];
-        const double step = S->mu_tilde[j] * h, gamma = S->gamma_tilde[j];
-        double *target = S->y_new;
-        if (j < s)
-            for (k = 0; k < 3; k++)
-                if (spare[k] != before && spare[k] != last) {
-                    target = spare[k];
-                    break;
-                }
-        bg_rkc_f(S, t + S->c[j - 1] * h, last, f_last);
-        for (i = 0; i < n; i++)
-            target[i] = keep * S->y[i] + mu * last[i] + nu * before[i] + step * f_last[i] + gamma * S->hf0[i];
+        const double mu = S->mu[j], nu = S->nu[j], step = S->mu_tilde[j] * h, gamma = S->gamma_tilde[j];
+        double *target = NULL;
+        for (k = 0; k < 3; k++)
+            if (spare[k] != before && spare[k] != last) {
+                target = spare[k];
+                break;
+            }
+        for (i = 0; i < n; i++) probe[i] = S->y[i] + last[i];
+        bg_rkc_f(S, t + S->c[j - 1] * h, probe, f_last);
+        if (before == NULL) /* D_0 = 0 */
+            for (i = 0; i < n; i++) target[i] = mu * last[i] + nu * 0.0 + step * f_last[i] + gamma * S->hf0[i];
+        else
+            for (i = 0; i < n; i++)
+                target[i] = mu * last[i] + nu * before[i] + step * f_last[i] + gamma * S->hf0[i];
         before = last;
         last = target;
     }
+    for (i = 0; i < n; i++) S->y_new[i] = S->y[i] + last[i];
 }
 
 /* one accepted step, as rkc.py's RKC._step_impl: 0, or 1 when the step size fell below 10 ulp of t */
