@@ -21,11 +21,13 @@ class HermiteStep(DenseOutput):
         self.slope_old, self.slope_new = self.hs * f_old, self.hs * f_new
 
     def _call_impl(self, t):
+        # y_old plus the increment (the weights of y_old and y_new add up to 1): a state that did not move
+        # is returned to the last bit
         s = (numpy.asarray(t) - self.t_old) / self.hs
         s2, s3 = s * s, s * s * s
-        c_y0, c_f0 = 2 * s3 - 3 * s2 + 1, s3 - 2 * s2 + s
-        c_y1, c_f1 = 3 * s2 - 2 * s3, s3 - s2
+        c_f0, c_y1, c_f1 = s3 - 2 * s2 + s, 3 * s2 - 2 * s3, s3 - s2
+        change = self.y_new - self.y_old
         if numpy.ndim(s) == 0:
-            return c_y0 * self.y_old + c_f0 * self.slope_old + c_y1 * self.y_new + c_f1 * self.slope_new
-        return (numpy.outer(self.y_old, c_y0) + numpy.outer(self.slope_old, c_f0)
-                + numpy.outer(self.y_new, c_y1) + numpy.outer(self.slope_new, c_f1))
+            return self.y_old + (c_y1 * change + c_f0 * self.slope_old + c_f1 * self.slope_new)
+        return self.y_old[:, None] + (numpy.outer(change, c_y1) + numpy.outer(self.slope_old, c_f0)
+                                      + numpy.outer(self.slope_new, c_f1))

@@ -209,6 +209,9 @@ def test_rkc_in_c_follows_python_through_an_impact(sphere):
     assert got.stats["compiled_rhs"] and abs(got.stats["nfev"] - ref.stats["nfev"]) <= 0.01 * ref.stats["nfev"]
     assert np.abs(got.outputs["cm"][2] - ref.outputs["cm"][2]).max() <= 1e-8  # m
     assert got.outputs["contact_count"].max() >= 3
+    # the drop is on the block's middle line: both keep the sphere there to the last bit
+    for run in (ref, got):
+        assert np.all(run.y[model.state_names.index("ball.position.x[1]")] == 0.02)
 
 
 def _tray(variant: str, n: int = 5):

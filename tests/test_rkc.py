@@ -115,3 +115,18 @@ def test_simulate_runs_rkc_through_events_and_dense_output(compiled):
     assert rkc.stats["n_rejected"] >= 0 and len(rkc.events["t"]) == len(rk45.events["t"]) >= 3
     assert np.abs(np.asarray(rkc.events["t"]) - np.asarray(rk45.events["t"])).max() <= 1e-6
     assert np.abs(rkc.y - rk45.y).max() <= 1e-5 * np.abs(rk45.y).max()
+
+
+def test_a_state_at_rest_stays_where_it_is_to_the_last_bit():
+    """The stages run on increments: a state whose rate is zero is not moved by round-off (the recurrence on
+    the stage values themselves moves it by ulps, and that breaks a mirror-symmetric scene's symmetry)."""
+    fun, exact, _ = _heat(50)
+
+    def with_a_resting_coordinate(t, y):
+        return np.concatenate([[0.0], fun(t, y[1:])])
+
+    y0 = np.concatenate([[0.1 + 0.2], exact(0.0)])
+    result = scipy.integrate.solve_ivp(with_a_resting_coordinate, (0.0, 0.01), y0, method=RKC, rtol=1e-4,
+                                       atol=1e-7)
+    assert result.status == 0 and result.nfev > 50
+    assert np.all(result.y[0] == y0[0])

@@ -290,12 +290,13 @@ static int bg_rkc_step(bg_rkc *S)
     return 0;
 }
 
-/* the last step's cubic Hermite interpolant at time tau, into y (rkc.py's HermiteStep) */
+/* the last step's cubic Hermite interpolant at time tau, into y (rkc.py's HermiteStep: y_old plus the
+ * increment) */
 static void bg_rkc_dense(const bg_rkc *S, double tau, double *y)
 {
     const double hs = S->t - S->t_old, s = (tau - S->t_old) / hs, s2 = s * s, s3 = s * s * s;
-    const double c_y0 = 2 * s3 - 3 * s2 + 1, c_f0 = s3 - 2 * s2 + s, c_y1 = 3 * s2 - 2 * s3, c_f1 = s3 - s2;
+    const double c_f0 = s3 - 2 * s2 + s, c_y1 = 3 * s2 - 2 * s3, c_f1 = s3 - s2;
     int i;
     for (i = 0; i < S->n; i++)
-        y[i] = c_y0 * S->y_old[i] + c_f0 * (hs * S->f_old[i]) + c_y1 * S->y[i] + c_f1 * (hs * S->f[i]);
+        y[i] = S->y_old[i] + (c_y1 * (S->y[i] - S->y_old[i]) + c_f0 * (hs * S->f_old[i]) + c_f1 * (hs * S->f[i]));
 }
