@@ -2,10 +2,10 @@
 sphere held to its middle plane (``sphere_on_block(mirror=True)``).
 
 Case 1's resting sphere is unstable to rolling sideways off that plane (docs/benchmarks/rest_stability.md),
-so the whole scene stays symmetric only under integrators that keep the symmetry to the last bit. Half the
-scene holds it exactly, with about half the states, so RosenbrockW can integrate it. Its states equal the
-whole scene's on the symmetric trajectory (tested); every parameter is the whole scene's (mass: the whole
-sphere's 2 kg).
+so the whole scene stays symmetric only under integrators that keep the symmetry to the last bit (RK45 and
+RKC do; RosenbrockW's sparse LU does not). Half the scene holds it exactly, whatever the integrator, with
+about half the states. Its states equal the whole scene's on the symmetric trajectory (tested); every
+parameter is the whole scene's (mass: the whole sphere's 2 kg).
 """
 
 from bondgraph.scenes import sphere_on_block
@@ -21,9 +21,8 @@ def build(nx=35, ny=4, nz=3, E=1.75971e6, rho=1148.0, nu=0.45, alpha=100.0, beta
                            mirror=True)
 
 
-# The fastest run within 0.1 mm of the reference in docs/benchmarks/work_precision.md, measured with atol on the
-# states as they are (scale_atol False): scaled by mass, RosenbrockW pays twice as much here (choices.md).
-SCENE = {"t_end": 3.0, "method": "RosenbrockW", "rtol": 7e-4, "atol": 7e-7, "scale_atol": False,
-         "accuracy": "CM height within 0.1 mm of the reference over 3 s (measured: 0.084 mm; "
+# From docs/benchmarks/work_precision.md: RKC as the whole scene's (sphere_drop.py), atol in physical units.
+SCENE = {"t_end": 3.0, "method": "RKC", "rtol": 1e-2, "atol": 1e-5, "max_step": 2e-4,
+         "accuracy": "CM height within 0.1 mm of the reference over 3 s (measured: 0.019 mm; "
                      "docs/benchmarks/work_precision.md)",
          "plot": ["ball.position.x[2]"]}

@@ -27,10 +27,9 @@ def build(nx=35, ny=4, nz=3, E=1.75971e6, rho=1148.0, nu=0.45, alpha=100.0, beta
                                                    kd_rot=0.0128))
 
 
-# The fastest run within 0.1 mm of the reference in docs/benchmarks/work_precision.md. No step bound: the
-# implicit steps meet the contact through their error estimate.
-# Measured with atol on the states as they are (scale_atol False), as sphere_drop_mirror.
-SCENE = {"t_end": 4.0, "method": "RosenbrockW", "rtol": 3e-5, "atol": 3e-8, "scale_atol": False,
-         "accuracy": "CM position within 0.1 mm of the reference over 4 s (measured: 0.0051 mm; "
+# From docs/benchmarks/work_precision.md: RKC with the step bound of the drop, atol in physical units. The
+# rolled distance takes a tight tolerance: at rtol 3e-4 the error is near the bound.
+SCENE = {"t_end": 4.0, "method": "RKC", "rtol": 1e-4, "atol": 1e-8, "max_step": 2e-4,
+         "accuracy": "CM position within 0.1 mm of the reference over 4 s (measured: 0.0085 mm; "
                      "docs/benchmarks/work_precision.md)",
          "plot": ["ball.position.x[0]", "ball.position.x[2]"]}
