@@ -133,9 +133,9 @@ class CompiledModel:
         run can report its progress, and a Ctrl-C or the time limit ends it with what it has computed
         (stats["complete"] False, stats["stopped_at"] the time reached).
 
-        method: a scipy.integrate solver name, a name in METHODS (the project's RosenbrockW), or an OdeSolver
+        method: a scipy.integrate solver name, a name in METHODS (the project's RKC and RosenbrockW), or an OdeSolver
         subclass; a solver whose constructor takes `jac` gets the exact Jacobian, or jacobian_approximation()
-        for those in METHODS. progress: None or False (silent), True (a bar on stderr), or a callable
+        for those in METHODS. With a compiled rhs, RK45 and RKC step in C (the same steps). progress: None or False (silent), True (a bar on stderr), or a callable
         progress(t, t_end) called after each step. outputs: None (all), or a list of output names (only those
         are computed; [] computes none). time_limit: None, or wall seconds after which the run stops at the
         end of its current step (stats["stopped_by"] "time_limit"; a Ctrl-C gives "interrupt").

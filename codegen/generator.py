@@ -116,12 +116,21 @@ _ENV.filters["lines"] = _Lines  # a macro's output: lines made of checked values
 RUNTIME_API = "1.2"
 EVENTS_RUNTIME_API = "1.3"  # simulate locates events (event_guards, event_jump)
 SWITCHED_RUNTIME_API = "1.4"  # SwitchedModel: one set of methods per mode of the switched junctions
+RKC_RUNTIME_API = "1.5"  # METHODS["RKC"], for a SCENE that runs it
 
 
 #: What the per-mode method bodies (templates/model_bodies.j2) read: one set for a model, one per mode for a
 #: switched model.
 MODE_KEYS = ("preamble", "rhs_blocks", "n_states", "derivatives", "lane_terms", "assignments", "energy",
              "power_in", "dissipation", "outputs", "outputs_use_signals")
+
+
+def _runtime_api(switched: bool, events: bool, scene: dict) -> str:
+    """The oldest runtime that serves a module with these features."""
+    needs = [RUNTIME_API, EVENTS_RUNTIME_API if events else RUNTIME_API,
+             SWITCHED_RUNTIME_API if switched else RUNTIME_API,
+             RKC_RUNTIME_API if scene.get("method") == "RKC" else RUNTIME_API]
+    return max(needs, key=lambda version: tuple(int(part) for part in version.split(".")))
 
 
 def _block_slice(offset: int, size: int) -> str:
@@ -407,8 +416,7 @@ def generate(system: EquationSystem, *, source_name: str, source_bytes: bytes = 
         table_keys=tables,
         has_sidecar=bool(sidecar.arrays),
         lane_terms=lane_terms,
-        runtime_version=(SWITCHED_RUNTIME_API if switched else EVENTS_RUNTIME_API if system.events
-                         else RUNTIME_API),
+        runtime_version=_runtime_api(bool(switched), bool(system.events), scene or {}),
         events=event_code(system, ctx.print),
         runtime_imports=bondgraph_runtime.MODULE_IMPORTS + (("SwitchedModel",) if switched else ()),
         modes=modes,
