@@ -10,6 +10,8 @@ import ctypes
 import numpy
 from scipy.integrate import DenseOutput, OdeSolver
 
+from .rkc import RKC_NO_RADIUS, rkc_settings
+
 _TOO_SMALL = "Required step size is less than spacing between numbers."
 _POINTER, _DOUBLE = ctypes.c_void_p, ctypes.c_double
 _NEW_ARGUMENTS = [_POINTER, _DOUBLE, _POINTER, _DOUBLE, _DOUBLE, _POINTER, _DOUBLE, _DOUBLE]
@@ -62,10 +64,16 @@ class _NativeSolver(OdeSolver):
         self.n_rejected = int(self._info[4])
         self._steps = int(self._info[3])
 
+    def _failure(self, code):
+        """What a non-zero return of bondgraph_<prefix>_step means."""
+        return _TOO_SMALL if code == 1 else f"failed (code {code})"
+
     def _step_impl(self):
-        if self._functions["step"](self._solver) != 0:
+        code = self._functions["step"](self._solver)
+        if code != 0:
+            self._steps = -1  # the C solver's scratch overwrote the last step: its dense output is gone
             self._guard(self.t, self.y)  # the guard keeps what fails there, for simulate's message
-            return False, _TOO_SMALL
+            return False, self._failure(code)
         self.y = numpy.empty(self.n)  # a fresh array: simulate keeps each step's state
         self._pull()
         return True, None
@@ -93,10 +101,19 @@ class NativeRKC(_NativeSolver):
     extra_arguments = [ctypes.c_int]
     n_info = 10
 
-    def __init__(self, fun, t0, y0, t_bound, *, norm="max", **options):
+    def __init__(self, fun, t0, y0, t_bound, *, norm="max", rtol=1e-3, atol=1e-6, max_step=numpy.inf,
+                 first_step=None, **options):
         if norm not in ("max", "rms"):
             raise ValueError(f"norm must be 'max' or 'rms', got {norm!r}")
-        super().__init__(fun, t0, y0, t_bound, extra=(int(norm == "max"),), **options)
+        rtol, atol, max_step, first_step = rkc_settings(rtol, atol, numpy.size(y0), max_step, first_step, t0,
+                                                        t_bound)
+        super().__init__(fun, t0, y0, t_bound, extra=(int(norm == "max"),), rtol=rtol, atol=atol,
+                         max_step=max_step, first_step=first_step, **options)
+        if not numpy.isfinite(self.spectral_radius):
+            raise ValueError(RKC_NO_RADIUS.format(t=t0))
+
+    def _failure(self, code):
+        return RKC_NO_RADIUS.format(t=self.t) if code == 2 else super()._failure(code)
 
     def _pull(self):
         super()._pull()

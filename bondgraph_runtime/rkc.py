@@ -27,6 +27,7 @@ RKC_RHO_SAFETY = 1.2  # the power iteration approaches the spectral radius from 
 RKC_RHO_EVERY = 25  # accepted steps between estimates
 _RKC_POWER_ITERATIONS, _RKC_POWER_TOLERANCE = 50, 0.01
 _RKC_MIN_FACTOR, _RKC_MAX_FACTOR, _RKC_SAFETY = 0.1, 10.0, 0.8
+RKC_NO_RADIUS = "no spectral radius: rhs is not finite about the state at t = {t:.6g}"
 
 
 @functools.lru_cache(maxsize=None)
@@ -88,8 +89,38 @@ def rkc_start_vector(n, shift=0):
 
 
 def rkc_stages(h, rho):
-    """The stage count for step h at spectral radius rho (the paper's: s^2 about 1.54 h rho, at least 2)."""
-    return max(2, 1 + int(numpy.sqrt(1.0 + 1.54 * h * rho)))
+    """The stage count for step h at spectral radius rho (the paper's: s^2 about 1.54 h rho, at least 2, at
+    most RKC_MAX_STAGES)."""
+    return min(RKC_MAX_STAGES, max(2, 1 + int(numpy.sqrt(1.0 + 1.54 * h * rho))))
+
+
+def rkc_stage_cap(rho):
+    """The longest step RKC_MAX_STAGES stages span at spectral radius rho."""
+    return 0.99 * (RKC_MAX_STAGES * RKC_MAX_STAGES - 1.0) / (1.54 * rho)
+
+
+def rkc_settings(rtol, atol, n, max_step, first_step, t0, t_bound):
+    """(rtol, atol as n floats, max_step, first_step) checked as scipy's solvers check them: rtol at least
+    100 machine epsilons, atol non-negative, max_step and first_step positive, first_step within the interval."""
+    rtol = max(float(rtol), 100 * numpy.finfo(float).eps)
+    atol = numpy.asarray(atol, dtype=float)
+    if atol.ndim > 0 and atol.shape != (n,):
+        raise ValueError(f"atol must be a number or {n} numbers, got shape {atol.shape}")
+    if numpy.any(atol < 0):
+        raise ValueError("atol must be non-negative")
+    max_step = float(max_step)
+    if not max_step > 0:
+        raise ValueError("max_step must be positive")
+    if first_step is not None:
+        first_step = float(first_step)
+        if not first_step > 0 or first_step > abs(t_bound - t0):
+            raise ValueError("first_step must be positive and within the interval")
+    return rtol, numpy.ascontiguousarray(numpy.broadcast_to(atol, (n,))), max_step, first_step
+
+
+def rkc_norm2(v):
+    """The Euclidean norm summed in order, as bg_rkc.c sums it (numpy's sums are pairwise or BLAS's)."""
+    return float(numpy.sqrt(numpy.add.accumulate(v * v)[-1])) if v.size else 0.0
 
 
 class RKC(OdeSolver):
@@ -108,14 +139,16 @@ class RKC(OdeSolver):
         if norm not in ("max", "rms"):
             raise ValueError(f"norm must be 'max' or 'rms', got {norm!r}")
         self._norm = norm
-        self.max_step = float(max_step)
-        self.rtol, self.atol = float(rtol), numpy.asarray(atol, dtype=float)
+        self.rtol, self.atol, self.max_step, first_step = rkc_settings(rtol, atol, self.n, max_step, first_step,
+                                                                       t0, t_bound)
         self.n_rejected = self.n_spectral = self.nfev_spectral = self.most_stages = 0
         self.f = self.fun(self.t, self.y)
         self._direction_vector = None
         self._since = RKC_RHO_EVERY  # accepted steps since the last estimate
         self.spectral_radius = self._estimate_radius(self.t, self.y, self.f)
-        self.h = float(first_step) if first_step is not None else self._first_step()
+        if self.spectral_radius is None:
+            raise ValueError(RKC_NO_RADIUS.format(t=t0))
+        self.h = first_step if first_step is not None else self._first_step()
         self._previous = None  # (h, error) of the last accepted step, for the step controller
         self._ends = None
 
@@ -133,33 +166,40 @@ class RKC(OdeSolver):
     def _norm_of(self, scaled):
         if self._norm == "max":
             return float(numpy.max(numpy.abs(scaled)))
-        return float(numpy.sqrt(numpy.mean(scaled ** 2)))
+        return float(numpy.sqrt(numpy.add.accumulate(scaled * scaled)[-1] / self.n))
 
     def _estimate_radius(self, t, y, f):
         """A nonlinear power iteration on f about (t, y): |f(y + v) - f(y)| / |v| for a small v turned towards
-        the dominant eigenvector, started from the last estimate's vector (rkc_start_vector the first time)."""
+        the dominant eigenvector, started from the last estimate's vector (rkc_start_vector the first time).
+        Converged, the last estimate; not (a defective or nilpotent Jacobian), the largest one seen; None when
+        rhs is never finite there."""
         v = self._direction_vector if self._direction_vector is not None else rkc_start_vector(self.n)
-        size = float(numpy.linalg.norm(v))
-        y_norm = float(numpy.linalg.norm(y))
+        size = rkc_norm2(v)
+        y_norm = rkc_norm2(y)
         small = numpy.sqrt(numpy.finfo(float).eps)
         radius = y_norm * small if y_norm > 0.0 else small  # |v|
         v = v * (radius / size)
-        estimate = 0.0
+        estimate, largest, converged, seen = 0.0, 0.0, False, False
         for iteration in range(_RKC_POWER_ITERATIONS):
             difference = self.fun(t, y + v) - f
             self.nfev_spectral += 1
-            length = float(numpy.linalg.norm(difference))
-            previous, estimate = estimate, length / radius
-            if iteration >= 1 and abs(estimate - previous) <= _RKC_POWER_TOLERANCE * estimate:
-                break
+            length = rkc_norm2(difference)
+            if numpy.isfinite(length):
+                previous, estimate, seen = estimate, length / radius, True
+                largest = max(largest, estimate)
+                if iteration >= 1 and abs(estimate - previous) <= _RKC_POWER_TOLERANCE * estimate:
+                    converged = True
+                    break
             if length == 0.0 or not numpy.isfinite(length):  # a direction f does not see: try another one
                 difference = rkc_start_vector(self.n, iteration + 1)
-                length = float(numpy.linalg.norm(difference))
+                length = rkc_norm2(difference)
             v = difference * (radius / length)
         self._direction_vector = v
         self.n_spectral += 1
         self._since = 0
-        return RKC_RHO_SAFETY * max(estimate, 1e-300)
+        if not seen:
+            return None
+        return RKC_RHO_SAFETY * max(estimate if converged else largest, 1e-300)
 
     def _stage_sweep(self, t, y, f0, h, s):
         """The new state after one step of s stages, the recurrence run on the increments D_j = Y_j - y:
@@ -176,19 +216,27 @@ class RKC(OdeSolver):
 
     def _step_impl(self):
         t, y, f0 = self.t, self.y, self.f
+        min_step = 10 * numpy.abs(numpy.nextafter(t, numpy.inf) - t)
         rejected = False
         while True:
             if self._since >= RKC_RHO_EVERY:
-                self.spectral_radius = self._estimate_radius(t, y, f0)
-            h = min(self.h, self.max_step, self.t_bound - t)
-            # at most RKC_MAX_STAGES stages: the step their interval spans
-            h = min(h, 0.99 * (RKC_MAX_STAGES ** 2 - 2.0 * RKC_MAX_STAGES) / (1.54 * self.spectral_radius))
-            if h < 10 * numpy.abs(numpy.nextafter(t, numpy.inf) - t):
+                radius = self._estimate_radius(t, y, f0)
+                if radius is None:
+                    return False, RKC_NO_RADIUS.format(t=t)
+                self.spectral_radius = radius
+            h = min(self.h, self.max_step, rkc_stage_cap(self.spectral_radius))
+            if not rejected:
+                h = max(h, min_step)  # as scipy's: a remnant of a few ulps is still a step
+            elif h < min_step:
                 return False, f"step size fell below the resolution of t at t = {t:.6g}"
+            t_new = t + h
+            if t_new > self.t_bound:
+                t_new = self.t_bound
+            h = t_new - t  # the step's end lands on t_bound exactly
             s = rkc_stages(h, self.spectral_radius)
             self.most_stages = max(self.most_stages, s)
             y_new = self._stage_sweep(t, y, f0, h, s)
-            f_new = self.fun(t + h, y_new)
+            f_new = self.fun(t_new, y_new)
             estimate = 0.8 * (y - y_new) + 0.4 * h * (f0 + f_new)
             scale = self.atol + self.rtol * numpy.maximum(numpy.abs(y), numpy.abs(y_new))
             error = self._norm_of(estimate / scale)
@@ -214,7 +262,7 @@ class RKC(OdeSolver):
         self._previous = (h, error)
         self.h = h * factor
         self._ends = (y, f0)
-        self.t, self.y, self.f = t + h, y_new, f_new
+        self.t, self.y, self.f = t_new, y_new, f_new
         return True, None
 
     def _dense_output_impl(self):

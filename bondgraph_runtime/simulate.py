@@ -275,6 +275,9 @@ def solver_counts(solver, jac=None):
     counts = {key: int(getattr(solver, key, 0)) for key in ("nfev", "njev", "nlu")}
     if hasattr(solver, "n_rejected"):
         counts["n_rejected"] = int(solver.n_rejected)
+    for key in ("n_spectral", "nfev_spectral", "most_stages"):  # RKC's spectral radius estimates and stages
+        if hasattr(solver, key):
+            counts[key] = int(getattr(solver, key))
     if hasattr(jac, "evaluations"):
         counts["nfev_jacobian"] = int(jac.evaluations)
     return counts

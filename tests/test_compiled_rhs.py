@@ -185,18 +185,26 @@ def test_rk45_in_c_follows_scipy_through_an_impact(sphere):
 @pytest.mark.parametrize("name", ["mass_spring_damper", "quarter_car", "dc_motor"])
 def test_rkc_in_c_takes_the_python_rkcs_steps(tmp_path, name):
     """simulate(method="RKC") on a compiled rhs runs rkc.py's RKC in C: the same steps, rhs calls, spectral
-    radius estimates and samples (dc_motor is stiff: RKC takes many stages there)."""
+    radius estimates, stages and samples (dc_motor is stiff: RKC takes many stages there)."""
     module = compile_file(ROOT / "models" / f"{name}.py", tmp_path)
     t_end = float(module.SCENE["t_end"])
     t_eval = np.linspace(0.0, t_end, 37)
-    ref = module.Model().simulate(t_end, method="RKC", rtol=1e-6, atol=1e-9, t_eval=t_eval)
     model = module.Model()
     use_compiled_rhs(model, _library(name, tmp_path))
-    got = model.simulate(t_end, method="RKC", rtol=1e-6, atol=1e-9, t_eval=t_eval)
-    assert got.stats["compiled_rhs"] and not ref.stats["compiled_rhs"]
-    assert (got.stats["nfev"], got.stats["n_steps"], got.stats["n_rejected"]) == (
-        ref.stats["nfev"], ref.stats["n_steps"], ref.stats["n_rejected"])
-    assert np.abs(got.y - ref.y).max() <= 1e-9 * np.abs(ref.y).max()
+    counts = ("nfev", "n_steps", "n_rejected", "n_spectral", "nfev_spectral", "most_stages")
+    # a tight tolerance; a loose one over a long horizon, where the steps are held by the stage limit; steps
+    # of max_step that add up to just short of the end
+    for t_end, options in ((float(module.SCENE["t_end"]), {"rtol": 1e-6, "atol": 1e-9}),
+                           (200.0, {"rtol": 1e-2, "atol": 1e-2}),
+                           (1.0, {"rtol": 1e-3, "atol": 1e-6, "max_step": 0.1, "first_step": 0.1})):
+        t_eval = np.linspace(0.0, t_end, 37)
+        ref = module.Model().simulate(t_end, method="RKC", t_eval=t_eval, **options)
+        got = model.simulate(t_end, method="RKC", t_eval=t_eval, **options)
+        assert got.stats["compiled_rhs"] and not ref.stats["compiled_rhs"]
+        assert [got.stats[k] for k in counts] == [ref.stats[k] for k in counts]
+        assert np.abs(got.y - ref.y).max() <= 1e-9 * np.abs(ref.y).max()
+        if name == "dc_motor" and t_end == 200.0:
+            assert got.stats["most_stages"] >= 200  # the stage limit held the steps
 
 
 def test_rkc_in_c_follows_python_through_an_impact(sphere):
@@ -206,7 +214,8 @@ def test_rkc_in_c_follows_python_through_an_impact(sphere):
     model = module.Model()
     use_compiled_rhs(model, library)
     got = model.simulate(0.1, method="RKC", rtol=1e-2, atol=1e-5, max_step=2e-4, t_eval=t_eval)
-    assert got.stats["compiled_rhs"] and abs(got.stats["nfev"] - ref.stats["nfev"]) <= 0.01 * ref.stats["nfev"]
+    # 4153 states: the norms are summed in one order on both sides, so the steps are the same too
+    assert got.stats["compiled_rhs"] and got.stats["nfev"] == ref.stats["nfev"]
     assert np.abs(got.outputs["cm"][2] - ref.outputs["cm"][2]).max() <= 1e-8  # m
     assert got.outputs["contact_count"].max() >= 3
     # the drop is on the block's middle line: both keep the sphere there to the last bit

@@ -112,7 +112,7 @@ def test_simulate_runs_rkc_through_events_and_dense_output(compiled):
     t_eval = np.linspace(0.0, 2.0, 201)
     rkc = module.Model().simulate(2.0, method="RKC", rtol=1e-8, atol=1e-10, t_eval=t_eval)
     rk45 = module.Model().simulate(2.0, method="RK45", rtol=1e-10, atol=1e-12, t_eval=t_eval)
-    assert rkc.stats["n_rejected"] >= 0 and len(rkc.events["t"]) == len(rk45.events["t"]) >= 3
+    assert len(rkc.events["t"]) == len(rk45.events["t"]) >= 3
     assert np.abs(np.asarray(rkc.events["t"]) - np.asarray(rk45.events["t"])).max() <= 1e-6
     assert np.abs(rkc.y - rk45.y).max() <= 1e-5 * np.abs(rk45.y).max()
 
@@ -130,3 +130,43 @@ def test_a_state_at_rest_stays_where_it_is_to_the_last_bit():
                                        atol=1e-7)
     assert result.status == 0 and result.nfev > 50
     assert np.all(result.y[0] == y0[0])
+
+
+@pytest.mark.parametrize("span, max_step", [((0.0, 1.0), 0.1), ((0.10592123670732445, 1.6045967018685714), 10.0),
+                                            ((0.03959287666420286, 5.757303369340195), 10.0)])
+def test_the_last_step_lands_on_t_bound(span, max_step):
+    """Steps of max_step that add up to a few ulps short of t_bound, or a step whose t + h rounds past it, end
+    exactly at t_bound, as scipy's solvers do."""
+    for fun in (lambda t, y: -y, lambda t, y: 0.0 * y):
+        result = scipy.integrate.solve_ivp(fun, span, [1.0], method=RKC, max_step=max_step, rtol=0.1, atol=0.1)
+        assert result.status == 0 and result.t[-1] == span[1]
+
+
+def test_a_free_fall_and_an_rhs_that_is_not_finite():
+    """Free fall has a nilpotent Jacobian: the power iteration does not converge and keeps the largest estimate
+    (bounded), and the second-order steps are exact for it. An rhs that is not finite about the initial state
+    has no spectral radius: refused at the start."""
+    def fall(t, y):
+        return np.array([y[1], -9.81])
+
+    result = scipy.integrate.solve_ivp(fall, (0.0, 1.0), [2.0, 0.0], method=RKC, rtol=1e-6, atol=1e-9)
+    assert result.status == 0
+    assert result.y[0, -1] == pytest.approx(2.0 - 9.81 / 2, abs=1e-12)
+    solver = RKC(fall, 0.0, np.array([2.0, 0.0]), 1.0)
+    assert solver.nfev_spectral == 50 and 0.0 < solver.spectral_radius < 10.0
+
+    def poisoned(t, y):
+        return -y if np.array_equal(y, [1.0, 1.0]) else np.full(2, np.nan)
+
+    with pytest.raises(ValueError, match="no spectral radius"):
+        RKC(poisoned, 0.0, np.ones(2), 1.0)
+
+
+def test_settings_are_checked_as_scipys():
+    fun = lambda t, y: -y  # noqa: E731
+    for bad, match in (({"first_step": 0.0}, "first_step"), ({"first_step": 2.0}, "first_step"),
+                       ({"max_step": 0.0}, "max_step"), ({"atol": [1.0, 2.0, 3.0]}, "atol"),
+                       ({"atol": -1.0}, "atol")):
+        with pytest.raises(ValueError, match=match):
+            RKC(fun, 0.0, np.ones(2), 1.0, **bad)
+    assert RKC(fun, 0.0, np.ones(2), 1.0, rtol=1e-30).rtol == 100 * np.finfo(float).eps

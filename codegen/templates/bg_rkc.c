@@ -101,8 +101,15 @@ static void bg_rkc_coefficients(bg_rkc *S, int s)
 
 static int bg_rkc_stages(double h, double rho)
 {
-    const int s = 1 + (int)sqrt(1.0 + 1.54 * h * rho);
-    return s < 2 ? 2 : s;
+    const double root = sqrt(1.0 + 1.54 * h * rho);
+    const int s = root < BG_RKC_MAX_STAGES ? 1 + (int)root : BG_RKC_MAX_STAGES;
+    return s < 2 ? 2 : (s > BG_RKC_MAX_STAGES ? BG_RKC_MAX_STAGES : s);
+}
+
+/* rkc.py's rkc_stage_cap */
+static double bg_rkc_stage_cap(double rho)
+{
+    return 0.99 * ((double)BG_RKC_MAX_STAGES * BG_RKC_MAX_STAGES - 1.0) / (1.54 * rho);
 }
 
 /* rkc.py's rkc_start_vector */
@@ -112,14 +119,15 @@ static void bg_rkc_start_vector(double *v, int n, int shift)
     for (i = 0; i < n; i++) v[i] = fmod((double)(i + shift) * 0.6180339887498949, 1.0) - 0.5;
 }
 
-/* the nonlinear power iteration of rkc.py's _estimate_radius, about (t, y) with f = f(t, y) */
+/* the nonlinear power iteration of rkc.py's _estimate_radius, about (t, y) with f = f(t, y); NaN when rhs is
+ * never finite there */
 static double bg_rkc_radius(bg_rkc *S, double t, const double *y, const double *f)
 {
     const int n = S->n;
     double *v = S->direction, *probe = S->work, *difference = S->b;
-    double size, y_norm, radius, estimate = 0.0, previous, length;
+    double size, y_norm, radius, estimate = 0.0, largest = 0.0, previous, length;
     const double small = sqrt(DBL_EPSILON);
-    int i, iteration;
+    int i, iteration, converged = 0, seen = 0;
     if (!S->have_direction) bg_rkc_start_vector(v, n, 0);
     size = bg_rkc_norm2(v, n);
     y_norm = bg_rkc_norm2(y, n);
@@ -131,9 +139,16 @@ static double bg_rkc_radius(bg_rkc *S, double t, const double *y, const double *
         for (i = 0; i < n; i++) difference[i] = difference[i] - f[i];
         S->nfev_spectral++;
         length = bg_rkc_norm2(difference, n);
-        previous = estimate;
-        estimate = length / radius;
-        if (iteration >= 1 && fabs(estimate - previous) <= BG_RKC_POWER_TOLERANCE * estimate) break;
+        if (isfinite(length)) {
+            previous = estimate;
+            estimate = length / radius;
+            seen = 1;
+            if (estimate > largest) largest = estimate;
+            if (iteration >= 1 && fabs(estimate - previous) <= BG_RKC_POWER_TOLERANCE * estimate) {
+                converged = 1;
+                break;
+            }
+        }
         if (length == 0.0 || !isfinite(length)) { /* a direction f does not see: try another one */
             bg_rkc_start_vector(difference, n, iteration + 1);
             length = bg_rkc_norm2(difference, n);
@@ -143,6 +158,8 @@ static double bg_rkc_radius(bg_rkc *S, double t, const double *y, const double *
     S->have_direction = 1;
     S->n_spectral++;
     S->since = 0;
+    if (!seen) return NAN;
+    if (!converged) estimate = largest;
     return BG_RKC_RHO_SAFETY * (estimate > 1e-300 ? estimate : 1e-300);
 }
 
@@ -193,8 +210,8 @@ static bg_rkc *bg_rkc_new(bg_model *M, double t0, const double *y0, double t_bou
     memcpy(S->atol, atol, sizeof(double) * n);
     memcpy(S->y, y0, sizeof(double) * n);
     bg_rkc_f(S, t0, S->y, S->f);
-    S->rho = bg_rkc_radius(S, t0, S->y, S->f);
-    S->h = first_step > 0 ? first_step : bg_rkc_first_step(S);
+    S->rho = bg_rkc_radius(S, t0, S->y, S->f); /* NaN: the caller refuses the start (native.py) */
+    if (isfinite(S->rho)) S->h = first_step > 0 ? first_step : bg_rkc_first_step(S);
     return S;
 }
 
@@ -240,23 +257,33 @@ static void bg_rkc_sweep(bg_rkc *S, double t, double h, int s)
     for (i = 0; i < n; i++) S->y_new[i] = S->y[i] + last[i];
 }
 
-/* one accepted step, as rkc.py's RKC._step_impl: 0, or 1 when the step size fell below 10 ulp of t */
+/* one accepted step, as rkc.py's RKC._step_impl: 0; 1 when the step size fell below 10 ulp of t; 2 when rhs
+ * is not finite about the state (no spectral radius) */
 static int bg_rkc_step(bg_rkc *S)
 {
     const int n = S->n;
     const double t = S->t;
-    const double limit = 0.99 * ((double)BG_RKC_MAX_STAGES * BG_RKC_MAX_STAGES - 2.0 * BG_RKC_MAX_STAGES) / 1.54;
-    double h, error, factor;
+    const double min_step = 10 * fabs(nextafter(t, INFINITY) - t);
+    double h, t_new, error, factor;
     int rejected = 0, i, s;
     for (;;) {
-        if (S->since >= BG_RKC_RHO_EVERY) S->rho = bg_rkc_radius(S, t, S->y, S->f);
-        h = fmin(fmin(S->h, S->max_step), S->t_bound - t);
-        h = fmin(h, limit / S->rho);
-        if (h < 10 * fabs(nextafter(t, INFINITY) - t)) return 1;
+        if (S->since >= BG_RKC_RHO_EVERY) {
+            const double radius = bg_rkc_radius(S, t, S->y, S->f);
+            if (!isfinite(radius)) return 2;
+            S->rho = radius;
+        }
+        h = fmin(fmin(S->h, S->max_step), bg_rkc_stage_cap(S->rho));
+        if (!rejected) {
+            if (h < min_step) h = min_step; /* as scipy's: a remnant of a few ulps is still a step */
+        } else if (h < min_step)
+            return 1;
+        t_new = t + h;
+        if (t_new > S->t_bound) t_new = S->t_bound;
+        h = t_new - t; /* the step's end lands on t_bound exactly */
         s = bg_rkc_stages(h, S->rho);
         if (s > S->most_stages) S->most_stages = s;
         bg_rkc_sweep(S, t, h, s);
-        bg_rkc_f(S, t + h, S->y_new, S->f_new);
+        bg_rkc_f(S, t_new, S->y_new, S->f_new);
         for (i = 0; i < n; i++) {
             const double u = fabs(S->y[i]), v = fabs(S->y_new[i]);
             const double larger = (u > v || u != u) ? u : v; /* np.maximum: a NaN wins */
@@ -285,7 +312,7 @@ static int bg_rkc_step(bg_rkc *S)
     memcpy(S->y, S->y_new, sizeof(double) * n);
     memcpy(S->f, S->f_new, sizeof(double) * n);
     S->t_old = t;
-    S->t = t + h;
+    S->t = t_new;
     S->steps++;
     return 0;
 }
