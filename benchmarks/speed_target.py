@@ -43,6 +43,7 @@ OURS_ROSENBROCK = (1e-3, 3e-4, 1e-4)
 OURS_RKC = (3e-2, 1e-2, 3e-3)
 HORIZON_RKC = (3e-2, 1e-2)
 RKC_ATOL_RATIO, RKC_MAX_STEP = 1e-3, 2e-4
+RKC_ATOL_TEXT = f"{RKC_ATOL_RATIO:.0e}".replace("e-0", "e-")  # "1e-3", as the other rows write it
 KERNEL_BUDGET = 120.0  # simulate's time_limit: wall seconds
 RHS_HAND, RHS_NUMPY, RHS_C = "hand-written, numpy", "generated, numpy", "generated, C kernel"
 RHS_PROSE = {RHS_HAND: "the hand-written numpy rhs", RHS_NUMPY: "the generated module's numpy rhs",
@@ -197,7 +198,7 @@ def speed_target(window: float = 1.0, horizon: float | None = 3.0, budget: float
             run = simulate_on_kernel(kernel_model, "RKC", rtol, window, t, rtol * RKC_ATOL_RATIO, limit,
                                      {"max_step": RKC_MAX_STEP})
             runs.append({"side": "ours", "rhs": RHS_C, "method": "RKC", "rtol": rtol,
-                         "atol": f"rtol x {RKC_ATOL_RATIO:g} physical", "status": run.status, "cpu": run.cpu,
+                         "atol": f"rtol x {RKC_ATOL_TEXT} physical", "status": run.status, "cpu": run.cpu,
                          "nfev": run.nfev, "njev": run.njev, "nlu": run.nlu,
                          "error_mm": error_mm(run.y if run.status == "ok" else None)})
             print(f"  ours RKC {rtol:g} (C kernel): {run.status} {run.cpu:.2f} s {runs[-1]['error_mm']:.3g} mm",
@@ -260,7 +261,7 @@ def _over_the_horizon(model, kernel_model, horizon: float, baseline_cpu: float |
             if rhs == RHS_C:
                 run = simulate_on_kernel(sim, method, rtol, horizon, t, rtol * RKC_ATOL_RATIO, KERNEL_BUDGET,
                                          {"max_step": RKC_MAX_STEP})
-                atol = f"rtol x {RKC_ATOL_RATIO:g} physical"
+                atol = f"rtol x {RKC_ATOL_TEXT} physical"
             else:
                 run = simulate(sim, method, rtol, horizon, t, 1e-3, budget, {})
                 atol = "rtol x 1e-3"
@@ -347,7 +348,7 @@ def write_speed_target(result: dict) -> None:
              "rtol x 1e-3 on the states as they are (scale_atol False), and the scene's default settings "
              "(`SCENE`: RK45, atol in physical units). On its C kernel (the rhs compiled to C, built as "
              "`tests/test_compiled_rhs.py` builds it; simulate then takes RKC's and RK45's steps in C, "
-             f"`bondgraph_runtime/native.py`): RKC, atol = rtol x {RKC_ATOL_RATIO:g} in physical units "
+             f"`bondgraph_runtime/native.py`): RKC, atol = rtol x {RKC_ATOL_TEXT} in physical units "
              f"(simulate's scale_atol=True), max step {1e3 * RKC_MAX_STEP:g} ms, and `SCENE`'s RK45 again. A "
              "numpy run is stopped past its CPU budget by a wrapper around rhs; a C-kernel run, whose rhs a "
              f"wrapper would take off the kernel, by simulate's `time_limit` ({KERNEL_BUDGET:g} wall s). The "
@@ -399,7 +400,7 @@ def write_speed_target(result: dict) -> None:
                 "unstable to rolling sideways (rest_stability.md); the mirrored half scene "
                 "(`models/sphere_drop_mirror.py`, the same equations on the symmetric motion) cannot leave it. "
                 "RosenbrockW runs on the numpy rhs (atol = rtol x 1e-3 on the states as they are), RKC on the "
-                f"model's C kernel (atol = rtol x {RKC_ATOL_RATIO:g} in physical units, max step "
+                f"model's C kernel (atol = rtol x {RKC_ATOL_TEXT} in physical units, max step "
                 f"{1e3 * RKC_MAX_STEP:g} ms). Sideways: the largest distance of the CM from the reference's "
                 "across the block (either horizontal axis); a run counts as on the symmetric rest while that "
                 "stays within 0.1 mm.", ""]
