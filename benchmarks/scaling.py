@@ -9,6 +9,11 @@ says how far they got. Writes scaling.md (and the raw figures to scaling.json) i
     python -m benchmarks scaling [--docs]              # the default meshes with RK45
     python -m benchmarks.scaling --method DOP853       # any name the generated module's simulate() accepts
     python -m benchmarks.scaling --meshes 8x2x2 16x4x4 --no-write   # a smoke run
+    python -m benchmarks.scaling --docs --parts c --previous docs/benchmarks/scaling.json   # the C part only
+
+First, per mesh, Case 1 as its scene runs it (RKC and the scene's tolerances) on the module's C kernel: the
+kernel's build, its rhs per call, and runs over 0.1 s and 3 s bounded by simulate's time_limit. Then the
+numpy-rhs sections with --method (RK45 by default).
 """
 
 from __future__ import annotations
@@ -93,8 +98,10 @@ def highest_frequency(graph) -> float:
     return float(np.sqrt(top * E / rho))
 
 
-def _compile(divisions: tuple[int, int, int], out_dir: Path) -> tuple[object, object, dict]:
-    """Load, derive, generate and write the mesh's module; return (module, graph, timings and sizes)."""
+def _compile(divisions: tuple[int, int, int], out_dir: Path, keep: dict | None = None
+             ) -> tuple[object, object, dict]:
+    """Load, derive, generate and write the mesh's module; return (module, graph, timings and sizes).
+    ``keep``, if given, receives the loaded model and the derived system (for the C kernel)."""
     from sympy.core.cache import clear_cache
 
     from bondgraph.cli import import_generated
@@ -117,6 +124,8 @@ def _compile(divisions: tuple[int, int, int], out_dir: Path) -> tuple[object, ob
     module = import_generated(target)
     importing = laps.lap()
     sidecar = target.with_suffix(".npz")
+    if keep is not None:
+        keep.update(loaded=loaded, system=system)
     phases = {"build": build, "derive": derivation, "generate": generation, "write": writing}
     info = {f"{name}_s": cpu for name, (_, cpu) in phases.items()}  # CPU seconds: the machine is shared
     info.update(compile_s=sum(cpu for _, cpu in phases.values()),
@@ -211,15 +220,126 @@ def measure(divisions: tuple[int, int, int], method: str, window: float = WINDOW
     return out
 
 
-def _run_child(divisions: tuple[int, int, int], method: str, window: float, sim_budget: float) -> dict:
-    """Measure one mesh in a fresh interpreter; its last stdout line is the JSON of :func:`measure`."""
-    cmd = [sys.executable, "-m", "benchmarks.scaling", "--child", "x".join(map(str, divisions)),
-           "--method", method, "--window-ms", str(window * 1e3), "--sim-budget", str(sim_budget)]
+# the C-kernel section: Case 1 as the scene runs it (its method, tolerances and max_step) on the C kernel
+C_SPANS = (0.1, 3.0)  # s of Case 1 simulated from its own initial state
+C_BUDGETS = {0.1: 300.0}  # s of wall time per run (simulate's time_limit), by span
+LONG_BUDGETS = {"35x4x3": 900.0, "70x8x6": 900.0}  # the 3 s run's wall budget by mesh; others: not measured
+NOT_RUN_BUDGET = 1800.0  # s: the budget a 3 s run of 140x16x12 would need, which this run did not have
+IMPACT_END = 0.2  # s: the first impact is over by then (the sphere touches at about 0.078 s)
+FINE = (0.07, 0.1e-3)  # from this time to IMPACT_END the CM height is sampled every 0.1 ms, before it every 1 ms
+COARSE = 10e-3  # s between samples after IMPACT_END
+CM = "ball.position.x[2]"
+
+
+def _samples(span: float) -> np.ndarray:
+    """Where a run samples its states: often through the first impact, sparsely after it (the states of every
+    sample are kept, and 140x16x12 has 184582 of them)."""
+    start, fine = FINE
+    parts = [np.arange(0.0, min(start, span), 1e-3),
+             np.arange(start, min(IMPACT_END, span), fine),
+             np.arange(IMPACT_END, span, COARSE), [span]]
+    grid = np.unique(np.round(np.concatenate([np.asarray(p, dtype=float) for p in parts]), 12))
+    return grid[grid <= span]
+
+
+def _c_run(model, span: float, scene: dict, time_limit: float) -> dict:
+    """One run of Case 1 over ``span`` from the model's x0 with the scene's settings (the model's rhs compiled):
+    CPU and wall time, the solver's counters, the CM height's lowest in the first impact and at the end."""
+    options = {k: scene[k] for k in ("method", "rtol", "atol", "max_step") if k in scene}
+    t_eval = _samples(span)
+    laps = Laps()
+    process = time.process_time()
+    result = model.simulate(span, t_eval=t_eval, outputs=[], time_limit=time_limit, **options)
+    wall, cpu = laps.lap()
+    process = time.process_time() - process
+    stats = result.stats
+    height = result.y[model.state_names.index(CM)]
+    first = result.t <= IMPACT_END + 1e-12
+    out = {"span_s": span, "time_limit_s": time_limit, "cpu_s": cpu, "process_cpu_s": process, "wall_s": wall,
+           "solver_wall_s": float(stats.get("wall_time", np.nan)), "complete": bool(stats.get("complete", True)),
+           "stopped_at": stats.get("stopped_at"), "samples": int(result.t.size),
+           "cm_lowest_first_mm": float(height[first].min() * 1e3) if first.any() else None,
+           "cm_lowest_at_s": float(result.t[first][np.argmin(height[first])]) if first.any() else None,
+           "cm_end_mm": float(height[-1] * 1e3) if height.size else None,
+           "cm_end_at_s": float(result.t[-1]) if result.t.size else None}
+    for key in ("nfev", "n_steps", "n_rejected", "most_stages", "n_spectral", "nfev_spectral"):
+        if key in stats:
+            out[key] = int(stats[key])
+    return out
+
+
+def _children_cpu() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def measure_c(divisions: tuple[int, int, int], long_budget: float | None) -> dict:
+    """The C-kernel figures of one mesh, in this process: the kernel's build, its rhs per call at the pressed
+    state, and Case 1 over each of C_SPANS with the scene's integrator (the 3 s run only with a budget)."""
+    import tempfile
+
+    from bondgraph_runtime import use_compiled_rhs
+    from codegen.generator import source_hash
+    from codegen.pykernel import SUFFIX, kernel_library
+
+    from .sphere_states import pressed
+
     label = "x".join(map(str, divisions))
+    out: dict = {"mesh": label}
+    with tempfile.TemporaryDirectory(prefix="bondgraph-scaling-c-") as tmp:
+        keep: dict = {}
+        module, graph, info = _compile(divisions, Path(tmp), keep)
+        out["compile_s"], out["compile_wall_s"] = info["compile_s"], info["compile_wall_s"]
+        loaded = keep["loaded"]
+        laps, children = Laps(), _children_cpu()
+        library = kernel_library(keep["system"], source_name="models/sphere_drop.py",
+                                 source_hash=source_hash(loaded.source, loaded.overrides))
+        wall, cpu = laps.lap()
+        out.update(c_build_wall_s=wall, c_build_s=cpu + _children_cpu() - children, c_library_bytes=len(library))
+        path = Path(tmp) / f"sphere_drop{SUFFIX}"
+        path.write_bytes(library)
+        del keep, library
+        model = module.Model()
+        out["states"] = len(model.state_names)
+        compiled = use_compiled_rhs(model, path)
+        x = pressed(model, 1e-3)
+        rhs = median_cpu(lambda: compiled(0.0, x))
+        out.update(c_rhs_s=rhs["cpu"], c_rhs_wall_s=rhs["wall"], c_rhs_repeats=rhs["repeats"])
+        numpy_rhs = median_cpu(lambda: compiled.python_rhs(0.0, x))
+        out["numpy_rhs_s"] = numpy_rhs["cpu"]
+        scene = dict(getattr(module, "SCENE", {}))
+        out["scene"] = {k: scene.get(k) for k in ("method", "rtol", "atol", "max_step")}
+        runs = {}
+        for span in C_SPANS:
+            limit = C_BUDGETS.get(span, long_budget)
+            if limit is None:
+                runs[f"{span:g}"] = {"span_s": span, "not_measured": True}
+                continue
+            print(f"    {label}: RKC on the C kernel over {span:g} s (budget {limit:g} s) ...", file=sys.stderr,
+                  flush=True)
+            runs[f"{span:g}"] = _c_run(model, span, scene, limit)
+        out["runs"] = runs
+        out["peak_mb"] = peak_mb()
+    return out
+
+
+def _run_child(divisions: tuple[int, int, int], method: str, window: float, sim_budget: float,
+               part: str = "numpy", long_budget: float | None = None) -> dict:
+    """Measure one mesh in a fresh interpreter; its last stdout line is the JSON of :func:`measure` (part
+    "numpy") or :func:`measure_c` (part "c")."""
+    label = "x".join(map(str, divisions))
+    cmd = [sys.executable, "-m", "benchmarks.scaling", "--child", label, "--part", part]
+    if part == "c":
+        if long_budget is not None:
+            cmd += ["--long-budget", f"{label}={long_budget:g}"]
+        timeout = 900.0 + sum(C_BUDGETS.values()) + (long_budget or 0.0)
+    else:
+        cmd += ["--method", method, "--window-ms", str(window * 1e3), "--sim-budget", str(sim_budget)]
+        timeout = CHILD_TIMEOUT
     try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=CHILD_TIMEOUT)
+        proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=timeout)
     except subprocess.TimeoutExpired:
-        return {"mesh": label, "method": method, "error": f"did not finish within {CHILD_TIMEOUT:g} s"}
+        return {"mesh": label, "method": method, "error": f"did not finish within {timeout:g} s"}
     if proc.returncode != 0:
         tail = (proc.stderr.strip().splitlines() or ["no output"])[-1]
         return {"mesh": label, "method": method, "error": f"exit {proc.returncode}: {tail}"}
@@ -257,9 +377,98 @@ def _rate(sim: dict | None) -> float | None:
     return sim["steps"] / sim["simulated_ms"] if sim and sim["simulated_ms"] > 0 else None
 
 
+def _run_note(run: dict) -> str:
+    if run.get("not_measured"):
+        return "not measured"
+    if run.get("complete", True):
+        return "complete"
+    return f"stopped by its {run['time_limit_s']:g} s budget at t = {run['stopped_at']:.4g} s"
+
+
+def c_section(results: list[dict]) -> list[str]:
+    """The C-kernel section: the scene's integrator on the module's C kernel, per mesh."""
+    done = [r for r in results if "c" in r and "error" not in r["c"]]
+    if not done:
+        return []
+    scene = done[0]["c"].get("scene", {})
+    build_rows, run_rows = [], []
+    for r in done:
+        c = r["c"]
+        build_rows.append([r["mesh"], str(c["states"]), _fmt(c["compile_s"], ".1f"), _fmt(c["c_build_s"], ".1f"),
+                           _fmt(c["c_build_wall_s"], ".1f"), _fmt(c["c_library_bytes"] / 1024, ".0f"),
+                           _fmt(c["c_rhs_s"] * 1e3, ".3g"), _fmt(c["numpy_rhs_s"] * 1e3, ".3g"),
+                           _fmt(c["numpy_rhs_s"] / c["c_rhs_s"], ".2g"), _fmt(c["peak_mb"], ".0f")])
+        for span, run in c["runs"].items():
+            if run.get("not_measured"):
+                why = (f"not measured: its budget ({NOT_RUN_BUDGET:g} s wall) did not fit in the time this run "
+                       "had")
+                run_rows.append([r["mesh"], span, "-", *["-"] * 9, why])
+                continue
+            run_rows.append([r["mesh"], span, _fmt(run["time_limit_s"], ".0f"), _fmt(run["cpu_s"], ".3g"), _fmt(run["wall_s"], ".3g"),
+                             str(run.get("nfev", "-")), str(run.get("n_steps", "-")),
+                             str(run.get("n_rejected", "-")), str(run.get("most_stages", "-")),
+                             str(run.get("n_spectral", "-")),
+                             _fmt(run["cm_lowest_first_mm"], ".3f") + (f" (t = {run['cm_lowest_at_s']:.4f} s)"
+                                                                      if run.get("cm_lowest_at_s") else ""),
+                             _fmt(run["cm_end_mm"], ".3f") + (f" (t = {run['cm_end_at_s']:.4g} s)"
+                                                              if not run.get("complete", True) else ""),
+                             _run_note(run)])
+    with_long = [r for r in done if r["c"]["runs"].get("3", {}).get("complete")]
+    states = [r["c"]["states"] for r in done]
+    metrics = {
+        "C build (CPU, compiler included)": [r["c"]["c_build_s"] for r in done],
+        "C rhs per call (CPU)": [r["c"]["c_rhs_s"] for r in done],
+    }
+    for span in ("0.1", "3"):
+        runs = [r["c"]["runs"].get(span, {}) for r in done]
+        full = [run if run.get("complete") else {} for run in runs]
+        metrics[f"RKC {span} s: CPU"] = [run.get("cpu_s") for run in full]
+        metrics[f"RKC {span} s: rhs calls"] = [run.get("nfev") for run in full]
+        metrics[f"RKC {span} s: steps"] = [run.get("n_steps") for run in full]
+        metrics[f"RKC {span} s: most stages"] = [run.get("most_stages") for run in full]
+        metrics[f"RKC {span} s: CPU per rhs call"] = [
+            run["cpu_s"] / run["nfev"] if run.get("nfev") else None for run in full]
+    pairs = [f"{a['mesh']} -> {b['mesh']}" for a, b in zip(done, done[1:])]
+    growth_rows = [[name, *[_fmt(v, ".2f") for v in slope(states, values)]] for name, values in metrics.items()]
+    prose = []
+    if len(with_long) >= 2:
+        a, b = with_long[0]["c"], with_long[-1]["c"]
+        ra, rb = a["runs"]["3"], b["runs"]["3"]
+        k = lambda key: np.log(rb[key] / ra[key]) / np.log(b["states"] / a["states"])
+        prose.append(f"Over 3 s, from {with_long[0]['mesh']} to {with_long[-1]['mesh']} ({b['states'] / a['states']:.1f}x "
+                     f"the states), CPU grew {rb['cpu_s'] / ra['cpu_s']:.1f}x (states^{k('cpu_s'):.2f}): rhs calls "
+                     f"{rb['nfev'] / ra['nfev']:.1f}x (states^{k('nfev'):.2f}), steps {rb['n_steps'] / ra['n_steps']:.2f}x, "
+                     f"most stages {ra['most_stages']} -> {rb['most_stages']}, and CPU per rhs call "
+                     f"{(rb['cpu_s'] / rb['nfev']) / (ra['cpu_s'] / ra['nfev']):.1f}x.")
+    return [
+        "## Case 1 on the C kernel with the scene's integrator",
+        "",
+        f"Case 1 as its scene runs it: method {scene.get('method')}, rtol {scene.get('rtol')}, atol "
+        f"{scene.get('atol')} (physical units), max_step {scene.get('max_step')}, with the module's C kernel "
+        "(the rhs and the integrator's steps in C), from the scene's own initial state (the sphere at rest, "
+        "CM 0.08 m high). Compile: the module's compile (CPU), as in the section below; C build: the C "
+        "kernel's library from the derived system (CPU of this process and of the compiler; and wall). C rhs "
+        "and numpy rhs: median CPU per call at the pressed state (the sphere 1 mm into the undeformed top "
+        "face). Runs: one `simulate` call each, its `time_limit` (wall seconds) the budget. CPU: the simulate "
+        "call (this thread); rhs calls include the spectral-radius estimates'. CM height: the sphere's, lowest "
+        f"in the first {IMPACT_END:g} s (the first impact; sampled every {FINE[1] * 1e3:g} ms from "
+        f"{FINE[0]:g} s) and at the end.",
+        "",
+        markdown_table(["mesh", "states", "compile [s]", "C build [s]", "C build wall [s]", "library [kB]",
+                        "C rhs [ms]", "numpy rhs [ms]", "numpy / C", "peak RSS [MB]"], build_rows),
+        markdown_table(["mesh", "simulated [s]", "budget [s]", "CPU [s]", "wall [s]", "rhs calls", "steps", "rejected",
+                        "most stages", "spectral estimates", f"CM lowest, to {IMPACT_END:g} s [mm]",
+                        "CM at end [mm]", "note"], run_rows),
+        "Growth exponents (log-log slope against the number of states; runs cut short are left out):",
+        "",
+        markdown_table(["cost", *pairs], growth_rows),
+        *([" ".join(prose), ""] if prose else []),
+    ]
+
+
 def report(results: list[dict], method: str, window: float) -> str:
     """The Markdown report."""
-    ok = [r for r in results if "error" not in r]
+    ok = [r for r in results if "error" not in r and "states" in r]
     mb = 1024 * 1024
     compile_rows = [[r["mesh"], str(r["nodes"]), str(r["states"]), _fmt(r["build_s"], ".2f"),
                      _fmt(r["derive_s"], ".2f"), _fmt(r["generate_s"], ".2f"), _fmt(r["write_s"], ".2f"),
@@ -308,6 +517,7 @@ def report(results: list[dict], method: str, window: float) -> str:
     growth_rows = [[name, *[_fmt(v, ".2f") for v in slope(states, values)]] for name, values in metrics.items()]
 
     failures = [f"- {r['mesh']}: {r['error']}" for r in results if "error" in r]
+    failures += [f"- {r['mesh']}, C kernel: {r['c']['error']}" for r in results if "error" in r.get("c", {})]
     notes = [f"- {r['mesh']}: jac {r['jac_note']}" for r in ok if "jac_note" in r]
     notes += [f"- {r['mesh']}: the impact simulation {r['sim']['note']}" for r in ok if r["sim"]["note"]]
     notes += [f"- {r['mesh']}: the block-alone run {r['free']['note']}" for r in ok if r["free"]["note"]]
@@ -322,9 +532,14 @@ def report(results: list[dict], method: str, window: float) -> str:
         "a core does not inflate; wall times are given beside them where they differ. Steps and rhs calls do "
         "not depend on the load.",
         "",
-        f"Machine: {platform.machine()}, Python {platform.python_version()}, numpy {np.__version__}. "
-        f"Method {method}, rtol {tol.get('rtol')}, atol {tol.get('atol')}, max_step {tol.get('max_step')} "
-        "(the scene's).",
+        f"Machine: {platform.machine()}, Python {platform.python_version()}, numpy {np.__version__}.",
+        "",
+        *c_section(results),
+        f"The sections below use the module's numpy rhs and method {method}, with the scene's rtol "
+        f"{tol.get('rtol')}, atol {tol.get('atol')} and max_step {tol.get('max_step')}."
+        + (" Their figures for " + ", ".join(r["mesh"] for r in ok if r.get("numpy_from_previous"))
+           + " are from the previous run (scaling.json), not re-measured with the section above."
+           if any(r.get("numpy_from_previous") for r in ok) else ""),
         "",
         "## Compile",
         "",
@@ -374,21 +589,44 @@ def report(results: list[dict], method: str, window: float) -> str:
     return "\n".join(text)
 
 
-def run(meshes, method: str = "RK45", window: float = WINDOW, sim_budget: float = SIM_BUDGET) -> list[dict]:
-    results = []
-    for divisions in meshes:
-        print(f"  mesh {'x'.join(map(str, divisions))} ...", flush=True)
-        r = _run_child(divisions, method, window, sim_budget)
-        print("   ", {k: v for k, v in r.items() if k not in ("sim",)}, flush=True)
-        results.append(r)
-    return results
+def run(meshes, method: str = "RK45", window: float = WINDOW, sim_budget: float = SIM_BUDGET,
+        parts=("c", "numpy"), long_budgets: dict | None = None, previous: list[dict] | None = None,
+        save=None) -> list[dict]:
+    """Every mesh's C-kernel part first (all meshes), then its numpy part; one subprocess each. A part not
+    measured is taken from ``previous`` (a saved scaling.json) where it has the mesh, and marked so.
+    ``save(results)`` is called after each subprocess, so a run cut short keeps what it measured."""
+    long_budgets = LONG_BUDGETS if long_budgets is None else long_budgets
+    labels = ["x".join(map(str, d)) for d in meshes]
+    old = {r["mesh"]: r for r in previous or []}
+    results = {label: {"mesh": label} for label in labels}
+    for part in ("c", "numpy"):
+        for divisions, label in zip(meshes, labels):
+            if part not in parts:
+                before = old.get(label, {})
+                if part == "numpy" and "states" in before:
+                    results[label].update({k: v for k, v in before.items() if k != "c"},
+                                          numpy_from_previous=True)
+                elif part == "c" and "c" in before:
+                    results[label]["c"] = dict(before["c"], from_previous=True)
+                continue
+            print(f"  mesh {label}, {part} ...", flush=True)
+            r = _run_child(divisions, method, window, sim_budget, part, long_budgets.get(label))
+            print("   ", {k: v for k, v in r.items() if k not in ("sim", "free", "runs")}, flush=True)
+            if part == "c":
+                results[label]["c"] = r
+            else:
+                results[label].update(r)
+            if save is not None:
+                save([results[label] for label in labels])
+    return [results[label] for label in labels]
 
 
 def main(quick: bool = False, method: str = "RK45") -> None:
     """The suite as `python -m benchmarks scaling` runs it (``quick``: two tiny meshes, printed, not written)."""
     meshes = QUICK_MESHES if quick else MESHES
     window = 2e-3 if quick else WINDOW
-    results = run(meshes, method, window)
+    results = run(meshes, method, window, long_budgets={"x".join(map(str, m)): 900.0 for m in meshes} if quick
+                  else None)
     text = report(results, method, window)
     if quick:
         print(text)
@@ -402,34 +640,69 @@ def _mesh(text: str) -> tuple[int, int, int]:
     return nx, ny, nz
 
 
+def _budget(text: str) -> tuple[str, float]:
+    mesh, seconds = text.split("=")
+    return "x".join(map(str, _mesh(mesh))), float(seconds)
+
+
 def cli(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.scaling", description=__doc__.splitlines()[0])
-    parser.add_argument("--method", default="RK45", help="an integrator name simulate() accepts")
+    parser.add_argument("--method", default="RK45", help="an integrator name simulate() accepts (numpy part)")
     parser.add_argument("--meshes", nargs="+", type=_mesh, default=None, help="e.g. 35x4x3 70x8x6")
     parser.add_argument("--window-ms", type=float, default=WINDOW * 1e3)
     parser.add_argument("--sim-budget", type=float, default=SIM_BUDGET, help="wall seconds per mesh")
+    parser.add_argument("--parts", nargs="+", choices=["c", "numpy"], default=["c", "numpy"],
+                        help="what to measure (c: the scene's integrator on the C kernel; numpy: the rest)")
+    parser.add_argument("--long-budget", nargs="+", type=_budget, default=None, metavar="MESH=SECONDS",
+                        help="wall budget of the 3 s C-kernel run per mesh (default: 35x4x3=900 70x8x6=900; "
+                             "a mesh not named is not run over 3 s)")
+    parser.add_argument("--previous", type=Path,
+                        help="a saved scaling.json: the parts not measured (see --parts) are taken from it")
     parser.add_argument("--no-write", action="store_true", help="print the report instead of writing it")
     parser.add_argument("--docs", action="store_true", help="write into docs/benchmarks/ (default: out/benchmarks/)")
     parser.add_argument("--from-json", type=Path, help="re-render the report from a saved scaling.json")
     parser.add_argument("--child", type=_mesh, help=argparse.SUPPRESS)
+    parser.add_argument("--part", choices=["c", "numpy"], default="numpy", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     window = args.window_ms * 1e-3
+    long_budgets = dict(args.long_budget) if args.long_budget is not None else None
     if args.docs:
         set_out_dir(DOCS)
     if args.from_json:
         results = json.loads(args.from_json.read_text())
-        write_report("scaling", report(results, results[0]["method"], window))
+        if args.previous:  # fill the parts a cut-short run did not reach
+            old = {r["mesh"]: r for r in json.loads(args.previous.read_text())}
+            for r in results:
+                before = old.get(r["mesh"], {})
+                if "states" not in r and "states" in before:
+                    r.update({k: v for k, v in before.items() if k != "c"}, numpy_from_previous=True)
+        write_report("scaling", report(results, _method(results), window))
         return
     if args.child:
-        print(json.dumps(measure(args.child, args.method, window, args.sim_budget)))
+        if args.part == "c":
+            label = "x".join(map(str, args.child))
+            budgets = LONG_BUDGETS if long_budgets is None else long_budgets
+            print(json.dumps(measure_c(args.child, budgets.get(label))))
+        else:
+            print(json.dumps(measure(args.child, args.method, window, args.sim_budget)))
         return
-    results = run(args.meshes or MESHES, args.method, window, args.sim_budget)
-    text = report(results, args.method, window)
+    previous = json.loads(args.previous.read_text()) if args.previous else None
+    save = None
+    if not args.no_write:
+        def save(results):
+            write_atomically(out_dir() / "scaling.json", json.dumps(results, indent=1) + "\n")
+    results = run(args.meshes or MESHES, args.method, window, args.sim_budget, tuple(args.parts), long_budgets,
+                  previous, save)
+    text = report(results, _method(results, args.method), window)
     if args.no_write:
         print(text)
     else:
-        write_atomically(out_dir() / "scaling.json", json.dumps(results, indent=1) + "\n")
+        save(results)
         write_report("scaling", text)
+
+
+def _method(results: list[dict], default: str = "RK45") -> str:
+    return next((r["method"] for r in results if "method" in r), default)
 
 
 if __name__ == "__main__":
