@@ -385,6 +385,17 @@ def _run_note(run: dict) -> str:
     return f"stopped by its {run['time_limit_s']:g} s budget at t = {run['stopped_at']:.4g} s"
 
 
+def _previous_note(ok: list[dict]) -> str:
+    """Which meshes' numpy-rhs figures were taken from a previous run, and with which tolerances."""
+    old = [r for r in ok if r.get("numpy_from_previous")]
+    if not old:
+        return ""
+    tol = old[0].get("tolerances", {})
+    return (f" The figures of {', '.join(r['mesh'] for r in old)} in them are from the previous run (its "
+            f"scaling.json, with the scene's tolerances then: rtol {tol.get('rtol')}, atol {tol.get('atol')}), "
+            "not re-measured with the section above.")
+
+
 def c_section(results: list[dict]) -> list[str]:
     """The C-kernel section: the scene's integrator on the module's C kernel, per mesh."""
     done = [r for r in results if "c" in r and "error" not in r["c"]]
@@ -451,17 +462,16 @@ def c_section(results: list[dict]) -> list[str]:
         "and numpy rhs: median CPU per call at the pressed state (the sphere 1 mm into the undeformed top "
         "face). Runs: one `simulate` call each, its `time_limit` (wall seconds) the budget. CPU: the simulate "
         "call (this thread); rhs calls include the spectral-radius estimates'. CM height: the sphere's, lowest "
-        f"in the first {IMPACT_END:g} s (the first impact; sampled every {FINE[1] * 1e3:g} ms from "
-        f"{FINE[0]:g} s) and at the end.",
+        f"up to {IMPACT_END:g} s (the first impact; up to the end in a shorter run; sampled every "
+        f"{FINE[1] * 1e3:g} ms from {FINE[0]:g} s), and at the end.",
         "",
         markdown_table(["mesh", "states", "compile [s]", "C build [s]", "C build wall [s]", "library [kB]",
                         "C rhs [ms]", "numpy rhs [ms]", "numpy / C", "peak RSS [MB]"], build_rows),
         markdown_table(["mesh", "simulated [s]", "budget [s]", "CPU [s]", "wall [s]", "rhs calls", "steps", "rejected",
                         "most stages", "spectral estimates", f"CM lowest, to {IMPACT_END:g} s [mm]",
                         "CM at end [mm]", "note"], run_rows),
-        "Growth exponents (log-log slope against the number of states; runs cut short are left out):",
-        "",
-        markdown_table(["cost", *pairs], growth_rows),
+        *(["Growth exponents (log-log slope against the number of states; runs cut short are left out):", "",
+            markdown_table(["cost", *pairs], growth_rows)] if pairs else []),
         *([" ".join(prose), ""] if prose else []),
     ]
 
@@ -521,7 +531,15 @@ def report(results: list[dict], method: str, window: float) -> str:
     notes = [f"- {r['mesh']}: jac {r['jac_note']}" for r in ok if "jac_note" in r]
     notes += [f"- {r['mesh']}: the impact simulation {r['sim']['note']}" for r in ok if r["sim"]["note"]]
     notes += [f"- {r['mesh']}: the block-alone run {r['free']['note']}" for r in ok if r["free"]["note"]]
-    tol = ok[0]["tolerances"] if ok else {}
+    for r in results:
+        for span, run in r.get("c", {}).get("runs", {}).items():
+            if run.get("not_measured"):
+                notes.append(f"- {r['mesh']}: the {span} s run on the C kernel was not measured: its budget "
+                             f"({NOT_RUN_BUDGET:g} s wall) did not fit in the time this run had")
+            elif not run.get("complete", True):
+                notes.append(f"- {r['mesh']}: the {span} s run on the C kernel {_run_note(run)}")
+    fresh = [r for r in ok if not r.get("numpy_from_previous")] or ok
+    tol = fresh[0]["tolerances"] if fresh else {}
     text = [
         "# Scaling of Case 1 with the mesh",
         "",
@@ -535,11 +553,10 @@ def report(results: list[dict], method: str, window: float) -> str:
         f"Machine: {platform.machine()}, Python {platform.python_version()}, numpy {np.__version__}.",
         "",
         *c_section(results),
-        f"The sections below use the module's numpy rhs and method {method}, with the scene's rtol "
-        f"{tol.get('rtol')}, atol {tol.get('atol')} and max_step {tol.get('max_step')}."
-        + (" Their figures for " + ", ".join(r["mesh"] for r in ok if r.get("numpy_from_previous"))
-           + " are from the previous run (scaling.json), not re-measured with the section above."
-           if any(r.get("numpy_from_previous") for r in ok) else ""),
+        f"The sections below use the module's numpy rhs and method {method}"
+        + (f", with the scene's rtol {tol.get('rtol')}, atol {tol.get('atol')} and max_step {tol.get('max_step')}."
+           if any(not r.get("numpy_from_previous") for r in ok) else ".")
+        + _previous_note(ok),
         "",
         "## Compile",
         "",
