@@ -273,7 +273,7 @@ def _children_cpu() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def measure_c(divisions: tuple[int, int, int], long_budget: float | None) -> dict:
+def measure_c(divisions: tuple[int, int, int], long_budget: float | None, spans=C_SPANS) -> dict:
     """The C-kernel figures of one mesh, in this process: the kernel's build, its rhs per call at the pressed
     state, and Case 1 over each of C_SPANS with the scene's integrator (the 3 s run only with a budget)."""
     import tempfile
@@ -310,7 +310,7 @@ def measure_c(divisions: tuple[int, int, int], long_budget: float | None) -> dic
         scene = dict(getattr(module, "SCENE", {}))
         out["scene"] = {k: scene.get(k) for k in ("method", "rtol", "atol", "max_step")}
         runs = {}
-        for span in C_SPANS:
+        for span in spans:
             limit = C_BUDGETS.get(span, long_budget)
             if limit is None:
                 runs[f"{span:g}"] = {"span_s": span, "not_measured": True}
@@ -324,7 +324,7 @@ def measure_c(divisions: tuple[int, int, int], long_budget: float | None) -> dic
 
 
 def _run_child(divisions: tuple[int, int, int], method: str, window: float, sim_budget: float,
-               part: str = "numpy", long_budget: float | None = None) -> dict:
+               part: str = "numpy", long_budget: float | None = None, spans=C_SPANS) -> dict:
     """Measure one mesh in a fresh interpreter; its last stdout line is the JSON of :func:`measure` (part
     "numpy") or :func:`measure_c` (part "c")."""
     label = "x".join(map(str, divisions))
@@ -332,6 +332,7 @@ def _run_child(divisions: tuple[int, int, int], method: str, window: float, sim_
     if part == "c":
         if long_budget is not None:
             cmd += ["--long-budget", f"{label}={long_budget:g}"]
+        cmd += ["--spans", *(f"{span:g}" for span in spans)]
         timeout = 900.0 + sum(C_BUDGETS.values()) + (long_budget or 0.0)
     else:
         cmd += ["--method", method, "--window-ms", str(window * 1e3), "--sim-budget", str(sim_budget)]
@@ -608,7 +609,7 @@ def report(results: list[dict], method: str, window: float) -> str:
 
 def run(meshes, method: str = "RK45", window: float = WINDOW, sim_budget: float = SIM_BUDGET,
         parts=("c", "numpy"), long_budgets: dict | None = None, previous: list[dict] | None = None,
-        save=None) -> list[dict]:
+        save=None, spans=C_SPANS) -> list[dict]:
     """Every mesh's C-kernel part first (all meshes), then its numpy part; one subprocess each. A part not
     measured is taken from ``previous`` (a saved scaling.json) where it has the mesh, and marked so.
     ``save(results)`` is called after each subprocess, so a run cut short keeps what it measured."""
@@ -627,7 +628,7 @@ def run(meshes, method: str = "RK45", window: float = WINDOW, sim_budget: float 
                     results[label]["c"] = dict(before["c"], from_previous=True)
                 continue
             print(f"  mesh {label}, {part} ...", flush=True)
-            r = _run_child(divisions, method, window, sim_budget, part, long_budgets.get(label))
+            r = _run_child(divisions, method, window, sim_budget, part, long_budgets.get(label), spans)
             print("   ", {k: v for k, v in r.items() if k not in ("sim", "free", "runs")}, flush=True)
             if part == "c":
                 results[label]["c"] = r
@@ -673,6 +674,8 @@ def cli(argv: list[str] | None = None) -> None:
     parser.add_argument("--long-budget", nargs="+", type=_budget, default=None, metavar="MESH=SECONDS",
                         help="wall budget of the 3 s C-kernel run per mesh (default: 35x4x3=900 70x8x6=900; "
                              "a mesh not named is not run over 3 s)")
+    parser.add_argument("--spans", nargs="+", type=float, default=list(C_SPANS),
+                        help="the C-kernel runs' simulated seconds (default: 0.1 3)")
     parser.add_argument("--previous", type=Path,
                         help="a saved scaling.json: the parts not measured (see --parts) are taken from it")
     parser.add_argument("--no-write", action="store_true", help="print the report instead of writing it")
@@ -699,7 +702,7 @@ def cli(argv: list[str] | None = None) -> None:
         if args.part == "c":
             label = "x".join(map(str, args.child))
             budgets = LONG_BUDGETS if long_budgets is None else long_budgets
-            print(json.dumps(measure_c(args.child, budgets.get(label))))
+            print(json.dumps(measure_c(args.child, budgets.get(label), tuple(args.spans))))
         else:
             print(json.dumps(measure(args.child, args.method, window, args.sim_budget)))
         return
@@ -709,7 +712,7 @@ def cli(argv: list[str] | None = None) -> None:
         def save(results):
             write_atomically(out_dir() / "scaling.json", json.dumps(results, indent=1) + "\n")
     results = run(args.meshes or MESHES, args.method, window, args.sim_budget, tuple(args.parts), long_budgets,
-                  previous, save)
+                  previous, save, tuple(args.spans))
     text = report(results, _method(results, args.method), window)
     if args.no_write:
         print(text)
