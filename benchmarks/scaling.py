@@ -451,7 +451,22 @@ def c_section(results: list[dict]) -> list[str]:
                      f"the states), CPU grew {rb['cpu_s'] / ra['cpu_s']:.1f}x (states^{k('cpu_s'):.2f}): rhs calls "
                      f"{rb['nfev'] / ra['nfev']:.1f}x (states^{k('nfev'):.2f}), steps {rb['n_steps'] / ra['n_steps']:.2f}x, "
                      f"most stages {ra['most_stages']} -> {rb['most_stages']}, and CPU per rhs call "
-                     f"{(rb['cpu_s'] / rb['nfev']) / (ra['cpu_s'] / ra['nfev']):.1f}x.")
+                     f"{(rb['cpu_s'] / rb['nfev']) / (ra['cpu_s'] / ra['nfev']):.1f}x; rejected steps per "
+                     f"accepted step {ra['n_rejected'] / ra['n_steps']:.2f} -> {rb['n_rejected'] / rb['n_steps']:.2f}.")
+    short = [r for r in done if r["c"]["runs"].get("0.1", {}).get("complete")]
+    if len(short) >= 2:
+        runs = [r["c"]["runs"]["0.1"] for r in short]
+        slopes = slope([r["c"]["states"] for r in short], [run["cpu_s"] for run in runs])
+        prose.append(f"Over 0.1 s ({', '.join(r['mesh'] for r in short)}): CPU "
+                     + " -> ".join(f"{run['cpu_s']:.3g}" for run in runs) + " s (slopes "
+                     + ", ".join(f"{v:.2f}" for v in slopes) + "), rhs calls "
+                     + " -> ".join(str(run["nfev"]) for run in runs) + ", most stages "
+                     + " -> ".join(str(run["most_stages"]) for run in runs) + ".")
+    for r in done:
+        run = r["c"]["runs"].get("3", {})
+        if run and not run.get("not_measured") and not run.get("complete", True):
+            prose.append(f"{r['mesh']}'s 3 s run reached t = {run['stopped_at']:.3g} s in its {run['time_limit_s']:g} s "
+                         f"budget ({run['cpu_s']:.0f} CPU s, {run['nfev']} rhs calls, {run['n_steps']} steps).")
     return [
         "## Case 1 on the C kernel with the scene's integrator",
         "",
