@@ -379,11 +379,12 @@ def _rate(sim: dict | None) -> float | None:
 
 
 def _run_note(run: dict) -> str:
+    later = " (measured in a later subprocess of its own, after the rest of this page)" if run.get("later") else ""
     if run.get("not_measured"):
         return "not measured"
     if run.get("complete", True):
-        return "complete"
-    return f"stopped by its {run['time_limit_s']:g} s budget at t = {run['stopped_at']:.4g} s"
+        return "complete" + later
+    return f"stopped by its {run['time_limit_s']:g} s budget at t = {run['stopped_at']:.4g} s" + later
 
 
 def _previous_note(ok: list[dict]) -> str:
@@ -416,7 +417,7 @@ def c_section(results: list[dict]) -> list[str]:
                        "had")
                 run_rows.append([r["mesh"], span, "-", *["-"] * 9, why])
                 continue
-            run_rows.append([r["mesh"], span, _fmt(run["time_limit_s"], ".0f"), _fmt(run["cpu_s"], ".3g"), _fmt(run["wall_s"], ".3g"),
+            run_rows.append([r["mesh"], span, _fmt(run["time_limit_s"], ".0f"), _fmt(run["cpu_s"], ".4g"), _fmt(run["wall_s"], ".4g"),
                              str(run.get("nfev", "-")), str(run.get("n_steps", "-")),
                              str(run.get("n_rejected", "-")), str(run.get("most_stages", "-")),
                              str(run.get("n_spectral", "-")),
