@@ -70,8 +70,9 @@ def simulate(model, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=
     guard = RhsGuard(model)
     options = {"rtol": rtol, "atol": atol, "max_step": settings["max_step"]}
     native = getattr(getattr(model, "rhs", None), "native_solver", None)  # a compiled rhs (ckernel.py) has it
-    if native is not None and isinstance(method, str) and native(name) is not None:
-        solver_class = native(name)  # the same steps in C (RK45: scipy's; RKC: rkc.py's), no Python per stage
+    in_c = native(name) if native is not None and isinstance(method, str) else None
+    if in_c is not None:
+        solver_class = in_c  # the same steps in C (RK45: scipy's; RKC: rkc.py's), no Python per stage
         options["kernel"] = model.rhs
     if first_step is not None:
         options["first_step"] = first_step

@@ -127,9 +127,8 @@ MODE_KEYS = ("preamble", "rhs_blocks", "n_states", "derivatives", "lane_terms", 
 
 def _runtime_api(switched: bool, events: bool, scene: dict) -> str:
     """The oldest runtime that serves a module with these features."""
-    needs = [RUNTIME_API, EVENTS_RUNTIME_API if events else RUNTIME_API,
-             SWITCHED_RUNTIME_API if switched else RUNTIME_API,
-             RKC_RUNTIME_API if scene.get("method") == "RKC" else RUNTIME_API]
+    needs = [RUNTIME_API] + [api for api, used in ((EVENTS_RUNTIME_API, events), (SWITCHED_RUNTIME_API, switched),
+                                                    (RKC_RUNTIME_API, scene.get("method") == "RKC")) if used]
     return max(needs, key=lambda version: tuple(int(part) for part in version.split(".")))
 
 
