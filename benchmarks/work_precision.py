@@ -34,6 +34,8 @@ class Run:
     njev: int = 0
     nlu: int = 0
     steps: int = 0
+    atol: float = float("nan")  # as given to simulate
+    scale_atol: bool = False  # True: atol in each state's physical unit (simulate multiplies by its scale)
     y: np.ndarray | None = None  # sampled states, (n_states, n_samples)
     errors: dict[str, float] = field(default_factory=dict)
 
@@ -50,9 +52,10 @@ class Scene:
     bound: float
     unit: str
     atol_ratio: float = 1e-3
-    explicit_options: dict = field(default_factory=dict)  # for RK45, RK23, DOP853 (and the reference)
+    explicit_options: dict = field(default_factory=dict)  # for RK45, RK23, DOP853, RKC (and the reference)
     budget: float = 600.0  # CPU seconds per run
     budgets: dict = field(default_factory=dict)  # per method, where it differs
+    physical_atol: tuple = ("RKC",)  # methods whose atol is in physical units (scale_atol=True)
 
 
 HEADLINE_STATES = "states, max error relative to their block's range"
@@ -98,34 +101,42 @@ def _state_errors(model, t, y, ref):
 
 SPHERE_METHODS = {"RosenbrockW": [1e-3, 3e-4, 1e-4], "RK45": [1e-5], "DOP853": [1e-6], "LSODA": [1e-4], "BDF": [1e-4],
                   "Radau": [1e-4]}
+# RKC (explicit Runge-Kutta-Chebyshev) for the drop, whose stiffness (the FEM block's stiffness-proportional
+# damping) lies along the negative real axis; it runs with atol in physical units (Scene.physical_atol)
+SPHERE_RKC = [3e-2, 1e-2, 3e-3]
 # scipy's implicit methods on the contact scenes (and on the consistent-mass block, whose exact Jacobian holds
 # the dense inverse of its mass matrix) are stopped early: each step refactorises the exact
 # Jacobian of a 4153-state system (BDF needed 159 s for the first 0.12 s when measured)
 SPHERE_BUDGETS = {"LSODA": 120.0, "BDF": 120.0, "Radau": 120.0}
 SCENES = {
-    "sphere_drop": Scene("sphere_drop", 3.0, 3001, SPHERE_METHODS, ("DOP853", 1e-9), _cm_height_errors,
+    "sphere_drop": Scene("sphere_drop", 3.0, 3001, {**SPHERE_METHODS, "RKC": SPHERE_RKC}, ("DOP853", 1e-9),
+                         _cm_height_errors,
                          "CM height, max over time (mm)", 0.1, "mm", budget=900.0,
                          budgets=SPHERE_BUDGETS, explicit_options={"max_step": 2e-4}),
     # Case 1 as half a scene (models/sphere_drop_mirror.py): the symmetric trajectory, held exactly
     # (RosenbrockW's error near 0.1 mm is not monotone in rtol at single runs: the sweep is finer there)
     "sphere_drop_mirror": Scene("sphere_drop_mirror", 3.0, 3001,
-                                {**SPHERE_METHODS, "RosenbrockW": [1e-3, 7e-4, 5e-4, 3e-4, 1e-4]},
+                                {**SPHERE_METHODS, "RosenbrockW": [1e-3, 7e-4, 5e-4, 3e-4, 1e-4], "RKC": SPHERE_RKC},
                                 ("DOP853", 1e-9), _cm_height_errors,
                                 "CM height, max over time (mm)", 0.1, "mm", budget=900.0,
                                 budgets=SPHERE_BUDGETS, explicit_options={"max_step": 2e-4}),
-    # Case 2's RosenbrockW converges with its tolerance (2.5, 0.46, 0.10 mm at 1e-3, 3e-4, 1e-4): one more
-    "sphere_roll": Scene("sphere_roll", 4.0, 4001, {**SPHERE_METHODS, "RosenbrockW": [1e-3, 3e-4, 1e-4, 3e-5]},
+    # Case 2's RosenbrockW converges with its tolerance (2.5, 0.46, 0.10 mm at 1e-3, 3e-4, 1e-4): one more;
+    # the rolling needs RKC at tighter tolerances than the drop
+    "sphere_roll": Scene("sphere_roll", 4.0, 4001, {**SPHERE_METHODS, "RosenbrockW": [1e-3, 3e-4, 1e-4, 3e-5],
+                                                    "RKC": [1e-3, 3e-4, 1e-4]},
                          ("DOP853", 1e-9), _cm_position_errors,
                          "CM position, max over time (mm)", 0.1, "mm", budget=900.0,
                          budgets=SPHERE_BUDGETS, explicit_options={"max_step": 2e-4}),
+    # RKC on soft_block and chain shows where it does not pay: the block's stiffness is oscillatory (eigenvalues
+    # off the real axis, where RKC's stability region is thin), the chain is not stiff
     "soft_block": Scene("soft_block", 0.1, 501,
                         {**{m: [1e-3, 1e-4, 1e-5, 1e-6] for m in ("RosenbrockW", "RK45", "DOP853")},
-                         **{m: [1e-4] for m in ("LSODA", "BDF", "Radau")}},
+                         **{m: [1e-4] for m in ("LSODA", "BDF", "Radau")}, "RKC": [1e-4, 1e-6]},
                         ("DOP853", 1e-11), _state_errors, HEADLINE_STATES, 1e-4, "",
                         atol_ratio=1e-4, budgets={"LSODA": 60.0, "BDF": 60.0, "Radau": 60.0}),
     "chain": Scene("chain", 20.0, 2001,
                    {m: [1e-3, 1e-4, 1e-5, 1e-6, 1e-7] for m in ("RosenbrockW", "RK45", "DOP853", "LSODA", "BDF",
-                                                              "Radau")},
+                                                              "Radau")} | {"RKC": [1e-4, 1e-6]},
                    ("DOP853", 1e-12), _state_errors, HEADLINE_STATES, 1e-4, "",
                    atol_ratio=1e-4),
 }
@@ -144,22 +155,26 @@ def simulate(model, method: str, rtol: float, t_end: float, t_eval: np.ndarray, 
         if time.process_time() - started > budget:
             raise _OverBudget
         return rhs(t, x, *terms)
+    # a Python rhs: simulate takes no compiled kernel's steps (a module's numpy rhs, as every run has)
     model.rhs = watched
+    # atol on the states as they are (scale_atol False), as the scenes' defaults were chosen, unless the
+    # options say otherwise (RKC's atol is in physical units: _options)
+    options = {"scale_atol": False, **options}
+    atol = rtol * atol_ratio
+    tolerances = {"atol": atol, "scale_atol": bool(options["scale_atol"])}
     try:
-        # outputs=[]: the errors are taken from the states, and the baseline computes no outputs either;
-        # atol on the states as they are (scale_atol False), as the scenes' defaults were chosen
-        result = model.simulate(t_end, method=method, rtol=rtol, atol=rtol * atol_ratio, t_eval=t_eval,
-                                outputs=[], **{"scale_atol": False, **options})
+        # outputs=[]: the errors are taken from the states, and the baseline computes no outputs either
+        result = model.simulate(t_end, method=method, rtol=rtol, atol=atol, t_eval=t_eval, outputs=[], **options)
     except _OverBudget:
         return Run(method, rtol, f"over budget ({budget:.0f} s) at t = {latest[0]:.3g} s",
-                   cpu=time.process_time() - started)
+                   cpu=time.process_time() - started, **tolerances)
     except Exception as exc:  # a failed run is a result too
-        return Run(method, rtol, f"failed: {exc}", cpu=time.process_time() - started)
+        return Run(method, rtol, f"failed: {exc}", cpu=time.process_time() - started, **tolerances)
     finally:
         del model.rhs
     s = result.stats
     return Run(method, rtol, "ok", cpu=time.process_time() - started, nfev=s["nfev"], njev=s["njev"], nlu=s["nlu"],
-               steps=s.get("n_steps", 0), y=result.y)
+               steps=s.get("n_steps", 0), y=result.y, **tolerances)
 
 
 def measure(scene: Scene, quick: bool = False) -> dict:
@@ -190,7 +205,7 @@ def measure(scene: Scene, quick: bool = False) -> dict:
     default = min(within, key=lambda r: r.cpu) if within else None
     smallest = min((r.errors[scene.headline] for r in runs if r.status == "ok"), default=float("nan"))
     return {"scene": scene.name, "t_end": t_end, "compile_seconds": compile_seconds,
-            "n_states": int(model.x0.size), "headline": scene.headline, "bound": scene.bound, "unit": scene.unit,
+            "n_states": int(model.x0.size), "atol_ratio": scene.atol_ratio, "headline": scene.headline, "bound": scene.bound, "unit": scene.unit,
             "reference": {"method": ref_method, "rtol": ref_rtol, "cpu": reference.cpu,
                           "refinement_change": refinement[scene.headline],
                           "smallest_reported_error": smallest},
@@ -202,8 +217,12 @@ def measure(scene: Scene, quick: bool = False) -> dict:
 
 
 def _options(scene: Scene, method: str) -> dict:
-    """Explicit methods keep the scene's step bound (it stops a free fall from stepping over a contact)."""
-    return dict(scene.explicit_options) if method in ("RK45", "RK23", "DOP853") else {}
+    """Explicit methods keep the scene's step bound (it stops a free fall from stepping over a contact); the
+    scene's physical_atol methods (RKC) take atol in each state's physical unit (scale_atol=True)."""
+    options = dict(scene.explicit_options) if method in ("RK45", "RK23", "DOP853", "RKC") else {}
+    if method in scene.physical_atol:
+        options["scale_atol"] = True
+    return options
 
 
 def write_report(results: list[dict]) -> None:
@@ -211,8 +230,14 @@ def write_report(results: list[dict]) -> None:
     lines = ["# Work-precision: error against cost", "",
              "Regenerate with `./run.sh bench work_precision --docs` (about an hour on this 2-core machine; "
              "`--quick` for a smoke run on a tenth of each horizon). Every run is measured against a reference "
-             "from the tightest run, refined at a tenth of its tolerance; atol = rtol x the scene's ratio, on the "
-             "states as they are (simulate's scale_atol=False). "
+             "from the tightest run, refined at a tenth of its tolerance. atol = rtol x the scene's ratio (1e-3 on "
+             "the sphere scenes, 1e-4 on soft_block and chain). Every method but RKC applies it to the states as "
+             "they are (simulate's scale_atol=False), as the scenes' defaults were chosen; RKC takes it in each "
+             "state's physical unit (scale_atol=True, simulate's default): the atol column says which, per row. "
+             "The explicit methods (RK45, DOP853, RKC and the reference) keep the scene's step bound (max_step "
+             "2e-4 on the sphere scenes). Every run, RKC's included, calls the generated module's numpy rhs, "
+             "wrapped to keep the run's CPU budget: with a Python rhs simulate steps in Python, so RKC takes "
+             "rkc.py's steps here, not the C kernel's that a compiled rhs would run. "
              "Runs over their budget are stopped and reported. Costs are CPU seconds of one process on this "
              "machine (it was shared while these were measured; CPU time is what a run costs).", ""]
     for res in results:
@@ -224,12 +249,12 @@ def write_report(results: list[dict]) -> None:
                   f"{ref['smallest_reported_error']:.2g}).", ""]
         # the headline first, then the order the scene's error function gives (a set's order changes per process)
         names = sorted(dict.fromkeys(k for r in res["runs"] for k in r["errors"]), key=lambda k: k != res["headline"])
-        lines.append("| method | rtol | status | CPU (s) | rhs | Jacobians | LU | " + " | ".join(names) + " |")
-        lines.append("|---|---|---|---|---|---|---|" + "---|" * len(names))
+        lines.append("| method | rtol | atol | status | CPU (s) | rhs | Jacobians | LU | " + " | ".join(names) + " |")
+        lines.append("|---|---|---|---|---|---|---|---|" + "---|" * len(names))
         for r in res["runs"]:
             errs = " | ".join(f"{r['errors'][k]:.3g}" if k in r["errors"] else "-" for k in names)
-            lines.append(f"| {r['method']} | {r['rtol']:g} | {r['status']} | {r['cpu']:.1f} | {r['nfev']} | "
-                         f"{r['njev']} | {r['nlu']} | {errs} |")
+            lines.append(f"| {r['method']} | {r['rtol']:g} | {_atol_cell(res, r)} | {r['status']} | {r['cpu']:.1f} | "
+                         f"{r['nfev']} | {r['njev']} | {r['nlu']} | {errs} |")
         stability = res.get("rest_stability")
         if stability:
             lines += ["", f"The sphere's rest is unstable to rolling sideways: a sideways push of "
@@ -250,6 +275,16 @@ def write_report(results: list[dict]) -> None:
     write_atomically(out_dir() / "work_precision.json", json.dumps(results, indent=1, default=float) + "\n")
 
 
+def _atol_cell(res: dict, run: dict) -> str:
+    """The run's atol and its convention: "states" (on the states as they are) or "physical" (scale_atol).
+    A report measured before runs kept them had every atol at rtol x the scene's ratio, on the states."""
+    atol = run.get("atol")
+    if atol is None or atol != atol:
+        atol = run["rtol"] * res.get("atol_ratio", SCENES[res["scene"]].atol_ratio if res["scene"] in SCENES else
+                                     float("nan"))
+    return f"{atol:g} ({'physical' if run.get('scale_atol', False) else 'states'})"
+
+
 def _plot(res: dict) -> None:
     import matplotlib
 
@@ -260,9 +295,10 @@ def _plot(res: dict) -> None:
     for method in dict.fromkeys(r["method"] for r in res["runs"]):
         pts = [(r["cpu"], r["errors"][res["headline"]]) for r in res["runs"]
                if r["method"] == method and r["status"] == "ok"]
+        physical = any(r.get("scale_atol", False) for r in res["runs"] if r["method"] == method)
         if pts:
             w, e = zip(*sorted(pts))
-            ax.loglog(w, np.maximum(e, 1e-16), "o-", label=method)
+            ax.loglog(w, np.maximum(e, 1e-16), "o-", label=method + (" (atol physical)" if physical else ""))
     ax.axhline(res["bound"], color="grey", ls="--", lw=1, label="bound for the default")
     ax.set_xlabel("CPU time (s)")
     ax.set_ylabel(res["headline"])
