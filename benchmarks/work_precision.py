@@ -228,7 +228,7 @@ def _options(scene: Scene, method: str) -> dict:
 def write_report(results: list[dict]) -> None:
     out_dir().mkdir(parents=True, exist_ok=True)
     lines = ["# Work-precision: error against cost", "",
-             "Regenerate with `./run.sh bench work_precision --docs` (about an hour on this 2-core machine; "
+             "Regenerate with `./run.sh bench work_precision --docs` (about an hour and a half on this 2-core machine; "
              "`--quick` for a smoke run on a tenth of each horizon). Every run is measured against a reference "
              "from the tightest run, refined at a tenth of its tolerance. atol = rtol x the scene's ratio (1e-3 on "
              "the sphere scenes, 1e-4 on soft_block and chain). Every method but RKC applies it to the states as "
@@ -265,6 +265,11 @@ def write_report(results: list[dict]) -> None:
                           "symmetry to the last bit; a drop 1 nm off the middle line leaves it, as RosenbrockW's "
                           "round-off does (rest_stability.md). Hence the CM height over the first "
                           f"{STABLE_WINDOW:g} s beside the headline."]
+        missing = [m for m in (SCENES[res["scene"]].methods if res["scene"] in SCENES else ())
+                   if m not in {r["method"] for r in res["runs"]}]
+        if missing:
+            lines += ["", f"Not measured in this report: {', '.join(missing)} (added to the scene since it was "
+                          f"measured; `--scene {res['scene']}` measures it)."]
         d = res["default"]
         lines += ["", (f"Default: **{d['method']} at rtol {d['rtol']:g}** ({d['cpu']:.1f} s), the fastest run "
                        f"with {res['headline']} within {res['bound']:g}{' ' + res['unit'] if res['unit'] else ''}."
