@@ -35,8 +35,9 @@ def build(nx=35, ny=4, nz=3, E=1.75971e6, rho=1148.0, nu=0.45, alpha=100.0, beta
 
 
 # From docs/benchmarks/work_precision.md: RKC, explicit with many stages where the block's damping is stiff
-# (with the C kernel it runs in C). Explicit steps keep the symmetric rest, which is unstable to rolling
-# sideways; the step bound keeps the free fall from stepping over the contact; atol in physical units.
+# (with the C kernel it runs in C). The fastest run within 0.1 mm is RKC at 3e-2 (0.070 mm); 1e-2 costs 3 %
+# more for 0.020 mm. Explicit steps keep the symmetric rest, which is unstable to rolling sideways; the step
+# bound keeps the free fall from stepping over the contact; atol in physical units.
 SCENE = {"t_end": 3.0, "method": "RKC", "rtol": 1e-2, "atol": 1e-5, "max_step": 2e-4,
          "accuracy": "CM height within 0.1 mm of the reference over 3 s (measured: 0.020 mm; "
                      "docs/benchmarks/work_precision.md)",

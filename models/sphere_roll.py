@@ -27,9 +27,9 @@ def build(nx=35, ny=4, nz=3, E=1.75971e6, rho=1148.0, nu=0.45, alpha=100.0, beta
                                                    kd_rot=0.0128))
 
 
-# From docs/benchmarks/work_precision.md: RKC with the step bound of the drop, atol in physical units. The
-# rolled distance takes a tight tolerance: at rtol 3e-4 the error is near the bound.
-SCENE = {"t_end": 4.0, "method": "RKC", "rtol": 1e-4, "atol": 1e-8, "max_step": 2e-4,
-         "accuracy": "CM position within 0.1 mm of the reference over 4 s (measured: 0.0085 mm; "
+# The fastest run within 0.1 mm of the reference in docs/benchmarks/work_precision.md: RKC with the step bound
+# of the drop, atol in physical units (0.045 mm on the C kernel).
+SCENE = {"t_end": 4.0, "method": "RKC", "rtol": 3e-4, "atol": 3e-7, "max_step": 2e-4,
+         "accuracy": "CM position within 0.1 mm of the reference over 4 s (measured: 0.040 mm; "
                      "docs/benchmarks/work_precision.md)",
          "plot": ["ball.position.x[0]", "ball.position.x[2]"]}
