@@ -103,10 +103,8 @@ class NativeRKC(_NativeSolver):
 
     def __init__(self, fun, t0, y0, t_bound, *, norm="max", rtol=1e-3, atol=1e-6, max_step=numpy.inf,
                  first_step=None, **options):
-        if norm not in ("max", "rms"):
-            raise ValueError(f"norm must be 'max' or 'rms', got {norm!r}")
         rtol, atol, max_step, first_step = rkc_settings(rtol, atol, numpy.size(y0), max_step, first_step, t0,
-                                                        t_bound)
+                                                        t_bound, norm)
         super().__init__(fun, t0, y0, t_bound, extra=(int(norm == "max"),), rtol=rtol, atol=atol,
                          max_step=max_step, first_step=first_step, **options)
         if not numpy.isfinite(self.spectral_radius):

@@ -99,9 +99,12 @@ def rkc_stage_cap(rho):
     return 0.99 * (RKC_MAX_STAGES * RKC_MAX_STAGES - 1.0) / (1.54 * rho)
 
 
-def rkc_settings(rtol, atol, n, max_step, first_step, t0, t_bound):
+def rkc_settings(rtol, atol, n, max_step, first_step, t0, t_bound, norm):
     """(rtol, atol as n floats, max_step, first_step) checked as scipy's solvers check them: rtol at least
-    100 machine epsilons, atol non-negative, max_step and first_step positive, first_step within the interval."""
+    100 machine epsilons, atol non-negative, max_step and first_step positive, first_step within the interval;
+    and the norm "max" or "rms"."""
+    if norm not in ("max", "rms"):
+        raise ValueError(f"norm must be 'max' or 'rms', got {norm!r}")
     rtol = max(float(rtol), 100 * numpy.finfo(float).eps)
     atol = numpy.asarray(atol, dtype=float)
     if atol.ndim > 0 and atol.shape != (n,):
@@ -136,11 +139,9 @@ class RKC(OdeSolver):
         super().__init__(fun, t0, y0, t_bound, vectorized)
         if self.direction < 0:
             raise ValueError("RKC integrates forward in time only")
-        if norm not in ("max", "rms"):
-            raise ValueError(f"norm must be 'max' or 'rms', got {norm!r}")
-        self._norm = norm
         self.rtol, self.atol, self.max_step, first_step = rkc_settings(rtol, atol, self.n, max_step, first_step,
-                                                                       t0, t_bound)
+                                                                       t0, t_bound, norm)
+        self._norm = norm
         self.n_rejected = self.n_spectral = self.nfev_spectral = self.most_stages = 0
         self.f = self.fun(self.t, self.y)
         self._direction_vector = None
