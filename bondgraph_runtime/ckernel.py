@@ -12,7 +12,7 @@ import tempfile
 
 import numpy
 
-ABI = 1
+ABI = 2  # 2: the solvers' _advance (many steps a call)
 
 
 class KernelError(Exception):

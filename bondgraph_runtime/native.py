@@ -19,7 +19,7 @@ _NEW_ARGUMENTS = [_POINTER, _DOUBLE, _POINTER, _DOUBLE, _DOUBLE, _POINTER, _DOUB
 
 class _NativeSolver(OdeSolver):
     """An OdeSolver (as simulate drives scipy's) whose steps are taken in C by ``kernel`` (a CompiledRhs)
-    through its functions bondgraph_<prefix>_new, _step, _get, _dense and _free."""
+    through its functions bondgraph_<prefix>_new, _step, _get, _dense, _advance and _free."""
 
     prefix = ""
     extra_arguments: list = []  # bondgraph_<prefix>_new's arguments after the common ones
@@ -39,6 +39,8 @@ class _NativeSolver(OdeSolver):
                 ("step", ctypes.c_int, [_POINTER]),
                 ("get", None, [_POINTER, _POINTER, _POINTER]),
                 ("dense", ctypes.c_int, [_POINTER, ctypes.c_int, _POINTER, _POINTER]),
+                ("advance", ctypes.c_int, [_POINTER, ctypes.c_long, ctypes.c_long, _POINTER, _POINTER, _POINTER,
+                                           _POINTER]),
                 ("free", None, [_POINTER])):
             function = getattr(lib, f"bondgraph_{self.prefix}_{name}")
             function.restype, function.argtypes = restype, argtypes
@@ -77,6 +79,38 @@ class _NativeSolver(OdeSolver):
         self.y = numpy.empty(self.n)  # a fresh array: simulate keeps each step's state
         self._pull()
         return True, None
+
+    def advance(self, max_steps, t_eval=None, record=True):
+        """Up to ``max_steps`` steps in one call into C, ended early at t_bound: with ``t_eval`` (samples still
+        to come, sorted; the call ends with the step that passes the last), those samples and their states
+        (n, k); without, each step's end and its state, as step() one at a time gives them (nothing when not
+        ``record``). Returns (times, states, steps taken, message): message is None or why the solver failed
+        (then its status is "failed"). The last step's dense output stays valid."""
+        if self.status != "running":
+            raise RuntimeError(f"{type(self).__name__} is {self.status}: it cannot advance")
+        times = None if t_eval is None else numpy.ascontiguousarray(t_eval, dtype=float)
+        rows = times.size if times is not None else (int(max_steps) if record else 0)
+        t_out = numpy.empty(rows) if times is None and record else None
+        out = numpy.empty((rows, self.n)) if times is not None or record else None
+        counts = (ctypes.c_long * 2)()
+        code = self._functions["advance"](self._solver, int(max_steps), rows,
+                                          None if times is None else times.ctypes.data,
+                                          None if t_out is None else t_out.ctypes.data,
+                                          None if out is None else out.ctypes.data, counts)
+        steps, written = counts[0], counts[1]
+        self.y = numpy.empty(self.n)  # a fresh array, as _step_impl's
+        self._pull()
+        self.t_old = float(self._info[1])
+        message = None
+        if code != 0:
+            self._steps = -1
+            self._guard(self.t, self.y)
+            self.status, message = "failed", self._failure(code)
+        elif self.t >= self.t_bound:
+            self.status = "finished"
+        if out is None:
+            return numpy.zeros(0), numpy.zeros((self.n, 0)), steps, message
+        return (times if times is not None else t_out)[:written], out[:written].T, steps, message
 
     def _dense_output_impl(self):
         return _LastStep(self, float(self._info[1]), self.t)

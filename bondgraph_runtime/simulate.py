@@ -95,6 +95,7 @@ def simulate(model, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=
     index = 0  # next sample of t_eval
     reached = 0.0
     steps = 0
+    tally = {"steps": 0, "reached": 0.0}  # advance_in_c's steps and time reached
     stopped_by = None
     solver = None
     events = EventLog(model, 0.0, state) if getattr(model, "events", ()) else None
@@ -117,7 +118,12 @@ def simulate(model, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=
     try:
         with numpy.errstate(over="ignore", invalid="ignore", divide="ignore"):
             solver = start(0.0, state)
-            while solver.status == "running":
+            if events is None and hasattr(solver, "advance"):  # steps in C: many a call
+                advance_in_c(solver, model, name, guard, chunks, t_eval, report, started, time_limit, tally,
+                             rtol, atol)
+                if solver.status == "running":
+                    stopped_by = "time_limit"
+            while solver.status == "running" and stopped_by is None:
                 try:
                     message = solver.step()
                 except SimulationError:
@@ -165,6 +171,7 @@ def simulate(model, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=
     except KeyboardInterrupt:
         stopped_by = "interrupt"
     finally:
+        steps, reached = steps + tally["steps"], max(reached, tally["reached"])
         if isinstance(report, ProgressBar):
             report.close()
         if loop_rtol is not None:
@@ -186,6 +193,52 @@ def simulate(model, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=
         stats["interrupted_at"] = float(reached)
     return SimulationResult(t, y, sampled_outputs(model, t, y, wanted), stats, model.state_names,
                             events.record() if events is not None else None)
+
+
+#: wall seconds one call into a C solver aims at: progress, time_limit and Ctrl-C are seen between calls
+BATCH_SECONDS = 0.05
+_ROWS_BYTES = 1 << 24  # the most one call's samples may take
+
+
+def advance_in_c(solver, model, name, guard, chunks, t_eval, report, started, time_limit, tally, rtol, atol):
+    """simulate's loop for a solver that steps in C (native.py's ``advance``): the same steps and samples as
+    one step() at a time, with a Python call every BATCH_SECONDS instead of every step. Appends the samples to
+    ``chunks`` and counts the steps and the time reached in ``tally``; the solver is still running after it
+    only when time_limit stopped it."""
+    index = 0
+    batch = 8
+    cap = max(1, _ROWS_BYTES // (8 * solver.n))
+    while solver.status == "running":
+        began = time.perf_counter()
+        if t_eval is None:
+            times, states, taken, message = solver.advance(min(batch, cap))
+        else:
+            rest = t_eval[index:index + cap]
+            times, states, taken, message = solver.advance(batch, rest if rest.size else None, record=False)
+        tally["steps"] += taken
+        if message is not None:
+            raise SimulationError(f"{name} failed at t = {solver.t:.6g}: {message}"
+                                  f"{guard.suffix() or guard.limiting(solver.t, solver.y, rtol, atol)}")
+        check_finite(model, numpy.array([solver.t]), solver.y[:, None], guard, solver.t_old)
+        if times.size:
+            chunks.append((times, states))
+            check_finite(model, times, states, guard)
+        if t_eval is not None:
+            index += times.size
+            stop = int(numpy.searchsorted(t_eval, solver.t, side="right"))
+            if stop > index:  # samples of the last step past this call's rows
+                chunks.append((t_eval[index:stop], solver.dense_output()(t_eval[index:stop])))
+                check_finite(model, *chunks[-1], guard)
+                index = stop
+        guard.failure = None
+        tally["reached"] = solver.t
+        if report is not None:
+            report(solver.t, solver.t_bound)
+        now = time.perf_counter()
+        if time_limit is not None and solver.status == "running" and now - started > time_limit:
+            break
+        if taken:  # the steps one call of BATCH_SECONDS takes at this call's pace
+            batch = max(1, min(1 << 20, int(taken * BATCH_SECONDS / max(now - began, 1e-6))))
 
 
 def element_tolerances(model, atol):

@@ -297,8 +297,8 @@ class CKernel:
                 return sp.Integer(spread) * arg
             return arg  # of a scalar: the scalar (as the Python printer)
         result = self._fresh("s")
-        start, step = {LaneSum: ("0.0", "{r} += {v};"), LaneMax: ("-INFINITY", "{r} = fmax({r}, {v});"),
-                       LaneMin: ("INFINITY", "{r} = fmin({r}, {v});")}[type(node)]
+        start, step = {LaneSum: ("0.0", "{r} += {v};"), LaneMax: ("-INFINITY", "{r} = bg_max({r}, {v});"),
+                       LaneMin: ("INFINITY", "{r} = bg_min({r}, {v});")}[type(node)]
         r = c_name(result)
         out.scalar(f"double {r} = {start};", set(), {r})
         out.loop(n, step.format(r=r, v=self.expr(arg)), _names(arg) | {r}, {r}, accumulates={r})

@@ -83,6 +83,10 @@ class CPrinter(C99CodePrinter):
             return f"sqrt({self._print(base)})"
         if exp == -sp.Rational(1, 2):
             return f"(1.0/sqrt({self._print(base)}))"
+        if exp.is_Rational and exp.q == 2 and 3 <= abs(exp.p) <= 5:  # x**1.5 (Hertz), x**2.5: no pow call
+            b = self.parenthesize(base, 100)
+            prod = "*".join([b] * (abs(exp.p) // 2) + [f"sqrt({self._print(base)})"])
+            return f"({prod})" if exp > 0 else f"(1.0/({prod}))"
         return f"pow({self._print(base)}, {self._print(exp)})"
 
     def _print_Piecewise(self, expr):
@@ -112,11 +116,11 @@ class CPrinter(C99CodePrinter):
             out = f"{name}({self._print(a)}, {out})"
         return out
 
-    def _print_Max(self, expr):
-        return self._fold("fmax", expr.args)
+    def _print_Max(self, expr):  # bg_max, bg_min: numpy's maximum and minimum (a NaN wins), inlined
+        return self._fold("bg_max", expr.args)
 
     def _print_Min(self, expr):
-        return self._fold("fmin", expr.args)
+        return self._fold("bg_min", expr.args)
 
     def _print_BooleanTrue(self, expr):
         return "1"

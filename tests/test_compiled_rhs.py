@@ -223,6 +223,43 @@ def test_rkc_in_c_follows_python_through_an_impact(sphere):
         assert np.all(run.y[model.state_names.index("ball.position.x[1]")] == 0.02)
 
 
+@pytest.mark.parametrize("method", ["RK45", "RKC"])
+def test_many_steps_a_call_into_c_equal_one_a_call(tmp_path, monkeypatch, method):
+    """simulate takes a C solver's steps many a call (native.py's advance): the same samples, bit for bit, and
+    counts as one step a call, with t_eval, without, with t_eval ending early and with a step passing more
+    samples than one call's rows; a time limit still stops it between calls."""
+    import importlib
+
+    from bondgraph_runtime import native
+
+    simulate_module = importlib.import_module("bondgraph_runtime.simulate")  # the package exports the function
+
+    module = compile_file(ROOT / "models" / "quarter_car.py", tmp_path)
+    model = module.Model()
+    use_compiled_rhs(model, _library("quarter_car", tmp_path))
+    t_end = float(module.SCENE["t_end"])
+    grids = [None, np.linspace(0.0, t_end, 37), np.array([0.0, 0.25 * t_end]), np.linspace(0.0, t_end, 4001)]
+
+    def runs():
+        return [model.simulate(t_end, method=method, rtol=1e-6, atol=1e-9, t_eval=t_eval) for t_eval in grids]
+
+    monkeypatch.setattr(simulate_module, "_ROWS_BYTES", 8 * len(model.state_names) * 3)  # 3 samples a call
+    batched = runs()
+    monkeypatch.delattr(native._NativeSolver, "advance")
+    single = runs()
+    for got, ref in zip(batched, single):
+        assert got.stats["compiled_rhs"]
+        assert np.array_equal(got.t, ref.t) and np.array_equal(got.y, ref.y)
+        assert [got.stats[k] for k in ("nfev", "n_steps", "n_points")] == \
+            [ref.stats[k] for k in ("nfev", "n_steps", "n_points")]
+    assert batched[-1].stats["n_steps"] < 4000  # the dense grid: several samples a step
+    monkeypatch.undo()
+    stopped = model.simulate(1e4 * t_end, method=method, rtol=1e-6, atol=1e-9, max_step=1e-3 * t_end,
+                             time_limit=0.2)
+    assert not stopped.stats["complete"] and stopped.stats["stopped_by"] == "time_limit"
+    assert stopped.stats["n_steps"] == stopped.t.size - 1 and stopped.stats["stopped_at"] == stopped.t[-1]
+
+
 def _tray(variant: str, n: int = 5):
     """A mass on n nonlinear spring-damper legs (an array component), with a source that reads the legs' sums:
     scalars made from reductions over lanes, in a hoisted constant and in shared subexpressions; or legs whose

@@ -13,7 +13,7 @@
 #endif
 
 /* the version of this interface */
-BG_EXPORT int bondgraph_kernel_abi(void) { return 1; }
+BG_EXPORT int bondgraph_kernel_abi(void) { return 2; }
 
 /* states, scalar parameters, per-lane parameters */
 BG_EXPORT void bondgraph_kernel_sizes(long *n)
@@ -63,6 +63,56 @@ BG_EXPORT void bondgraph_kernel_outputs(void *model, long m, const double *t, co
         bg_sampled_outputs((bg_model *)model, t[k], x + (size_t)k * BG_N_STATES, y + (size_t)k * BG_N_SAMPLED);
 }
 
+/* ---------------------------------------------------------------- what every solver below shares */
+
+/* a solver seen through its step and its last step's interpolant */
+typedef struct {
+    void *solver;
+    int (*step)(void *);
+    void (*dense)(const void *, double, double *);
+    const double *t, *t_bound, *y; /* its time, end and state, read after each step */
+    int n;
+} bg_stepper;
+
+/* the last step's interpolant at ts[0..m-1], into out (n rows, m columns); 1 when out of memory */
+static int bg_dense_columns(const bg_stepper *S, int m, const double *ts, double *out)
+{
+    double *y = (double *)malloc(sizeof(double) * S->n);
+    int i, k;
+    if (!y) return 1;
+    for (k = 0; k < m; k++) {
+        S->dense(S->solver, ts[k], y);
+        for (i = 0; i < S->n; i++) out[(size_t)i * m + k] = y[i];
+    }
+    free(y);
+    return 0;
+}
+
+/* at most max_steps steps, ended early at t_bound or once m rows are written: with ts, the interpolant at each
+ * sample ts[0..m-1] a step passes (sample k's state is row k of out); with out but no ts, each step's end (its
+ * time in t_out[k], its state row k of out); with neither, nothing. *steps and *rows: how many; returns the
+ * last step's code (0: accepted) */
+static int bg_advance(const bg_stepper *S, long max_steps, long m, const double *ts, double *t_out, double *out,
+                      long *steps, long *rows)
+{
+    int code = 0;
+    *steps = *rows = 0;
+    while (*steps < max_steps && *S->t < *S->t_bound) {
+        code = S->step(S->solver);
+        if (code != 0) break;
+        ++*steps;
+        if (ts != NULL)
+            for (; *rows < m && ts[*rows] <= *S->t; ++*rows) S->dense(S->solver, ts[*rows], out + (size_t)*rows * S->n);
+        else if (out != NULL) {
+            t_out[*rows] = *S->t;
+            memcpy(out + (size_t)*rows * S->n, S->y, sizeof(double) * S->n);
+            ++*rows;
+        }
+        if (out != NULL && *rows >= m) break;
+    }
+    return code;
+}
+
 /* ---------------------------------------------------------------- scipy's RK45 in C (bg_rk45.c) */
 #include "bg_rk45.c"
 
@@ -88,19 +138,29 @@ BG_EXPORT void bondgraph_rk45_get(void *solver, double *info, double *y)
     memcpy(y, S->y, sizeof(double) * S->n);
 }
 
+static int bg_rk45_step_of(void *S) { return bg_rk45_step((bg_rk45 *)S); }
+static void bg_rk45_dense_of(const void *S, double tau, double *y) { bg_rk45_dense((const bg_rk45 *)S, tau, y); }
+
+static bg_stepper bg_rk45_stepper(void *solver)
+{
+    bg_rk45 *S = (bg_rk45 *)solver;
+    bg_stepper view = {solver, bg_rk45_step_of, bg_rk45_dense_of, &S->t, &S->t_bound, S->y, S->n};
+    return view;
+}
+
 /* the last step's interpolant at ts[0..m-1], into out (n rows, m columns); 1 when out of memory */
 BG_EXPORT int bondgraph_rk45_dense(void *solver, int m, const double *ts, double *out)
 {
-    const bg_rk45 *S = (const bg_rk45 *)solver;
-    double *y = (double *)malloc(sizeof(double) * S->n);
-    int i, k;
-    if (!y) return 1;
-    for (k = 0; k < m; k++) {
-        bg_rk45_dense(S, ts[k], y);
-        for (i = 0; i < S->n; i++) out[(size_t)i * m + k] = y[i];
-    }
-    free(y);
-    return 0;
+    const bg_stepper view = bg_rk45_stepper(solver);
+    return bg_dense_columns(&view, m, ts, out);
+}
+
+/* steps and samples as bg_advance */
+BG_EXPORT int bondgraph_rk45_advance(void *solver, long max_steps, long m, const double *ts, double *t_out,
+                                     double *out, long *counts)
+{
+    const bg_stepper view = bg_rk45_stepper(solver);
+    return bg_advance(&view, max_steps, m, ts, t_out, out, counts, counts + 1);
 }
 
 BG_EXPORT void bondgraph_rk45_free(void *solver) { bg_rk45_free((bg_rk45 *)solver); }
@@ -135,19 +195,29 @@ BG_EXPORT void bondgraph_rkc_get(void *solver, double *info, double *y)
     memcpy(y, S->y, sizeof(double) * S->n);
 }
 
+static int bg_rkc_step_of(void *S) { return bg_rkc_step((bg_rkc *)S); }
+static void bg_rkc_dense_of(const void *S, double tau, double *y) { bg_rkc_dense((const bg_rkc *)S, tau, y); }
+
+static bg_stepper bg_rkc_stepper(void *solver)
+{
+    bg_rkc *S = (bg_rkc *)solver;
+    bg_stepper view = {solver, bg_rkc_step_of, bg_rkc_dense_of, &S->t, &S->t_bound, S->y, S->n};
+    return view;
+}
+
 /* the last step's interpolant at ts[0..m-1], into out (n rows, m columns); 1 when out of memory */
 BG_EXPORT int bondgraph_rkc_dense(void *solver, int m, const double *ts, double *out)
 {
-    const bg_rkc *S = (const bg_rkc *)solver;
-    double *y = (double *)malloc(sizeof(double) * S->n);
-    int i, k;
-    if (!y) return 1;
-    for (k = 0; k < m; k++) {
-        bg_rkc_dense(S, ts[k], y);
-        for (i = 0; i < S->n; i++) out[(size_t)i * m + k] = y[i];
-    }
-    free(y);
-    return 0;
+    const bg_stepper view = bg_rkc_stepper(solver);
+    return bg_dense_columns(&view, m, ts, out);
+}
+
+/* steps and samples as bg_advance */
+BG_EXPORT int bondgraph_rkc_advance(void *solver, long max_steps, long m, const double *ts, double *t_out,
+                                     double *out, long *counts)
+{
+    const bg_stepper view = bg_rkc_stepper(solver);
+    return bg_advance(&view, max_steps, m, ts, t_out, out, counts, counts + 1);
 }
 
 BG_EXPORT void bondgraph_rkc_free(void *solver) { bg_rkc_free((bg_rkc *)solver); }
