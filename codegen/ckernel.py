@@ -23,6 +23,7 @@ from bondgraph.language.symbols import Broadcast, LaneMax, LaneMin, LaneSum, Mat
 from bondgraph.passes import EquationSystem
 
 from .cprinter import BLOCK_OPERATORS, PREFIX, CPrinter, c_name
+from .dormant import find_gate
 from .optimize import Full
 from .tolerances import state_scales
 
@@ -46,6 +47,12 @@ class _Item:
     note: str = ""
     accumulates: set = field(default_factory=set)  # the scalars a loop sums into (complete after the loop)
     comment: str | None = None
+    # a loop body's parts, for a dormant lanes' body (codegen/dormant.py): its value, the lane signal it
+    # assigns (None: a rate or a reduction), "=" or the reduction's operator, and its C with {v} for the value
+    expr: object = None
+    target: object = None
+    op: str = "="
+    fmt: str | None = None
 
 
 @dataclass
@@ -68,6 +75,7 @@ class Statements:
     items: list = field(default_factory=list)
     fuse: bool = True
     keep: bool = False  # every array stored (a function whose arrays other functions read: the constants)
+    gating: object = None  # (n, the loop's statements) -> its dormant lanes' Gate or None (codegen/dormant.py)
 
     def add(self, line: str) -> None:
         self.items.append(_Item("line", line))
@@ -81,8 +89,10 @@ class Statements:
     def call(self, line: str, reads: set, writes: set) -> None:
         self.items.append(_Item("call", line, set(reads), set(writes)))
 
-    def loop(self, n: int, body: str, reads: set, writes: set, note: str = "", accumulates=()) -> None:
-        self.items.append(_Item("loop", body, set(reads), set(writes), int(n), note, set(accumulates)))
+    def loop(self, n: int, body: str, reads: set, writes: set, note: str = "", accumulates=(), expr=None,
+             target=None, op: str = "=", fmt: str | None = None) -> None:
+        self.items.append(_Item("loop", body, set(reads), set(writes), int(n), note, set(accumulates),
+                                expr=expr, target=target, op=op, fmt=fmt))
 
     def prune(self, is_result) -> None:
         """Drop the statements whose values reach no result (``is_result(name)`` of what a statement writes),
@@ -173,15 +183,38 @@ class Statements:
                 out.append(f"{head} {item.text}" + (f"  {item.note}" if item.note else ""))
                 continue
             out.append(head + " {")
-            last = shown
-            for item in block.body:
-                if item.comment is not None and item.comment != last:
-                    out.append("    " + item.comment)
-                    last = item.comment
-                out.append("    " + localised(item.text) + (f"  {item.note}" if item.note else ""))
+            gate = self._gate(block, local)
+            if gate is None:
+                self._body(out, block.body, [item.text for item in block.body], localised, "    ")
+            else:
+                out.append(f"    if ({gate.condition}) {{  /* a dormant lane (codegen/dormant.py) */")
+                self._body(out, block.body, [gate.texts[k] for k in range(len(block.body))], localised, "        ")
+                out.append("    } else {")
+                self._body(out, block.body, [item.text for item in block.body], localised, "        ")
+                out.append("    }")
             out.append("}")
             shown = None  # the next statement names its element again
         return out, local
+
+    @staticmethod
+    def _body(out: list, items: list, texts: list, localised, indent: str) -> None:
+        """A loop's statements (``texts``; None: left out), each element's comment before its first."""
+        last = None
+        for item, text in zip(items, texts):
+            if text is None:
+                continue
+            if item.comment is not None and item.comment != last:
+                out.append(indent + item.comment)
+                last = item.comment
+            out.append(indent + localised(text) + (f"  {item.note}" if item.note else ""))
+
+    def _gate(self, block: _Loop, local: set):
+        """The dormant lanes' Gate of a fused loop, or None."""
+        if self.gating is None or any(item.expr is None or item.fmt is None for item in block.body):
+            return None
+        for item in block.body:
+            item.local = item.target is not None and c_name(item.target) in local
+        return self.gating(block.n, block.body)
 
     @property
     def lines(self) -> list[str]:
@@ -301,7 +334,9 @@ class CKernel:
                        LaneMin: ("INFINITY", "{r} = bg_min({r}, {v});")}[type(node)]
         r = c_name(result)
         out.scalar(f"double {r} = {start};", set(), {r})
-        out.loop(n, step.format(r=r, v=self.expr(arg)), _names(arg) | {r}, {r}, accumulates={r})
+        out.loop(n, step.format(r=r, v=self.expr(arg)), _names(arg) | {r}, {r}, accumulates={r},
+                 expr=sp.sympify(arg), op="+=" if isinstance(node, LaneSum) else type(node).__name__,
+                 fmt=step.format(r=r, v="{v}"))
         return result
 
     def array(self, sym: sp.Symbol) -> str:
@@ -309,7 +344,8 @@ class CKernel:
         return c_name(sym)
 
     def loop(self, target: sp.Symbol, expr, n: int, out: Statements) -> None:
-        out.loop(n, f"{c_name(target)}[i] = {self.expr(expr)};", _names(expr), {c_name(target)})
+        out.loop(n, f"{c_name(target)}[i] = {self.expr(expr)};", _names(expr), {c_name(target)}, expr=expr,
+                 target=target, fmt=f"{c_name(target)}[i] = {{v}};")
 
     def assign(self, target: sp.Symbol, expr, out: Statements) -> None:
         """One assignment: a loop into the target's work array, or a scalar declaration."""
@@ -365,14 +401,26 @@ class CKernel:
             lowered = self.lower(expr, out)
             note = f"/* d{sym.name}/dt ({c_comment(element)}) */"
             if lanes > 1:
-                out.loop(lanes, f"dx[{offset} + i] = {self.expr(lowered)};", _names(lowered), {f"dx@{offset}"}, note)
+                out.loop(lanes, f"dx[{offset} + i] = {self.expr(lowered)};", _names(lowered), {f"dx@{offset}"}, note,
+                         expr=sp.sympify(lowered), fmt=f"dx[{offset} + i] = {{v}};")
             else:
                 out.scalar(f"dx[{offset}] = {self.expr(lowered)};  {note}", _names(lowered), {f"dx@{offset}"})
 
     def rhs(self) -> Statements:
         out = self.signal_statements(self.code.rhs_fusion([]))
         self.derivative_statements(out)
+        out.gating = self._dormant_gate
         return out
+
+    def _dormant_gate(self, n: int, items: list):
+        """The dormant lanes of a loop of the rhs over ``n`` lanes (codegen/dormant.py)."""
+        states = {sym for sym, (_, lanes) in self.state_refs.items() if lanes == n}
+        if not states:
+            return None
+        rates = {sym: sp.sympify(expr) for sym, expr, _ in self.code.derivative_exprs if sym in states}
+        for item in items:
+            item.printer = self.expr
+        return find_gate(items, states, rates, n)
 
     def scalar_outputs(self) -> list[tuple[str, sp.Expr]]:
         """(FMI name, expression) of each output that is one number or a short vector of numbers; outputs

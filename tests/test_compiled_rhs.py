@@ -56,6 +56,49 @@ def test_sphere_kernel_equals_the_module_along_an_impact(sphere):
     assert terms
 
 
+def test_dormant_lanes_take_a_simplified_body(sphere, monkeypatch):
+    """The contact lanes away from the sphere (gap and relaxation <= 0, no stick stretch) run a simplified body
+    of the C rhs (codegen/dormant.py). Its rates equal the module's, and the full body's, at a state mixing
+    dormant lanes, lanes in contact, lanes exactly at their switches and lanes with a stick stretch."""
+    import codegen.ckernel
+    from codegen.csources import KernelSources
+
+    module, library = sphere
+    loaded = load_model(ROOT / "models" / "sphere_drop.py", {})
+    system = derive(loaded.graph)
+
+    def source():
+        files = dict(KernelSources(system, source_name="models/sphere_drop.py", source_hash="x").files)
+        return files["bondgraph_model.c"].decode()
+
+    gated = source()
+    assert gated.count("a dormant lane") == 1
+    assert ("if (b_q_contact_gap[i] <= 0 && b_q_contact_relaxation_spring[i] <= 0 && b_q_contact_stick_0[i] == 0 "
+            "&& b_q_contact_stick_1[i] == 0 && b_q_contact_stick_2[i] == 0)") in gated
+    model = module.Model()
+    x = model.simulate(0.095, t_eval=[0.095]).y[:, -1]
+    names = model.state_names
+    at = {name: names.index(f"contact.{name}.q[0]") for name in ("gap", "relaxation_spring", "stick")}
+    gap = x[at["gap"]:at["gap"] + 180]
+    assert 3 <= (gap > 0).sum() < 60  # some lanes in contact, most dormant
+    away = np.flatnonzero(gap < 0)
+    x[at["gap"] + away[0]] = 0.0  # at the switch
+    x[at["relaxation_spring"] + away[1]] = 0.0
+    x[at["relaxation_spring"] + away[2]] = -1e-9
+    x[at["stick"] + 180 + away[3]] = 1e-9  # a stretch left: the full body
+    compiled = use_compiled_rhs(module.Model(), library)
+    ref = model.rhs(0.095, x)
+    got = compiled(0.095, x)
+    assert np.abs(got - ref).max() <= 1e-12 * np.abs(ref).max()
+    monkeypatch.setattr(codegen.ckernel, "find_gate", lambda *args: None)
+    full = source()
+    assert "a dormant lane" not in full
+    folder = library.parent / "full"
+    folder.mkdir(exist_ok=True)
+    plain = use_compiled_rhs(module.Model(), _library("sphere_drop", folder))
+    assert np.array_equal(plain(0.095, x), got)
+
+
 def test_outputs_sampled_by_the_kernel_equal_the_modules(sphere):
     """simulate samples a compiled rhs's outputs in C (fields over lanes included): the module's numbers, shapes
     and types to round-off, at states in free fall and in contact."""

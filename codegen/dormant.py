@@ -1,0 +1,138 @@
+"""Dormant lanes: a lane loop of the C rhs computes, for the lanes whose switches are off and whose latent
+states are zero, a body simplified under those facts (a contact node away from the sphere: no force, no
+friction, only its gap's rate), and the full body for the others.
+
+The facts, for the lanes of one size:
+
+- a *switch state* is a lane state that a switch reads directly (``Heaviside(q)``, ``Max(0, q)``,
+  ``Min(0, q)``); off means ``q <= 0`` where the body at ``q = 0`` is the body at ``q < 0``, else ``q < 0``;
+- a *latent state* is any other lane state of that size whose rate is zero under the facts when it is zero
+  itself (a stick spring's stretch away from contact), found as a fixpoint from all of them.
+
+The simplified body is the full one with the facts substituted, each lane signal that becomes a number
+carried into the signals after it, and what then reaches no stored array, no rate and no sum dropped. Its
+numbers equal the full body's for those lanes to round-off (sympy folds what the facts make constant; the
+full body computes the same zeros in floating point). A lane where a test fails or a state is NaN takes the
+full body.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import sympy as sp
+
+from .cprinter import PREFIX, c_name
+
+#: the simplified body must drop at least this share of the full body's statements to be worth a branch
+MIN_SAVING = 0.25
+
+
+@dataclass
+class Gate:
+    """The facts for the lanes of size ``n``: (state, strict) switch states, latent states, and each loop
+    statement's simplified C text (by the statement's index; None: dropped)."""
+
+    n: int
+    switches: list = field(default_factory=list)
+    latent: list = field(default_factory=list)
+    texts: dict = field(default_factory=dict)
+
+    @property
+    def condition(self) -> str:
+        tests = [f"{c_name(q)}[i] {'<' if strict else '<='} 0" for q, strict in self.switches]
+        tests += [f"{c_name(q)}[i] == 0" for q in self.latent]
+        return " && ".join(tests)
+
+
+def _switch_states(items, states: set) -> set:
+    found = set()
+    for item in items:
+        for h in item.expr.atoms(sp.Heaviside):
+            if h.args[0] in states:
+                found.add(h.args[0])
+        for m in item.expr.atoms(sp.Max, sp.Min):
+            if any(a == 0 for a in m.args):
+                found |= {a for a in m.args if a in states}
+    return found
+
+
+@dataclass
+class _Value:
+    """A statement with another value (what _simplified reads of it)."""
+
+    item: object
+    expr: object
+
+    @property
+    def target(self):
+        return self.item.target
+
+    @property
+    def op(self):
+        return self.item.op
+
+
+def _simplified(items, facts: dict) -> tuple[list, dict]:
+    """Each item's expression under ``facts`` (symbol -> value), the lane signals that become numbers carried
+    on; and the facts with those signals."""
+    known = dict(facts)
+    out = []
+    for item in items:
+        value = item.expr.xreplace(known)
+        out.append(value)
+        if item.target is not None and item.op == "=" and value.is_Number:
+            known[item.target] = value
+    return out, known
+
+
+def _under(items, switches, latent, at_zero=()) -> tuple[list, dict]:
+    """The items' expressions with the switch states negative (those in ``at_zero``: zero) and the latent
+    states zero, written in the states again; and the facts with the signals that became numbers."""
+    dummies = {q: sp.Dummy(f"neg_{q.name}", positive=True) for q in switches if q not in at_zero}
+    facts = {q: -z for q, z in dummies.items()}
+    facts.update({q: sp.Integer(0) for q in list(latent) + list(at_zero)})
+    values, known = _simplified(items, facts)
+    back = {z: -q for q, z in dummies.items()}
+    return [v.xreplace(back) for v in values], known
+
+
+def find_gate(items, states: set, rates: dict, n: int) -> Gate | None:
+    """The gate of one loop's statements ``items`` over ``n`` lanes (each with .expr, .target (a lane signal
+    or None), .op ("=", "+=" or another reduction), .fmt (its C with {v} for the value), .local,
+    .accumulates and .printer), given the lane states of that size and each one's rate (an expression);
+    None when the facts leave too little out."""
+    if not items:
+        return None
+    switches = sorted(_switch_states(items, states), key=lambda s: s.name)
+    latent = sorted((q for q in states if q not in switches), key=lambda s: s.name)
+    while True:  # the latent states: those whose rate is zero when they all are
+        _, known = _under(items, switches, latent)
+        keep = [q for q in latent if q in rates and rates[q].xreplace(known) == 0]
+        if keep == latent:
+            break
+        latent = keep
+    if not switches and not latent:
+        return None
+    values, _ = _under(items, switches, latent)
+    strict = []
+    for q in switches:  # off at q = 0 too when the body there is the body below zero, evaluated at q = 0
+        at_zero, _ = _under(items, switches, latent, at_zero=(q,))
+        below = [_Value(item, v) for item, v in zip(items, values)]
+        strict.append((q, _simplified(below, {q: sp.Integer(0)})[0] != at_zero))
+    gate = Gate(n, strict, latent)
+    needed: set = set()
+    kept = 0
+    for index in range(len(items) - 1, -1, -1):  # backward: what the simplified body still needs
+        item, value = items[index], values[index]
+        carried = item.target is not None and item.op == "=" and value.is_Number
+        unread = item.target is not None and PREFIX + item.target.name not in needed
+        if item.local and (carried or unread) or item.op == "+=" and value == 0:
+            gate.texts[index] = None  # carried into its readers, read by none, or a sum's zero
+            continue
+        gate.texts[index] = item.fmt.format(v=item.printer(value))
+        needed |= {PREFIX + s.name for s in value.free_symbols} | set(item.accumulates)
+        kept += 1
+    if kept > (1.0 - MIN_SAVING) * len(items):
+        return None
+    return gate

@@ -1,0 +1,59 @@
+"""codegen/dormant.py on a few statements: which lane states are switches (and whether off includes zero),
+which are latent, and what the simplified body keeps."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import sympy as sp
+
+from codegen.dormant import find_gate
+
+q, r, v, k, c = sp.symbols("q r v k c")
+s1, s2, s3, f_r = sp.symbols("s1 s2 s3 f_r")
+
+
+@dataclass
+class Item:
+    target: object
+    expr: object
+    local: bool = True
+    op: str = "="
+    accumulates: set = field(default_factory=set)
+
+    @property
+    def fmt(self):
+        return f"{'dx' if self.target is None else self.target}[i] = {{v}};"
+
+    @staticmethod
+    def printer(expr):
+        return str(expr)
+
+
+def _items(at_switch):
+    return [Item(s1, k * sp.Max(0, q) ** sp.Rational(3, 2)),
+            Item(s2, at_switch * v, local=False),  # read after the loop
+            Item(s3, sp.sqrt(v ** 2 + r ** 2) * s1 + c * r),  # read by the rates only
+            Item(f_r, -c * r * s2 + s3 * r, local=False),
+            Item(None, s1 + v),  # q's rate: not zero away from contact
+            Item(None, f_r)]
+
+
+def test_a_switch_that_is_half_on_at_zero_is_tested_strictly():
+    rates = {q: s1 + v, r: f_r}
+    gate = find_gate(_items(sp.Heaviside(q)), {q, r}, rates, 4)
+    assert gate.switches == [(q, True)] and gate.latent == [r]
+    assert gate.condition == "b_q[i] < 0 && b_r[i] == 0"
+    # s1 and s3 are carried as zeros; s2 and f_r are stored as zeros, and f_r carried into its rate
+    assert [gate.texts[i] for i in range(6)] == [None, "s2[i] = 0;", None, "f_r[i] = 0;", "dx[i] = v;",
+                                               "dx[i] = 0;"]
+
+
+def test_a_switch_off_at_zero_is_tested_with_zero_included():
+    gate = find_gate(_items(sp.Heaviside(q) * sp.Max(0, q)), {q, r}, {q: s1 + v, r: f_r}, 4)
+    assert gate.switches == [(q, False)] and gate.condition == "b_q[i] <= 0 && b_r[i] == 0"
+
+
+def test_a_state_whose_rate_stays_is_not_latent_and_too_little_left_out_is_no_gate():
+    items = [Item(s1, v * r, local=False), Item(None, s1 + c)]  # r's rate is c when r = 0: not latent
+    assert find_gate(items, {r}, {r: s1 + c}, 4) is None
