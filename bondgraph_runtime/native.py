@@ -110,7 +110,8 @@ class _NativeSolver(OdeSolver):
             self.status = "finished"
         if out is None:
             return numpy.zeros(0), numpy.zeros((self.n, 0)), steps, message
-        return (times if times is not None else t_out)[:written], out[:written].T, steps, message
+        states = out[:written].T if written == rows else numpy.array(out[:written].T)  # unused rows: freed
+        return (times if times is not None else t_out)[:written], states, steps, message
 
     def _dense_output_impl(self):
         return _LastStep(self, float(self._info[1]), self.t)

@@ -237,8 +237,8 @@ def advance_in_c(solver, model, name, guard, chunks, t_eval, report, started, ti
         now = time.perf_counter()
         if time_limit is not None and solver.status == "running" and now - started > time_limit:
             break
-        if taken:  # the steps one call of BATCH_SECONDS takes at this call's pace
-            batch = max(1, min(1 << 20, int(taken * BATCH_SECONDS / max(now - began, 1e-6))))
+        if taken:  # the steps one call of BATCH_SECONDS takes at this call's pace, at most 4x the last
+            batch = max(1, min(4 * batch, 1 << 20, int(taken * BATCH_SECONDS / max(now - began, 1e-6))))
 
 
 def element_tolerances(model, atol):

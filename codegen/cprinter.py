@@ -83,10 +83,11 @@ class CPrinter(C99CodePrinter):
             return f"sqrt({self._print(base)})"
         if exp == -sp.Rational(1, 2):
             return f"(1.0/sqrt({self._print(base)}))"
-        if exp.is_Rational and exp.q == 2 and 3 <= abs(exp.p) <= 5:  # x**1.5 (Hertz), x**2.5: no pow call
+        twice = 2 * float(exp) if exp.is_Number else 0.0
+        if twice == int(twice) and int(twice) % 2 and 3 <= abs(twice) <= 5:  # x**1.5 (Hertz), x**2.5: no pow
             b = self.parenthesize(base, 100)
-            prod = "*".join([b] * (abs(exp.p) // 2) + [f"sqrt({self._print(base)})"])
-            return f"({prod})" if exp > 0 else f"(1.0/({prod}))"
+            prod = "*".join([b] * (abs(int(twice)) // 2) + [f"sqrt({self._print(base)})"])
+            return f"({prod})" if twice > 0 else f"(1.0/({prod}))"
         return f"pow({self._print(base)}, {self._print(exp)})"
 
     def _print_Piecewise(self, expr):

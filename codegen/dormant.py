@@ -5,20 +5,23 @@ friction, only its gap's rate), and the full body for the others.
 The facts, for the lanes of one size:
 
 - a *switch state* is a lane state that a switch reads directly (``Heaviside(q)``, ``Max(0, q)``,
-  ``Min(0, q)``); off means ``q <= 0`` where the body at ``q = 0`` is the body at ``q < 0``, else ``q < 0``;
+  ``Min(0, q)``); off means ``q < 0``, or ``q <= 0`` where the body with such switches at zero is the body
+  below zero evaluated there;
 - a *latent state* is any other lane state of that size whose rate is zero under the facts when it is zero
   itself (a stick spring's stretch away from contact), found as a fixpoint from all of them.
 
 The simplified body is the full one with the facts substituted, each lane signal that becomes a number
 carried into the signals after it, and what then reaches no stored array, no rate and no sum dropped. Its
 numbers equal the full body's for those lanes to round-off (sympy folds what the facts make constant; the
-full body computes the same zeros in floating point). A lane where a test fails or a state is NaN takes the
-full body.
+full body computes the same zeros in floating point, unless another input of the lane is not finite: then
+0 * inf is NaN there and 0 here). A lane where a test fails or a tested state is NaN takes the full body; a
+loop whose simplified body would divide by a carried zero or take a root of a negative state has no gate.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from itertools import combinations
 
 import sympy as sp
 
@@ -97,6 +100,24 @@ def _under(items, switches, latent, at_zero=()) -> tuple[list, dict]:
     return [v.xreplace(back) for v in values], known
 
 
+def _off_at_zero(items, switches, latent, values, most: int = 6) -> set:
+    """The switches that are off at zero as below it: those for which the body with any of them at zero (the
+    others below) is the body below zero evaluated there. All or none of those found one at a time; none
+    past ``most`` of them (2**most bodies to compare)."""
+    def same(at_zero) -> bool:
+        body, _ = _under(items, switches, latent, at_zero=at_zero)
+        below = [_Value(item, v) for item, v in zip(items, values)]
+        return _simplified(below, {q: sp.Integer(0) for q in at_zero})[0] == body
+
+    single = [q for q in switches if same((q,))]
+    if len(single) > most:
+        return set()
+    for size in range(2, len(single) + 1):
+        if not all(same(subset) for subset in combinations(single, size)):
+            return set()
+    return set(single)
+
+
 def find_gate(items, states: set, rates: dict, n: int) -> Gate | None:
     """The gate of one loop's statements ``items`` over ``n`` lanes (each with .expr, .target (a lane signal
     or None), .op ("=", "+=" or another reduction), .fmt (its C with {v} for the value), .local,
@@ -105,7 +126,8 @@ def find_gate(items, states: set, rates: dict, n: int) -> Gate | None:
     if not items:
         return None
     switches = sorted(_switch_states(items, states), key=lambda s: s.name)
-    latent = sorted((q for q in states if q not in switches), key=lambda s: s.name)
+    read = set().union(*(item.expr.free_symbols for item in items))
+    latent = sorted((q for q in states & read if q not in switches), key=lambda s: s.name)
     while True:  # the latent states: those whose rate is zero when they all are
         _, known = _under(items, switches, latent)
         keep = [q for q in latent if q in rates and rates[q].xreplace(known) == 0]
@@ -115,11 +137,10 @@ def find_gate(items, states: set, rates: dict, n: int) -> Gate | None:
     if not switches and not latent:
         return None
     values, _ = _under(items, switches, latent)
-    strict = []
-    for q in switches:  # off at q = 0 too when the body there is the body below zero, evaluated at q = 0
-        at_zero, _ = _under(items, switches, latent, at_zero=(q,))
-        below = [_Value(item, v) for item, v in zip(items, values)]
-        strict.append((q, _simplified(below, {q: sp.Integer(0)})[0] != at_zero))
+    gentle = _off_at_zero(items, switches, latent, values)
+    strict = [(q, q not in gentle) for q in switches]
+    if any(v.has(sp.zoo, sp.nan, sp.oo, sp.I) for v in values):  # a carried zero divides, a root of q < 0
+        return None
     gate = Gate(n, strict, latent)
     needed: set = set()
     kept = 0

@@ -21,16 +21,18 @@ pytestmark = pytest.mark.skipif(not any(shutil.which(c) for c in ("cc", "gcc", "
 
 a, b = sp.symbols("a b")
 CASES = {"max2": sp.Max(a, b), "min2": sp.Min(a, b), "max3": sp.Max(a, b, 0), "p15": a ** sp.Rational(3, 2),
-         "p25": a ** sp.Rational(5, 2), "pm15": a ** sp.Rational(-3, 2), "p13": a ** sp.Rational(1, 3)}
+         "p25": a ** sp.Rational(5, 2), "pm15": a ** sp.Rational(-3, 2), "p13": a ** sp.Rational(1, 3),
+         "pf15": sp.Pow(a, sp.Float(1.5), evaluate=False)}
 FORMS = {"max2": np.maximum, "min2": np.minimum, "max3": lambda x, y: np.maximum(np.maximum(x, y), 0.0),
          "p15": lambda x, y: x ** 1.5, "p25": lambda x, y: x ** 2.5, "pm15": lambda x, y: x ** -1.5,
-         "p13": lambda x, y: x ** (1 / 3)}
+         "p13": lambda x, y: x ** (1 / 3), "pf15": lambda x, y: x ** 1.5}
 
 
 @pytest.fixture(scope="module")
 def functions(tmp_path_factory):
     template = resources.files("codegen").joinpath("templates", "model.c.j2").read_text()
-    helpers = "\n".join(line for line in template.splitlines() if re.match(r"static double bg_m(ax|in)\(", line))
+    helper = re.compile(r"static inline double bg_m(ax|in)\(")
+    helpers = "\n".join(line for line in template.splitlines() if helper.match(line))
     printer = CPrinter(set())
     export = '__attribute__((visibility("default")))'
     body = "\n".join(f"{export} double f_{name}(double b_a, double b_b) {{ return {printer.doprint(expr)}; }}"
@@ -49,7 +51,8 @@ def functions(tmp_path_factory):
 
 def test_printed_forms(functions):
     printer = CPrinter(set())
-    assert "pow" not in printer.doprint(CASES["p15"]) and "pow" in printer.doprint(CASES["p13"])
+    assert "pow" not in printer.doprint(CASES["p15"]) + printer.doprint(CASES["pf15"])
+    assert "pow" in printer.doprint(CASES["p13"])
     assert "fmax" not in printer.doprint(CASES["max2"])
     values = [0.0, -0.0, 1.0, -2.5, 3e-7, 7.25, np.inf, -np.inf, np.nan]
     with np.errstate(invalid="ignore", divide="ignore"):

@@ -88,10 +88,10 @@ static int bg_dense_columns(const bg_stepper *S, int m, const double *ts, double
     return 0;
 }
 
-/* at most max_steps steps, ended early at t_bound or once m rows are written: with ts, the interpolant at each
- * sample ts[0..m-1] a step passes (sample k's state is row k of out); with out but no ts, each step's end (its
- * time in t_out[k], its state row k of out); with neither, nothing. *steps and *rows: how many; returns the
- * last step's code (0: accepted) */
+/* at most max_steps steps, ended early at t_bound or once m rows are written: with ts (and out), the
+ * interpolant at each sample ts[0..m-1] a step passes (sample k's state is row k of out); with out and t_out
+ * but no ts, each step's end (its time in t_out[k], its state row k of out); with none of them, nothing.
+ * m >= 1 with out. *steps and *rows: how many; returns the last step's code (0: accepted) */
 static int bg_advance(const bg_stepper *S, long max_steps, long m, const double *ts, double *t_out, double *out,
                       long *steps, long *rows)
 {
