@@ -132,8 +132,7 @@ def simulate(model, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=
                     raise SimulationError(f"{name} failed at t = {solver.t:.6g}: {type(exc).__name__}: "
                                           f"{exc}{guard.diagnose(solver.t, solver.y)}") from None
                 if solver.status == "failed":
-                    raise SimulationError(f"{name} failed at t = {solver.t:.6g}: {message}"
-                                          f"{guard.suffix() or guard.limiting(solver.t, solver.y, rtol, atol)}")
+                    raise failure(name, solver, message, guard, rtol, atol)
                 # the step's end first: a solver that accepts a failed evaluation (LSODA) is named at its step
                 check_finite(model, numpy.array([solver.t]), solver.y[:, None], guard, solver.t_old)
                 dense_step = solver.dense_output() if events is not None else None
@@ -200,6 +199,12 @@ BATCH_SECONDS = 0.05
 _ROWS_BYTES = 1 << 24  # the most one call's samples may take
 
 
+def failure(name, solver, message, guard, rtol, atol):
+    """The error of a solver that failed: where, why, and what the guard saw (or what limited the steps)."""
+    return SimulationError(f"{name} failed at t = {solver.t:.6g}: {message}"
+                           f"{guard.suffix() or guard.limiting(solver.t, solver.y, rtol, atol)}")
+
+
 def advance_in_c(solver, model, name, guard, chunks, t_eval, report, started, time_limit, tally, rtol, atol):
     """simulate's loop for a solver that steps in C (native.py's ``advance``): the same steps and samples as
     one step() at a time, with a Python call every BATCH_SECONDS instead of every step. Appends the samples to
@@ -217,8 +222,7 @@ def advance_in_c(solver, model, name, guard, chunks, t_eval, report, started, ti
             times, states, taken, message = solver.advance(batch, rest if rest.size else None, record=False)
         tally["steps"] += taken
         if message is not None:
-            raise SimulationError(f"{name} failed at t = {solver.t:.6g}: {message}"
-                                  f"{guard.suffix() or guard.limiting(solver.t, solver.y, rtol, atol)}")
+            raise failure(name, solver, message, guard, rtol, atol)
         check_finite(model, numpy.array([solver.t]), solver.y[:, None], guard, solver.t_old)
         if times.size:
             chunks.append((times, states))

@@ -53,6 +53,8 @@ class _Item:
     target: object = None
     op: str = "="
     fmt: str | None = None
+    local: bool = False  # set by render: the target is a local of its fused loop
+    printer: object = None  # set by the gating: expression -> C
 
 
 @dataclass
