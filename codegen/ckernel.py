@@ -54,7 +54,6 @@ class _Item:
     op: str = "="
     fmt: str | None = None
     local: bool = False  # set by render: the target is a local of its fused loop
-    printer: object = None  # set by the gating: expression -> C
 
 
 @dataclass
@@ -420,9 +419,7 @@ class CKernel:
         if not states:
             return None
         rates = {sym: sp.sympify(expr) for sym, expr, _ in self.code.derivative_exprs if sym in states}
-        for item in items:
-            item.printer = self.expr
-        return find_gate(items, states, rates, n)
+        return find_gate(items, states, rates, n, self.expr)
 
     def scalar_outputs(self) -> list[tuple[str, sp.Expr]]:
         """(FMI name, expression) of each output that is one number or a short vector of numbers; outputs

@@ -83,7 +83,7 @@ class CPrinter(C99CodePrinter):
             return f"sqrt({self._print(base)})"
         if exp == -sp.Rational(1, 2):
             return f"(1.0/sqrt({self._print(base)}))"
-        twice = 2 * float(exp) if exp.is_Number else 0.0
+        twice = 2 * float(exp) if (exp.is_Rational or exp.is_Float) and exp.is_finite else 0.0
         if twice == int(twice) and int(twice) % 2 and 3 <= abs(twice) <= 5:  # x**1.5 (Hertz), x**2.5: no pow
             b = self.parenthesize(base, 100)
             prod = "*".join([b] * (abs(int(twice)) // 2) + [f"sqrt({self._print(base)})"])

@@ -60,29 +60,13 @@ def _switch_states(items, states: set) -> set:
     return found
 
 
-@dataclass
-class _Value:
-    """A statement with another value (what _simplified reads of it)."""
-
-    item: object
-    expr: object
-
-    @property
-    def target(self):
-        return self.item.target
-
-    @property
-    def op(self):
-        return self.item.op
-
-
-def _simplified(items, facts: dict) -> tuple[list, dict]:
-    """Each item's expression under ``facts`` (symbol -> value), the lane signals that become numbers carried
-    on; and the facts with those signals."""
+def _simplified(items, facts: dict, exprs=None) -> tuple[list, dict]:
+    """Each item's expression (or its entry of ``exprs``) under ``facts`` (symbol -> value), the lane signals
+    that become numbers carried on; and the facts with those signals."""
     known = dict(facts)
     out = []
-    for item in items:
-        value = item.expr.xreplace(known)
+    for item, expr in zip(items, exprs if exprs is not None else [item.expr for item in items]):
+        value = expr.xreplace(known)
         out.append(value)
         if item.target is not None and item.op == "=" and value.is_Number:
             known[item.target] = value
@@ -106,8 +90,7 @@ def _off_at_zero(items, switches, latent, values, most: int = 6) -> set:
     past ``most`` of them (2**most bodies to compare)."""
     def same(at_zero) -> bool:
         body, _ = _under(items, switches, latent, at_zero=at_zero)
-        below = [_Value(item, v) for item, v in zip(items, values)]
-        return _simplified(below, {q: sp.Integer(0) for q in at_zero})[0] == body
+        return _simplified(items, {q: sp.Integer(0) for q in at_zero}, values)[0] == body
 
     single = [q for q in switches if same((q,))]
     if len(single) > most:
@@ -118,11 +101,11 @@ def _off_at_zero(items, switches, latent, values, most: int = 6) -> set:
     return set(single)
 
 
-def find_gate(items, states: set, rates: dict, n: int) -> Gate | None:
+def find_gate(items, states: set, rates: dict, n: int, printer) -> Gate | None:
     """The gate of one loop's statements ``items`` over ``n`` lanes (each with .expr, .target (a lane signal
-    or None), .op ("=", "+=" or another reduction), .fmt (its C with {v} for the value), .local,
-    .accumulates and .printer), given the lane states of that size and each one's rate (an expression);
-    None when the facts leave too little out."""
+    or None), .op ("=", "+=" or another reduction), .fmt (its C with {v} for the value), .local and
+    .accumulates), given the lane states of that size, each one's rate (an expression) and ``printer``
+    (expression -> C); None when the facts leave too little out."""
     if not items:
         return None
     switches = sorted(_switch_states(items, states), key=lambda s: s.name)
@@ -151,7 +134,7 @@ def find_gate(items, states: set, rates: dict, n: int) -> Gate | None:
         if item.local and (carried or unread) or item.op == "+=" and value == 0:
             gate.texts[index] = None  # carried into its readers, read by none, or a sum's zero
             continue
-        gate.texts[index] = item.fmt.format(v=item.printer(value))
+        gate.texts[index] = item.fmt.format(v=printer(value))
         needed |= {PREFIX + s.name for s in value.free_symbols} | set(item.accumulates)
         kept += 1
     if kept > (1.0 - MIN_SAVING) * len(items):
