@@ -22,6 +22,7 @@ from bondgraph_runtime.settings import describe_atol
 from .language.errors import BondGraphError, OutputError
 from .language.files import atomic_write
 from .language.names import one_line
+from .language.scene import scene_settings
 
 EXIT_BAD_INPUT = 2
 EXIT_TIME_LIMIT = 3  # `run --time-limit` reached: partial results only
@@ -111,7 +112,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--kernel", choices=["python", "c"], default="python",
                    help="compute rhs with the module's numpy code (python, the default) or with its C kernel, "
                         "built by the system's C compiler from a model file and cached (c): the same numbers "
-                        "to round-off")
+                        "to round-off; the defaults are then the scene's for the C kernel (SCENE['c_kernel']) "
+                        "where it gives them")
     r.add_argument("--cc", metavar="COMPILER", help="the C compiler for --kernel c (default: $CC, else cc, gcc "
                                                     "or clang)")
     _cache_argument(r)
@@ -549,7 +551,7 @@ def cmd_run(args) -> int:
             from bondgraph_runtime.ckernel import use_compiled_rhs
 
             use_compiled_rhs(sim, obtained.kernel)
-        scene = dict(module.SCENE)
+        scene = scene_settings(module.SCENE, c_kernel=compiler is not None)
         t_end = args.t_end if args.t_end is not None else scene.get("t_end", 1.0)
         method = args.method or scene.get("method", "RK45")
         rtol = args.rtol if args.rtol is not None else scene.get("rtol", 1e-6)
@@ -660,7 +662,7 @@ def _check_loaded(args, loaded) -> None:
             field_body(loaded.graph.tables, loaded.stem, recompile_hint=False)
         except FieldError as exc:
             raise UserError(f"{_field_flag(args)}: {exc}") from None
-    scene = loaded.scene
+    scene = scene_settings(loaded.scene, c_kernel=args.kernel == "c")
     from .outputs import scene_units
 
     try:

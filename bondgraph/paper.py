@@ -19,6 +19,7 @@ import numpy as np
 from .language.errors import BondGraphError
 from .language.files import atomic_write
 from .language.names import one_line
+from .language.scene import scene_settings
 from .outputs import check_folder, writing
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -46,7 +47,7 @@ def run_case(case: int, t_end: float | None = None, n_eval_per_s: int = 2000, pr
         model = module.Model()
         if compiler is not None:
             use_compiled_rhs(model, obtained.kernel)
-        scene = module.SCENE
+        scene = scene_settings(module.SCENE, c_kernel=compiler is not None)
         t_end = float(t_end or scene["t_end"])
         t_eval = np.linspace(0.0, t_end, int(round(t_end * n_eval_per_s)) + 1)
         result = model.simulate(t_end, method=scene["method"], rtol=scene["rtol"], atol=scene["atol"],

@@ -24,6 +24,7 @@ from bondgraph.language.files import atomic_write, npy_members, zip_members
 from bondgraph.language.limits import (JACOBIAN_STRUCTURE_MIN_STATES, KRON3_TEST_MAX_SIZE, LISTED_STATE_NAMES_MAX,
                                        NEWTON_RTOL)
 from bondgraph.language.names import escape, literal
+from bondgraph.language.scene import KERNEL_KEY
 from bondgraph.passes import EquationSystem
 from bondgraph.passes.modes import readable
 from bondgraph.passes.jacobian import JacobianSpec, derivative_program, is_large, jacobian
@@ -128,8 +129,13 @@ MODE_KEYS = ("preamble", "rhs_blocks", "n_states", "derivatives", "lane_terms", 
 def _runtime_api(switched: bool, events: bool, scene: dict) -> str:
     """The oldest runtime that serves a module with these features."""
     needs = [RUNTIME_API] + [api for api, used in ((EVENTS_RUNTIME_API, events), (SWITCHED_RUNTIME_API, switched),
-                                                    (RKC_RUNTIME_API, scene.get("method") == "RKC")) if used]
+                                                    (RKC_RUNTIME_API, "RKC" in _scene_methods(scene))) if used]
     return max(needs, key=lambda version: tuple(int(part) for part in version.split(".")))
+
+
+def _scene_methods(scene: dict) -> set:
+    """The integrators a SCENE names: its own, and its C kernel's (bondgraph/language/scene.py)."""
+    return {settings.get("method") for settings in (scene, scene.get(KERNEL_KEY) or {})}
 
 
 def _block_slice(offset: int, size: int) -> str:

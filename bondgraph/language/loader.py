@@ -13,6 +13,7 @@ from typing import Any
 
 from .errors import BondGraphError, ModelError, ParameterError
 from .graph import BondGraph
+from .scene import SceneError, check_scene_kernel
 
 
 @dataclass
@@ -130,6 +131,10 @@ def load_model(path: str | Path, overrides: dict[str, Any] | None = None) -> Loa
     if not isinstance(graph, BondGraph):
         raise ModelError(f"build() of '{path}' returned {type(graph).__name__}, not a BondGraph")
     scene = dict(getattr(module, "SCENE", {}) or {})
+    try:
+        check_scene_kernel(scene)
+    except SceneError as exc:
+        raise SceneError(f"'{path.name}': {exc}") from None
     graph.scene = scene
     params = {**defaults, **values}
     # a keyword is the run-time parameter of its name or it changes the graph (tests/test_build_keywords.py)
