@@ -3,20 +3,29 @@ scipy method and the best SUNDIALS CVODE variant on a hand-written rhs of the sa
 (benchmarks/sphere_reference.py), over the first second (impact, rebound, bounces) and over the whole 3 s.
 
 Costs are CPU seconds of this process, one run after another. CVODE needs the optional extra ``bench``
-(scikit-sundae); without it its rows are skipped with the reason printed and written. Writes speed_target.md
-(``./run.sh bench speed_target [--docs]``, about 40 minutes; ``--quick`` about a minute).
+(scikit-sundae); without it its rows are skipped with the reason printed and written. The report opens with
+every goal of issue 16 measured in the same run: the two above, and in subprocesses the paper's main job
+(``./run.sh``), the compile, the rhs per call and the finer block (benchmarks/scaling.py's C part). Writes
+speed_target.md (``./run.sh bench speed_target [--docs]``, about 45 minutes; ``--quick`` a few minutes).
 """
 
 from __future__ import annotations
 
+import json
 import os
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
-from . import cvode
-from .common import compile_model, out_dir, scratch_dir, shown, write_atomically
-from .work_precision import Run, _OverBudget, simulate
+from . import cvode, scaling
+from .common import ROOT, compile_model, out_dir, scratch_dir, shown, write_atomically
+from .scaling import _children_cpu
+from .timing import interleaved_cpu
+from .work_precision import Run, _OverBudget, merge_repeats, simulate
 
 
 BASELINE_METHODS = {"RK45": [1e-4], "RK23": [1e-3, 1e-4], "DOP853": [1e-5], "LSODA": [1e-4], "BDF": [1e-4],
@@ -49,6 +58,40 @@ RHS_HAND, RHS_NUMPY, RHS_C = "hand-written, numpy", "generated, numpy", "generat
 RHS_PROSE = {RHS_HAND: "the hand-written numpy rhs", RHS_NUMPY: "the generated module's numpy rhs",
              RHS_C: "the generated module's C kernel"}
 GOAL = {"ratio": 10.0, "cpu": 2.0}  # issue 16: >= 10x the best of scipy and of CVODE, at most 2 CPU s
+# the C-kernel runs are short and the shared machine's noise large: each is repeated, its median reported
+REPEATS = 3
+# issue 16's other goals: the paper's main job (wall s), the compile (CPU s), generated / hand-written rhs,
+# Case 1 over 3 s on the finer block (CPU s)
+GOALS = {"main_job_wall": 30.0, "compile_cpu": 5.0, "rhs_ratio": 0.5, "block_cpu": 600.0}
+# where issue 16 quotes a figure this run cannot measure again (the code it was measured on has changed)
+ISSUE_FIGURES = {"compile": "16.7 s when the issue was filed",
+                 "block": "RK45 on the numpy rhs, projected in the issue: about 3 CPU-hours"}
+MAIN_JOB = ["-m", "bondgraph.paper", "--case", "1"]  # what ./run.sh runs (run.sh's demo)
+COMPILE_JOB = ["-m", "bondgraph.cli", "compile", "models/sphere_drop.py"]
+QUICK_PAPER_T_END = 0.4  # s: the first impact and two bounce apexes, no rest
+RHS_AT = 0.09  # s: a state in the first impact, as benchmarks/sphere.py and fmu.py take it
+BLOCK, QUICK_BLOCK = (70, 8, 6), (16, 4, 4)
+BLOCK_SPAN, QUICK_BLOCK_SPAN = 3.0, 0.1
+CHILD_TIMEOUT = 900.0  # s of wall time for a paper or compile subprocess
+
+
+def _near(centre: float, tolerance: float):
+    return f"{centre:g} +- {tolerance:g}", lambda v: abs(v - centre) <= tolerance
+
+
+def _below(limit: float):
+    return f"< {limit:g}", lambda v: v < limit
+
+
+# Case 1's paper numbers and their bounds, as tests/test_scenes.py's test_paper_case checks them
+PAPER_BOUNDS = {
+    "first_impact_indentation_mm": _near(7.7, 0.3),
+    "rest_indentation_mm": _near(2.42, 0.1),
+    "rest_contact_force_over_mg": _near(1.0, 1e-3),
+    "rest_speed_mm_s": _below(1.0),
+    "lateral_drift_mm": _below(1e-6),
+    "bounce_apexes_m": ("at least 2, decreasing", lambda v: len(v) >= 2 and bool(np.all(np.diff(v) < 0))),
+}
 
 
 def on_c_kernel(name: str, module) -> tuple[object | None, str | None]:
@@ -98,6 +141,14 @@ def simulate_on_kernel(model, method: str, rtol: float, t_end: float, t_eval: np
                steps=s.get("n_steps", 0), y=result.y)
 
 
+def repeated_on_kernel(*args, repeats: int = REPEATS) -> tuple[Run, tuple[float, float]]:
+    """``simulate_on_kernel(*args)`` up to ``repeats`` times (a run that is not ok ends it): see merge_repeats."""
+    runs = []
+    while len(runs) < repeats and (not runs or runs[-1].status == "ok"):
+        runs.append(simulate_on_kernel(*args))
+    return merge_repeats(runs)
+
+
 def speed_target(window: float = 1.0, horizon: float | None = 3.0, budget: float = 600.0,
                  quick: bool = False) -> dict:
     """Case 1 over its first ``window`` seconds (the impact, the rebound and the bounces after it): the scipy
@@ -105,7 +156,8 @@ def speed_target(window: float = 1.0, horizon: float | None = 3.0, budget: float
     variants on the hand-written rhs, against the generated module's RosenbrockW and its default settings
     (RK45) on its numpy rhs, and its RKC and default settings on its C kernel (skipped, with the reason, without
     a C compiler), all measured against one reference. Then, unless ``horizon`` is None, Case 1 over ``horizon``
-    seconds against the scipy baseline scaled from the window (see ``_over_the_horizon``)."""
+    seconds against the scipy baseline scaled from the window (see ``_over_the_horizon``). Then the other goals
+    of issue 16 (rhs_costs, main_job, compile_job, block_job). Each C-kernel row is run REPEATS times."""
     from scipy.integrate import solve_ivp
     import scipy.sparse as sps
 
@@ -195,20 +247,21 @@ def speed_target(window: float = 1.0, horizon: float | None = 3.0, budget: float
     else:
         limit = 20.0 if quick else KERNEL_BUDGET
         for rtol in OURS_RKC:
-            run = simulate_on_kernel(kernel_model, "RKC", rtol, window, t, rtol * RKC_ATOL_RATIO, limit,
-                                     {"max_step": RKC_MAX_STEP})
+            run, spread = repeated_on_kernel(kernel_model, "RKC", rtol, window, t, rtol * RKC_ATOL_RATIO, limit,
+                                             {"max_step": RKC_MAX_STEP})
             runs.append({"side": "ours", "rhs": RHS_C, "method": "RKC", "rtol": rtol,
                          "atol": f"rtol x {RKC_ATOL_TEXT} physical", "status": run.status, "cpu": run.cpu,
-                         "nfev": run.nfev, "njev": run.njev, "nlu": run.nlu,
+                         "cpu_spread": spread, "nfev": run.nfev, "njev": run.njev, "nlu": run.nlu,
                          "error_mm": error_mm(run.y if run.status == "ok" else None)})
-            print(f"  ours RKC {rtol:g} (C kernel): {run.status} {run.cpu:.2f} s {runs[-1]['error_mm']:.3g} mm",
-                  flush=True)
-        run = simulate_on_kernel(kernel_model, scene["method"], scene["rtol"], window, t, scene["atol"], limit,
-                                 defaults)
+            print(f"  ours RKC {rtol:g} (C kernel): {run.status} {run.cpu:.2f} s ({_spread(spread)}) "
+                  f"{runs[-1]['error_mm']:.3g} mm", flush=True)
+        run, spread = repeated_on_kernel(kernel_model, scene["method"], scene["rtol"], window, t, scene["atol"],
+                                         limit, defaults)
         runs.append({"side": "ours, defaults", "rhs": RHS_C, "method": scene["method"], "rtol": scene["rtol"],
-                     "atol": scene_atol, "status": run.status, "cpu": run.cpu, "nfev": run.nfev,
-                     "njev": run.njev, "nlu": run.nlu, "error_mm": error_mm(run.y if run.status == "ok" else None)})
-        print(f"  ours {scene['method']} defaults (C kernel): {run.status} {run.cpu:.2f} s "
+                     "atol": scene_atol, "status": run.status, "cpu": run.cpu, "cpu_spread": spread,
+                     "nfev": run.nfev, "njev": run.njev, "nlu": run.nlu,
+                     "error_mm": error_mm(run.y if run.status == "ok" else None)})
+        print(f"  ours {scene['method']} defaults (C kernel): {run.status} {run.cpu:.2f} s ({_spread(spread)}) "
               f"{runs[-1]['error_mm']:.3g} mm", flush=True)
 
     def best(*sides):
@@ -229,6 +282,11 @@ def speed_target(window: float = 1.0, horizon: float | None = 3.0, budget: float
               {"groups": len(jacobian.groups) + len(jacobian.ball_columns), "nnz": int(jacobian.sparsity.nnz)}}
     result["horizon"] = None if horizon is None else \
         _over_the_horizon(model, kernel_model, horizon, base["cpu"] * horizon / window if base else None, budget)
+    # issue 16's other goals, in this same run
+    result["rhs"] = _attempt(rhs_costs, hand, model, kernel_model, t, refined.y, 10 if quick else 30)
+    result["main_job"] = _attempt(main_job, QUICK_PAPER_T_END if quick else None)
+    result["compile"] = _attempt(compile_job)
+    result["block"] = _attempt(block_job, quick)
     return result
 
 
@@ -258,9 +316,10 @@ def _over_the_horizon(model, kernel_model, horizon: float, baseline_cpu: float |
             continue
         at = [sim.state_names.index(f"ball.position.x[{k}]") for k in range(3)]
         for rtol in rtols:
+            spread = None
             if rhs == RHS_C:
-                run = simulate_on_kernel(sim, method, rtol, horizon, t, rtol * RKC_ATOL_RATIO, KERNEL_BUDGET,
-                                         {"max_step": RKC_MAX_STEP})
+                run, spread = repeated_on_kernel(sim, method, rtol, horizon, t, rtol * RKC_ATOL_RATIO,
+                                                 KERNEL_BUDGET, {"max_step": RKC_MAX_STEP})
                 atol = f"rtol x {RKC_ATOL_TEXT} physical"
             else:
                 run = simulate(sim, method, rtol, horizon, t, 1e-3, budget, {})
@@ -270,8 +329,8 @@ def _over_the_horizon(model, kernel_model, horizon: float, baseline_cpu: float |
             sideways = 1e3 * max(np.abs(run.y[at[k]] - refined.y[cm[k]]).max() for k in (0, 1)) if ok \
                 else float("nan")
             runs.append({"model": label, "rhs": rhs, "method": method, "rtol": rtol, "atol": atol,
-                         "status": run.status, "cpu": run.cpu, "nfev": run.nfev, "njev": run.njev, "nlu": run.nlu,
-                         "error_mm": error, "sideways_mm": sideways})
+                         "status": run.status, "cpu": run.cpu, "cpu_spread": spread, "nfev": run.nfev,
+                         "njev": run.njev, "nlu": run.nlu, "error_mm": error, "sideways_mm": sideways})
             print(f"  {horizon:g} s, {label}, {method} {rtol:g} ({rhs}): {run.status} {run.cpu:.1f} s "
                   f"{error:.3g} mm, sideways {sideways:.3g} mm", flush=True)
     good = [r for r in runs if r["status"] == "ok" and r["error_mm"] <= 0.1]
@@ -281,8 +340,116 @@ def _over_the_horizon(model, kernel_model, horizon: float, baseline_cpu: float |
             "ratio": baseline_cpu / ours["cpu"] if ours and baseline_cpu else None}
 
 
+def run_child(args: list[str], env: dict[str, str], timeout: float = CHILD_TIMEOUT) -> dict:
+    """``python args`` in a fresh interpreter at the repository root, MPLBACKEND=Agg and ``env`` added: its
+    status, wall seconds and CPU seconds (its own and those of its children, a C compiler's included)."""
+    cpu, started = _children_cpu(), time.perf_counter()
+    try:
+        proc = subprocess.run([sys.executable, *args], cwd=ROOT, capture_output=True, text=True, timeout=timeout,
+                              env={**os.environ, "MPLBACKEND": "Agg", **env})
+        status = "ok" if proc.returncode == 0 else \
+            f"exit {proc.returncode}: {(proc.stderr.strip().splitlines() or ['no output'])[-1]}"
+    except subprocess.TimeoutExpired:
+        status = f"did not finish within {timeout:g} s"
+    return {"status": status, "wall": time.perf_counter() - started, "cpu": _children_cpu() - cpu}
+
+
+def main_job(t_end: float | None = None) -> dict:
+    """What ``./run.sh`` runs (MAIN_JOB), with a fresh compile cache and its outputs in a temporary folder:
+    cold (the first run after install), warm (the module reused), and cold on the numpy rhs (``--kernel
+    python``, its own cache entry) as the baseline. Each: run_child's figures and the case1.json it wrote."""
+    runs = {}
+    with tempfile.TemporaryDirectory(prefix="bondgraph-bench-paper-") as tmp:
+        env = {"BONDGRAPH_CACHE_DIR": str(Path(tmp) / "cache")}
+        horizon = ["--t-end", f"{t_end:g}"] if t_end else []
+        for label, extra in (("cold", []), ("warm", []), ("numpy", ["--kernel", "python"])):
+            out = Path(tmp) / label
+            run = run_child([*MAIN_JOB, "--out", str(out), *horizon, *extra], env)
+            summary = out / "case1.json"
+            run["numbers"] = json.loads(summary.read_text()) if run["status"] == "ok" else None
+            runs[label] = run
+            print(f"  main job, {label}: {run['status']} {run['wall']:.1f} s wall, {run['cpu']:.1f} CPU s",
+                  flush=True)
+    return {"t_end": t_end, "runs": runs}
+
+
+def paper_checks(numbers: dict) -> list[dict]:
+    """Each of PAPER_BOUNDS against ``numbers`` (a case1.json): its value, the bound, and whether it is
+    within, outside, or left out by the run (with the run's reason)."""
+    left_out = numbers.get("left_out", {})
+    checks = []
+    for key, (bound, within) in PAPER_BOUNDS.items():
+        value = numbers.get(key)
+        if value is None:
+            why = next((w for group, w in left_out.items() if key.startswith(group.rstrip("*"))), "not reported")
+            checks.append({"name": key, "value": None, "bound": bound, "status": f"left out: {why}"})
+        else:
+            checks.append({"name": key, "value": value, "bound": bound,
+                           "status": "within" if within(value) else "outside"})
+    return checks
+
+
+def compile_job() -> dict:
+    """``bondgraph compile models/sphere_drop.py -o <tmp>`` in a fresh interpreter, with a fresh cache."""
+    with tempfile.TemporaryDirectory(prefix="bondgraph-bench-compile-") as tmp:
+        run = run_child([*COMPILE_JOB, "-o", str(Path(tmp) / "m.py")],
+                        {"BONDGRAPH_CACHE_DIR": str(Path(tmp) / "cache")})
+    print(f"  compile: {run['status']} {run['cpu']:.1f} CPU s, {run['wall']:.1f} s wall", flush=True)
+    return run
+
+
+def rhs_costs(hand, model, kernel_model, t: np.ndarray, y: np.ndarray, rounds: int) -> dict:
+    """The hand-written numpy rhs, the generated numpy rhs and (with ``kernel_model``) the generated C kernel's
+    at the sampled state nearest RHS_AT: median CPU per call over interleaved batches, each one's median
+    ratio to the hand-written one, and the largest difference of each from the hand-written (relative)."""
+    k = int(np.argmin(np.abs(t - RHS_AT)))
+    x = np.ascontiguousarray(y[:, k])
+    sides = {"hand": hand.rhs, "numpy": model.rhs}
+    if kernel_model is not None:
+        sides["c"] = kernel_model.rhs
+    costs = interleaved_cpu([lambda f=f: f(0.0, x) for f in sides.values()], rounds=rounds)
+    reference = hand.rhs(0.0, x)
+    gaps = [i for i, n in enumerate(model.state_names) if n.startswith("contact.gap")]
+    out = {"t": float(t[k]), "touching": int((x[gaps] > 0).sum())}
+    for (name, f), cost in zip(sides.items(), costs):
+        out[name] = {"cpu": cost["cpu_median"], "ratio": cost["ratio"],
+                     "difference": float(np.abs(f(0.0, x) - reference).max() / np.abs(reference).max())}
+    print(f"  rhs at t = {out['t']:g} s: " + ", ".join(f"{name} {v['cpu'] * 1e6:.1f} us ({v['ratio']:.2f}x)"
+                                                     for name, v in out.items() if isinstance(v, dict)), flush=True)
+    return out
+
+
+def block_job(quick: bool) -> dict:
+    """Case 1 on the finer block with the scene's integrator on its C kernel, as benchmarks/scaling.py's C part
+    measures it in a subprocess of its own (``--child --part c``), over BLOCK_SPAN (quick: a tiny mesh, a
+    short span)."""
+    divisions, span = (QUICK_BLOCK, QUICK_BLOCK_SPAN) if quick else (BLOCK, BLOCK_SPAN)
+    mesh = "x".join(map(str, divisions))
+    got = scaling._run_child(divisions, "RK45", scaling.WINDOW, scaling.SIM_BUDGET, "c",
+                             scaling.LONG_BUDGETS.get(mesh, 900.0), (span,))
+    got["span"] = span
+    run = got.get("runs", {}).get(f"{span:g}", {})
+    print(f"  block {mesh}, {span:g} s: {got.get('error') or scaling._run_note(run)} "
+          f"{run.get('cpu_s', float('nan')):.1f} CPU s", flush=True)
+    return got
+
+
+def _attempt(fn, *args) -> dict:
+    """fn(*args), or what went wrong: a goal that cannot be measured is a result too."""
+    try:
+        return fn(*args)
+    except Exception as exc:
+        print(f"  {fn.__name__} failed: {exc}", flush=True)
+        return {"error": f"{type(exc).__name__}: {exc}"}
+
+
 def _seconds(cpu: float) -> str:
     return f"{cpu:.2f}" if cpu < 10 else f"{cpu:.1f}"
+
+
+def _spread(spread) -> str:
+    """A repeated row's CPU spread as the tables show it ("-": run once)."""
+    return f"{_seconds(spread[0])}-{_seconds(spread[1])}" if spread else "-"
 
 
 def goal_verdict(ours: dict | None, base: dict | None, sundials: dict | None, cvode_skipped: str | None) -> str:
@@ -306,12 +473,191 @@ def goal_verdict(ours: dict | None, base: dict | None, sundials: dict | None, cv
     return ("**met**" if met else "**not met**") + ": " + ", ".join(parts)
 
 
+def _named(r: dict) -> str:
+    """A row as the prose names it: method, rtol (CVODE's atol), CPU (a repeated row's: its median) and error."""
+    return f"{r['method']} at {r['rtol']:g}" + (f", atol {r['atol']}" if r.get("side") == "CVODE" else "") \
+        + f" ({_seconds(r['cpu'])} s, {r['error_mm']:.2g} mm)"
+
+
+def _cpu_text(r: dict) -> str:
+    spread = r.get("cpu_spread")
+    return f"{_seconds(r['cpu'])} CPU s" + (f" (median of {REPEATS}, {_spread(spread)})" if spread else "")
+
+
+def _best(runs: list[dict], **match) -> dict | None:
+    """The cheapest ok row within 0.1 mm among ``runs`` whose fields equal ``match``."""
+    good = [r for r in runs if r["status"] == "ok" and r["error_mm"] <= 0.1
+            and all(r.get(k) == v for k, v in match.items())]
+    return min(good, key=lambda r: r["cpu"]) if good else None
+
+
+def _goal(goal: str, target: str, measured: str, baseline: str = "-", ratio: str = "-", met: bool | None = None,
+          note: str = "") -> dict:
+    return {"goal": goal, "target": target, "measured": measured, "baseline": baseline, "ratio": ratio,
+            "met": met, "note": note}
+
+
+def _first_second_goal(result: dict) -> dict:
+    o, b, c = result["ours"], result["baseline"], result["cvode"]
+    goal, target = "Case 1, first 1 s within 0.1 mm", \
+        f">= {GOAL['ratio']:g}x the best scipy and CVODE on the hand-written rhs, <= {GOAL['cpu']:g} CPU s"
+    if o is None:
+        return _goal(goal, target, f"no run of ours within 0.1 mm over {result['window']:g} s", met=False)
+    baselines = [f"{label} {_named(r)}" for label, r in (("scipy", b), ("CVODE", c)) if r]
+    ratios = [f"{r['cpu'] / o['cpu']:.3g}x {label}" for label, r in (("scipy", b), ("CVODE", c)) if r]
+    return _goal(goal, target, f"first {result['window']:g} s: {o['method']} at {o['rtol']:g} on "
+                 f"{RHS_PROSE[o['rhs']]}, {_cpu_text(o)}, {o['error_mm']:.2g} mm",
+                 "; ".join(baselines) + " (hand-written numpy rhs)" if baselines else "none within 0.1 mm",
+                 ", ".join(ratios) or "-",
+                 goal_verdict(o, b, c, result["cvode_skipped"]).startswith("**met**"))
+
+
+def _half_goal(result: dict) -> dict:
+    goal, target = "mirrored half, 3 s within 0.1 mm", f"<= {GOAL['cpu']:g} CPU s"
+    h = result["horizon"]
+    if h is None:
+        return _goal(goal, target, "not measured: this run has no 3 s horizon")
+    ours, numpy = _best(h["runs"], model="mirrored half"), _best(h["runs"], model="mirrored half", rhs=RHS_NUMPY)
+    if ours is None:
+        return _goal(goal, target, f"no run within 0.1 mm over {h['horizon']:g} s", met=False)
+    return _goal(goal, target, f"{ours['method']} at {ours['rtol']:g} on {RHS_PROSE[ours['rhs']]}, "
+                 f"{_cpu_text(ours)}, {ours['error_mm']:.2g} mm",
+                 f"on its numpy rhs: {_named(numpy)}" if numpy else "no numpy run within 0.1 mm",
+                 f"{numpy['cpu'] / ours['cpu']:.3g}x" if numpy else "-", ours["cpu"] <= GOAL["cpu"])
+
+
+def _failed(job: dict | None) -> str | None:
+    """Why a job's figures are missing (None: they are there)."""
+    if job is None:
+        return "not measured"
+    return f"failed: {job['error']}" if "error" in job else None
+
+
+def _main_job_goal(result: dict) -> dict:
+    goal = "`./run.sh` main job: whole scene, 3 s, default settings"
+    target = f"<= {GOALS['main_job_wall']:g} s wall after install, every paper number within its bound"
+    job = result.get("main_job")
+    if _failed(job):
+        return _goal(goal, target, _failed(job), met=False)
+    cold, warm, numpy = (job["runs"][k] for k in ("cold", "warm", "numpy"))
+    if cold["status"] != "ok":
+        return _goal(goal, target, f"fresh cache: {cold['status']}", met=False)
+    checks = [paper_checks(r["numbers"]) if r["numbers"] else [] for r in (cold, warm)]
+    within = [sum(c["status"] == "within" for c in group) for group in checks]
+    measured = (f"{cold['numbers']['t_end']:g} s: {cold['wall']:.1f} s wall ({cold['cpu']:.1f} CPU s) with a "
+                "fresh cache; reused: " + (f"{warm['wall']:.1f} s wall" if warm["status"] == "ok" else warm["status"])
+                + f"; paper numbers within their bounds: {within[0]} of {len(PAPER_BOUNDS)}")
+    baseline = (f"on the numpy rhs (`--kernel python`), fresh cache: {numpy['wall']:.1f} s wall"
+                if numpy["status"] == "ok" else f"on the numpy rhs: {numpy['status']}")
+    ratio = f"{numpy['wall'] / cold['wall']:.3g}x" if numpy["status"] == "ok" else "-"
+    met = cold["wall"] <= GOALS["main_job_wall"] and all(n == len(PAPER_BOUNDS) for n in within)
+    return _goal(goal, target, measured, baseline, ratio, met)
+
+
+def _compile_goal(result: dict) -> dict:
+    goal, target = "compile of models/sphere_drop.py", \
+        f"<= {GOALS['compile_cpu']:g} s; `run` reuses the generated module"
+    job = result.get("compile")
+    if _failed(job) or job["status"] != "ok":
+        return _goal(goal, target, _failed(job) or job["status"], ISSUE_FIGURES["compile"], met=False)
+    runs = (result.get("main_job") or {}).get("runs", {})
+    numbers = runs.get("warm", {}).get("numbers") or {}
+    reused = bool(numbers.get("compiled_module_reused"))
+    return _goal(goal, target, f"`bondgraph compile`: {job['cpu']:.1f} CPU s ({job['wall']:.1f} s wall); the "
+                 f"second main job reused the module: {'yes' if reused else 'no'}"
+                 + (f" ({runs['warm']['wall']:.1f} s wall)" if numbers else ""),
+                 ISSUE_FIGURES["compile"], "-", job["cpu"] <= GOALS["compile_cpu"] and reused)
+
+
+def _rhs_goal(result: dict) -> dict:
+    goal, target = "generated rhs against the hand-written numpy rhs", f"<= {GOALS['rhs_ratio']:g}x"
+    got = result.get("rhs")
+    if _failed(got):
+        return _goal(goal, target, _failed(got), met=False)
+    sides = {"numpy": "generated numpy", "c": "generated C kernel"}
+    ours = {k: got[k] for k in sides if k in got}
+    best = min(ours, key=lambda k: ours[k]["ratio"])
+    return _goal(goal, target, f"at t = {got['t']:g} s ({got['touching']} nodes in contact): "
+                 + ", ".join(f"{sides[k]} {v['cpu'] * 1e6:.1f} us" for k, v in ours.items()),
+                 f"hand-written numpy rhs: {got['hand']['cpu'] * 1e6:.1f} us",
+                 ", ".join(f"{sides[k]} {v['ratio']:.2f}x" for k, v in ours.items()),
+                 ours[best]["ratio"] <= GOALS["rhs_ratio"], f"by the {sides[best]}")
+
+
+def _block_goal(result: dict) -> dict:
+    goal, target = "Case 1 on the 70x8x6 block, 3 s", f"<= {GOALS['block_cpu'] / 60:g} minutes"
+    job = result.get("block")
+    if _failed(job):
+        return _goal(goal, target, _failed(job), ISSUE_FIGURES["block"], met=False)
+    run = job["runs"][f"{job['span']:g}"]
+    per_call = f"numpy rhs {job['numpy_rhs_s'] / job['c_rhs_s']:.2g}x the C kernel's per call"
+    return _goal(goal, target, f"{job['mesh']}, {job['span']:g} s: {job['scene']['method']} on its C kernel, "
+                 f"{run['cpu_s']:.1f} CPU s ({run['wall_s']:.1f} s wall), {scaling._run_note(run)}",
+                 ISSUE_FIGURES["block"] + " (not measured)", per_call,
+                 run.get("complete", False) and run["cpu_s"] <= GOALS["block_cpu"])
+
+
+def goal_rows(result: dict) -> list[dict]:
+    """One row per goal of issue 16, from this run's figures."""
+    return [_first_second_goal(result), _half_goal(result), _main_job_goal(result), _compile_goal(result),
+            _rhs_goal(result), _block_goal(result)]
+
+
+def goals_section(result: dict) -> list[str]:
+    """The report's first section: goal_rows as a table, the main job's paper numbers, and how each was taken."""
+    smoke = " (smoke run)" if result["quick"] else ""
+    lines = ["## Every goal of issue 16, side by side", "",
+             ("**Quick run: every figure below is a smoke run on shortened spans and a tiny mesh, not a "
+              "measurement.** " if result["quick"] else "")
+             + "Each row measured in this one run. Case 1's first second and the mirrored half: the sections "
+             f"below (their C-kernel rows run {REPEATS} times, judged on the median CPU). The main job: "
+             f"`python {' '.join(MAIN_JOB)}` (what `./run.sh` runs) in a subprocess with a fresh, empty compile "
+             "cache (BONDGRAPH_CACHE_DIR) and its outputs in a temporary folder, then again with that cache "
+             "warm, and once on the numpy rhs (`--kernel python`, its own cache entry); wall time of the "
+             "command, CPU of it and its children (the C compiler's included); its paper numbers against the "
+             "bounds of tests/test_scenes.py's test_paper_case. The compile: `bondgraph compile "
+             "models/sphere_drop.py -o <tmp>` in a subprocess, fresh cache, judged on CPU. The rhs: median CPU "
+             "per call over interleaved batches (benchmarks/timing.py) at the reference's state nearest "
+             f"{RHS_AT:g} s, ratios the median over rounds. The block: benchmarks/scaling.py's C part "
+             "(`--child --part c`) in its own subprocess, the scene's integrator on the C kernel; the issue's "
+             "RK45 projection is quoted, not re-run.", "",
+             "| goal | measured now | baseline | ratio | the goal | met? |", "|---|---|---|---|---|---|"]
+    for g in goal_rows(result):
+        met = "-" if g["met"] is None else ("**yes**" if g["met"] else "**no**")
+        note = f" {g['note']}" if g["note"] and g["met"] is not None else ""
+        lines.append(f"| {g['goal']} | {g['measured']} | {g['baseline']} | {g['ratio']} | {g['target']} | "
+                     f"{met}{note}{smoke if g['met'] is not None else ''} |")
+    job = result.get("main_job") or {}
+    runs = job.get("runs", {})
+    numbers = [runs.get(k, {}).get("numbers") for k in ("cold", "warm")]
+    if numbers[0]:
+        warm = {c["name"]: c for c in paper_checks(numbers[1])} if numbers[1] else {}
+        lines += ["", "The main job's paper numbers (fresh cache; the reused run's where they differ):", ""]
+        left_out: dict[str, list[str]] = {}  # one line per reason
+        for c in paper_checks(numbers[0]):
+            if c["value"] is None:
+                left_out.setdefault(c["status"], []).append(c["name"])
+                continue
+            other = warm.get(c["name"])
+            differs = other is not None and other["value"] != c["value"]
+            lines.append(f"- {c['name']}: {_number(c['value'])} (bound {c['bound']}): {c['status']}"
+                         + (f"; reused: {_number(other['value'])}, {other['status']}" if differs else ""))
+        lines += [f"- {', '.join(names)}: {status}" for status, names in left_out.items()]
+    return lines + [""]
+
+
+def _number(value) -> str:
+    if isinstance(value, list):
+        return "[" + ", ".join(f"{v:.6g}" for v in value) + "]"
+    return "-" if value is None else f"{value:.6g}"
+
+
 def write_speed_target(result: dict) -> None:
     window = result["window"]
     jac = result["jacobian"]
     smallest = min((r["error_mm"] for r in result["runs"] if r["status"] == "ok"), default=float("nan"))
     load = result.get("load")
-    lines = ["# Case 1 speed target", "",
+    lines = ["# Case 1 speed target", "", *goals_section(result), f"## Case 1's first {window:g} s", "",
              ("**A quick run (`--quick`): a smoke test on a shortened window with a few methods, not a "
               "measurement.**\n\n" if result["quick"] else "")
              + f"Case 1's first {window:g} s"
@@ -324,7 +670,7 @@ def write_speed_target(result: dict) -> None:
              "shared 2-core machine"
              + (f" (load average {load[0]:.1f} when this run started, {load[1]:.1f} when it ended)" if load else "")
              + ": ratios of runs in one report are what to read. Regenerate with "
-             "`./run.sh bench speed_target --docs` (about 40 minutes; `--quick` for a smoke run). The rhs column "
+             "`./run.sh bench speed_target --docs` (about 45 minutes; `--quick` for a smoke run). The rhs column "
              "says which rhs a row ran on: the hand-written numpy rhs, the generated module's numpy rhs, or the "
              "generated module's C kernel.", "",
              "- **scipy** (`solve_ivp`) on the hand-written rhs (`benchmarks/sphere_reference.py`), atol = rtol x "
@@ -353,38 +699,38 @@ def write_speed_target(result: dict) -> None:
              "numpy run is stopped past its CPU budget by a wrapper around rhs; a C-kernel run, whose rhs a "
              f"wrapper would take off the kernel, by simulate's `time_limit` ({KERNEL_BUDGET:g} wall s). The "
              "rhs column counts the rhs calls of the steps (RKC's spectral-radius estimates included), not "
-             "those of RosenbrockW's Jacobians (counted in their column).", ""]
+             f"those of RosenbrockW's Jacobians (counted in their column). Each C-kernel row is run {REPEATS} "
+             "times, one after another (the same trajectory: their counters are checked equal, the samples are "
+             "the first's); its CPU column is the median, the spread (min-max) beside it, and the goal is "
+             "judged on the median. The numpy rows, long, run once.", ""]
     if result["cvode_skipped"]:
         lines += [f"CVODE rows skipped: {result['cvode_skipped']}.", ""]
     if result.get("kernel_skipped"):
         lines += [f"C-kernel rows skipped: {result['kernel_skipped']}.", ""]
-    lines += ["| side | rhs | method | rtol | atol | status | CPU (s) | rhs calls | Jacobians | CM error (mm) |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
+    lines += ["| side | rhs | method | rtol | atol | status | CPU (s) | CPU min-max (s) | rhs calls | Jacobians | "
+              "CM error (mm) |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in result["runs"]:
         lines.append(f"| {r['side']} | {r['rhs']} | {r['method']} | {r['rtol']:g} | {r['atol']} | {r['status']} | "
-                     f"{_seconds(r['cpu'])} | {r['nfev']} | {r.get('njev', 0)} | {r['error_mm']:.3g} |")
+                     f"{_seconds(r['cpu'])} | {_spread(r.get('cpu_spread'))} | {r['nfev']} | {r.get('njev', 0)} | "
+                     f"{r['error_mm']:.3g} |")
     b, c, o = result["baseline"], result["cvode"], result["ours"]
-
-    def named(r):
-        return f"{r['method']} at {r['rtol']:g}" + (f", atol {r['atol']}" if r["side"] == "CVODE" else "") \
-            + f" ({_seconds(r['cpu'])} s, {r['error_mm']:.2g} mm)"
     lines += ["", f"Fastest within 0.1 mm over {window:g} s (goal: ours at least {GOAL['ratio']:g}x the best of "
                   f"scipy and of CVODE, in at most {GOAL['cpu']:g} CPU s):", ""]
     defaults_note = " (the scene's defaults)" if o and o["side"] == "ours, defaults" else ""
-    lines.append(f"- ours: {named(o)}{defaults_note}, on {RHS_PROSE[o['rhs']]}" if o else
+    lines.append(f"- ours: {_named(o)}{defaults_note}, on {RHS_PROSE[o['rhs']]}" if o else
                  "- ours: no run within 0.1 mm")
     for label, other, ratio in (("scipy", b, result["ratio"]), ("CVODE", c, result["cvode_ratio"])):
         if other is None:
             lines.append(f"- {label}: no run within 0.1 mm" if not (label == "CVODE" and result["cvode_skipped"])
                          else f"- {label}: skipped")
         else:
-            lines.append(f"- {label}: {named(other)}, on {RHS_PROSE[other['rhs']]}"
+            lines.append(f"- {label}: {_named(other)}, on {RHS_PROSE[other['rhs']]}"
                          + (f"; ours is **{ratio:.3g}x** as fast" if ratio else ""))
     on_numpy = result.get("ours_numpy")
     if on_numpy and o and on_numpy is not o:
         against = [f"{other['cpu'] / on_numpy['cpu']:.2g}x {label}" for label, other in (("scipy", b), ("CVODE", c))
                    if other]
-        lines.append(f"- ours on a numpy rhs, as the baselines: {named(on_numpy)}"
+        lines.append(f"- ours on a numpy rhs, as the baselines: {_named(on_numpy)}"
                      + (f"; {' and '.join(against)}" if against else ""))
     lines.append(f"- goal {goal_verdict(o, b, c, result['cvode_skipped'])}")
     h = result["horizon"]
@@ -403,25 +749,24 @@ def write_speed_target(result: dict) -> None:
                 f"model's C kernel (atol = rtol x {RKC_ATOL_TEXT} in physical units, max step "
                 f"{1e3 * RKC_MAX_STEP:g} ms). Sideways: the largest distance of the CM from the reference's "
                 "across the block (either horizontal axis); a run counts as on the symmetric rest while that "
-                "stays within 0.1 mm.", ""]
+                f"stays within 0.1 mm. C-kernel rows: the median of {REPEATS} runs, as above.", ""]
     if h.get("half_kernel_skipped"):
         lines += [f"C-kernel rows of the mirrored half skipped: {h['half_kernel_skipped']}.", ""]
-    lines += ["| model | rhs | method | rtol | status | CPU (s) | rhs calls | Jacobians | LU | CM error (mm) | "
-              "sideways (mm) | on the symmetric rest |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines += ["| model | rhs | method | rtol | status | CPU (s) | CPU min-max (s) | rhs calls | Jacobians | LU | "
+              "CM error (mm) | sideways (mm) | on the symmetric rest |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in h["runs"]:
         rest = "-" if r["status"] != "ok" else ("yes" if r["sideways_mm"] <= 0.1 else "no")
         lines.append(f"| {r['model']} | {r['rhs']} | {r['method']} | {r['rtol']:g} | {r['status']} | "
-                     f"{_seconds(r['cpu'])} | {r['nfev']} | {r['njev']} | {r['nlu']} | {r['error_mm']:.3g} | "
-                     f"{r['sideways_mm']:.3g} | {rest} |")
+                     f"{_seconds(r['cpu'])} | {_spread(r.get('cpu_spread'))} | {r['nfev']} | {r['njev']} | "
+                     f"{r['nlu']} | {r['error_mm']:.3g} | {r['sideways_mm']:.3g} | {rest} |")
     o = h["ours"]
     lines += ["", f"Fastest within 0.1 mm over {h['horizon']:g} s: the {o['model']} with {o['method']} at "
                   f"{o['rtol']:g} on {RHS_PROSE[o['rhs']]} ({_seconds(o['cpu'])} s, {o['error_mm']:.2g} mm): "
                   f"**{h['ratio']:.3g}x** the scaled baseline."
               if o and h["ratio"] else f"No run within 0.1 mm over {h['horizon']:g} s."]
-    whole = [r for r in h["runs"] if r["model"] == "whole scene" and r["status"] == "ok" and r["error_mm"] <= 0.1]
     if o and o["model"] != "whole scene":
-        w = min(whole, key=lambda r: r["cpu"]) if whole else None
+        w = _best(h["runs"], model="whole scene")
         lines.append("")
         lines.append(f"The whole scene's fastest within 0.1 mm: {w['method']} at {w['rtol']:g} on "
                      f"{RHS_PROSE[w['rhs']]} ({_seconds(w['cpu'])} s, {w['error_mm']:.2g} mm)"
@@ -431,7 +776,8 @@ def write_speed_target(result: dict) -> None:
 
 
 def main(quick: bool = False) -> None:
-    """--quick: the first 0.1 s with a few methods of each side and no 3 s horizon (about a minute)."""
+    """--quick: the first 0.1 s with a few methods of each side, no 3 s horizon, and the other goals on short
+    spans and a tiny mesh (a few minutes)."""
     load = os.getloadavg()[0]
     result = speed_target(window=0.1, horizon=None, quick=True) if quick else speed_target()
     result["load"] = (load, os.getloadavg()[0])

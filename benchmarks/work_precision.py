@@ -9,7 +9,9 @@ out/benchmarks/, or docs/benchmarks/ with --docs). Costs are CPU seconds of this
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import statistics
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -22,6 +24,14 @@ from .rest_stability import push_growth
 
 class _OverBudget(Exception):
     pass
+
+
+# A scene's default is the fastest run within this part of its bound: an error measured at one tolerance
+# scatters between neighbouring tolerances (it is not monotone in rtol for RosenbrockW and on Case 2)
+MARGIN = 0.5
+# C-kernel runs shorter than this (CPU s) are repeated: their cost is the median of C_REPEATS runs, which
+# take the same steps (this shared machine's timings of one run scatter by up to 1.8x)
+C_REPEAT_BELOW, C_REPEATS = 15.0, 3
 
 
 @dataclass
@@ -38,6 +48,7 @@ class Run:
     scale_atol: bool = False  # True: atol in each state's physical unit (simulate multiplies by its scale)
     y: np.ndarray | None = None  # sampled states, (n_states, n_samples)
     errors: dict[str, float] = field(default_factory=dict)
+    cpu_runs: list[float] = field(default_factory=list)  # a repeated run's CPU seconds; cpu is their median
 
 
 @dataclass
@@ -56,6 +67,7 @@ class Scene:
     budget: float = 600.0  # CPU seconds per run
     budgets: dict = field(default_factory=dict)  # per method, where it differs
     physical_atol: tuple = ("RKC",)  # methods whose atol is in physical units (scale_atol=True)
+    c_methods: dict = field(default_factory=dict)  # method -> rtols on the C kernel (none: not measured there)
 
 
 HEADLINE_STATES = "states, max error relative to their block's range"
@@ -108,25 +120,32 @@ SPHERE_RKC = [3e-2, 1e-2, 3e-3]
 # the dense inverse of its mass matrix) are stopped early: each step refactorises the exact
 # Jacobian of a 4153-state system (BDF needed 159 s for the first 0.12 s when measured)
 SPHERE_BUDGETS = {"LSODA": 120.0, "BDF": 120.0, "Radau": 120.0}
+# On the C kernel: the methods that were within reach on the numpy rhs (scipy's implicit ones are over their
+# budgets there for their Jacobians and factorizations, which the C kernel does not speed up); RK45 and RKC
+# step in C, the others step in Python on the compiled rhs
+SPHERE_C = {"RK45": [1e-5], "DOP853": [1e-6], "RKC": SPHERE_RKC}
 SCENES = {
     "sphere_drop": Scene("sphere_drop", 3.0, 3001, {**SPHERE_METHODS, "RKC": SPHERE_RKC}, ("DOP853", 1e-9),
                          _cm_height_errors,
                          "CM height, max over time (mm)", 0.1, "mm", budget=900.0,
-                         budgets=SPHERE_BUDGETS, explicit_options={"max_step": 2e-4}),
+                         budgets=SPHERE_BUDGETS, explicit_options={"max_step": 2e-4},
+                         c_methods={**SPHERE_C, "RosenbrockW": [1e-3, 3e-4]}),
     # Case 1 as half a scene (models/sphere_drop_mirror.py): the symmetric trajectory, held exactly
     # (RosenbrockW's error near 0.1 mm is not monotone in rtol at single runs: the sweep is finer there)
     "sphere_drop_mirror": Scene("sphere_drop_mirror", 3.0, 3001,
                                 {**SPHERE_METHODS, "RosenbrockW": [1e-3, 7e-4, 5e-4, 3e-4, 1e-4], "RKC": SPHERE_RKC},
                                 ("DOP853", 1e-9), _cm_height_errors,
                                 "CM height, max over time (mm)", 0.1, "mm", budget=900.0,
-                                budgets=SPHERE_BUDGETS, explicit_options={"max_step": 2e-4}),
+                                budgets=SPHERE_BUDGETS, explicit_options={"max_step": 2e-4},
+                                c_methods={**SPHERE_C, "RosenbrockW": [7e-4, 5e-4]}),
     # Case 2's RosenbrockW converges with its tolerance (2.5, 0.46, 0.10 mm at 1e-3, 3e-4, 1e-4): one more;
     # the rolling needs RKC at tighter tolerances than the drop
     "sphere_roll": Scene("sphere_roll", 4.0, 4001, {**SPHERE_METHODS, "RosenbrockW": [1e-3, 3e-4, 1e-4, 3e-5],
                                                     "RKC": [1e-3, 3e-4, 1e-4]},
                          ("DOP853", 1e-9), _cm_position_errors,
                          "CM position, max over time (mm)", 0.1, "mm", budget=900.0,
-                         budgets=SPHERE_BUDGETS, explicit_options={"max_step": 2e-4}),
+                         budgets=SPHERE_BUDGETS, explicit_options={"max_step": 2e-4},
+                         c_methods={**SPHERE_C, "RKC": [1e-3, 3e-4, 1e-4], "RosenbrockW": [1e-4]}),
     # RKC on soft_block and chain shows where it does not pay: the block's stiffness is oscillatory (eigenvalues
     # off the real axis, where RKC's stability region is thin), the chain is not stiff
     "soft_block": Scene("soft_block", 0.1, 501,
@@ -177,43 +196,100 @@ def simulate(model, method: str, rtol: float, t_end: float, t_eval: np.ndarray, 
                steps=s.get("n_steps", 0), y=result.y, **tolerances)
 
 
-def measure(scene: Scene, quick: bool = False) -> dict:
-    """All runs of one scene, the reference and its refinement, and the default chosen."""
+def simulate_c(model, method: str, rtol: float, t_end: float, t_eval: np.ndarray, atol_ratio: float,
+               budget: float, options: dict) -> Run:
+    """As :func:`simulate`, on a model whose rhs is its C kernel: not wrapped (a wrapper would take the
+    kernel's steps in C away), stopped by simulate's own time_limit (``budget`` wall seconds)."""
+    from .speed_target import simulate_on_kernel
+
+    options = {"scale_atol": False, **options}
+    run = simulate_on_kernel(model, method, rtol, t_end, t_eval, rtol * atol_ratio, budget, options)
+    run.atol, run.scale_atol = rtol * atol_ratio, bool(options["scale_atol"])
+    return run
+
+
+def measure(scene: Scene, quick: bool = False, kernel: str = "python") -> dict:
+    """All runs of one scene on ``kernel`` (the module's numpy rhs, "python", or its C kernel, "c"), the
+    reference and its refinement on the same rhs, and the default chosen."""
     module, compile_seconds = compile_model(scene.name, scratch_dir())
-    model = module.Model()
+    model, run, methods = module.Model(), simulate, scene.methods
+    if kernel == "c":
+        from .speed_target import on_c_kernel
+
+        model, skipped = on_c_kernel(scene.name, module)
+        if model is None:
+            raise RuntimeError(skipped)
+        run, methods = simulate_c, scene.c_methods
     t_end = scene.t_end * (0.1 if quick else 1.0)
     t = np.linspace(0.0, t_end, scene.samples)
     ref_method, ref_rtol = scene.reference
-    reference = simulate(model, ref_method, ref_rtol, t_end, t, scene.atol_ratio, 10 * scene.budget,
-                         _options(scene, ref_method))
-    refined = simulate(model, ref_method, ref_rtol / 10, t_end, t, scene.atol_ratio, 10 * scene.budget,
-                       _options(scene, ref_method))
+    reference = run(model, ref_method, ref_rtol, t_end, t, scene.atol_ratio, 10 * scene.budget,
+                    _options(scene, ref_method))
+    refined = run(model, ref_method, ref_rtol / 10, t_end, t, scene.atol_ratio, 10 * scene.budget,
+                  _options(scene, ref_method))
     if reference.status != "ok" or refined.status != "ok":
         raise RuntimeError(f"{scene.name}: the reference failed: {reference.status} / {refined.status}")
     refinement = scene.errors(model, t, reference.y, refined.y)
     runs = []
-    for method, rtols in scene.methods.items():
+    for method, rtols in methods.items():
         for rtol in rtols:
-            run = simulate(model, method, rtol, t_end, t, scene.atol_ratio, scene.budgets.get(method, scene.budget),
-                           _options(scene, method))
-            if run.status == "ok":
-                run.errors = scene.errors(model, t, run.y, refined.y)
-            print(f"  {scene.name} {method} rtol={rtol:g}: {run.status}, {run.cpu:.1f} s, "
-                  f"{run.errors.get(scene.headline, float('nan')):.3g} {scene.unit}", flush=True)
-            runs.append(run)
-    within = [r for r in runs if r.status == "ok" and r.errors[scene.headline] <= scene.bound]
-    default = min(within, key=lambda r: r.cpu) if within else None
+            args = (model, method, rtol, t_end, t, scene.atol_ratio, scene.budgets.get(method, scene.budget),
+                    _options(scene, method))
+            done = run(*args)
+            if kernel == "c" and done.status == "ok" and done.cpu < C_REPEAT_BELOW:
+                done = _median_of_repeats(done, [run(*args) for _ in range(C_REPEATS - 1)])
+            if done.status == "ok":
+                done.errors = scene.errors(model, t, done.y, refined.y)
+            print(f"  {scene.name} ({kernel}) {method} rtol={rtol:g}: {done.status}, {done.cpu:.1f} s, "
+                  f"{done.errors.get(scene.headline, float('nan')):.3g} {scene.unit}", flush=True)
+            runs.append(done)
+    default = choose_default([vars(r) for r in runs], scene.headline, scene.bound)
     smallest = min((r.errors[scene.headline] for r in runs if r.status == "ok"), default=float("nan"))
-    return {"scene": scene.name, "t_end": t_end, "compile_seconds": compile_seconds,
+    return {"scene": scene.name, "kernel": kernel, "t_end": t_end, "compile_seconds": compile_seconds,
             "n_states": int(model.x0.size), "atol_ratio": scene.atol_ratio, "headline": scene.headline, "bound": scene.bound, "unit": scene.unit,
             "reference": {"method": ref_method, "rtol": ref_rtol, "cpu": reference.cpu,
                           "refinement_change": refinement[scene.headline],
                           "smallest_reported_error": smallest},
             "rest_stability": (push_growth(model, t, refined.y)
-                               if scene.name == "sphere_drop" and t_end > 1.5 else None),
-            "runs": [{k: v for k, v in vars(r).items() if k != "y"} for r in runs],
-            "default": None if default is None else {"method": default.method, "rtol": default.rtol,
-                                                     "cpu": default.cpu}}
+                               if scene.name == "sphere_drop" and t_end > 1.5 and kernel == "python" else None),
+            "runs": [{k: v for k, v in vars(r).items() if k != "y"} for r in runs], "default": default}
+
+
+def merge_repeats(runs: list[Run]) -> tuple[Run, tuple[float, float]]:
+    """One row from repeats of a deterministic run: the first's counters and samples with the median CPU, and
+    the CPU's spread (min, max). A repeat that is not ok gives the row its status; repeats whose counters
+    differ (the trajectory was not the same) make it a failure."""
+    cpus = [r.cpu for r in runs]
+    spread = (min(cpus), max(cpus))
+    bad = next((r for r in runs if r.status != "ok"), None)
+    if bad is not None:
+        return bad, spread
+    merged = dataclasses.replace(runs[0], cpu=statistics.median(cpus))
+    if len({(r.nfev, r.njev, r.nlu, r.steps) for r in runs}) > 1:
+        counts = ", ".join(str(r.nfev) for r in runs)
+        merged = dataclasses.replace(merged, status=f"failed: repeats differ (rhs calls {counts})", y=None)
+    return merged, spread
+
+
+def _median_of_repeats(first: Run, more: list[Run]) -> Run:
+    """merge_repeats of ``first`` and ``more``, keeping every run's CPU seconds (cpu_runs)."""
+    merged, _ = merge_repeats([first, *more])
+    merged.cpu_runs = [r.cpu for r in (first, *more)]
+    return merged
+
+
+def choose_default(runs: list[dict], headline: str, bound: float) -> dict | None:
+    """The fastest run whose headline error is within MARGIN x ``bound``: method, rtol and CPU.
+
+    >>> runs = [{"method": "A", "rtol": 1e-2, "status": "ok", "cpu": 1.0, "errors": {"e": 0.08}},
+    ...         {"method": "A", "rtol": 1e-3, "status": "ok", "cpu": 2.0, "errors": {"e": 0.04}},
+    ...         {"method": "B", "rtol": 1e-3, "status": "over budget", "cpu": 0.5, "errors": {}}]
+    >>> choose_default(runs, "e", 0.1)
+    {'method': 'A', 'rtol': 0.001, 'cpu': 2.0}
+    """
+    within = [r for r in runs if r["status"] == "ok" and r["errors"][headline] <= MARGIN * bound]
+    best = min(within, key=lambda r: r["cpu"], default=None)
+    return None if best is None else {"method": best["method"], "rtol": best["rtol"], "cpu": best["cpu"]}
 
 
 def _options(scene: Scene, method: str) -> dict:
@@ -235,14 +311,24 @@ def write_report(results: list[dict]) -> None:
              "they are (simulate's scale_atol=False), as the scenes' defaults were chosen; RKC takes it in each "
              "state's physical unit (scale_atol=True, simulate's default): the atol column says which, per row. "
              "The explicit methods (RK45, DOP853, RKC and the reference) keep the scene's step bound (max_step "
-             "2e-4 on the sphere scenes). Every run, RKC's included, calls the generated module's numpy rhs, "
+             "2e-4 on the sphere scenes). A scene's first section runs on the generated module's numpy rhs, "
              "wrapped to keep the run's CPU budget: with a Python rhs simulate steps in Python, so RKC takes "
-             "rkc.py's steps here, not the C kernel's that a compiled rhs would run. "
+             "rkc.py's steps there. A section \"on the C kernel\" runs on the module's C kernel (its reference "
+             "too), unwrapped and stopped by simulate's time_limit (wall seconds): RK45 and RKC then step in C, "
+             "the other methods step in Python on the compiled rhs. Its default is the scene's `SCENE['c_kernel']`, "
+             "the settings `run --kernel c` and `./run.sh` take (bondgraph/language/scene.py). "
              "Runs over their budget are stopped and reported. Costs are CPU seconds of one process on this "
-             "machine (it was shared while these were measured; CPU time is what a run costs).", ""]
+             "machine (it was shared while these were measured; CPU time is what a run costs). "
+             "`--kernel c` measures the C-kernel sections alone and keeps the others. A C-kernel run under "
+             f"{C_REPEAT_BELOW:g} CPU s is repeated: its CPU is the median of {C_REPEATS} runs that took the same "
+             "steps (the fastest and slowest in brackets). A scene's default is the fastest run within half its "
+             "bound (a margin for the scatter of an error between neighbouring tolerances), on each rhs: its "
+             "`SCENE` and `SCENE['c_kernel']`.", ""]
     for res in results:
         ref = res["reference"]
-        lines += [f"## {res['scene']} ({res['n_states']} states, {res['t_end']:g} s)", "",
+        on_c = _kernel(res) == "c"
+        lines += [f"## {res['scene']}{' on the C kernel' if on_c else ''} ({res['n_states']} states, "
+                  f"{res['t_end']:g} s)", "",
                   f"Reference: {ref['method']} at rtol {ref['rtol']:g} ({ref['cpu']:.1f} s); refining it to "
                   f"rtol {ref['rtol'] / 10:g} changes the headline error by {ref['refinement_change']:.2g}"
                   f"{' ' + res['unit'] if res['unit'] else ''} (the smallest error reported is "
@@ -253,7 +339,7 @@ def write_report(results: list[dict]) -> None:
         lines.append("|---|---|---|---|---|---|---|---|" + "---|" * len(names))
         for r in res["runs"]:
             errs = " | ".join(f"{r['errors'][k]:.3g}" if k in r["errors"] else "-" for k in names)
-            lines.append(f"| {r['method']} | {r['rtol']:g} | {_atol_cell(res, r)} | {r['status']} | {r['cpu']:.1f} | "
+            lines.append(f"| {r['method']} | {r['rtol']:g} | {_atol_cell(res, r)} | {r['status']} | {_cpu_cell(r)} | "
                          f"{r['nfev']} | {r['njev']} | {r['nlu']} | {errs} |")
         stability = res.get("rest_stability")
         if stability:
@@ -265,19 +351,29 @@ def write_report(results: list[dict]) -> None:
                           "symmetry to the last bit; a drop 1 nm off the middle line leaves it, as RosenbrockW's "
                           "round-off does (rest_stability.md). Hence the CM height over the first "
                           f"{STABLE_WINDOW:g} s beside the headline."]
-        missing = [m for m in (SCENES[res["scene"]].methods if res["scene"] in SCENES else ())
+        scene = SCENES.get(res["scene"])
+        missing = [m for m in ((scene.c_methods if on_c else scene.methods) if scene else ())
                    if m not in {r["method"] for r in res["runs"]}]
         if missing:
             lines += ["", f"Not measured in this report: {', '.join(missing)} (added to the scene since it was "
-                          f"measured; `--scene {res['scene']}` measures it)."]
-        d = res["default"]
-        lines += ["", (f"Default: **{d['method']} at rtol {d['rtol']:g}** ({d['cpu']:.1f} s), the fastest run "
-                       f"with {res['headline']} within {res['bound']:g}{' ' + res['unit'] if res['unit'] else ''}."
-                       if d else f"No run kept {res['headline']} within {res['bound']:g}."),
-                  f"![{res['scene']}](work_precision_{res['scene']}.png)", ""]
+                          f"measured; `--scene {res['scene']}{' --kernel c' if on_c else ''}` measures it)."]
+        d = choose_default(res["runs"], res["headline"], res["bound"])  # by today's rule, on older reports too
+        unit = f"{' ' + res['unit'] if res['unit'] else ''}"
+        lines += ["", (f"Default{' on the C kernel' if on_c else ''}: **{d['method']} at rtol {d['rtol']:g}** "
+                       f"({d['cpu']:.1f} s), the fastest run with {res['headline']} within "
+                       f"{MARGIN * res['bound']:g}{unit}, half the bound of {res['bound']:g}{unit}."
+                       if d else f"No run kept {res['headline']} within {MARGIN * res['bound']:g}{unit}, half the "
+                                 f"bound of {res['bound']:g}{unit}."),
+                  f"![{res['scene']}]({_plot_name(res)})", ""]
         _plot(res)
     write_atomically(out_dir() / "work_precision.md", "\n".join(lines) + "\n")
     write_atomically(out_dir() / "work_precision.json", json.dumps(results, indent=1, default=float) + "\n")
+
+
+def _cpu_cell(run: dict) -> str:
+    """CPU seconds; for a repeated run the median and, in brackets, the fastest and slowest."""
+    spread = run.get("cpu_runs") or []
+    return f"{run['cpu']:.1f}" + (f" ({min(spread):.1f}-{max(spread):.1f})" if len(spread) > 1 else "")
 
 
 def _atol_cell(res: dict, run: dict) -> str:
@@ -304,31 +400,44 @@ def _plot(res: dict) -> None:
         if pts:
             w, e = zip(*sorted(pts))
             ax.loglog(w, np.maximum(e, 1e-16), "o-", label=method + (" (atol physical)" if physical else ""))
-    ax.axhline(res["bound"], color="grey", ls="--", lw=1, label="bound for the default")
+    ax.axhline(res["bound"], color="grey", ls="--", lw=1, label="bound")
+    ax.axhline(MARGIN * res["bound"], color="grey", ls=":", lw=1, label="bound for the default")
     ax.set_xlabel("CPU time (s)")
     ax.set_ylabel(res["headline"])
-    ax.set_title(f"{res['scene']}: error against CPU time")
+    ax.set_title(f"{res['scene']}{' on the C kernel' if _kernel(res) == 'c' else ''}: error against CPU time")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(out_dir() / f"work_precision_{res['scene']}.png", dpi=110)
+    fig.savefig(out_dir() / _plot_name(res), dpi=110)
     plt.close(fig)
 
 
-def main(quick: bool = False, scenes: list[str] | None = None) -> None:
-    """Measure the named scenes (all by default). The report keeps the last measurement of the scenes not
-    named, so one scene can be re-measured without the hour the others take; a quick run keeps nothing."""
+def _kernel(res: dict) -> str:
+    return res.get("kernel", "python")  # a report from before the C-kernel sections ran on numpy only
+
+
+def _plot_name(res: dict) -> str:
+    return f"work_precision_{res['scene']}{'_c' if _kernel(res) == 'c' else ''}.png"
+
+
+def main(quick: bool = False, scenes: list[str] | None = None, kernels: tuple[str, ...] = ("python", "c")) -> None:
+    """Measure the named scenes (all by default) on the named kernels (the C kernel only where the scene lists
+    methods for it). The report keeps the last measurement of the sections not measured, so one scene or
+    kernel can be re-measured without the hour the others take; a quick run keeps nothing."""
     unknown = [name for name in scenes or [] if name not in SCENES]
     if unknown:
         raise SystemExit(f"error: unknown scene {unknown[0]!r}; the scenes are {', '.join(SCENES)}")
     measured = {}
     for name in scenes or list(SCENES):
-        print(f" scene {name}", flush=True)
-        measured[name] = measure(SCENES[name], quick=quick)
-        # read the last report again now: another process may have re-measured other scenes meanwhile
-        kept = {} if quick else {r["scene"]: r for r in _previous_results()}
-        kept.update(measured)
-        write_report([kept[n] for n in SCENES if n in kept])
+        for kernel in kernels:
+            if kernel == "c" and not SCENES[name].c_methods:
+                continue
+            print(f" scene {name} ({kernel})", flush=True)
+            measured[name, kernel] = measure(SCENES[name], quick=quick, kernel=kernel)
+            # read the last report again now: another process may have re-measured other scenes meanwhile
+            kept = {} if quick else {(r["scene"], _kernel(r)): r for r in _previous_results()}
+            kept.update(measured)
+            write_report([kept[n, k] for n in SCENES for k in ("python", "c") if (n, k) in kept])
     print(f"wrote {shown(out_dir() / 'work_precision.md')}")
 
 
