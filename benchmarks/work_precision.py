@@ -279,17 +279,31 @@ def _median_of_repeats(first: Run, more: list[Run]) -> Run:
 
 
 def choose_default(runs: list[dict], headline: str, bound: float) -> dict | None:
-    """The fastest run whose headline error is within MARGIN x ``bound``: method, rtol and CPU.
+    """The fastest run whose headline error is within MARGIN x ``bound``: method, rtol and CPU. A run of the
+    same method whose repeats' CPU overlaps the fastest's (the machine's noise cannot tell them apart) and
+    that takes fewer rhs calls (the same steps cost the same) is taken instead.
 
-    >>> runs = [{"method": "A", "rtol": 1e-2, "status": "ok", "cpu": 1.0, "errors": {"e": 0.08}},
-    ...         {"method": "A", "rtol": 1e-3, "status": "ok", "cpu": 2.0, "errors": {"e": 0.04}},
-    ...         {"method": "B", "rtol": 1e-3, "status": "over budget", "cpu": 0.5, "errors": {}}]
+    >>> runs = [{"method": "A", "rtol": 1e-2, "status": "ok", "cpu": 1.0, "nfev": 90, "errors": {"e": 0.08}},
+    ...         {"method": "A", "rtol": 1e-3, "status": "ok", "cpu": 2.0, "nfev": 100, "errors": {"e": 0.04},
+    ...          "cpu_runs": [1.9, 2.0, 2.6]},
+    ...         {"method": "A", "rtol": 1e-4, "status": "ok", "cpu": 1.8, "nfev": 120, "errors": {"e": 0.01},
+    ...          "cpu_runs": [1.7, 1.8, 2.1]},
+    ...         {"method": "B", "rtol": 1e-3, "status": "over budget", "cpu": 0.5, "nfev": 0, "errors": {}}]
     >>> choose_default(runs, "e", 0.1)
-    {'method': 'A', 'rtol': 0.001, 'cpu': 2.0}
+    {'method': 'A', 'rtol': 0.001, 'cpu': 2.0, 'instead_of': {'rtol': 0.0001, 'cpu': 1.8}}
     """
     within = [r for r in runs if r["status"] == "ok" and r["errors"][headline] <= MARGIN * bound]
-    best = min(within, key=lambda r: r["cpu"], default=None)
-    return None if best is None else {"method": best["method"], "rtol": best["rtol"], "cpu": best["cpu"]}
+    if not within:
+        return None
+    best = min(within, key=lambda r: r["cpu"])
+
+    def spread(r):
+        return min(r.get("cpu_runs") or [r["cpu"]]), max(r.get("cpu_runs") or [r["cpu"]])
+    ties = [r for r in within if r["method"] == best["method"] and spread(r)[0] <= spread(best)[1]
+            and spread(best)[0] <= spread(r)[1]]
+    chosen = min(ties, key=lambda r: (r["nfev"], r["cpu"]))
+    return {"method": chosen["method"], "rtol": chosen["rtol"], "cpu": chosen["cpu"],
+            **({"instead_of": {"rtol": best["rtol"], "cpu": best["cpu"]}} if chosen is not best else {})}
 
 
 def _options(scene: Scene, method: str) -> dict:
@@ -304,7 +318,7 @@ def _options(scene: Scene, method: str) -> dict:
 def write_report(results: list[dict]) -> None:
     out_dir().mkdir(parents=True, exist_ok=True)
     lines = ["# Work-precision: error against cost", "",
-             "Regenerate with `./run.sh bench work_precision --docs` (about an hour and a half on this 2-core machine; "
+             "Regenerate with `./run.sh bench work_precision --docs` (about an hour and three quarters on this 2-core machine, the C-kernel sections a quarter of an hour; "
              "`--quick` for a smoke run on a tenth of each horizon). Every run is measured against a reference "
              "from the tightest run, refined at a tenth of its tolerance. atol = rtol x the scene's ratio (1e-3 on "
              "the sphere scenes, 1e-4 on soft_block and chain). Every method but RKC applies it to the states as "
@@ -323,7 +337,8 @@ def write_report(results: list[dict]) -> None:
              f"{C_REPEAT_BELOW:g} CPU s is repeated: its CPU is the median of {C_REPEATS} runs that took the same "
              "steps (the fastest and slowest in brackets). A scene's default is the fastest run within half its "
              "bound (a margin for the scatter of an error between neighbouring tolerances), on each rhs: its "
-             "`SCENE` and `SCENE['c_kernel']`.", ""]
+             "`SCENE` and `SCENE['c_kernel']`; where another run of the same method is as fast within the "
+             "spread of their repeats, the one with fewer rhs calls.", ""]
     for res in results:
         ref = res["reference"]
         on_c = _kernel(res) == "c"
@@ -359,9 +374,12 @@ def write_report(results: list[dict]) -> None:
                           f"measured; `--scene {res['scene']}{' --kernel c' if on_c else ''}` measures it)."]
         d = choose_default(res["runs"], res["headline"], res["bound"])  # by today's rule, on older reports too
         unit = f"{' ' + res['unit'] if res['unit'] else ''}"
+        tie = d and d.get("instead_of")
         lines += ["", (f"Default{' on the C kernel' if on_c else ''}: **{d['method']} at rtol {d['rtol']:g}** "
                        f"({d['cpu']:.1f} s), the fastest run with {res['headline']} within "
-                       f"{MARGIN * res['bound']:g}{unit}, half the bound of {res['bound']:g}{unit}."
+                       f"{MARGIN * res['bound']:g}{unit}, half the bound of {res['bound']:g}{unit}"
+                       + (f" (as fast, within the spread of the repeats, as rtol {tie['rtol']:g} at "
+                          f"{tie['cpu']:.1f} s, with fewer rhs calls)." if tie else ".")
                        if d else f"No run kept {res['headline']} within {MARGIN * res['bound']:g}{unit}, half the "
                                  f"bound of {res['bound']:g}{unit}."),
                   f"![{res['scene']}]({_plot_name(res)})", ""]
