@@ -141,12 +141,38 @@ def simulate_on_kernel(model, method: str, rtol: float, t_end: float, t_eval: np
                steps=s.get("n_steps", 0), y=result.y)
 
 
-def repeated_on_kernel(*args, repeats: int = REPEATS) -> tuple[Run, tuple[float, float]]:
-    """``simulate_on_kernel(*args)`` up to ``repeats`` times (a run that is not ok ends it): see merge_repeats."""
-    runs = []
-    while len(runs) < repeats and (not runs or runs[-1].status == "ok"):
-        runs.append(simulate_on_kernel(*args))
-    return merge_repeats(runs)
+class Rounds:
+    """C-kernel rows whose repeats run in rounds after the first run of every row of their section, so that a
+    slow spell of the shared machine meets one repeat of a row rather than all of them (merge_repeats then
+    takes the median). ``first`` runs a row once; ``finish`` runs the repeats and updates the rows."""
+
+    def __init__(self):
+        self.rows: list[tuple[dict, tuple, list[Run]]] = []
+
+    def first(self, *args) -> Run:
+        run = simulate_on_kernel(*args)
+        self.rows.append(({}, args, [run]))
+        return run
+
+    def keep(self, row: dict) -> dict:
+        """The row (a report dict) the last ``first`` run belongs to; returned for appending."""
+        self.rows[-1][0].update(row)
+        self.rows[-1] = (row, *self.rows[-1][1:])
+        return row
+
+    def finish(self) -> None:
+        for _ in range(REPEATS - 1):
+            for _, args, done in self.rows:
+                if done[-1].status == "ok":
+                    done.append(simulate_on_kernel(*args))
+        for row, _, done in self.rows:
+            merged, spread = merge_repeats(done)
+            row.update(status=merged.status, cpu=merged.cpu, cpu_spread=spread)
+            if merged.status != "ok":
+                row["error_mm"] = float("nan")
+            print(f"  {row['method']} {row['rtol']:g} ({row['rhs']}), repeated: {row['status']} "
+                  f"{row['cpu']:.2f} s ({_spread(spread)})", flush=True)
+        self.rows = []
 
 
 def speed_target(window: float = 1.0, horizon: float | None = 3.0, budget: float = 600.0,
@@ -157,7 +183,7 @@ def speed_target(window: float = 1.0, horizon: float | None = 3.0, budget: float
     (RK45) on its numpy rhs, and its RKC and default settings on its C kernel (skipped, with the reason, without
     a C compiler), all measured against one reference. Then, unless ``horizon`` is None, Case 1 over ``horizon``
     seconds against the scipy baseline scaled from the window (see ``_over_the_horizon``). Then the other goals
-    of issue 16 (rhs_costs, main_job, compile_job, block_job). Each C-kernel row is run REPEATS times."""
+    of issue 16 (rhs_costs, main_job, compile_job, block_job). Each C-kernel row is run REPEATS times (Rounds)."""
     from scipy.integrate import solve_ivp
     import scipy.sparse as sps
 
@@ -246,23 +272,24 @@ def speed_target(window: float = 1.0, horizon: float | None = 3.0, budget: float
         print(f"  C kernel rows skipped: {kernel_skipped}", flush=True)
     else:
         limit = 20.0 if quick else KERNEL_BUDGET
+        rounds = Rounds()
         for rtol in OURS_RKC:
-            run, spread = repeated_on_kernel(kernel_model, "RKC", rtol, window, t, rtol * RKC_ATOL_RATIO, limit,
-                                             {"max_step": RKC_MAX_STEP})
-            runs.append({"side": "ours", "rhs": RHS_C, "method": "RKC", "rtol": rtol,
-                         "atol": f"rtol x {RKC_ATOL_TEXT} physical", "status": run.status, "cpu": run.cpu,
-                         "cpu_spread": spread, "nfev": run.nfev, "njev": run.njev, "nlu": run.nlu,
-                         "error_mm": error_mm(run.y if run.status == "ok" else None)})
-            print(f"  ours RKC {rtol:g} (C kernel): {run.status} {run.cpu:.2f} s ({_spread(spread)}) "
-                  f"{runs[-1]['error_mm']:.3g} mm", flush=True)
-        run, spread = repeated_on_kernel(kernel_model, scene["method"], scene["rtol"], window, t, scene["atol"],
-                                         limit, defaults)
-        runs.append({"side": "ours, defaults", "rhs": RHS_C, "method": scene["method"], "rtol": scene["rtol"],
-                     "atol": scene_atol, "status": run.status, "cpu": run.cpu, "cpu_spread": spread,
-                     "nfev": run.nfev, "njev": run.njev, "nlu": run.nlu,
-                     "error_mm": error_mm(run.y if run.status == "ok" else None)})
-        print(f"  ours {scene['method']} defaults (C kernel): {run.status} {run.cpu:.2f} s ({_spread(spread)}) "
+            run = rounds.first(kernel_model, "RKC", rtol, window, t, rtol * RKC_ATOL_RATIO, limit,
+                               {"max_step": RKC_MAX_STEP})
+            runs.append(rounds.keep({"side": "ours", "rhs": RHS_C, "method": "RKC", "rtol": rtol,
+                                     "atol": f"rtol x {RKC_ATOL_TEXT} physical", "status": run.status,
+                                     "cpu": run.cpu, "nfev": run.nfev, "njev": run.njev, "nlu": run.nlu,
+                                     "error_mm": error_mm(run.y if run.status == "ok" else None)}))
+            print(f"  ours RKC {rtol:g} (C kernel): {run.status} {run.cpu:.2f} s {runs[-1]['error_mm']:.3g} mm",
+                  flush=True)
+        run = rounds.first(kernel_model, scene["method"], scene["rtol"], window, t, scene["atol"], limit, defaults)
+        runs.append(rounds.keep({"side": "ours, defaults", "rhs": RHS_C, "method": scene["method"],
+                                 "rtol": scene["rtol"], "atol": scene_atol, "status": run.status, "cpu": run.cpu,
+                                 "nfev": run.nfev, "njev": run.njev, "nlu": run.nlu,
+                                 "error_mm": error_mm(run.y if run.status == "ok" else None)}))
+        print(f"  ours {scene['method']} defaults (C kernel): {run.status} {run.cpu:.2f} s "
               f"{runs[-1]['error_mm']:.3g} mm", flush=True)
+        rounds.finish()
 
     def best(*sides):
         good = [r for r in runs if r["side"] in sides and r["status"] == "ok" and r["error_mm"] <= 0.1]
@@ -310,16 +337,15 @@ def _over_the_horizon(model, kernel_model, horizon: float, baseline_cpu: float |
              ("whole scene", kernel_model, RHS_C, "RKC", HORIZON_RKC),
              ("mirrored half", half, RHS_NUMPY, "RosenbrockW", (1e-3, 7e-4, 5e-4, 3e-4)),
              ("mirrored half", half_kernel, RHS_C, "RKC", HORIZON_RKC)]
-    runs = []
+    runs, rounds = [], Rounds()
     for label, sim, rhs, method, rtols in plans:
         if sim is None:
             continue
         at = [sim.state_names.index(f"ball.position.x[{k}]") for k in range(3)]
         for rtol in rtols:
-            spread = None
             if rhs == RHS_C:
-                run, spread = repeated_on_kernel(sim, method, rtol, horizon, t, rtol * RKC_ATOL_RATIO,
-                                                 KERNEL_BUDGET, {"max_step": RKC_MAX_STEP})
+                run = rounds.first(sim, method, rtol, horizon, t, rtol * RKC_ATOL_RATIO, KERNEL_BUDGET,
+                                   {"max_step": RKC_MAX_STEP})
                 atol = f"rtol x {RKC_ATOL_TEXT} physical"
             else:
                 run = simulate(sim, method, rtol, horizon, t, 1e-3, budget, {})
@@ -329,10 +355,13 @@ def _over_the_horizon(model, kernel_model, horizon: float, baseline_cpu: float |
             sideways = 1e3 * max(np.abs(run.y[at[k]] - refined.y[cm[k]]).max() for k in (0, 1)) if ok \
                 else float("nan")
             runs.append({"model": label, "rhs": rhs, "method": method, "rtol": rtol, "atol": atol,
-                         "status": run.status, "cpu": run.cpu, "cpu_spread": spread, "nfev": run.nfev,
+                         "status": run.status, "cpu": run.cpu, "cpu_spread": None, "nfev": run.nfev,
                          "njev": run.njev, "nlu": run.nlu, "error_mm": error, "sideways_mm": sideways})
+            if rhs == RHS_C:
+                rounds.keep(runs[-1])
             print(f"  {horizon:g} s, {label}, {method} {rtol:g} ({rhs}): {run.status} {run.cpu:.1f} s "
                   f"{error:.3g} mm, sideways {sideways:.3g} mm", flush=True)
+    rounds.finish()
     good = [r for r in runs if r["status"] == "ok" and r["error_mm"] <= 0.1]
     ours = min(good, key=lambda r: r["cpu"]) if good else None
     return {"horizon": horizon, "reference_refinement_mm": refinement, "runs": runs,
@@ -700,8 +729,9 @@ def write_speed_target(result: dict) -> None:
              f"wrapper would take off the kernel, by simulate's `time_limit` ({KERNEL_BUDGET:g} wall s). The "
              "rhs column counts the rhs calls of the steps (RKC's spectral-radius estimates included), not "
              f"those of RosenbrockW's Jacobians (counted in their column). Each C-kernel row is run {REPEATS} "
-             "times, one after another (the same trajectory: their counters are checked equal, the samples are "
-             "the first's); its CPU column is the median, the spread (min-max) beside it, and the goal is "
+             "times, the repeats in rounds after the first run of every C-kernel row of its section, so that a slow "
+             "spell of the shared machine meets one repeat of a row rather than all (the same trajectory: their "
+             "counters are checked equal, the samples are the first's); its CPU column is the median, the spread (min-max) beside it, and the goal is "
              "judged on the median. The numpy rows, long, run once.", ""]
     if result["cvode_skipped"]:
         lines += [f"CVODE rows skipped: {result['cvode_skipped']}.", ""]

@@ -78,3 +78,23 @@ def test_a_goal_that_could_not_be_measured_is_a_row_that_says_so():
     assert rows[3]["met"] is False and rows[3]["measured"] == "failed: RuntimeError: no"
     assert rows[5]["met"] is False and "did not finish" in rows[5]["measured"]
     assert "smoke run" in "\n".join(st.goals_section(result(quick=True)))
+
+
+def test_rounds_repeat_each_row_after_every_first_run(monkeypatch):
+    calls = []
+
+    def fake(name, *_):
+        calls.append(name)
+        cpu = {"a": [1.0, 3.0, 2.0], "b": [5.0, 4.0, 6.0]}[name][calls.count(name) - 1]
+        return run(cpu, nfev=101 if name == "b" and calls.count(name) == 3 else 100)
+    monkeypatch.setattr(st, "simulate_on_kernel", fake)
+    rounds = st.Rounds()
+    rows = []
+    for name in ("a", "b"):
+        first = rounds.first(name)
+        rows.append(rounds.keep({"method": name, "rtol": 1e-2, "rhs": st.RHS_C, "status": first.status,
+                                 "cpu": first.cpu, "error_mm": 0.01}))
+    rounds.finish()
+    assert calls == ["a", "b", "a", "b", "a", "b"]  # in rounds, not back to back
+    assert rows[0]["cpu"] == 2.0 and rows[0]["cpu_spread"] == (1.0, 3.0) and rows[0]["status"] == "ok"
+    assert rows[1]["status"].startswith("failed: repeats differ") and rows[1]["error_mm"] != rows[1]["error_mm"]
