@@ -95,7 +95,7 @@ def main_job(t_end: float | None = None) -> dict:
     from bondgraph_runtime import use_compiled_rhs
     from codegen.cbuild import find_compiler
 
-    simulate_module = importlib.import_module("bondgraph_runtime.simulate")  # the module, not its function
+    simulate_module = importlib.import_module("bondgraph_runtime.simulation")
     spent = {}
 
     def cpu():  # this process and the C compiler it ran

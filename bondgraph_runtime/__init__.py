@@ -6,22 +6,35 @@ linear systems, the sidecar loader, and the loader of a module's compiled rhs (c
 >>> require(VERSION.rsplit(".", 1)[0])
 """
 
-from .ckernel import CompiledRhs, KernelError, use_compiled_rhs
-from .colored import ColoredJacobian, LaneTerms
-from .errors import ParameterError, SidecarError, SimulationError
-from .guard import RhsGuard
-from .linear import ShiftedSystem
-from .loading import ModuleLoadError, load_module
-from .model import CompiledModel, assemble_blocks
-from .progress import ProgressBar
-from .rkc import RKC
-from .rosenbrock import RosenbrockW
-from .settings import SettingsError, check_integration_settings
-from .sidecar import load_sidecar
-from .simulate import METHODS, SimulationResult, simulate
-from .source import MODULE_IMPORTS, SOURCE_FILES
-from .switched import SwitchedModel
+import importlib
+
 from .version import VERSION, require
+
+#: Each exported name and the file it lives in, imported on first use (PEP 562): a compile, which reads only
+#: the version, the sidecar's digests and the runtime's source, never loads the integrators and scipy.integrate.
+_EXPORTS = {
+    "CompiledRhs": "ckernel", "KernelError": "ckernel", "use_compiled_rhs": "ckernel",
+    "ColoredJacobian": "colored", "LaneTerms": "colored",
+    "ParameterError": "errors", "SidecarError": "errors", "SimulationError": "errors",
+    "RhsGuard": "guard", "ShiftedSystem": "linear", "ModuleLoadError": "loading", "load_module": "loading",
+    "CompiledModel": "model", "assemble_blocks": "model", "ProgressBar": "progress", "RKC": "rkc",
+    "RosenbrockW": "rosenbrock", "SettingsError": "settings", "check_integration_settings": "settings",
+    "load_sidecar": "sidecar", "METHODS": "simulation", "SimulationResult": "simulation", "simulate": "simulation",
+    "MODULE_IMPORTS": "source", "SOURCE_FILES": "source", "SwitchedModel": "switched",
+}
+
+
+def __getattr__(name):
+    if name not in _EXPORTS:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    globals()[name] = value  # looked up once
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_EXPORTS))
+
 
 __version__ = VERSION
 __all__ = ["ColoredJacobian", "CompiledModel", "CompiledRhs", "KernelError", "use_compiled_rhs", "LaneTerms", "METHODS", "ParameterError", "ProgressBar", "RhsGuard",

@@ -15,7 +15,7 @@ from .errors import ParameterError, SidecarError, SimulationError
 from .guard import describe_failure
 from .limits import DENSE_INVERSE_MAX_SIZE
 from .sidecar import load_sidecar
-from .simulate import simulate
+from .simulation import simulate
 
 _LANE_TERM_KEYS = ("term_sizes", "term_index", "term_lane", "term_col", "recipe_row", "recipe_term",
                    "recipe_weight", "rest_cols")

@@ -89,9 +89,10 @@ class BlockJacobian(JacobianCode):
         blocks = dict(spec.blocks)
         grid_const: dict[tuple[int, int], str] = {}
         grid_vary: dict[tuple[int, int], str] = {}
+        free: dict = {}  # subexpression -> its free symbols, shared by the blocks
         for (i, j), op in sorted(blocks.items()):
             code = self.ctx.print.op(op, lanes[syms[i]], lanes[syms[j]])
-            (grid_const if op.is_constant(states) else grid_vary)[(i, j)] = code
+            (grid_const if op.is_constant(states, free) else grid_vary)[(i, j)] = code
         for (r, c), expr in sorted(spec.entries.items()):
             i = next(index[s] for s in syms if offsets[s] == r)
             j = next(index[s] for s in syms if offsets[s] == c)

@@ -15,7 +15,7 @@ import scipy.sparse as sps
 import sympy as sp
 from sympy.functions.elementary.piecewise import ExprCondPair
 
-from bondgraph.language.symbols import LaneSum, Solve
+from bondgraph.language.symbols import LaneSum, Solve, rebuild
 
 MAX_BANDS = 4  # a matrix with at most this many nonzero diagonals gets slice arithmetic
 
@@ -81,7 +81,7 @@ class ConstantHoister:
                 folded = self._name(expr.func(*const))
                 return expr.func(folded, *vary, evaluate=False)
             return expr.func(*const, *vary, evaluate=False) if const else expr.func(*vary, evaluate=False)
-        return expr.func(*[self(a) for a in expr.args])
+        return rebuild(expr, [self(a) for a in expr.args])
 
 
 def _fmt(value: float) -> str:

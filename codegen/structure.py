@@ -19,7 +19,7 @@ import sympy as sp
 
 from bondgraph.passes import EquationSystem
 from bondgraph.passes.jacobian import Col, Compose, DerivativeProgram, Diag, InvMat, Mat, Op, Row, SumOp
-from bondgraph.language.symbols import LaneMax, LaneMin, LaneSum
+from bondgraph.language.symbols import LaneMax, LaneMin, LaneSum, free_symbols_memo
 
 
 def _ones(rows: int, cols: int) -> sps.csr_matrix:
@@ -41,11 +41,13 @@ class _Patterns:
         self.constants = {p.symbol for p in system.parameters.values()}
         self.printer = printer
         self._constant: dict = {}  # a program has few distinct partials: each is looked at once
+        self._free: dict = {}  # subexpression -> its free symbols
         self._patterns: dict = {}
 
     def is_constant(self, partial) -> bool:
         if partial not in self._constant:
-            symbols = partial.free_symbols if isinstance(partial, sp.Basic) else partial.free_symbols()
+            symbols = (free_symbols_memo(partial, self._free) if isinstance(partial, sp.Basic)
+                       else partial.free_symbols(self._free))
             self._constant[partial] = set(symbols) <= self.constants
         return self._constant[partial]
 

@@ -47,7 +47,8 @@ def state_scales(system: EquationSystem) -> list[tuple[int, int, str, sp.Expr | 
                 solves = {s: s.args[1] / _diagonal_symbol(s.args[0]) for s in flow.atoms(Solve)}
                 slope = sp.diff(flow.xreplace(solves), sym)
                 if slope != 0 and not (slope.free_symbols & (states | {TIME})) and not slope.atoms(Solve):
-                    scale = sp.simplify(1 / slope)
+                    inverse = 1 / slope  # a product already is as simple as simplify makes it; a sum may not be
+                    scale = sp.simplify(inverse) if inverse.has(sp.Add) else inverse
             scales.append((offsets[sym], block.lanes, block.element, scale))
     return scales
 

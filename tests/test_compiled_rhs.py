@@ -102,7 +102,7 @@ def test_dormant_lanes_take_a_simplified_body(sphere, monkeypatch):
 def test_outputs_sampled_by_the_kernel_equal_the_modules(sphere):
     """simulate samples a compiled rhs's outputs in C (fields over lanes included): the module's numbers, shapes
     and types to round-off, at states in free fall and in contact."""
-    from bondgraph_runtime.simulate import sampled_outputs
+    from bondgraph_runtime.simulation import sampled_outputs
 
     module, library = sphere
     model = module.Model()
@@ -275,7 +275,7 @@ def test_many_steps_a_call_into_c_equal_one_a_call(tmp_path, monkeypatch, method
 
     from bondgraph_runtime import native
 
-    simulate_module = importlib.import_module("bondgraph_runtime.simulate")  # the package exports the function
+    simulate_module = importlib.import_module("bondgraph_runtime.simulation")
 
     module = compile_file(ROOT / "models" / "quarter_car.py", tmp_path)
     model = module.Model()

@@ -149,3 +149,28 @@ def test_compile_standalone(tmp_path):
 def test_mass_spring_damper_module_is_short():
     """The module holds its model only: the runtime lives in the package."""
     assert len((GENERATED / "mass_spring_damper.py").read_text().splitlines()) <= 300
+
+
+def test_runtime_globals_read_off_the_source_are_the_imported_ones():
+    """names.py reserves the runtime's module-level names from their source; importing each file binds the same."""
+    import importlib
+
+    from bondgraph_runtime.source import SOURCE_FILES, runtime_globals
+
+    imported = set()
+    for file in SOURCE_FILES:
+        module = importlib.import_module(f"bondgraph_runtime.{file[:-3]}")
+        imported.update(name for name in vars(module) if not name.startswith("__"))
+    assert runtime_globals() == imported
+
+
+def test_the_package_exports_load_on_first_use():
+    """A compile imports the package without its integrators; each export, asked for, is the file's own."""
+    probe = ("import sys, bondgraph_runtime; import codegen, bondgraph.cli; "
+             "print(int('scipy.integrate' in sys.modules)); "
+             "from bondgraph_runtime import simulate, RKC; print(simulate.__module__, RKC.__module__)")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True, cwd=ROOT)
+    assert out.stdout.split() == ["0", "bondgraph_runtime.simulation", "bondgraph_runtime.rkc"]
+    assert sorted(bondgraph_runtime.__all__) == sorted(set(bondgraph_runtime.__all__))
+    for name in bondgraph_runtime.__all__:
+        assert getattr(bondgraph_runtime, name) is not None

@@ -195,6 +195,19 @@ def block_simplify(expr: sp.Expr, lanes: set, memo: dict | None = None) -> sp.Ex
     return walk(expr)
 
 
+def free_symbols_memo(expr: sp.Basic, memo: dict) -> frozenset:
+    """``expr.free_symbols``, each distinct subexpression's found once (kept in ``memo``): sympy finds them
+    afresh on every call, which for the many partials of a large Jacobian costs seconds."""
+    found = memo.get(expr)
+    if found is None:
+        if expr.args and type(expr).free_symbols is sp.Basic.free_symbols:  # the union over the arguments
+            found = frozenset().union(*(free_symbols_memo(a, memo) for a in expr.args))
+        else:  # a symbol, or a node with symbols of its own or bound ones (Derivative, Lambda, ...)
+            found = frozenset(expr.free_symbols)
+        memo[expr] = found
+    return found
+
+
 def xreplace_memo(expr: sp.Basic, rule, memo: dict) -> sp.Basic:
     """``expr.xreplace(rule)``, each distinct subexpression rebuilt once: ``memo`` is kept across calls for as
     long as no subexpression it has seen gains a replacement (``rule`` may grow by keys new to them)."""
@@ -218,10 +231,15 @@ def _xreplace(expr, rule, memo):
 
 
 def _rebuild(func, args):
-    """``func(*args)``, except that a Max or Min of distinct expressions, none a number or itself a Max or Min, is
-    kept as it is: sympy's evaluation compares every pair of its arguments (seconds for a contact law), and
-    would only drop an argument that another dominates everywhere."""
-    if func in (sp.Max, sp.Min) and len(args) == len(set(args)) and not any(
-            a.is_number or isinstance(a, (sp.Max, sp.Min)) for a in args):
+    """``func(*args)``, except that a Max or Min of distinct expressions, at most one a number and none itself a
+    Max or Min, is kept as it is: sympy's evaluation compares every pair of its arguments (seconds for a
+    contact law), and would only drop an argument that another dominates everywhere."""
+    if func in (sp.Max, sp.Min) and len(args) == len(set(args)) > 1 and sum(a.is_number for a in args) <= 1 \
+            and not any(isinstance(a, (sp.Max, sp.Min)) for a in args):
         return func(*args, evaluate=False)
     return func(*args)
+
+
+def rebuild(expr: sp.Basic, args) -> sp.Basic:
+    """``expr.func(*args)``, with a Max or Min kept as :func:`_rebuild` keeps it."""
+    return _rebuild(expr.func, list(args))

@@ -17,20 +17,22 @@ import sympy as sp
 from .system import EquationSystem
 from ..language.errors import ModelError
 from ..language.limits import SYMBOLIC_JACOBIAN_MAX_OPS
-from ..language.symbols import Broadcast, LaneSum, MatVec, Solve, t, xreplace_memo
+from ..language.symbols import Broadcast, LaneSum, MatVec, Solve, free_symbols_memo, t, xreplace_memo
 
 
 class Op:
     """A linear operator between two lanes. Each node knows its sympy expressions (``exprs``, and
     ``rebuild`` with new ones in the same order) and its shape where a numeric matrix fixes it."""
 
-    def is_constant(self, states: set) -> bool:
-        return not (self.free_symbols() & (states | {t}))
+    def is_constant(self, states: set, memo: dict | None = None) -> bool:
+        return not (self.free_symbols(memo) & (states | {t}))
 
-    def free_symbols(self) -> set:
+    def free_symbols(self, memo: dict | None = None) -> set:
+        """The free symbols of its expressions (``memo``: subexpression -> its free symbols, kept by the caller)."""
+        memo = {} if memo is None else memo
         out: set = set()
         for expr in self.exprs():
-            out |= sp.sympify(expr).free_symbols
+            out |= free_symbols_memo(sp.sympify(expr), memo)
         return out
 
     def exprs(self) -> list[sp.Expr]:
@@ -191,10 +193,8 @@ class Memo:
         self.node: dict = {}  # stand-in -> its lane node
         self.restored: dict = {}
 
-    def free_symbols(self, expr) -> set:
-        if expr not in self.free:
-            self.free[expr] = expr.free_symbols
-        return self.free[expr]
+    def free_symbols(self, expr) -> frozenset:
+        return free_symbols_memo(expr, self.free)
 
     def stand_ins(self, nodes) -> dict:
         for n in nodes:
@@ -319,7 +319,7 @@ def lane_derivative(expr: sp.Expr, s: sp.Symbol, row_lane: bool = True, memo: Me
     # keep only outermost nodes (inner ones are reached through recursion)
     outer = [n for n in nodes if not any(m != n and m.has(n) for m in nodes)]
     stand_in = memo.stand_ins(outer)
-    flat = expr.xreplace(stand_in)
+    flat = xreplace_memo(expr, stand_in, {})  # sympy's xreplace would evaluate every Max and Min anew
     terms: list[Op | None] = [_diag(memo.restore(fast_diff(flat, s, memo)))]
     for node, dummy in stand_in.items():
         outer_factor = _diag(memo.restore(fast_diff(flat, dummy, memo)))
