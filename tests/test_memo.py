@@ -1,12 +1,13 @@
 """The compile-time memos give what the plain sympy calls give: sympy_diff is sympy.diff, xreplace_memo is
-xreplace, the lazy full substitution is the eager one (same expressions, same printed form)."""
+xreplace, free_symbols_memo is free_symbols, the lazy full substitution is the eager one (same expressions, same
+printed form)."""
 
 from __future__ import annotations
 
 import sympy as sp
 
 from bondgraph.language.loader import load_model
-from bondgraph.language.symbols import MatVec, block_simplify, xreplace_memo
+from bondgraph.language.symbols import MatVec, block_simplify, free_symbols_memo, rebuild, xreplace_memo
 from bondgraph.passes.jacobian import Memo, sympy_diff
 
 from .conftest import MODELS
@@ -38,6 +39,26 @@ def test_xreplace_memo_is_xreplace():
     memo: dict = {}
     for expr in [sp.Max(x ** 2, a) + x, sp.Heaviside(x - a) * sp.sqrt(x), sp.Max(x ** 2, a) * z, a]:
         _same(xreplace_memo(expr, rule, memo), expr.xreplace(rule))
+
+
+def test_free_symbols_memo_is_free_symbols():
+    f = sp.Function("f")
+    exprs = [sp.Max(x / (y + 1), 0) * z + a, sp.Derivative(f(x), x) * y, sp.Lambda(x, x + y)(z) + b,
+             sp.Integral(x * y, (x, 0, 1)), sp.Piecewise((x, y > 0), (a, True)), MatVec(sp.Symbol("A"), x * b), x]
+    memo: dict = {}
+    for expr in exprs:
+        assert free_symbols_memo(expr, memo) == expr.free_symbols
+
+
+def test_a_rebuilt_max_is_the_evaluated_one_in_value():
+    """rebuild keeps a Max or Min of distinct arguments, at most one a number, as it is (sympy would compare
+    every pair); numbers only, or a Max inside, are evaluated as sympy evaluates them."""
+    kept = rebuild(sp.Max(x, y), [x - a, sp.S.Zero])
+    assert isinstance(kept, sp.Max) and set(kept.args) == {x - a, sp.S.Zero}
+    for values in ({x: 2.0, a: 0.5}, {x: -1.0, a: 0.5}):
+        assert kept.subs(values) == sp.Max(x - a, 0).subs(values)
+    assert rebuild(sp.Max(x, y), [sp.Integer(1), sp.Integer(3)]) == 3
+    assert rebuild(sp.Min(x, y), [x, sp.Min(x, z)]) == sp.Min(x, z)
 
 
 def test_lazy_substitution_is_the_eager_one():
