@@ -37,8 +37,8 @@ def _bound(statements) -> set:
                        [i.optional_vars for i in node.items if i.optional_vars] if isinstance(node, ast.With)
                        else [node.target])
             names.update(n.id for target in targets for n in ast.walk(target) if isinstance(n, ast.Name))
-        for block in ("body", "orelse", "finalbody", "handlers"):
-            if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+        if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):  # bodies not module level
+            for block in ("body", "orelse", "finalbody", "handlers"):
                 names |= _bound(getattr(node, block, []))
         if isinstance(node, ast.ExceptHandler) and node.name:
             names.add(node.name)

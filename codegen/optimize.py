@@ -81,7 +81,7 @@ class ConstantHoister:
                 folded = self._name(expr.func(*const))
                 return expr.func(folded, *vary, evaluate=False)
             return expr.func(*const, *vary, evaluate=False) if const else expr.func(*vary, evaluate=False)
-        return rebuild(expr, [self(a) for a in expr.args])
+        return rebuild(expr.func, [self(a) for a in expr.args])
 
 
 def _fmt(value: float) -> str:

@@ -53,12 +53,12 @@ def test_free_symbols_memo_is_free_symbols():
 def test_a_rebuilt_max_is_the_evaluated_one_in_value():
     """rebuild keeps a Max or Min of distinct arguments, at most one a number, as it is (sympy would compare
     every pair); numbers only, or a Max inside, are evaluated as sympy evaluates them."""
-    kept = rebuild(sp.Max(x, y), [x - a, sp.S.Zero])
+    kept = rebuild(sp.Max, [x - a, sp.S.Zero])
     assert isinstance(kept, sp.Max) and set(kept.args) == {x - a, sp.S.Zero}
     for values in ({x: 2.0, a: 0.5}, {x: -1.0, a: 0.5}):
         assert kept.subs(values) == sp.Max(x - a, 0).subs(values)
-    assert rebuild(sp.Max(x, y), [sp.Integer(1), sp.Integer(3)]) == 3
-    assert rebuild(sp.Min(x, y), [x, sp.Min(x, z)]) == sp.Min(x, z)
+    assert rebuild(sp.Max, [sp.Integer(1), sp.Integer(3)]) == 3
+    assert rebuild(sp.Min, [x, sp.Min(x, z)]) == sp.Min(x, z)
 
 
 def test_lazy_substitution_is_the_eager_one():

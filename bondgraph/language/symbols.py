@@ -226,11 +226,11 @@ def _xreplace(expr, rule, memo):
             value, hit = _xreplace(a, rule, memo)
             args.append(value)
             changed |= hit
-        memo[expr] = (_rebuild(expr.func, args), True) if changed else (expr, False)
+        memo[expr] = (rebuild(expr.func, args), True) if changed else (expr, False)
     return memo[expr]
 
 
-def _rebuild(func, args):
+def rebuild(func, args):
     """``func(*args)``, except that a Max or Min of distinct expressions, at most one a number and none itself a
     Max or Min, is kept as it is: sympy's evaluation compares every pair of its arguments (seconds for a
     contact law), and would only drop an argument that another dominates everywhere."""
@@ -239,7 +239,3 @@ def _rebuild(func, args):
         return func(*args, evaluate=False)
     return func(*args)
 
-
-def rebuild(expr: sp.Basic, args) -> sp.Basic:
-    """``expr.func(*args)``, with a Max or Min kept as :func:`_rebuild` keeps it."""
-    return _rebuild(expr.func, list(args))
