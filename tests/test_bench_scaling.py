@@ -32,6 +32,8 @@ def test_runs_not_measured_or_cut_short_are_said_so():
 
 def test_numpy_figures_from_a_previous_run_are_said_so():
     results = copy.deepcopy(SAVED)
+    for r in results:  # the saved figures may carry the mark already: one mesh's alone
+        r.pop("numpy_from_previous", None)
     results[1]["numpy_from_previous"] = True
     text = scaling.report(results, "RK45", scaling.WINDOW)
     assert f"The figures of {results[1]['mesh']} in them are from the previous run" in text
