@@ -66,7 +66,7 @@ class Scene:
     explicit_options: dict = field(default_factory=dict)  # for RK45, RK23, DOP853, RKC (and the reference)
     budget: float = 600.0  # CPU seconds per run
     budgets: dict = field(default_factory=dict)  # per method, where it differs
-    physical_atol: tuple = ("RKC",)  # methods whose atol is in physical units (scale_atol=True)
+    physical_atol: tuple = ("RKC", "AutoRKC")  # methods whose atol is in physical units (scale_atol=True)
     c_methods: dict = field(default_factory=dict)  # method -> rtols on the C kernel (none: not measured there)
 
 
@@ -124,6 +124,9 @@ SPHERE_BUDGETS = {"LSODA": 120.0, "BDF": 120.0, "Radau": 120.0}
 # budgets there for their Jacobians and factorizations, which the C kernel does not speed up); RK45 and RKC
 # step in C, the others step in Python on the compiled rhs
 SPHERE_C = {"RK45": [1e-5], "DOP853": [1e-6], "RKC": SPHERE_RKC}
+# AutoRKC (RKC handing the rest over to RosenbrockW) on the mirrored half, whose explicit steps keep the symmetry
+# by construction; on the whole scene RosenbrockW's round-off would leave the unstable symmetric rest
+SPHERE_AUTORKC = [1e-2, 5e-3, 3e-3]
 SCENES = {
     "sphere_drop": Scene("sphere_drop", 3.0, 3001, {**SPHERE_METHODS, "RKC": SPHERE_RKC}, ("DOP853", 1e-9),
                          _cm_height_errors,
@@ -137,7 +140,7 @@ SCENES = {
                                 ("DOP853", 1e-9), _cm_height_errors,
                                 "CM height, max over time (mm)", 0.1, "mm", budget=900.0,
                                 budgets=SPHERE_BUDGETS, explicit_options={"max_step": 2e-4},
-                                c_methods={**SPHERE_C, "RosenbrockW": [7e-4, 5e-4]}),
+                                c_methods={**SPHERE_C, "RosenbrockW": [7e-4, 5e-4], "AutoRKC": SPHERE_AUTORKC}),
     # Case 2's RosenbrockW converges with its tolerance (2.5, 0.46, 0.10 mm at 1e-3, 3e-4, 1e-4): one more;
     # the rolling needs RKC at tighter tolerances than the drop
     "sphere_roll": Scene("sphere_roll", 4.0, 4001, {**SPHERE_METHODS, "RosenbrockW": [1e-3, 3e-4, 1e-4, 3e-5],
@@ -307,9 +310,10 @@ def choose_default(runs: list[dict], headline: str, bound: float) -> dict | None
 
 
 def _options(scene: Scene, method: str) -> dict:
-    """Explicit methods keep the scene's step bound (it stops a free fall from stepping over a contact); the
-    scene's physical_atol methods (RKC) take atol in each state's physical unit (scale_atol=True)."""
-    options = dict(scene.explicit_options) if method in ("RK45", "RK23", "DOP853", "RKC") else {}
+    """Explicit methods keep the scene's step bound (it stops a free fall from stepping over a contact; AutoRKC's
+    RKC stretches keep it, its RosenbrockW ones do not); the scene's physical_atol methods (RKC, AutoRKC) take
+    atol in each state's physical unit (scale_atol=True)."""
+    options = dict(scene.explicit_options) if method in ("RK45", "RK23", "DOP853", "RKC", "AutoRKC") else {}
     if method in scene.physical_atol:
         options["scale_atol"] = True
     return options
@@ -321,14 +325,14 @@ def write_report(results: list[dict]) -> None:
              "Regenerate with `./run.sh bench work_precision --docs` (about an hour and three quarters on this 2-core machine, the C-kernel sections a quarter of an hour; "
              "`--quick` for a smoke run on a tenth of each horizon). Every run is measured against a reference "
              "from the tightest run, refined at a tenth of its tolerance. atol = rtol x the scene's ratio (1e-3 on "
-             "the sphere scenes, 1e-4 on soft_block and chain). Every method but RKC applies it to the states as "
-             "they are (simulate's scale_atol=False), as the scenes' defaults were chosen; RKC takes it in each "
+             "the sphere scenes, 1e-4 on soft_block and chain). Every method but RKC and AutoRKC applies it to the "
+             "states as they are (simulate's scale_atol=False), as the scenes' defaults were chosen; those two take it in each "
              "state's physical unit (scale_atol=True, simulate's default): the atol column says which, per row. "
-             "The explicit methods (RK45, DOP853, RKC and the reference) keep the scene's step bound (max_step "
-             "2e-4 on the sphere scenes). A scene's first section runs on the generated module's numpy rhs, "
+             "The explicit methods (RK45, DOP853, RKC, AutoRKC's RKC stretches and the reference) keep the scene's "
+             "step bound (max_step 2e-4 on the sphere scenes). A scene's first section runs on the generated module's numpy rhs, "
              "wrapped to keep the run's CPU budget: with a Python rhs simulate steps in Python, so RKC takes "
              "rkc.py's steps there. A section \"on the C kernel\" runs on the module's C kernel (its reference "
-             "too), unwrapped and stopped by simulate's time_limit (wall seconds): RK45 and RKC then step in C, "
+             "too), unwrapped and stopped by simulate's time_limit (wall seconds): RK45 and RKC (AutoRKC's too) then step in C, "
              "the other methods step in Python on the compiled rhs. Its default is the scene's `SCENE['c_kernel']`, "
              "the settings `run --kernel c` and `./run.sh` take (bondgraph/language/scene.py). "
              "Runs over their budget are stopped and reported. Costs are CPU seconds of one process on this "

@@ -194,14 +194,15 @@ def _cache_argument(p: argparse.ArgumentParser) -> None:
                         "($BONDGRAPH_CACHE_DIR, default ~/.cache/bondgraph)")
 
 
-METHODS = ["RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA", "RKC", "RosenbrockW"]
+METHODS = ["RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA", "RKC", "RosenbrockW", "AutoRKC"]
 
 
 def _integration_arguments(p: argparse.ArgumentParser) -> None:
     """Horizon, method and tolerances, shared by run and sweep; each defaults to the model's SCENE."""
     p.add_argument("--t-end", type=float, help="horizon in seconds (default: the model's SCENE)")
-    p.add_argument("--method", choices=METHODS, help="integrator (default: the model's SCENE); RKC and RosenbrockW "
-                   "are the project's own, for stiff contact scenes (RKC: explicit, stiffness along the real axis)")
+    p.add_argument("--method", choices=METHODS, help="integrator (default: the model's SCENE); RKC, RosenbrockW "
+                   "and AutoRKC are the project's own, for stiff contact scenes (RKC: explicit, stiffness along the real "
+                   "axis; AutoRKC: RKC, switching to RosenbrockW where its steps cost less)")
     p.add_argument("--rtol", type=float, help="relative tolerance (default: the model's SCENE)")
     p.add_argument("--atol", type=float, help="absolute tolerance, in each state's physical unit: a momentum's "
                    "as a velocity (default: the model's SCENE)")

@@ -1,5 +1,5 @@
 """The bondgraph runtime: what every generated module runs on (numpy and scipy only; it imports nothing of the
-compiler). The simulate loop, progress, the RKC and RosenbrockW integrators, coloured Jacobians, shifted
+compiler). The simulate loop, progress, the RKC, RosenbrockW and AutoRKC integrators, coloured Jacobians, shifted
 linear systems, the sidecar loader, and the loader of a module's compiled rhs (ctypes).
 
 >>> from bondgraph_runtime import VERSION, require
@@ -13,7 +13,7 @@ from .version import VERSION, require
 #: Each exported name and the file it lives in, imported on first use (PEP 562): a compile, which reads only
 #: the version, the sidecar's digests and the runtime's source, never loads the integrators and scipy.integrate.
 _EXPORTS = {
-    "CompiledRhs": "ckernel", "KernelError": "ckernel", "use_compiled_rhs": "ckernel",
+    "AutoRKC": "autorkc", "CompiledRhs": "ckernel", "KernelError": "ckernel", "use_compiled_rhs": "ckernel",
     "ColoredJacobian": "colored", "LaneTerms": "colored",
     "ParameterError": "errors", "SidecarError": "errors", "SimulationError": "errors",
     "RhsGuard": "guard", "ShiftedSystem": "linear", "ModuleLoadError": "loading", "load_module": "loading",
@@ -37,7 +37,7 @@ def __dir__():
 
 
 __version__ = VERSION
-__all__ = ["ColoredJacobian", "CompiledModel", "CompiledRhs", "KernelError", "use_compiled_rhs", "LaneTerms", "METHODS", "ParameterError", "ProgressBar", "RhsGuard",
+__all__ = ["AutoRKC", "ColoredJacobian", "CompiledModel", "CompiledRhs", "KernelError", "use_compiled_rhs", "LaneTerms", "METHODS", "ParameterError", "ProgressBar", "RhsGuard",
            "RKC", "RosenbrockW", "SettingsError", "ShiftedSystem", "SidecarError", "SimulationError", "SimulationResult", "SwitchedModel",
            "VERSION", "ModuleLoadError", "assemble_blocks", "check_integration_settings", "load_module", "load_sidecar",
            "require", "simulate"]

@@ -54,13 +54,15 @@ _HEADROOM = 1.25  # a new factorization is made for the first rung at or above t
 _KEPT = 4  # factorizations kept per Jacobian (a step cut at a kink and regrown reuses the ones it left)
 _WORTH_REFACTORING = 1.6  # a step may outgrow the factorizations only by this much more than they serve
 _SAFETY, _MIN_FACTOR, _MAX_FACTOR = 0.9, 0.2, 4.0
+GAVE_UP = "the step was rejected as often as give_up allows"
 
 
 class RosenbrockW(OdeSolver):
     """Rosenbrock-W (3,2) with a reused Jacobian; an ``OdeSolver`` for ``scipy.integrate.solve_ivp``.
 
     ``jac`` is a callable ``jac(t, y)`` returning a dense array or a scipy.sparse matrix (or a constant
-    matrix). Extra counters: ``n_accepted``, ``n_rejected``.
+    matrix). ``like``: an earlier RosenbrockW on the same Jacobian, whose linear system's structure this one
+    reuses. Extra counters: ``n_accepted``, ``n_rejected``.
     """
 
     # When a rejected step renews A (``_stale``): one rejection after ``reuse`` accepted steps (a stale A limits
@@ -69,12 +71,17 @@ class RosenbrockW(OdeSolver):
     reuse = 30
     settled = 10
     repeats = 3
+    #: rejections of one step after which the step fails (GAVE_UP) instead of being retried; None: never
+    #: (AutoRKC's probe asks whether one step of a given size is accepted)
+    give_up = None
 
     def __init__(self, fun, t0, y0, t_bound, max_step=numpy.inf, rtol=1e-3, atol=1e-6, jac=None,
-                 first_step=None, vectorized=False, norm="max", **extraneous):
+                 first_step=None, vectorized=False, norm="max", like=None, **extraneous):
         super().__init__(fun, t0, y0, t_bound, vectorized)
         if jac is None:
             raise ValueError("RosenbrockW needs the Jacobian (jac=...)")
+        if like is not None and getattr(like, "_system", None) is not None:
+            self._system = like._system
         self.max_step = float(max_step)
         if norm not in ("max", "rms"):
             raise ValueError(f"norm must be 'max' or 'rms', got {norm!r}")
@@ -177,6 +184,9 @@ class RosenbrockW(OdeSolver):
                 error = numpy.inf  # rhs fails at the new state (e.g. outside its domain): reject the step
             self.n_rejected += 1
             self._failures += 1
+            if self.give_up is not None and self._failures >= self.give_up:
+                self._failures = 0
+                return False, GAVE_UP
             if self._stale():
                 self._refresh(t, y)
                 continue

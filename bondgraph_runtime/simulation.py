@@ -13,13 +13,14 @@ from .events import EventLog
 from .guard import RhsGuard, describe_state
 from .limits import newton_tolerance
 from .progress import ProgressBar
+from .autorkc import AutoRKC
 from .rkc import RKC
 from .rosenbrock import RosenbrockW
 from .settings import SettingsError, check_integration_settings
 
 #: Integrators beyond scipy's, for simulate(method=name): name -> scipy.integrate.OdeSolver subclass, built
 #: as cls(rhs, t0, x0, t_end, rtol=, atol=, max_step=[, first_step=]) plus jac=jacobian_approximation().
-METHODS = {"RKC": RKC, "RosenbrockW": RosenbrockW}
+METHODS = {"AutoRKC": AutoRKC, "RKC": RKC, "RosenbrockW": RosenbrockW}
 SCIPY_METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 
 
@@ -73,16 +74,21 @@ def simulate(model, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=
     in_c = native(name) if native is not None and isinstance(method, str) else None
     if in_c is not None:
         solver_class = in_c  # the same steps in C (RK45: scipy's; RKC: rkc.py's), no Python per stage
-        options["kernel"] = model.rhs
+    if in_c is not None or (native is not None and "kernel" in inspect.signature(solver_class).parameters):
+        options["kernel"] = model.rhs  # AutoRKC: its RKC stretches step in C
     if first_step is not None:
         options["first_step"] = first_step
-    if "jac" in inspect.signature(solver_class).parameters:
+    wants = inspect.signature(solver_class).parameters
+    if "jac" in wants:
         if not model.exact_jacobian:
             why = ("a switched model has none yet: use an explicit method" if hasattr(model, "consistent")
                    else "which this module was compiled without")
             raise SimulationError(f"{name} needs the exact Jacobian, {why}")
         # the project's integrators (METHODS) take the structured approximation, scipy's the exact one
-        options["jac"] = model.jacobian_approximation() if name in METHODS else model.jac
+        if "jac_factory" in wants:  # built when first needed (AutoRKC: at its first RosenbrockW probe)
+            options["jac_factory"] = model.jacobian_approximation
+        else:
+            options["jac"] = model.jacobian_approximation() if name in METHODS else model.jac
         if name == "LSODA":  # LSODA takes a dense Jacobian only
             options["jac"] = lambda t, x: dense(model.jac(t, x))
     if t_eval is not None:
@@ -333,9 +339,12 @@ def solver_counts(solver, jac=None):
     counts = {key: int(getattr(solver, key, 0)) for key in ("nfev", "njev", "nlu")}
     if hasattr(solver, "n_rejected"):
         counts["n_rejected"] = int(solver.n_rejected)
-    for key in ("n_spectral", "nfev_spectral", "most_stages"):  # RKC's spectral radius estimates and stages
+    for key in ("n_spectral", "nfev_spectral", "most_stages", "n_switches"):  # RKC's, and AutoRKC's switches
         if hasattr(solver, key):
             counts[key] = int(getattr(solver, key))
+    if hasattr(solver, "t_implicit"):  # AutoRKC: the simulated time its RosenbrockW stretches took
+        counts["t_implicit"] = float(solver.t_implicit)
+    jac = jac if jac is not None else getattr(solver, "jacobian", None)
     if hasattr(jac, "evaluations"):
         counts["nfev_jacobian"] = int(jac.evaluations)
     return counts

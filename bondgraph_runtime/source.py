@@ -6,7 +6,7 @@ from pathlib import Path
 
 #: The runtime's files in dependency order: each imports only files before it.
 SOURCE_FILES = ("version.py", "errors.py", "limits.py", "settings.py", "sidecar.py", "linear.py", "colored.py", "hermite.py",
-                "rosenbrock.py", "rkc.py",
+                "rosenbrock.py", "rkc.py", "autorkc.py",
                 "progress.py", "guard.py", "events.py", "simulation.py", "model.py", "switched.py",
                 "loading.py")
 

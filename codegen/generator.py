@@ -118,6 +118,7 @@ RUNTIME_API = "1.2"
 EVENTS_RUNTIME_API = "1.3"  # simulate locates events (event_guards, event_jump)
 SWITCHED_RUNTIME_API = "1.4"  # SwitchedModel: one set of methods per mode of the switched junctions
 RKC_RUNTIME_API = "1.5"  # METHODS["RKC"], for a SCENE that runs it
+AUTORKC_RUNTIME_API = "1.7"  # METHODS["AutoRKC"], for a SCENE that runs it
 
 
 #: What the per-mode method bodies (templates/model_bodies.j2) read: one set for a model, one per mode for a
@@ -129,7 +130,8 @@ MODE_KEYS = ("preamble", "rhs_blocks", "n_states", "derivatives", "lane_terms", 
 def _runtime_api(switched: bool, events: bool, scene: dict) -> str:
     """The oldest runtime that serves a module with these features."""
     needs = [RUNTIME_API] + [api for api, used in ((EVENTS_RUNTIME_API, events), (SWITCHED_RUNTIME_API, switched),
-                                                    (RKC_RUNTIME_API, "RKC" in _scene_methods(scene))) if used]
+                                                    (RKC_RUNTIME_API, "RKC" in _scene_methods(scene)),
+                                                    (AUTORKC_RUNTIME_API, "AutoRKC" in _scene_methods(scene))) if used]
     return max(needs, key=lambda version: tuple(int(part) for part in version.split(".")))
 
 
