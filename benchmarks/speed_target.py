@@ -51,6 +51,7 @@ OURS_ROSENBROCK = (1e-3, 3e-4, 1e-4)
 # RKC on the C kernel: atol = rtol x 1e-3 in physical units (simulate's scale_atol=True), 0.2 ms step bound
 OURS_RKC = (3e-2, 1e-2, 3e-3)
 HORIZON_RKC = (3e-2, 1e-2)
+HORIZON_AUTORKC = (1e-2, 5e-3)  # the mirrored half: RKC through the bounces, RosenbrockW at rest
 RKC_ATOL_RATIO, RKC_MAX_STEP = 1e-3, 2e-4
 RKC_ATOL_TEXT = f"{RKC_ATOL_RATIO:.0e}".replace("e-0", "e-")  # "1e-3", as the other rows write it
 KERNEL_BUDGET = 120.0  # simulate's time_limit: wall seconds
@@ -321,7 +322,8 @@ def _over_the_horizon(model, kernel_model, horizon: float, baseline_cpu: float |
     """Case 1 over the whole horizon, measured against the whole scene's reference (DOP853 at 1e-10,
     confirmed at 1e-9): the whole scene's and the mirrored half scene's (models/sphere_drop_mirror.py, which
     holds the symmetric trajectory the reference is on: docs/benchmarks/rest_stability.md) RosenbrockW on
-    their numpy rhs, and their RKC on their C kernels (``kernel_model``: the whole scene's, or None). Each row
+    their numpy rhs, and their RKC on their C kernels (``kernel_model``: the whole scene's, or None), the
+    half's AutoRKC too (a whole scene's RosenbrockW stretches would leave the symmetric rest). Each row
     also gives how far the CM went sideways off the reference: whether the run stayed on the symmetric rest."""
     t = np.linspace(0.0, horizon, int(round(1000 * horizon)) + 1)
     cm = [model.state_names.index(f"ball.position.x[{k}]") for k in range(3)]
@@ -336,7 +338,8 @@ def _over_the_horizon(model, kernel_model, horizon: float, baseline_cpu: float |
     plans = [("whole scene", model, RHS_NUMPY, "RosenbrockW", (1e-3,)),
              ("whole scene", kernel_model, RHS_C, "RKC", HORIZON_RKC),
              ("mirrored half", half, RHS_NUMPY, "RosenbrockW", (1e-3, 7e-4, 5e-4, 3e-4)),
-             ("mirrored half", half_kernel, RHS_C, "RKC", HORIZON_RKC)]
+             ("mirrored half", half_kernel, RHS_C, "RKC", HORIZON_RKC),
+             ("mirrored half", half_kernel, RHS_C, "AutoRKC", HORIZON_AUTORKC)]
     runs, rounds = [], Rounds()
     for label, sim, rhs, method, rtols in plans:
         if sim is None:

@@ -124,8 +124,8 @@ SPHERE_BUDGETS = {"LSODA": 120.0, "BDF": 120.0, "Radau": 120.0}
 # budgets there for their Jacobians and factorizations, which the C kernel does not speed up); RK45 and RKC
 # step in C, the others step in Python on the compiled rhs
 SPHERE_C = {"RK45": [1e-5], "DOP853": [1e-6], "RKC": SPHERE_RKC}
-# AutoRKC (RKC handing the rest over to RosenbrockW) on the mirrored half, whose explicit steps keep the symmetry
-# by construction; on the whole scene RosenbrockW's round-off would leave the unstable symmetric rest
+# AutoRKC (RKC handing the rest over to RosenbrockW) on the mirrored half, which holds the symmetry by
+# construction; on the whole scene RosenbrockW's round-off would leave the unstable symmetric rest
 SPHERE_AUTORKC = [1e-2, 5e-3, 3e-3]
 SCENES = {
     "sphere_drop": Scene("sphere_drop", 3.0, 3001, {**SPHERE_METHODS, "RKC": SPHERE_RKC}, ("DOP853", 1e-9),

@@ -16,8 +16,9 @@ run's steps do not depend on the machine's speed. After a failed probe RKC spend
 probe's cost before the next one, so probes cost a bounded share of a run.
 
 ``max_step`` bounds RKC's steps only: it is the explicit method's guard against the oscillatory modes'
-stability limit, and stepping past that limit is what the RosenbrockW stretches are for. Both methods hold
-the same rtol, atol and norm. With a compiled rhs RKC steps in C (native.py), many steps a call.
+stability limit, and stepping past that limit is what the RosenbrockW stretches are for. RosenbrockW holds
+IMPLICIT_TOLERANCE times RKC's rtol and atol (its long steps, unbounded by max_step, may run from a free
+flight into an impact), the same norm. With a compiled rhs RKC steps in C (native.py), many steps a call.
 """
 
 import collections
@@ -36,6 +37,9 @@ CHECK_EVERY = 100  # accepted RKC steps between decisions
 PROBE_GAIN = 1.5  # a probe's step pays, fresh factorization included, at RKC's pace / PROBE_GAIN
 PROBE_BACKOFF = 10.0  # after a failed probe, RKC spends this many times its cost before the next one
 WINDOW = 8  # RosenbrockW steps over which its pace is judged; it hands back when that exceeds RKC's
+#: RosenbrockW's rtol and atol as a share of RKC's: a long implicit step from a free flight into an impact
+#: costs more accuracy than RKC's bounded ones at the same tolerance (docs/benchmarks/choices.md)
+IMPLICIT_TOLERANCE = 0.3
 
 
 class AutoRKC(OdeSolver):
@@ -88,9 +92,11 @@ class AutoRKC(OdeSolver):
         if self.jacobian is None:
             self.jacobian = self._jac_factory()
         paying = PROBE_GAIN * (_ATTEMPT + LU_COST) / self._pace  # the step at which one step pays
+        tighter = {"rtol": IMPLICIT_TOLERANCE * self._options["rtol"],
+                   "atol": IMPLICIT_TOLERANCE * numpy.asarray(self._options["atol"])}
         solver = RosenbrockW(self._raw_fun, self.t, self.y, self.t_bound, jac=self.jacobian,
                              first_step=min(paying, self.t_bound - self.t), like=self._last_implicit,
-                             **self._options)
+                             **{**self._options, **tighter})
         solver.give_up = 1  # the probe: that one step, or back to RKC
         self.n_probes += 1
         self._current, self._mode, self._last_implicit = solver, "implicit", solver

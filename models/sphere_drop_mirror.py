@@ -22,11 +22,12 @@ def build(nx=35, ny=4, nz=3, E=1.75971e6, rho=1148.0, nu=0.45, alpha=100.0, beta
 
 
 # The defaults on each rhs from docs/benchmarks/work_precision.md, the fastest run within half the 0.1 mm
-# bound: on the numpy rhs RosenbrockW (atol on the states as they are, scale_atol False), on the C kernel RKC
+# bound: on the numpy rhs RosenbrockW (atol on the states as they are, scale_atol False), on the C kernel
+# AutoRKC (RKC through the bounces, RosenbrockW at rest; max_step bounds its RKC steps)
 SCENE = {"t_end": 3.0, "method": "RosenbrockW", "rtol": 5e-4, "atol": 5e-7, "scale_atol": False,
          "accuracy": "CM height within 0.1 mm of the reference over 3 s (measured: 0.045 mm; "
                      "docs/benchmarks/work_precision.md)",
-         "c_kernel": {"method": "RKC", "rtol": 1e-2, "atol": 1e-5, "max_step": 2e-4,
+         "c_kernel": {"method": "AutoRKC", "rtol": 1e-2, "atol": 1e-5, "max_step": 2e-4,
                       "accuracy": "CM height within 0.1 mm of the reference over 3 s (measured on the C kernel: "
-                                  "0.021 mm; docs/benchmarks/work_precision.md)"},
+                                  "0.025 mm; docs/benchmarks/work_precision.md)"},
          "plot": ["ball.position.x[2]"]}
