@@ -32,7 +32,7 @@ from .rosenbrock import GAVE_UP, RosenbrockW
 #: The work of a RosenbrockW step in rhs calls of a compiled contact scene (measured on the sphere scenes'
 #: C kernels: docs/benchmarks/choices.md): a solve with a factorization, a factorization, a Jacobian.
 SOLVE_COST, LU_COST, JACOBIAN_COST = 5.0, 250.0, 350.0
-_ATTEMPT = 3 + 4 * SOLVE_COST  # ROS34PW2's three new rhs calls and four solves a step
+_ATTEMPT = 3 + 4 * SOLVE_COST  # an attempt of ROS34PW2: three rhs calls (stage one is the last slope), four solves
 CHECK_EVERY = 100  # accepted RKC steps between decisions
 PROBE_GAIN = 1.5  # a probe's step pays, fresh factorization included, at RKC's pace / PROBE_GAIN
 PROBE_BACKOFF = 10.0  # after a failed probe, RKC spends this many times its cost before the next one

@@ -8,7 +8,6 @@ and a sidecar zip with fixed timestamps.
 from __future__ import annotations
 
 import hashlib
-import re
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path

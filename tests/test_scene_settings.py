@@ -10,7 +10,7 @@ import pytest
 from bondgraph.cli import main
 from bondgraph.language import scene
 from bondgraph.language.scene import scene_settings
-from codegen.generator import RKC_RUNTIME_API, RUNTIME_API, _runtime_api
+from codegen.generator import AUTORKC_RUNTIME_API, RKC_RUNTIME_API, RUNTIME_API, _runtime_api
 
 from .conftest import ROOT
 
@@ -38,6 +38,7 @@ def test_the_c_kernels_settings_replace_all_integration_settings():
 def test_a_scene_whose_c_kernel_runs_rkc_asks_for_the_runtime_that_has_it():
     assert _runtime_api(False, False, {"method": "RK45"}) == RUNTIME_API
     assert _runtime_api(False, False, {"method": "RK45", "c_kernel": {"method": "RKC"}}) == RKC_RUNTIME_API
+    assert _runtime_api(False, False, {"method": "RKC", "c_kernel": {"method": "AutoRKC"}}) == AUTORKC_RUNTIME_API
 
 
 def _model(tmp_path, c_kernel: str):
