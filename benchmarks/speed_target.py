@@ -780,7 +780,8 @@ def write_speed_target(result: dict) -> None:
                 "(`models/sphere_drop_mirror.py`, the same equations on the symmetric motion) cannot leave it. "
                 "RosenbrockW runs on the numpy rhs (atol = rtol x 1e-3 on the states as they are), RKC on the "
                 f"model's C kernel (atol = rtol x {RKC_ATOL_TEXT} in physical units, max step "
-                f"{1e3 * RKC_MAX_STEP:g} ms). Sideways: the largest distance of the CM from the reference's "
+                f"{1e3 * RKC_MAX_STEP:g} ms), and on the mirrored half's AutoRKC with the same settings (RKC "
+                "through the bounces, RosenbrockW at rest: the max step bounds its RKC steps). Sideways: the largest distance of the CM from the reference's "
                 "across the block (either horizontal axis); a run counts as on the symmetric rest while that "
                 f"stays within 0.1 mm. C-kernel rows: the median of {REPEATS} runs, as above.", ""]
     if h.get("half_kernel_skipped"):
