@@ -8,18 +8,19 @@ import numpy
 import scipy.integrate
 import scipy.sparse
 
+from .autorkc import AutoRKC
 from .errors import SimulationError
 from .events import EventLog
 from .guard import RhsGuard, describe_state
 from .limits import newton_tolerance
 from .progress import ProgressBar
-from .autorkc import AutoRKC
 from .rkc import RKC
 from .rosenbrock import RosenbrockW
 from .settings import SettingsError, check_integration_settings
 
 #: Integrators beyond scipy's, for simulate(method=name): name -> scipy.integrate.OdeSolver subclass, built
-#: as cls(rhs, t0, x0, t_end, rtol=, atol=, max_step=[, first_step=]) plus jac=jacobian_approximation().
+#: as cls(rhs, t0, x0, t_end, rtol=, atol=, max_step=[, first_step=]) plus jac=jacobian_approximation()
+#: (AutoRKC: jac_factory=, called at its first probe) and, on a compiled rhs, AutoRKC's kernel=.
 METHODS = {"AutoRKC": AutoRKC, "RKC": RKC, "RosenbrockW": RosenbrockW}
 SCIPY_METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 
@@ -74,11 +75,11 @@ def simulate(model, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=
     in_c = native(name) if native is not None and isinstance(method, str) else None
     if in_c is not None:
         solver_class = in_c  # the same steps in C (RK45: scipy's; RKC: rkc.py's), no Python per stage
-    if in_c is not None or (native is not None and "kernel" in inspect.signature(solver_class).parameters):
+    wants = inspect.signature(solver_class).parameters
+    if in_c is not None or (native is not None and "kernel" in wants):
         options["kernel"] = model.rhs  # AutoRKC: its RKC stretches step in C
     if first_step is not None:
         options["first_step"] = first_step
-    wants = inspect.signature(solver_class).parameters
     if "jac" in wants:
         if not model.exact_jacobian:
             why = ("a switched model has none yet: use an explicit method" if hasattr(model, "consistent")
