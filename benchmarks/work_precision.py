@@ -342,7 +342,10 @@ def write_report(results: list[dict]) -> None:
              "steps (the fastest and slowest in brackets). A scene's default is the fastest run within half its "
              "bound (a margin for the scatter of an error between neighbouring tolerances), on each rhs: its "
              "`SCENE` and `SCENE['c_kernel']`; where another run of the same method is as fast within the "
-             "spread of their repeats, the one with fewer rhs calls.", ""]
+             "spread of their repeats, the one with fewer rhs calls.", "",
+             "SUNDIALS CVODE and Case 1's first-second target against scipy and CVODE are in "
+             "[speed_target.md](speed_target.md): they run on the hand-written rhs "
+             "(benchmarks/sphere_reference.py), which these tables, of the generated module, do not.", ""]
     for res in results:
         ref = res["reference"]
         on_c = _kernel(res) == "c"
