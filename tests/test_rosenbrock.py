@@ -187,3 +187,18 @@ def test_the_max_norm_holds_every_state_to_its_tolerance():
         assert solver._error_norm(error, np.zeros(n)) == pytest.approx(expected)
     with pytest.raises(ValueError, match="norm must be"):
         RosenbrockW(lambda t, y: -y, 0.0, np.zeros(2), 1.0, jac=-np.eye(2), norm="l1")
+
+
+def test_give_up_fails_a_rejected_step_and_keeps_the_state():
+    """With give_up = 1 (AutoRKC's probe) a step too long for the tolerance fails at its first rejection, the
+    state and the counters of accepted steps unchanged; with give_up None the same step is retried and taken."""
+    from bondgraph_runtime.rosenbrock import GAVE_UP
+
+    A = np.array([[0.0, 1.0], [-1.0, 0.0]])
+    y0 = np.array([1.0, 0.0])
+    probe = RosenbrockW(lambda t, y: A @ y, 0.0, y0, 10.0, jac=A, rtol=1e-8, atol=1e-10, first_step=2.0)
+    probe.give_up = 1
+    assert probe.step() == GAVE_UP and probe.status == "failed"
+    assert probe.t == 0.0 and np.array_equal(probe.y, y0) and probe.n_accepted == 0 and probe.n_rejected == 1
+    retried = RosenbrockW(lambda t, y: A @ y, 0.0, y0, 10.0, jac=A, rtol=1e-8, atol=1e-10, first_step=2.0)
+    assert retried.step() is None and retried.n_accepted == 1 and retried.n_rejected >= 1 and retried.t < 2.0
