@@ -40,6 +40,7 @@ WINDOW = 8  # RosenbrockW steps over which its pace is judged; it hands back whe
 #: RosenbrockW's rtol and atol as a share of RKC's: a long implicit step from a free flight into an impact
 #: costs more accuracy than RKC's bounded ones at the same tolerance (docs/benchmarks/choices.md)
 IMPLICIT_TOLERANCE = 0.3
+_COUNTERS = ("nfev", "njev", "nlu", "n_rejected", "n_spectral", "nfev_spectral")  # summed over the solvers
 
 
 class AutoRKC(OdeSolver):
@@ -127,7 +128,7 @@ class AutoRKC(OdeSolver):
 
     def _retire(self, solver):
         """Add a solver's counters to the retired ones."""
-        for key in ("nfev", "njev", "nlu", "n_rejected", "n_spectral", "nfev_spectral"):
+        for key in _COUNTERS:
             self._retired[key] += int(getattr(solver, key, 0))
         self._retired["most_stages"] = max(self._retired["most_stages"], int(getattr(solver, "most_stages", 0)))
 
@@ -138,7 +139,7 @@ class AutoRKC(OdeSolver):
         if solver.status == "finished":
             self.status = "finished"
         live = [solver] if self._paused is None else [solver, self._paused]
-        for key in ("nfev", "njev", "nlu", "n_rejected", "n_spectral", "nfev_spectral"):
+        for key in _COUNTERS:
             setattr(self, key, self._retired[key] + sum(int(getattr(s, key, 0)) for s in live))
         self.most_stages = max([self._retired["most_stages"]] + [int(getattr(s, "most_stages", 0)) for s in live])
 
