@@ -21,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
+from bondgraph.paper_bounds import BOUNDS, check
+
 from . import cvode, scaling
 from .common import ROOT, compile_model, out_dir, scratch_dir, shown, write_atomically
 from .scaling import _children_cpu
@@ -74,25 +76,6 @@ RHS_AT = 0.09  # s: a state in the first impact, as benchmarks/sphere.py and fmu
 BLOCK, QUICK_BLOCK = (70, 8, 6), (16, 4, 4)
 BLOCK_SPAN, QUICK_BLOCK_SPAN = 3.0, 0.1
 CHILD_TIMEOUT = 900.0  # s of wall time for a paper or compile subprocess
-
-
-def _near(centre: float, tolerance: float):
-    return f"{centre:g} +- {tolerance:g}", lambda v: abs(v - centre) <= tolerance
-
-
-def _below(limit: float):
-    return f"< {limit:g}", lambda v: v < limit
-
-
-# Case 1's paper numbers and their bounds, as tests/test_scenes.py's test_paper_case checks them
-PAPER_BOUNDS = {
-    "first_impact_indentation_mm": _near(7.7, 0.3),
-    "rest_indentation_mm": _near(2.42, 0.1),
-    "rest_contact_force_over_mg": _near(1.0, 1e-3),
-    "rest_speed_mm_s": _below(1.0),
-    "lateral_drift_mm": _below(1e-6),
-    "bounce_apexes_m": ("at least 2, decreasing", lambda v: len(v) >= 2 and bool(np.all(np.diff(v) < 0))),
-}
 
 
 def on_c_kernel(name: str, module) -> tuple[object | None, str | None]:
@@ -406,19 +389,8 @@ def main_job(t_end: float | None = None) -> dict:
 
 
 def paper_checks(numbers: dict) -> list[dict]:
-    """Each of PAPER_BOUNDS against ``numbers`` (a case1.json): its value, the bound, and whether it is
-    within, outside, or left out by the run (with the run's reason)."""
-    left_out = numbers.get("left_out", {})
-    checks = []
-    for key, (bound, within) in PAPER_BOUNDS.items():
-        value = numbers.get(key)
-        if value is None:
-            why = next((w for group, w in left_out.items() if key.startswith(group.rstrip("*"))), "not reported")
-            checks.append({"name": key, "value": None, "bound": bound, "status": f"left out: {why}"})
-        else:
-            checks.append({"name": key, "value": value, "bound": bound,
-                           "status": "within" if within(value) else "outside"})
-    return checks
+    """Case 1's bounds (bondgraph/paper_bounds.py) against ``numbers`` (a case1.json)."""
+    return check(1, numbers)
 
 
 def compile_job() -> dict:
@@ -578,11 +550,11 @@ def _main_job_goal(result: dict) -> dict:
     within = [sum(c["status"] == "within" for c in group) for group in checks]
     measured = (f"{cold['numbers']['t_end']:g} s: {cold['wall']:.1f} s wall ({cold['cpu']:.1f} CPU s) with a "
                 "fresh cache; reused: " + (f"{warm['wall']:.1f} s wall" if warm["status"] == "ok" else warm["status"])
-                + f"; paper numbers within their bounds: {within[0]} of {len(PAPER_BOUNDS)}")
+                + f"; paper numbers within their bounds: {within[0]} of {len(BOUNDS[1])}")
     baseline = (f"on the numpy rhs (`--kernel python`), fresh cache: {numpy['wall']:.1f} s wall"
                 if numpy["status"] == "ok" else f"on the numpy rhs: {numpy['status']}")
     ratio = f"{numpy['wall'] / cold['wall']:.3g}x" if numpy["status"] == "ok" else "-"
-    met = cold["wall"] <= GOALS["main_job_wall"] and all(n == len(PAPER_BOUNDS) for n in within)
+    met = cold["wall"] <= GOALS["main_job_wall"] and all(n == len(BOUNDS[1]) for n in within)
     return _goal(goal, target, measured, baseline, ratio, met)
 
 

@@ -21,6 +21,7 @@ from .language.files import atomic_write
 from .language.names import one_line
 from .language.scene import scene_settings
 from .outputs import check_folder, writing
+from .paper_bounds import check
 
 ROOT = Path(__file__).resolve().parent.parent
 CASES = {1: "sphere_drop", 2: "sphere_roll"}
@@ -190,16 +191,28 @@ def figures(case: int, model, result, out: Path) -> list[Path]:
     return written
 
 
-def summary_lines(numbers: dict) -> list[str]:
-    """The measured numbers as printed: one per line, then each left-out group with the reason."""
+def summary_lines(numbers: dict, case: int | None = None) -> list[str]:
+    """The measured numbers as printed: one per line, then each left-out group with the reason; with ``case``,
+    each bounded number followed by its bound (bondgraph/paper_bounds.py) and whether it holds, and a count."""
+    checks = {c["name"]: c for c in check(case, numbers)} if case is not None else {}
     lines = []
     for key, value in numbers.items():
         if isinstance(value, bool):
-            lines.append(f"  {key}: {'yes' if value else 'no'}")
+            text = "yes" if value else "no"
         elif isinstance(value, (int, float)):
-            lines.append(f"  {key}: {value + 0.0:.6g}")  # + 0.0: never "-0"
+            text = f"{value + 0.0:.6g}"  # + 0.0: never "-0"
+        elif isinstance(value, list) and key in checks:
+            text = "[" + ", ".join(f"{v:.6g}" for v in value) + "]"
+        else:
+            continue
+        if key in checks:
+            text += f"  (bound {checks[key]['bound']}: {checks[key]['status']})"
+        lines.append(f"  {key}: {text}")
     for key, why in numbers.get("left_out", {}).items():
         lines.append(f"  {key}: left out: {why}")
+    if checks:
+        within = sum(c["status"] == "within" for c in checks.values())
+        lines.append(f"  within their bounds: {within} of {len(checks)}")
     return lines
 
 
@@ -268,7 +281,7 @@ def _main(args) -> int:
             summary = out / f"case{case}.json"
             atomic_write(summary, (json.dumps(numbers, indent=2) + "\n").encode())
         print(f"wrote {summary}")
-        for line in summary_lines(numbers):
+        for line in summary_lines(numbers, case):
             print(line)
     return 0
 

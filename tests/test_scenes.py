@@ -176,23 +176,14 @@ def test_scene_input_errors_name_the_culprit():
 def test_paper_case(case, tmp_path):
     """The paper's numbers (issue 4, item 5), on the full-size scenes; writes the figures into tmp_path."""
     from bondgraph.paper import figures, measure, run_case
+    from bondgraph.paper_bounds import check
 
     model, result = run_case(case)
     numbers = measure(case, model, result)
     figures(case, model, result, tmp_path)
     (tmp_path / "numbers.json").write_text(json.dumps(numbers))
-    assert numbers["rest_contact_force_over_mg"] == pytest.approx(1.0, abs=1e-3)
-    assert numbers["rest_speed_mm_s"] < 1.0
-    if case == 1:
-        assert numbers["first_impact_indentation_mm"] == pytest.approx(7.7, abs=0.3)
-        assert numbers["rest_indentation_mm"] == pytest.approx(2.42, abs=0.1)
-        assert numbers["lateral_drift_mm"] < 1e-6
-        assert len(numbers["bounce_apexes_m"]) >= 2
-        assert np.all(np.diff(numbers["bounce_apexes_m"]) < 0)
-    else:
-        assert numbers["rolled_distance_at_1.5s_m"] == pytest.approx(0.1511, abs=0.005)
-        assert numbers["rolling_ratio_omega_y_R_over_vx"] == pytest.approx(1.0, abs=0.05)
-        assert numbers["at_rest_from_s"] < 2.6
+    checks = {c["name"]: (c["value"], c["bound"], c["status"]) for c in check(case, numbers)}
+    assert {k: v for k, v in checks.items() if v[2] != "within"} == {}
 
 
 def test_a_wrong_scene_parameter_is_refused_by_name(coarse):

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from benchmarks import speed_target as st
+from bondgraph.paper_bounds import BOUNDS
 from benchmarks.work_precision import Run
 
 PAPER = {"t_end": 3.0, "compiled_module_reused": False, "first_impact_indentation_mm": 7.699,
@@ -32,7 +33,7 @@ def test_repeats_that_differ_or_fail_are_said_so():
 
 def test_paper_numbers_against_their_bounds():
     checks = {c["name"]: c["status"] for c in st.paper_checks(PAPER)}
-    assert set(checks) == set(st.PAPER_BOUNDS) and set(checks.values()) == {"within"}
+    assert set(checks) == set(BOUNDS[1]) and set(checks.values()) == {"within"}
     short = {k: v for k, v in PAPER.items() if not k.startswith("rest_")}
     short.update(first_impact_indentation_mm=8.5, bounce_apexes_m=[0.06], left_out={"rest_*": "still moving"})
     checks = {c["name"]: c["status"] for c in st.paper_checks(short)}

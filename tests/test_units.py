@@ -180,6 +180,9 @@ def test_rest_numbers_only_once_the_sphere_has_come_to_rest():
     lines = paper.summary_lines(numbers)
     assert any(line.startswith("  rest_*: left out: the sphere is still moving") for line in lines)
     assert not any(line.endswith(": -0") for line in lines)
+    lines = paper.summary_lines(numbers, 1)
+    assert "  lateral_drift_mm: 0  (bound < 1e-06: within)" in lines
+    assert "  within their bounds: 1 of 6" in lines  # the drift; no bounce yet, no first impact, no rest
 
     model, result = _drop(1.0, settle_at=0.6)
     numbers = paper.measure(1, model, result)
