@@ -113,6 +113,36 @@ static int bg_advance(const bg_stepper *S, long max_steps, long m, const double 
     return code;
 }
 
+/* a solver's step, dense output, advance and free, for a solver type bg_NAME with fields t, t_bound, y, n
+ * and functions bg_NAME_step (0: a step was accepted; 1: the step size fell below round-off), bg_NAME_dense
+ * and bg_NAME_free; dense gives the last step's interpolant at ts[0..m-1] into out (n rows, m columns) and
+ * returns 1 when out of memory; advance steps and samples as bg_advance */
+#define BG_SOLVER_EXPORTS(NAME)                                                                                \
+    BG_EXPORT int bondgraph_##NAME##_step(void *solver) { return bg_##NAME##_step((bg_##NAME *)solver); }    \
+    static int bg_##NAME##_step_of(void *S) { return bg_##NAME##_step((bg_##NAME *)S); }                     \
+    static void bg_##NAME##_dense_of(const void *S, double tau, double *y)                                   \
+    {                                                                                                          \
+        bg_##NAME##_dense((const bg_##NAME *)S, tau, y);                                                     \
+    }                                                                                                          \
+    static bg_stepper bg_##NAME##_stepper(void *solver)                                                      \
+    {                                                                                                          \
+        bg_##NAME *S = (bg_##NAME *)solver;                                                                  \
+        bg_stepper view = {solver, bg_##NAME##_step_of, bg_##NAME##_dense_of, &S->t, &S->t_bound, S->y, S->n}; \
+        return view;                                                                                           \
+    }                                                                                                          \
+    BG_EXPORT int bondgraph_##NAME##_dense(void *solver, int m, const double *ts, double *out)               \
+    {                                                                                                          \
+        const bg_stepper view = bg_##NAME##_stepper(solver);                                                 \
+        return bg_dense_columns(&view, m, ts, out);                                                            \
+    }                                                                                                          \
+    BG_EXPORT int bondgraph_##NAME##_advance(void *solver, long max_steps, long m, const double *ts,         \
+                                             double *t_out, double *out, long *counts)                       \
+    {                                                                                                          \
+        const bg_stepper view = bg_##NAME##_stepper(solver);                                                 \
+        return bg_advance(&view, max_steps, m, ts, t_out, out, counts, counts + 1);                            \
+    }                                                                                                          \
+    BG_EXPORT void bondgraph_##NAME##_free(void *solver) { bg_##NAME##_free((bg_##NAME *)solver); }
+
 /* ---------------------------------------------------------------- scipy's RK45 in C (bg_rk45.c) */
 #include "bg_rk45.c"
 
@@ -121,9 +151,6 @@ BG_EXPORT void *bondgraph_rk45_new(void *model, double t0, const double *y0, dou
 {
     return bg_rk45_new((bg_model *)model, t0, y0, t_bound, rtol, atol, max_step, first_step);
 }
-
-/* 0: a step was accepted; 1: the step size fell below round-off */
-BG_EXPORT int bondgraph_rk45_step(void *solver) { return bg_rk45_step((bg_rk45 *)solver); }
 
 /* info: t, t_old, rhs calls, steps, rejected steps, the next step size; y: the state */
 BG_EXPORT void bondgraph_rk45_get(void *solver, double *info, double *y)
@@ -138,32 +165,7 @@ BG_EXPORT void bondgraph_rk45_get(void *solver, double *info, double *y)
     memcpy(y, S->y, sizeof(double) * S->n);
 }
 
-static int bg_rk45_step_of(void *S) { return bg_rk45_step((bg_rk45 *)S); }
-static void bg_rk45_dense_of(const void *S, double tau, double *y) { bg_rk45_dense((const bg_rk45 *)S, tau, y); }
-
-static bg_stepper bg_rk45_stepper(void *solver)
-{
-    bg_rk45 *S = (bg_rk45 *)solver;
-    bg_stepper view = {solver, bg_rk45_step_of, bg_rk45_dense_of, &S->t, &S->t_bound, S->y, S->n};
-    return view;
-}
-
-/* the last step's interpolant at ts[0..m-1], into out (n rows, m columns); 1 when out of memory */
-BG_EXPORT int bondgraph_rk45_dense(void *solver, int m, const double *ts, double *out)
-{
-    const bg_stepper view = bg_rk45_stepper(solver);
-    return bg_dense_columns(&view, m, ts, out);
-}
-
-/* steps and samples as bg_advance */
-BG_EXPORT int bondgraph_rk45_advance(void *solver, long max_steps, long m, const double *ts, double *t_out,
-                                     double *out, long *counts)
-{
-    const bg_stepper view = bg_rk45_stepper(solver);
-    return bg_advance(&view, max_steps, m, ts, t_out, out, counts, counts + 1);
-}
-
-BG_EXPORT void bondgraph_rk45_free(void *solver) { bg_rk45_free((bg_rk45 *)solver); }
+BG_SOLVER_EXPORTS(rk45)
 
 /* ---------------------------------------------------------------- Runge-Kutta-Chebyshev in C (bg_rkc.c) */
 #include "bg_rkc.c"
@@ -173,9 +175,6 @@ BG_EXPORT void *bondgraph_rkc_new(void *model, double t0, const double *y0, doub
 {
     return bg_rkc_new((bg_model *)model, t0, y0, t_bound, rtol, atol, max_step, first_step, norm_max);
 }
-
-/* 0: a step was accepted; 1: the step size fell below round-off */
-BG_EXPORT int bondgraph_rkc_step(void *solver) { return bg_rkc_step((bg_rkc *)solver); }
 
 /* info: t, t_old, rhs calls, steps, rejected steps, the next step size, spectral radius estimates, their rhs
  * calls, the most stages, the spectral radius; y: the state */
@@ -195,29 +194,4 @@ BG_EXPORT void bondgraph_rkc_get(void *solver, double *info, double *y)
     memcpy(y, S->y, sizeof(double) * S->n);
 }
 
-static int bg_rkc_step_of(void *S) { return bg_rkc_step((bg_rkc *)S); }
-static void bg_rkc_dense_of(const void *S, double tau, double *y) { bg_rkc_dense((const bg_rkc *)S, tau, y); }
-
-static bg_stepper bg_rkc_stepper(void *solver)
-{
-    bg_rkc *S = (bg_rkc *)solver;
-    bg_stepper view = {solver, bg_rkc_step_of, bg_rkc_dense_of, &S->t, &S->t_bound, S->y, S->n};
-    return view;
-}
-
-/* the last step's interpolant at ts[0..m-1], into out (n rows, m columns); 1 when out of memory */
-BG_EXPORT int bondgraph_rkc_dense(void *solver, int m, const double *ts, double *out)
-{
-    const bg_stepper view = bg_rkc_stepper(solver);
-    return bg_dense_columns(&view, m, ts, out);
-}
-
-/* steps and samples as bg_advance */
-BG_EXPORT int bondgraph_rkc_advance(void *solver, long max_steps, long m, const double *ts, double *t_out,
-                                     double *out, long *counts)
-{
-    const bg_stepper view = bg_rkc_stepper(solver);
-    return bg_advance(&view, max_steps, m, ts, t_out, out, counts, counts + 1);
-}
-
-BG_EXPORT void bondgraph_rkc_free(void *solver) { bg_rkc_free((bg_rkc *)solver); }
+BG_SOLVER_EXPORTS(rkc)
