@@ -69,6 +69,49 @@ def test_parameters_are_tunable_and_checked(tmp_path, small_modules):
         fmpy.simulate_fmu(str(fmu), stop_time=0.1, start_values={"m": -1.0})
 
 
+def test_cosimulation_memory_comes_from_and_returns_to_the_environment(tmp_path):
+    """Every block a Co-Simulation FMU takes, its integrator's included, is the environment's allocateMemory's
+    and goes back through its freeMemory (FMI 2.0, 2.1.5), restarts and fmi2FreeInstance included."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+    libc = ctypes.CDLL(None)
+    libc.calloc.restype, libc.calloc.argtypes = ctypes.c_void_p, [ctypes.c_size_t, ctypes.c_size_t]
+    libc.free.argtypes = [ctypes.c_void_p]
+    held, taken = set(), []
+
+    def allocate(n, size):
+        p = libc.calloc(n, size)
+        held.add(p), taken.append(p)
+        return p
+
+    def release(p):
+        if p:
+            held.remove(p)  # a KeyError: a block the environment never gave
+            libc.free(p)
+
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(lambda *args: None)
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(allocate)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(release)
+    fmu = _export(tmp_path, "mass_spring_damper", "co-simulation")
+    description = read_model_description(str(fmu))
+    instance = FMU2Slave(guid=description.guid, unzipDirectory=extract(str(fmu), unzipdir=str(tmp_path / "u")),
+                         modelIdentifier=description.coSimulation.modelIdentifier, instanceName="memory")
+    instance.instantiate(callbacks=callbacks)
+    instance.setupExperiment(startTime=0.0)
+    instance.enterInitializationMode()
+    instance.exitInitializationMode()
+    before = len(taken)
+    instance.doStep(0.0, 0.1)
+    assert len(taken) > before  # the integrator's memory
+    instance.doStep(0.2, 0.1)  # the master went elsewhere: a new integrator, the old one freed
+    instance.terminate()
+    instance.freeInstance()
+    assert held == set()
+
+
 def _kernel_instance(fmu: Path, tmp_path: Path):
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Model

@@ -149,7 +149,7 @@ static int bg_advance(const bg_stepper *S, long max_steps, long m, const double 
 BG_EXPORT void *bondgraph_rk45_new(void *model, double t0, const double *y0, double t_bound, double rtol,
                                    const double *atol, double max_step, double first_step)
 {
-    return bg_rk45_new((bg_model *)model, t0, y0, t_bound, rtol, atol, max_step, first_step);
+    return bg_rk45_new((bg_model *)model, t0, y0, t_bound, rtol, atol, max_step, first_step, NULL, NULL);
 }
 
 /* info: t, t_old, rhs calls, steps, rejected steps, the next step size; y: the state */

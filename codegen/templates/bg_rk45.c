@@ -38,6 +38,7 @@ typedef struct {
     long nfev, steps, rejected;
     double *atol, *y, *y_old, *f, *y_new, *work, *k[7];
     double *memory;
+    void (*release)(void *); /* free, or the FMU environment's freeMemory */
 } bg_rk45;
 
 static double bg_rms(const double *v, int n)
@@ -100,17 +101,22 @@ static double bg_rk45_first_step(bg_rk45 *S)
     return fmin(best, S->max_step);
 }
 
-/* a solver at (t0, y0) (NULL when out of memory); first_step > 0 is used as the first step */
+/* a solver at (t0, y0) (NULL when out of memory); first_step > 0 is used as the first step; its memory from
+ * alloc (zeroed, as calloc) and back to release, or calloc and free where either is NULL */
 static bg_rk45 *bg_rk45_new(bg_model *M, double t0, const double *y0, double t_bound, double rtol,
-                            const double *atol, double max_step, double first_step)
+                            const double *atol, double max_step, double first_step,
+                            void *(*alloc)(size_t, size_t), void (*release)(void *))
 {
     const int n = BG_N_STATES;
-    bg_rk45 *S = (bg_rk45 *)calloc(1, sizeof(bg_rk45));
+    bg_rk45 *S;
     int s;
+    if (!alloc || !release) alloc = calloc, release = free;
+    S = (bg_rk45 *)alloc(1, sizeof(bg_rk45));
     if (!S) return NULL;
-    S->memory = (double *)calloc(14 * (size_t)n, sizeof(double));
+    S->release = release;
+    S->memory = (double *)alloc(14 * (size_t)n, sizeof(double));
     if (!S->memory) {
-        free(S);
+        release(S);
         return NULL;
     }
     S->atol = S->memory;
@@ -136,8 +142,8 @@ static bg_rk45 *bg_rk45_new(bg_model *M, double t0, const double *y0, double t_b
 static void bg_rk45_free(bg_rk45 *S)
 {
     if (!S) return;
-    free(S->memory);
-    free(S);
+    S->release(S->memory);
+    S->release(S);
 }
 
 /* one accepted step, as scipy's RungeKutta._step_impl: 0, or 1 when the step size fell below 10 ulp of t */

@@ -427,7 +427,8 @@ FMI2_EXPORT fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fm
         const double rtol = fmax(c->rtol, 100 * DBL_EPSILON); /* as scipy's smallest rtol */
         bg_atol_scale(c->M, c->work);
         for (i = 0; i < BG_N_STATES; i++) c->work[i] = BG_CS_SCALE_ATOL ? c->work[i] * c->atol : c->atol;
-        c->R = bg_rk45_new(c->M, t, c->x, t + h, rtol, c->work, c->max_step, 0.0);
+        c->R = bg_rk45_new(c->M, t, c->x, t + h, rtol, c->work, c->max_step, 0.0, c->cb.allocateMemory,
+                           c->cb.freeMemory);
         if (!c->R) {
             bg_log(c, fmi2Error, "logStatusError", "out of memory");
             return fmi2Error;
