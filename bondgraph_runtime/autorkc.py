@@ -12,8 +12,9 @@ and compare what each method pays per unit of simulated time, switching with a m
 side is tried, not predicted: a probe is one RosenbrockW step of the size at which it would pay (a fresh
 factorization included), and a rejected probe step ends the probe. Every decision is made from work counts
 (rhs calls; a solve, a factorization and a Jacobian priced in rhs calls) at fixed numbers of steps, so a
-run's steps do not depend on the machine's speed. After a failed probe RKC spends PROBE_BACKOFF times the
-probe's cost before the next one, so probes cost a bounded share of a run.
+run's steps do not depend on the machine's speed. The first check probes. After a failed probe RKC spends
+PROBE_BACKOFF times the probe's cost before the next one, after a hand-back PROBE_BACKOFF times a Jacobian and
+a factorization, so probes cost a bounded share of a run.
 
 ``max_step`` bounds RKC's steps only: it is the explicit method's guard against the oscillatory modes'
 stability limit, and stepping past that limit is what the RosenbrockW stretches are for. RosenbrockW holds
@@ -27,12 +28,14 @@ import numpy
 from scipy.integrate import OdeSolver
 
 from .rkc import RKC
-from .rosenbrock import GAVE_UP, RosenbrockW
+from .rosenbrock import RosenbrockW
 
 #: The work of a RosenbrockW step in rhs calls of a compiled contact scene (measured on the sphere scenes'
 #: C kernels: docs/benchmarks/choices.md): a solve with a factorization, a factorization, a Jacobian.
 SOLVE_COST, LU_COST, JACOBIAN_COST = 5.0, 250.0, 350.0
-_ATTEMPT = 3 + 4 * SOLVE_COST  # an attempt of ROS34PW2: three rhs calls (stage one is the last slope), four solves
+# an attempt of ROS34PW2: three rhs calls (stage one is the last slope) and four solves; an accepted one also
+# takes the next step's first slope, which the probe's price leaves out
+_ATTEMPT = 3 + 4 * SOLVE_COST
 CHECK_EVERY = 100  # accepted RKC steps between decisions
 PROBE_GAIN = 1.5  # a probe's step pays, fresh factorization included, at RKC's pace / PROBE_GAIN
 PROBE_BACKOFF = 10.0  # after a failed probe, RKC spends this many times its cost before the next one
@@ -135,7 +138,9 @@ class AutoRKC(OdeSolver):
     def _sync(self):
         """Take the current solver's state and counters."""
         solver = self._current
-        self.t, self.y, self.t_old = solver.t, solver.y, getattr(solver, "t_old", None)
+        self.t, self.y = solver.t, solver.y
+        if getattr(solver, "t_old", None) is not None:  # a solver just started keeps the last step's start
+            self.t_old = solver.t_old
         if solver.status == "finished":
             self.status = "finished"
         live = [solver] if self._paused is None else [solver, self._paused]
@@ -179,12 +184,14 @@ class AutoRKC(OdeSolver):
                 self._pending = "explicit"
 
     def _one_step(self):
-        """One step of the current solver: (accepted, message). A probe's rejected step is not a failure: the
-        state stays, and RKC takes over again."""
+        """One step of the current solver: (accepted, message). A probe that fails (its step rejected, or any
+        other failure) is not a failure of the run: the state stays, and the paused RKC goes on at once."""
         message = self._current.step()
-        if self._current.status == "failed" and message == GAVE_UP:
+        if self._current.status == "failed" and self._paused is not None:
             self._allowance = PROBE_BACKOFF * self._work(self._current)
             self._pending = "explicit"
+            self._switch()
+            self._sync()
             return False, None
         self._sync()
         if self._current.status == "failed":
@@ -225,7 +232,9 @@ class AutoRKC(OdeSolver):
             return times, states, taken, message
         times, states, taken, index = [], [], 0, 0
         message = None
-        while taken < max_steps and self._pending is None and self.status == "running":
+        # steps in Python: at most CHECK_EVERY a call, so that simulate's progress and time_limit see them
+        # (its batches are sized by the pace of the C stretches)
+        while taken < min(max_steps, CHECK_EVERY) and self._pending is None and self.status == "running":
             accepted, message = self._one_step()
             if not accepted:
                 break

@@ -161,12 +161,15 @@ class RosenbrockW(OdeSolver):
 
     def _step_impl(self):
         t, y, f0 = self.t, self.y, self.f
-        span = self.t_bound - t
         while True:
-            h = min(self.h, self.max_step, abs(span))
+            h = min(self.h, self.max_step)  # the controller's step; a remnant before t_bound may be shorter
             if h < 10 * numpy.abs(numpy.nextafter(t, self.direction * numpy.inf) - t):
                 return False, f"step size fell below the resolution of t at t = {t:.6g}"
-            hs = self.direction * h
+            t_new = t + self.direction * h
+            if self.direction * (t_new - self.t_bound) > 0:
+                t_new = self.t_bound  # as scipy's: the last step ends on t_bound exactly
+            hs = t_new - t
+            h = abs(hs)
             solve = self._solver(h)
             u = numpy.empty((4, self.n))  # the stages; combinations of them are single matrix products
             for i in range(4):
@@ -205,7 +208,7 @@ class RosenbrockW(OdeSolver):
             proposed = top  # a factorization costs several steps: grow only when it pays
         self.h = proposed
         self._ends = (y, f0)
-        self.t, self.y = t + hs, y_new
+        self.t, self.y = t_new, y_new
         self.f = f_new
         return True, None
 

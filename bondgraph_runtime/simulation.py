@@ -161,7 +161,8 @@ def simulate(model, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=
                         chunks.append((numpy.array([end, end]), numpy.column_stack([before, after])))
                     if end < t_end:
                         for key, value in solver_counts(solver).items():
-                            spent[key] = spent.get(key, 0) + value
+                            spent[key] = (max(spent.get(key, 0), value) if key == "most_stages"
+                                          else spent.get(key, 0) + value)
                         solver = start(end, after)
                     else:
                         solver.status = "finished"
@@ -188,7 +189,8 @@ def simulate(model, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=
     stats = {"method": name, "rtol": rtol, "atol": given_atol if physical else atol.tolist(),
              "atol_scaled": bool(scale_atol and physical), "compiled_rhs": native is not None}
     counts = solver_counts(solver, options.get("jac"))
-    stats.update({key: value + spent.get(key, 0) for key, value in counts.items()})
+    stats.update({key: max(value, spent.get(key, 0)) if key == "most_stages" else value + spent.get(key, 0)
+                  for key, value in counts.items()})
     if events is not None:
         log = events.record()
         stats.update({"n_events": len(log["t"]), "event_dissipated": float(log["dissipated"].sum())})
@@ -340,7 +342,7 @@ def solver_counts(solver, jac=None):
     counts = {key: int(getattr(solver, key, 0)) for key in ("nfev", "njev", "nlu")}
     if hasattr(solver, "n_rejected"):
         counts["n_rejected"] = int(solver.n_rejected)
-    for key in ("n_spectral", "nfev_spectral", "most_stages", "n_switches"):  # RKC's, and AutoRKC's switches
+    for key in ("n_spectral", "nfev_spectral", "most_stages", "n_switches", "n_probes"):  # RKC's; AutoRKC's
         if hasattr(solver, key):
             counts[key] = int(getattr(solver, key))
     if hasattr(solver, "t_implicit"):  # AutoRKC: the simulated time its RosenbrockW stretches took

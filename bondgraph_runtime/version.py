@@ -1,6 +1,6 @@
 """The runtime's version, and the check a generated module makes on import."""
 
-VERSION = "1.7.0"
+VERSION = "1.7.1"
 
 
 def require(wanted):

@@ -65,6 +65,27 @@ def test_a_failed_probe_leaves_rkcs_steps_as_they_were():
     assert auto.nfev > rkc.nfev  # the probes' rhs calls are counted
 
 
+def test_advance_in_python_takes_the_steps_of_step_through_failed_probes():
+    """advance() without a compiled rhs (simulate's way of driving it): at most CHECK_EVERY steps a call, its
+    failed probes handed straight back to RKC (a last step's start to interpolate from, the probe's work
+    counted), and the steps, samples and counters of step() one at a time."""
+    from bondgraph_runtime.autorkc import CHECK_EVERY
+
+    A = np.array([[0.0, 1.0], [-1.0, 0.0]])
+    y0 = np.array([1.0, 0.0])
+    options = {"rtol": 1e-6, "atol": 1e-9, "jac": A}
+    one, t_one, y_one, _ = _integrate(AutoRKC, A, y0, 200.0, None, **options)
+    many = AutoRKC(lambda t, y: A @ y, 0.0, y0, 200.0, **options)
+    times, states = [np.zeros(1)], [y0[:, None]]
+    while many.status == "running":
+        t, y, taken, message = many.advance(10 ** 6)
+        assert message is None and taken <= CHECK_EVERY and many.t_old is not None
+        times.append(t), states.append(y)
+    assert np.array_equal(np.concatenate(times), t_one) and np.array_equal(np.hstack(states), y_one)
+    counts = ("nfev", "njev", "nlu", "n_rejected", "n_probes", "n_switches")
+    assert [getattr(many, k) for k in counts] == [getattr(one, k) for k in counts] and one.n_probes >= 2
+
+
 def test_the_jacobian_is_built_at_the_first_probe_only():
     A, y0 = _block_spectrum()
     built = []
@@ -115,7 +136,7 @@ def test_in_c_many_steps_a_call_equal_python_one_at_a_time(tmp_path, monkeypatch
     monkeypatch.delattr(autorkc.AutoRKC, "advance")
     ref = module.Model().simulate(t_end, method="AutoRKC", **options)
     assert got.stats["compiled_rhs"] and not ref.stats["compiled_rhs"]
-    counts = ("nfev", "n_steps", "n_rejected", "njev", "nlu", "n_switches")
+    counts = ("nfev", "n_steps", "n_rejected", "njev", "nlu", "n_switches", "n_probes")
     assert [got.stats[k] for k in counts] == [ref.stats[k] for k in counts]
     assert got.stats["t_implicit"] == ref.stats["t_implicit"]
     if name == "quarter_car":  # the road's bumps pass and the car settles: RosenbrockW takes the rest

@@ -202,3 +202,13 @@ def test_give_up_fails_a_rejected_step_and_keeps_the_state():
     assert probe.t == 0.0 and np.array_equal(probe.y, y0) and probe.n_accepted == 0 and probe.n_rejected == 1
     retried = RosenbrockW(lambda t, y: A @ y, 0.0, y0, 10.0, jac=A, rtol=1e-8, atol=1e-10, first_step=2.0)
     assert retried.step() is None and retried.n_accepted == 1 and retried.n_rejected >= 1 and retried.t < 2.0
+
+
+def test_a_remnant_of_a_few_ulps_before_t_bound_is_a_step_that_lands_on_it():
+    """The step control's step is what meets the resolution of t, as in scipy and RKC: a step that ends a few
+    ulps short of t_bound leaves a remnant that the next step covers, landing on t_bound exactly."""
+    solver = RosenbrockW(lambda t, y: np.ones(1), 0.0, np.zeros(1), 1.0, jac=np.zeros((1, 1)), rtol=1e-6,
+                         atol=1e-9, first_step=1.0 - 4e-16)
+    assert solver.step() is None and 0.0 < 1.0 - solver.t < 1e-15
+    assert solver.step() is None and solver.status == "finished" and solver.t == 1.0
+    assert solver.y[0] == pytest.approx(1.0, abs=1e-15)
