@@ -1,7 +1,8 @@
 """The FMU's C kernel against the Python module and the hand-written numpy rhs (benchmarks/sphere_reference.py)
 on the sphere scene, in one process: the rhs at states of Case 1 (called through fmpy's ctypes binding, so
-its cost includes that call), and the Co-Simulation FMU's own Dormand-Prince run over the first 0.1 s against
-the module's RK45 with the same settings. Needs fmpy and a C compiler. Writes fmu.md."""
+its cost includes that call), and the Co-Simulation FMU's own run over the first 0.1 s (its integrator in C,
+as the scene's C-kernel settings choose it) against the module's simulate with the same settings. Needs fmpy
+and a C compiler. Writes fmu.md."""
 
 from __future__ import annotations
 
@@ -15,6 +16,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from bondgraph.language.scene import scene_settings
 
 from .common import ROOT, out_dir, shown, write_atomically
 from .sphere_reference import HandWrittenScene
@@ -47,7 +50,7 @@ def _instance(fmu: Path, folder: Path):
 
 def _compiled_rhs_section(module, folder: Path, horizon: float) -> list[str]:
     """The module's own simulate with its numpy rhs against the same with its compiled rhs (``run --kernel c``:
-    scipy's RK45 then runs in C), side by side."""
+    the scene's C-kernel method, RK45 or RKC, then steps in C), side by side."""
     from bondgraph.language.loader import load_model
     from bondgraph.passes import derive
     from bondgraph_runtime import use_compiled_rhs
@@ -57,27 +60,30 @@ def _compiled_rhs_section(module, folder: Path, horizon: float) -> list[str]:
     loaded = load_model(ROOT / "models" / "sphere_drop.py")
     library = kernel_library(derive(loaded.graph), source_name="models/sphere_drop.py",
                              source_hash=source_hash(loaded.source, loaded.overrides))
-    scene = module.SCENE
+    scene = scene_settings(module.SCENE, c_kernel=True)
+    method = scene["method"]
     t_eval = np.linspace(0.0, horizon, int(round(horizon * 2000)) + 1)
     runs = {}
-    for label in ("numpy rhs, scipy's RK45", "compiled rhs, RK45 in C"):
+    for label in (f"numpy rhs, {method} in Python", f"compiled rhs, {method} in C"):
         model = module.Model()
         if label.startswith("compiled"):
             use_compiled_rhs(model, library)
         start = time.thread_time()
-        result = model.simulate(horizon, method="RK45", rtol=scene["rtol"], atol=scene["atol"],
-                                max_step=scene["max_step"], t_eval=t_eval)
+        result = model.simulate(horizon, method=method, rtol=scene["rtol"], atol=scene["atol"],
+                                max_step=scene.get("max_step", np.inf), t_eval=t_eval,
+                                scale_atol=scene.get("scale_atol", True))
         runs[label] = (time.thread_time() - start, result)
     (base, ref), (fast, got) = runs.values()
     drift = np.abs(got.outputs["cm"][2] - ref.outputs["cm"][2]).max() * 1e3
     lines = ["", f"## `run --kernel c`: Case 1 over the first {horizon:g} s", "",
-             "The module's `simulate` with the scene's settings and 2000 samples a second (as the paper driver), "
-             "once with its numpy rhs and once with the compiled rhs, where scipy's RK45 runs in C step for step "
+             f"The module's `simulate` with the scene's C-kernel settings ({method} at rtol {scene['rtol']:g}) and "
+             "2000 samples a second (as the paper driver), once with its numpy rhs and once with the compiled rhs, "
+             f"where {method} steps in C, step for step "
              "(the outputs are sampled by the module in Python with the numpy rhs, by the kernel in C with the "
              "compiled one).", "",
              "| run | CPU s | rhs calls | ratio | CM height: max difference |", "|---|---|---|---|---|"]
-    lines.append(f"| numpy rhs, scipy's RK45 | {base:.2f} | {ref.stats['nfev']} | 1 | |")
-    lines.append(f"| compiled rhs, RK45 in C | {fast:.2f} | {got.stats['nfev']} | {base / fast:.1f}x faster | "
+    lines.append(f"| numpy rhs, {method} in Python | {base:.2f} | {ref.stats['nfev']} | 1 | |")
+    lines.append(f"| compiled rhs, {method} in C | {fast:.2f} | {got.stats['nfev']} | {base / fast:.1f}x faster | "
                  f"{drift:.2g} mm |")
     print("\n".join(lines[-2:]), flush=True)
     return lines
@@ -86,8 +92,8 @@ def _compiled_rhs_section(module, folder: Path, horizon: float) -> list[str]:
 def main_job(t_end: float | None = None) -> dict:
     """The paper driver's Case 1 (``./run.sh``, ``python -m bondgraph.paper --case 1``) in this process, without
     the compile cache, split into its parts: CPU and wall seconds of the compile (module and compiled rhs), the
-    simulation (RK45 in C), the sampling of the outputs and the measures and figures; the rhs calls and the
-    paper's two indentations."""
+    simulation (the scene's method in C), the sampling of the outputs and the measures and figures; the rhs calls
+    and the paper's two indentations."""
     import importlib
 
     from bondgraph import paper
@@ -120,7 +126,7 @@ def main_job(t_end: float | None = None) -> dict:
             model = module.Model()
             kernel = use_compiled_rhs(model, obtained.kernel)
             spent["compile"] = (cpu() - c0, time.perf_counter() - w0)
-            scene = module.SCENE
+            scene = scene_settings(module.SCENE, c_kernel=True)
             t_end = float(t_end or scene["t_end"])
             t_eval = np.linspace(0.0, t_end, int(round(t_end * 2000)) + 1)
             result = timed("simulate", model.simulate, t_end, scene["method"], scene["rtol"], scene["atol"], t_eval,
@@ -134,7 +140,8 @@ def main_job(t_end: float | None = None) -> dict:
         simulate_module.sampled_outputs = plain
         shutil.rmtree(folder, ignore_errors=True)
     simulation = tuple(a - b for a, b in zip(spent["simulate"], spent["outputs"]))
-    return {"compile": spent["compile"], "simulation": simulation, "outputs": spent["outputs"],
+    return {"method": scene["method"], "compile": spent["compile"], "simulation": simulation,
+            "outputs": spent["outputs"],
             "figures": spent["figures"], "nfev": result.stats["nfev"], "rhs_call": per_call,
             "first_impact_mm": numbers.get("first_impact_indentation_mm"),
             "rest_mm": numbers.get("rest_indentation_mm")}
@@ -145,8 +152,8 @@ def _main_job_section(quick: bool) -> list[str]:
     total = [sum(v[k] for v in (got["compile"], got["simulation"], got["outputs"], got["figures"])) for k in (0, 1)]
     lines = ["", "## The main job: `./run.sh` (Case 1, 3 s, compiled rhs), without the compile cache", "",
              "`python -m bondgraph.paper --case 1 --no-cache`, its parts run in this process (benchmarks/fmu.py "
-             "main_job): the compile (module, sidecar and compiled rhs), the simulation (scipy's RK45 in C on the "
-             "compiled rhs), the sampling of the outputs at 2000 samples a second (in C by the compiled rhs) and "
+             f"main_job): the compile (module, sidecar and compiled rhs), the simulation ({got['method']} in C on "
+             "the compiled rhs), the sampling of the outputs at 2000 samples a second (in C by the compiled rhs) and "
              "the paper's measures and figures. Python's start and imports (about 2 s) come on top.", "",
              "| part | CPU s | wall s |", "|---|---|---|"]
     for key, label in (("compile", "compile"), ("simulation", f"simulation ({got['nfev']} rhs calls)"),
@@ -229,16 +236,21 @@ def main(quick: bool = False) -> None:
     got = fmpy.simulate_fmu(str(cs), stop_time=horizon, output=["cm[2]"], output_interval=horizon / 100)
     fmu_cpu = time.thread_time() - start
     start = time.thread_time()
-    ref = model.simulate(horizon, t_eval=got["time"])
+    cs_scene = scene_settings(scene, c_kernel=True)
+    method = cs_scene["method"]
+    ref = model.simulate(horizon, method=method, rtol=cs_scene["rtol"], atol=cs_scene["atol"],
+                         max_step=cs_scene.get("max_step", np.inf), t_eval=got["time"],
+                         scale_atol=cs_scene.get("scale_atol", True))
     module_cpu = time.thread_time() - start
     drift = np.abs(got["cm[2]"] - ref.outputs["cm"][2]).max() * 1e3
     lines += ["", f"## Co-Simulation over the first {horizon:g} s", "",
-              f"The scene's settings in both (rtol {scene['rtol']:g}, atol {scene['atol']:g} times each state's "
-              f"scale, max step {scene['max_step']:g} s): the FMU's embedded integrator (scipy's RK45 in C, "
-              "`bg_rk45.c`) under `fmpy.simulate_fmu`, and the module's `simulate` (scipy's RK45). The FMU ends a "
-              "step at every communication point (every 1 % of the horizon), so their steps differ a little.", "",
+              f"The scene's C-kernel settings in both ({method}, rtol {cs_scene['rtol']:g}, atol "
+              f"{cs_scene['atol']:g} times each state's scale, max step {cs_scene.get('max_step', np.inf):g} s): "
+              f"the FMU's embedded integrator ({method} in C) under `fmpy.simulate_fmu`, and the module's "
+              f"`simulate` ({method} on its numpy rhs, in Python). The FMU ends a step at every communication "
+              "point (every 1 % of the horizon), so their steps differ a little.", "",
               "| run | CPU s | ratio | CM height: max difference FMU - module |", "|---|---|---|---|",
-              f"| Python module, RK45 | {module_cpu:.2f} | 1 | |",
+              f"| Python module, {method} | {module_cpu:.2f} | 1 | |",
               f"| Co-Simulation FMU | {fmu_cpu:.2f} | {module_cpu / fmu_cpu:.1f}x faster | {drift:.2g} mm |"]
     print("\n".join(lines[-2:]), flush=True)
     lines += _compiled_rhs_section(module, folder, 0.1 if quick else 0.3)

@@ -21,6 +21,7 @@ import numpy as np
 from bondgraph.language.errors import ModelError
 from bondgraph.language.files import atomic_write, zip_members
 from bondgraph.language.names import c_comment, c_number, one_line, xml_attribute, xml_number
+from bondgraph.language.scene import scene_settings
 from bondgraph.language.version import VERSION
 from bondgraph.passes import EquationSystem
 
@@ -29,7 +30,10 @@ from .csources import DATA, KERNEL, KernelSources
 from .generator import source_hash
 
 FMI_TYPES = ("model-exchange", "co-simulation")
-_FIXED_SOURCES = ("fmi2_types.h", "fmi2_glue.c", "bg_rk45.c")
+_FIXED_SOURCES = ("fmi2_types.h", "fmi2_glue.c", "bg_rk45.c", "bg_rkc.c")
+#: the scene's methods whose Co-Simulation integrator is RKC in C (AutoRKC's RosenbrockW has no C code: its
+#: RKC, at its tolerances and step bound); every other method's is RK45 in C
+_CS_RKC = ("RKC", "AutoRKC")
 _CONFIG = "fmi2_config.h"
 MANIFEST = "bondgraph-sources.json"  # --sources DIR: the digests of the files written there
 SIGNATURE = "resources/bondgraph.json"  # the digest of every other member: proves the file is this exporter's
@@ -78,7 +82,7 @@ class FMUSources:
             raise ModelError(f"bond graph '{system.name}' has no states: an FMU needs at least one")
         self.s = system
         self.fmi_type = fmi_type
-        self.scene = scene or {}
+        self.scene = scene_settings(scene, c_kernel=True)  # the FMU computes with the C kernel
         self.identifier = model_identifier(system.name)
         self.source_hash = source_hash(source_bytes, overrides or {})
         self.source_name = source_name
@@ -104,7 +108,7 @@ class FMUSources:
             f"/* the FMU of bond graph '{c_comment(self.s.name)}': its GUID and the embedded integrator's defaults */",
             f'#define BG_GUID "{self.guid}"', f"#define BG_CS_RTOL {c_number(rtol)}",
             f"#define BG_CS_ATOL {c_number(atol)}", f"#define BG_CS_MAX_STEP {c_number(max_step)}",
-            f"#define BG_CS_SCALE_ATOL {int(self.scaled_atol())}",
+            f"#define BG_CS_SCALE_ATOL {int(self.scaled_atol())}", f"#define BG_CS_RKC {int(self.cs_rkc())}",
             f"#define BG_FMI_TYPE {'fmi2CoSimulation' if self.fmi_type == 'co-simulation' else 'fmi2ModelExchange'}"
         ]) + "\n"
 
@@ -125,6 +129,16 @@ class FMUSources:
         if not all(v > 0 for v in values):
             raise ModelError("SCENE's rtol, atol and max_step must be positive for an FMU")
         return values
+
+    def cs_rkc(self) -> bool:
+        """Whether the Co-Simulation integrator is RKC (the scene's C-kernel method is RKC or AutoRKC), else
+        RK45."""
+        return self.scene.get("method") in _CS_RKC
+
+    def cs_method(self) -> str:
+        """The Co-Simulation integrator, as modelDescription.xml names it."""
+        return ("RKC (Runge-Kutta-Chebyshev, Sommeijer, Shampine and Verwer)" if self.cs_rkc()
+                else "scipy's RK45, Dormand-Prince 5(4)")
 
     def scaled_atol(self) -> bool:
         """Whether solver.atol is multiplied by each state's scale (SCENE["scale_atol"], as simulate())."""
@@ -151,7 +165,7 @@ class FMUSources:
         if not me:
             rtol, atol, max_step = self.cs_defaults()
             out += [Variable("solver.rtol", base, "parameter", "tunable", "exact", rtol,
-                             description="relative tolerance of the embedded integrator (scipy's RK45, Dormand-Prince 5(4))"),
+                             description=f"relative tolerance of the embedded integrator ({self.cs_method()})"),
                     Variable("solver.atol", base + 1, "parameter", "tunable", "exact", atol,
                              description=("absolute tolerance, times each state's scale (a momentum's mass)"
                                           if self.scaled_atol() else "absolute tolerance of every state")),

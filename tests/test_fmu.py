@@ -69,9 +69,19 @@ def test_parameters_are_tunable_and_checked(tmp_path, small_modules):
         fmpy.simulate_fmu(str(fmu), stop_time=0.1, start_values={"m": -1.0})
 
 
-def test_cosimulation_memory_comes_from_and_returns_to_the_environment(tmp_path):
-    """Every block a Co-Simulation FMU takes, its integrator's included, is the environment's allocateMemory's
-    and goes back through its freeMemory (FMI 2.0, 2.1.5), restarts and fmi2FreeInstance included."""
+def _rkc_car(tmp_path: Path) -> Path:
+    """quarter_car with SCENE["c_kernel"] taking RKC at 1e-8: its Co-Simulation FMU steps with RKC in C."""
+    path = tmp_path / "car.py"
+    path.write_text((ROOT / "models" / "quarter_car.py").read_text().replace(
+        'SCENE = {"t_end": 3.0,', 'SCENE = {"c_kernel": {"method": "RKC", "rtol": 1e-8, "atol": 1e-10}, "t_end": 3.0,'))
+    return path
+
+
+@pytest.mark.parametrize("integrator", ["RK45", "RKC"])
+def test_cosimulation_memory_comes_from_and_returns_to_the_environment(tmp_path, integrator):
+    """Every block a Co-Simulation FMU takes, its integrator's included (RK45's or RKC's), is the environment's
+    allocateMemory's and goes back through its freeMemory (FMI 2.0, 2.1.5), restarts and fmi2FreeInstance
+    included."""
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                            fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
@@ -95,7 +105,11 @@ def test_cosimulation_memory_comes_from_and_returns_to_the_environment(tmp_path)
     callbacks.logger = fmi2CallbackLoggerTYPE(lambda *args: None)
     callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(allocate)
     callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(release)
-    fmu = _export(tmp_path, "mass_spring_damper", "co-simulation")
+    if integrator == "RK45":
+        fmu = _export(tmp_path, "mass_spring_damper", "co-simulation")
+    else:
+        fmu = tmp_path / "car.fmu"
+        assert main(["export-fmu", str(_rkc_car(tmp_path)), "-o", str(fmu), "--fmi-type", "co-simulation"]) == 0
     description = read_model_description(str(fmu))
     instance = FMU2Slave(guid=description.guid, unzipDirectory=extract(str(fmu), unzipdir=str(tmp_path / "u")),
                          modelIdentifier=description.coSimulation.modelIdentifier, instanceName="memory")
@@ -172,9 +186,12 @@ def test_sphere_drop_kernel_equals_the_module_in_contact(tmp_path, sphere):
 
 
 def test_sphere_drop_cosimulation_follows_the_module_to_a_hundredth_of_a_millimetre(sphere):
-    """The FMU's own integrator with the scene's settings against the module's default run, over the first
-    0.1 s (fall and impact)."""
+    """The FMU's own integrator with the scene's settings (RKC in C, as the scene's C-kernel method) against
+    the module's default run, over the first 0.1 s (fall and impact)."""
     module, fmus, ref = sphere
+    with zipfile.ZipFile(fmus["co-simulation"]) as archive:
+        assert "#define BG_CS_RKC 1" in archive.read("sources/fmi2_config.h").decode()
+        assert "embedded integrator (RKC" in archive.read("modelDescription.xml").decode()
     got = fmpy.simulate_fmu(str(fmus["co-simulation"]), stop_time=0.1, output=["cm[2]", "contact_count"],
                             output_interval=SPHERE_T[1])
     assert np.allclose(got["time"], SPHERE_T, rtol=0, atol=1e-12)
@@ -322,6 +339,29 @@ def test_an_fmu_refuses_the_other_kind_and_a_per_element_atol(tmp_path):
     scene = {**loaded.scene, "atol": {"*": 1e-9, "mass": 1e-6}}
     with pytest.raises(ModelError, match="solver.atol is one number"):
         FMUSources(derive(loaded.graph), source_name="m.py", scene=scene, fmi_type="co-simulation")
+
+
+def test_the_cosimulation_integrator_is_the_scenes_c_kernel_method(tmp_path):
+    """A scene whose C-kernel settings take RKC (or AutoRKC, whose RosenbrockW has no C code) co-simulates
+    with RKC in C at those settings, within its tolerance's reach of the module; any other method with RK45."""
+    from bondgraph.language.loader import load_model
+    from bondgraph.passes import derive
+    from codegen.fmu import FMUSources
+
+    loaded = load_model(ROOT / "models" / "quarter_car.py")
+    system = derive(loaded.graph)
+    for chosen, rkc in (("AutoRKC", True), ("RKC", True), ("DOP853", False)):
+        scene = {**loaded.scene, "c_kernel": {"method": chosen, "rtol": 1e-3, "atol": 1e-6}}
+        fmu = FMUSources(system, source_name="q.py", scene=scene, fmi_type="co-simulation")
+        assert fmu.cs_rkc() is rkc and fmu.cs_defaults()[0] == 1e-3
+    path = _rkc_car(tmp_path)
+    target = tmp_path / "car.fmu"
+    assert main(["export-fmu", str(path), "-o", str(target), "--fmi-type", "co-simulation"]) == 0
+    module = compile_file(path, tmp_path / "module")
+    got = fmpy.simulate_fmu(str(target), stop_time=3.0, output=module.Model().state_names, output_interval=0.05)
+    ref = module.Model().simulate(3.0, method="DOP853", rtol=1e-12, atol=1e-14, t_eval=got["time"])
+    for k, state in enumerate(ref.state_names):
+        assert np.abs(got[state] - ref.y[k]).max() <= 1e-5 * np.abs(ref.y[k]).max(), state
 
 
 def test_a_model_with_a_newton_loop_is_refused_in_one_line(tmp_path, capsys):

@@ -173,7 +173,8 @@ BG_SOLVER_EXPORTS(rk45)
 BG_EXPORT void *bondgraph_rkc_new(void *model, double t0, const double *y0, double t_bound, double rtol,
                                   const double *atol, double max_step, double first_step, int norm_max)
 {
-    return bg_rkc_new((bg_model *)model, t0, y0, t_bound, rtol, atol, max_step, first_step, norm_max);
+    return bg_rkc_new((bg_model *)model, t0, y0, t_bound, rtol, atol, max_step, first_step, norm_max, NULL,
+                      NULL);
 }
 
 /* info: t, t_old, rhs calls, steps, rejected steps, the next step size, spectral radius estimates, their rhs

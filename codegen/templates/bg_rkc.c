@@ -27,6 +27,7 @@ typedef struct {
     double gamma_tilde[BG_RKC_MAX_STAGES + 1], c[BG_RKC_MAX_STAGES + 1];
     double *atol, *y, *y_old, *f, *f_old, *y_new, *f_new, *hf0, *a, *b, *work, *direction;
     double *memory;
+    void (*release)(void *); /* free, or the FMU environment's freeMemory */
 } bg_rkc;
 
 static void bg_rkc_f(bg_rkc *S, double t, const double *y, double *f)
@@ -182,18 +183,23 @@ static double bg_rkc_first_step(bg_rkc *S)
     return h;
 }
 
-/* a solver at (t0, y0) (NULL when out of memory); first_step > 0 is used as the first step */
+/* a solver at (t0, y0) (NULL when out of memory); first_step > 0 is used as the first step; its memory from
+ * alloc (zeroed, as calloc) and back to release, or calloc and free where either is NULL */
 static bg_rkc *bg_rkc_new(bg_model *M, double t0, const double *y0, double t_bound, double rtol,
-                          const double *atol, double max_step, double first_step, int norm_max)
+                          const double *atol, double max_step, double first_step, int norm_max,
+                          void *(*alloc)(size_t, size_t), void (*release)(void *))
 {
     const int n = BG_N_STATES;
-    bg_rkc *S = (bg_rkc *)calloc(1, sizeof(bg_rkc));
+    bg_rkc *S;
     double **slots[12];
     int k;
+    if (!alloc || !release) alloc = calloc, release = free;
+    S = (bg_rkc *)alloc(1, sizeof(bg_rkc));
     if (!S) return NULL;
-    S->memory = (double *)calloc(12 * (size_t)n, sizeof(double));
+    S->release = release;
+    S->memory = (double *)alloc(12 * (size_t)n, sizeof(double));
     if (!S->memory) {
-        free(S);
+        release(S);
         return NULL;
     }
     slots[0] = &S->atol, slots[1] = &S->y, slots[2] = &S->y_old, slots[3] = &S->f, slots[4] = &S->f_old;
@@ -218,8 +224,8 @@ static bg_rkc *bg_rkc_new(bg_model *M, double t0, const double *y0, double t_bou
 static void bg_rkc_free(bg_rkc *S)
 {
     if (!S) return;
-    free(S->memory);
-    free(S);
+    S->release(S->memory);
+    S->release(S);
 }
 
 /* the state after one step of s stages from (t, y, f), into y_new, as rkc.py's _stage_sweep: the recurrence on

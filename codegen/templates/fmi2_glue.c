@@ -11,7 +11,25 @@
 #include "fmi2_types.h"
 #include "fmi2_config.h"
 #include "bondgraph_model.c"
+
+/* the Co-Simulation integrator, as the scene's C-kernel settings choose it (fmi2_config.h): RKC, or RK45 */
+#if BG_CS_RKC
+#include "bg_rkc.c"
+typedef bg_rkc bg_cs_solver;
+#define bg_cs_new(M, t, y, t_bound, rtol, atol, max_step, alloc, release) \
+    bg_rkc_new(M, t, y, t_bound, rtol, atol, max_step, 0.0, 1, alloc, release)
+#define bg_cs_step bg_rkc_step
+#define bg_cs_free bg_rkc_free
+#define bg_cs_started(R) isfinite((R)->rho) /* RKC's first spectral radius estimate */
+#else
 #include "bg_rk45.c"
+typedef bg_rk45 bg_cs_solver;
+#define bg_cs_new(M, t, y, t_bound, rtol, atol, max_step, alloc, release) \
+    bg_rk45_new(M, t, y, t_bound, rtol, atol, max_step, 0.0, alloc, release)
+#define bg_cs_step bg_rk45_step
+#define bg_cs_free bg_rk45_free
+#define bg_cs_started(R) 1
+#endif
 
 #define BG_VR_DER BG_N_STATES
 #define BG_VR_PAR (2 * BG_N_STATES)
@@ -29,7 +47,7 @@ typedef struct {
     int dx_valid, y_valid;
     bg_model *M;
     double rtol, atol, max_step; /* the Co-Simulation integrator's settings */
-    bg_rk45 *R;                  /* its state between steps (NULL: start afresh at the next step) */
+    bg_cs_solver *R;             /* its state between steps (NULL: start afresh at the next step) */
     double *work;                /* each state's absolute tolerance */
 } bg_instance;
 
@@ -59,7 +77,7 @@ static void bg_invalidate(bg_instance *c)
 /* the integrator starts afresh at the next step (the states, parameters or settings changed) */
 static void bg_restart(bg_instance *c)
 {
-    bg_rk45_free(c->R);
+    bg_cs_free(c->R);
     c->R = NULL;
 }
 
@@ -427,16 +445,22 @@ FMI2_EXPORT fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fm
         const double rtol = fmax(c->rtol, 100 * DBL_EPSILON); /* as scipy's smallest rtol */
         bg_atol_scale(c->M, c->work);
         for (i = 0; i < BG_N_STATES; i++) c->work[i] = BG_CS_SCALE_ATOL ? c->work[i] * c->atol : c->atol;
-        c->R = bg_rk45_new(c->M, t, c->x, t + h, rtol, c->work, c->max_step, 0.0, c->cb.allocateMemory,
-                           c->cb.freeMemory);
+        c->R = bg_cs_new(c->M, t, c->x, t + h, rtol, c->work, c->max_step, c->cb.allocateMemory,
+                         c->cb.freeMemory);
         if (!c->R) {
             bg_log(c, fmi2Error, "logStatusError", "out of memory");
+            return fmi2Error;
+        }
+        if (!bg_cs_started(c->R)) {
+            bg_restart(c);
+            bg_log(c, fmi2Error, "logStatusError", "the integrator could not estimate the spectral radius at "
+                                                   "the start: the rhs is not finite near the state");
             return fmi2Error;
         }
     }
     c->R->t_bound = t + h;
     while (c->R->t < c->R->t_bound) {
-        if (bg_rk45_step(c->R) != 0) {
+        if (bg_cs_step(c->R) != 0) {
             memcpy(c->x, c->R->y, sizeof(double) * BG_N_STATES);
             c->t = c->R->t;
             bg_restart(c);
