@@ -150,9 +150,11 @@ SCENES = {
                          budgets=SPHERE_BUDGETS, explicit_options={"max_step": 2e-4},
                          c_methods={**SPHERE_C, "RKC": [1e-3, 3e-4, 1e-4], "RosenbrockW": [1e-4]}),
     # RKC on soft_block and chain shows where it does not pay: the block's stiffness is oscillatory (eigenvalues
-    # off the real axis, where RKC's stability region is thin), the chain is not stiff
+    # off the real axis, where RKC's stability region is thin), the chain is not stiff. DOP853's cost on the
+    # block is set by its stability, not its tolerance: it goes on to 1e-9, where its error meets the bound
     "soft_block": Scene("soft_block", 0.1, 501,
-                        {**{m: [1e-3, 1e-4, 1e-5, 1e-6] for m in ("RosenbrockW", "RK45", "DOP853")},
+                        {**{m: [1e-3, 1e-4, 1e-5, 1e-6] for m in ("RosenbrockW", "RK45")},
+                         "DOP853": [1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9],
                          **{m: [1e-4] for m in ("LSODA", "BDF", "Radau")}, "RKC": [1e-4, 1e-6]},
                         ("DOP853", 1e-11), _state_errors, HEADLINE_STATES, 1e-4, "",
                         atol_ratio=1e-4, budgets={"LSODA": 60.0, "BDF": 60.0, "Radau": 60.0}),
@@ -379,7 +381,8 @@ def write_report(results: list[dict]) -> None:
         if missing:
             lines += ["", f"Not measured in this report: {', '.join(missing)} (added to the scene since it was "
                           f"measured; `--scene {res['scene']}{' --kernel c' if on_c else ''}` measures it)."]
-        d = choose_default(res["runs"], res["headline"], res["bound"])  # by today's rule, on older reports too
+        d = res["default"] = choose_default(res["runs"], res["headline"], res["bound"])  # today's rule, also on
+        # a section kept from an older report
         unit = f"{' ' + res['unit'] if res['unit'] else ''}"
         tie = d and d.get("instead_of")
         lines += ["", (f"Default{' on the C kernel' if on_c else ''}: **{d['method']} at rtol {d['rtol']:g}** "

@@ -43,8 +43,9 @@ def build(N=10, m=1.0, k=100.0, c=0.4, F=1.0):
     return g
 
 
-# Defaults from docs/benchmarks/work_precision.md: the fastest run there within 1e-4 (DOP853 at 1e-5).
-SCENE = {"t_end": 20.0, "method": "DOP853", "rtol": 1e-5, "atol": 1e-9,
+# Defaults from docs/benchmarks/work_precision.md: the fastest run there within half the bound of 1e-4
+# (DOP853 at 1e-5, 2.7e-5).
+SCENE = {"t_end": 20.0, "method": "DOP853", "rtol": 1e-5, "atol": 1e-9, "scale_atol": False,
          "accuracy": "every state within 1e-4 of its block's range of the reference "
                      "(docs/benchmarks/work_precision.md)",
          "plot": ["cell.mass.p[0]", "cell.spring.q[0]"]}

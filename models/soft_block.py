@@ -23,5 +23,9 @@ def build(nx=35, ny=4, nz=3, E=1.75971e6, rho=1148.0, nu=0.45, alpha=400.0, lump
     return g
 
 
-SCENE = {"t_end": 0.1, "method": "RK45", "rtol": 1e-6, "atol": 1e-10,
+# Defaults from docs/benchmarks/work_precision.md: the fastest run there within half the bound of 1e-4
+# (DOP853 at 1e-9, 1.9e-5; its cost is set by the block's stiffness, hardly by the tolerance).
+SCENE = {"t_end": 0.1, "method": "DOP853", "rtol": 1e-9, "atol": 1e-13, "scale_atol": False,
+         "accuracy": "every state within 1e-4 of its block's range of the reference "
+                     "(docs/benchmarks/work_precision.md)",
          "plot": ["block.stiffness.q[1619]", "block.inertia.p[1619]"]}
