@@ -165,11 +165,11 @@ class RosenbrockW(OdeSolver):
             h = min(self.h, self.max_step)  # the controller's step; a remnant before t_bound may be shorter
             if h < 10 * numpy.abs(numpy.nextafter(t, self.direction * numpy.inf) - t):
                 return False, f"step size fell below the resolution of t at t = {t:.6g}"
-            t_new = t + self.direction * h
-            if self.direction * (t_new - self.t_bound) > 0:
-                t_new = self.t_bound  # as scipy's: the last step ends on t_bound exactly
-            hs = t_new - t
-            h = abs(hs)
+            last = h >= abs(self.t_bound - t)
+            if last:
+                h = abs(self.t_bound - t)
+            hs = self.direction * h
+            t_new = self.t_bound if last else t + hs  # the last step ends on t_bound exactly
             solve = self._solver(h)
             u = numpy.empty((4, self.n))  # the stages; combinations of them are single matrix products
             for i in range(4):
