@@ -56,8 +56,8 @@ PACKAGES = ("bondgraph", "codegen", "bondgraph_runtime")
 #: ... less the application layer (pyproject.toml's first layer; tests/test_cache.py keeps the two equal):
 #: the layers below it may not import it, so it cannot change what is compiled, and editing the CLI keeps
 #: the cache.
-APPLICATIONS = ("cli", "cache", "sweep", "_sweep_worker", "paper", "plots", "draw", "vtk", "animate", "meshdata",
-                "report", "latex", "rows", "outputs")
+APPLICATIONS = ("cli", "cache", "sweep", "_sweep_worker", "paper", "paper_bounds", "plots", "draw", "vtk", "animate",
+                "meshdata", "report", "latex", "rows", "outputs")
 #: Libraries whose version can change the generated text or the sidecar's arrays.
 LIBRARIES = ("sympy", "numpy", "scipy", "networkx", "jinja2")
 
