@@ -160,9 +160,7 @@ def simulate(model, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=
                     if t_eval is None:
                         chunks.append((numpy.array([end, end]), numpy.column_stack([before, after])))
                     if end < t_end:
-                        for key, value in solver_counts(solver).items():
-                            spent[key] = (max(spent.get(key, 0), value) if key == "most_stages"
-                                          else spent.get(key, 0) + value)
+                        spent = combined_counts(spent, solver_counts(solver))
                         solver = start(end, after)
                     else:
                         solver.status = "finished"
@@ -189,8 +187,7 @@ def simulate(model, t_end, method="RK45", rtol=1e-6, atol=1e-9, t_eval=None, x0=
     stats = {"method": name, "rtol": rtol, "atol": given_atol if physical else atol.tolist(),
              "atol_scaled": bool(scale_atol and physical), "compiled_rhs": native is not None}
     counts = solver_counts(solver, options.get("jac"))
-    stats.update({key: max(value, spent.get(key, 0)) if key == "most_stages" else value + spent.get(key, 0)
-                  for key, value in counts.items()})
+    stats.update(combined_counts(spent, counts))
     if events is not None:
         log = events.record()
         stats.update({"n_events": len(log["t"]), "event_dissipated": float(log["dissipated"].sum())})
@@ -334,6 +331,12 @@ def solver_class_of(method):
 
 def dense(matrix):
     return matrix.toarray() if scipy.sparse.issparse(matrix) else matrix
+
+
+def combined_counts(spent, counts):
+    """The counters of two solvers in turn (an event restarts the integrator): sums, but the most stages."""
+    keys = dict.fromkeys([*spent, *counts])
+    return {key: (max if key == "most_stages" else sum)((spent.get(key, 0), counts.get(key, 0))) for key in keys}
 
 
 def solver_counts(solver, jac=None):
