@@ -57,15 +57,19 @@ static void bg_log(bg_instance *c, fmi2Status status, const char *category, cons
         c->cb.logger(c->cb.componentEnvironment, c->name, status, category, "%s", message);
 }
 
+/* the environment's allocateMemory and freeMemory where it gives both, else calloc and free: the same pair
+ * the integrators take (bg_rk45_new, bg_rkc_new) */
+static int bg_own_memory(const bg_instance *c) { return c->cb.allocateMemory && c->cb.freeMemory; }
+
 static void *bg_alloc(bg_instance *c, size_t n, size_t size)
 {
-    return c->cb.allocateMemory ? c->cb.allocateMemory(n, size) : calloc(n, size);
+    return bg_own_memory(c) ? c->cb.allocateMemory(n, size) : calloc(n, size);
 }
 
 static void bg_free(bg_instance *c, void *p)
 {
     if (!p) return;
-    if (c->cb.freeMemory) c->cb.freeMemory(p);
+    if (bg_own_memory(c)) c->cb.freeMemory(p);
     else free(p);
 }
 
